@@ -1,0 +1,54 @@
+#pragma once
+// The srtc configuration: one YAML file, one section per module's options struct. Every field
+// has a documented default equal to the METIS baseline (DESIGN.md section 2). Loading reports
+// every unknown key, wrong type and out-of-range value in one ConfigError and writes nothing.
+//
+// To add a section: add a member here and a line in Config::visit_fields; the options struct
+// needs visit_fields() and validate() (see core/fields.hpp, core/problems.hpp).
+#include <string>
+
+#include "srtc/core/problems.hpp"
+#include "srtc/dm/m4.hpp"
+#include "srtc/dm/virtual_dm.hpp"
+#include "srtc/geometry/misregistration.hpp"
+#include "srtc/geometry/pupil.hpp"
+#include "srtc/wfs/pyramid_options.hpp"
+
+namespace srtc::io {
+
+struct Config {
+  std::string name = "metis";  ///< Name of the system, used in output folder names.
+  geometry::PupilOptions pupil;
+  wfs::PyramidOptions wfs;
+  dm::VdmOptions vdm;
+  dm::M4Options m4;
+  geometry::Misregistration m4_misregistration;
+
+  template <class V>
+  void visit_fields(V& v) {
+    v.field("name", name, "Name of the system (used in output folder names).");
+    v.section("pupil", pupil, "ELT pupil geometry.");
+    v.section("wfs", wfs, "Pyramid wavefront sensor.");
+    v.section("vdm", vdm, "Virtual Fried DM used for reconstruction.");
+    v.section("m4", m4, "ELT M4 adaptive mirror.");
+    v.section("m4_misregistration", m4_misregistration, "M4 mis-registration relative to the PWFS grid.");
+  }
+  /// Checks every section; adds one Problem per violated rule.
+  void validate(Problems& problems) const;
+};
+
+/// Parses YAML text; throws ConfigError listing every problem (unknown keys, types, ranges).
+Config parse_config(const std::string& yaml_text, const std::string& source_name = "<string>");
+/// Reads a YAML file (IoError if unreadable, ConfigError if invalid).
+Config load_config(const std::string& path);
+/// The fully resolved configuration (every field, defaults included) as YAML.
+std::string to_yaml(const Config& config);
+/// The configuration as JSON.
+std::string to_json(const Config& config);
+/// Stable hash (16 hex digits) of the normalised configuration: independent of key order,
+/// comments and formatting, and of fields that do not change any computed matrix ("name").
+std::string config_hash(const Config& config);
+/// Markdown table of every key, its type, default and documentation (for the README).
+std::string config_reference_markdown();
+
+}  // namespace srtc::io

@@ -1,0 +1,54 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Shared test helpers (small sample systems, tolerances).
+file(GLOB testing_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/testing/*.cpp)
+if(testing_sources)
+  add_library(srtc_testing STATIC ${testing_sources})
+else()
+  add_library(srtc_testing STATIC ${PROJECT_SOURCE_DIR}/cmake/empty.cpp)
+endif()
+target_include_directories(srtc_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(srtc_testing PUBLIC srtc GTest::gtest)
+target_compile_definitions(srtc_testing PUBLIC SRTC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# One test executable per module: tests/<module>/*_test.cpp (one file per source file).
+foreach(m ${SRTC_MODULES})
+  file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${m}/*_test.cpp)
+  if(test_sources)
+    add_executable(srtc_${m}_test ${test_sources})
+    target_link_libraries(srtc_${m}_test PRIVATE srtc_testing srtc GTest::gtest_main)
+    # Tests that need a private header of a module (backend tests) may include libsrtc/src.
+    target_include_directories(srtc_${m}_test PRIVATE ${PROJECT_SOURCE_DIR}/libsrtc/src)
+    gtest_discover_tests(srtc_${m}_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${m})
+  endif()
+endforeach()
+
+# CLI tests (tests/tools/*_test.cpp) run the built `srtc` binary.
+file(GLOB tool_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cpp)
+if(tool_tests)
+  add_executable(srtc_tools_test ${tool_tests})
+  target_link_libraries(srtc_tools_test PRIVATE srtc_testing srtc GTest::gtest_main)
+  target_compile_definitions(srtc_tools_test PRIVATE SRTC_CLI="$<TARGET_FILE:srtc_cli>")
+  add_dependencies(srtc_tools_test srtc_cli)
+  gtest_discover_tests(srtc_tools_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS tools)
+endif()
+
+# Layering: the real tree must pass, a tree with a back-edge must fail.
+add_test(NAME layering
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+          -DDEPS_FILE=${PROJECT_BINARY_DIR}/srtc_module_deps.txt
+          -P ${PROJECT_SOURCE_DIR}/cmake/check_layering.cmake)
+set(bad ${PROJECT_BINARY_DIR}/layering_bad)
+file(MAKE_DIRECTORY ${bad}/libsrtc/src/core ${bad}/libsrtc/include/srtc/geometry)
+file(WRITE ${bad}/libsrtc/src/core/bad.cpp "#include \"srtc/geometry/pupil.hpp\"\n")
+file(WRITE ${bad}/libsrtc/include/srtc/geometry/pupil.hpp "#include <fftw3.h>\n")
+add_test(NAME layering_detects_back_edge
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${bad}
+          -DDEPS_FILE=${PROJECT_BINARY_DIR}/srtc_module_deps.txt
+          -P ${PROJECT_SOURCE_DIR}/cmake/check_layering.cmake)
+set_tests_properties(layering_detects_back_edge PROPERTIES WILL_FAIL TRUE)
+
+if(SRTC_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

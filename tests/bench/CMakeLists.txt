@@ -1,0 +1,7 @@
+find_package(benchmark REQUIRED)
+file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+if(bench_sources)
+  add_executable(srtc_bench ${bench_sources})
+  target_link_libraries(srtc_bench PRIVATE srtc benchmark::benchmark)
+  target_compile_definitions(srtc_bench PRIVATE SRTC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Shared set-up of tools/run.sh and tools/test.sh: installs the Debian 12 packages srtc needs
+# when any is missing (apt-get, as root; no network is used when all are present) and
+# configures + builds into build/.
+#   source tools/setup.sh; srtc_install_packages; srtc_build <cmake args...>
+set -euo pipefail
+
+SRTC_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+SRTC_PACKAGES=(
+  build-essential cmake pkg-config git
+  libeigen3-dev libsuitesparse-dev liblapacke-dev libopenblas-dev libopenblas0-pthread
+  libhdf5-dev libcli11-dev libfftw3-dev libcfitsio-dev libyaml-cpp-dev
+  libgtest-dev libgmock-dev libbenchmark-dev libplplot-dev plplot-driver-cairo
+)
+
+srtc_install_packages() {
+  local missing=()
+  for p in "${SRTC_PACKAGES[@]}"; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+      missing+=("$p")
+    fi
+  done
+  if ((${#missing[@]})); then
+    echo "srtc: installing missing Debian packages: ${missing[*]}" >&2
+    local sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  fi
+}
+
+srtc_jobs() { nproc 2>/dev/null || echo 2; }
+
+srtc_build() {
+  cmake -S "$SRTC_ROOT" -B "$SRTC_ROOT/build" -DCMAKE_BUILD_TYPE=Release "$@" >/dev/null
+  cmake --build "$SRTC_ROOT/build" -j "$(srtc_jobs)"
+}
