@@ -61,7 +61,8 @@ struct M4Options {
   void validate(Problems& problems, const std::string& path) const;
 };
 
-/// Influence functions sampled on a regular grid (ESO's FEM cube), one map per actuator.
+/// Influence functions sampled on a regular grid (ESO's FEM cube), one map per actuator; all maps
+/// share the grid: pixel (iy, ix) has its centre at origin_m + pixel_m * (ix, iy) in the M4 frame.
 struct InfluenceCube {
   double pixel_m = 0.0;          ///< Pixel size in M1 coordinates [m].
   Eigen::Vector2d origin_m;      ///< Position of pixel (0, 0)'s centre in the M4 frame [m].
@@ -98,15 +99,30 @@ class M4 {
   /// Actuator permutation of a rotation by k * 360/n_petals degrees: actuator a moves to
   /// the position of actuator perm[a].
   std::vector<int> rotation_permutation(int k) const;
-  /// Surface value of the analytic influence function at distance r_m from its actuator (unit peak).
+  /// Surface value of the analytic influence function at distance r_m from its actuator (unit peak):
+  /// f(r) = coupling^((r / pitch)^2) for r <= support_radius_pitches * pitch, else 0.
   double influence_function(double r_m) const;
+  /// Petal (0..n_petals-1) of a point in the M4 frame: the 360/n_petals sector centred on
+  /// petal_centre_deg + k * 360/n_petals that contains it.
+  int petal_of(const Eigen::Vector2d& p_m) const;
+  /// Flexural rigidity of the shell D_p = E t^3 / (12 (1 - nu^2)) [N m].
+  double plate_rigidity_n_m() const;
+  /// True when the positions were generated (not read from data).
+  bool generated_layout() const { return generated_; }
+  /// The generated layout (n_petals * actuators_per_petal x 2, petal-major) [m on M1].
+  static Eigen::MatrixX2d generate_layout(const M4Options& options);
 
  private:
   M4Options options_;
   Eigen::MatrixX2d positions_;
   Eigen::VectorXi petal_;
   std::optional<InfluenceCube> cube_;
+  std::vector<Eigen::Vector4i> cube_boxes_;  // non-zero box of each cube map: ix0, ix1, iy0, iy1
   Eigen::SparseMatrix<double> stiffness_;
+  bool generated_ = true;
+
+  double cube_value(std::size_t actuator, const Eigen::Vector2d& m4_point_m) const;
+  Eigen::SparseMatrix<double> thin_plate_stiffness() const;
 };
 
 }  // namespace srtc::dm

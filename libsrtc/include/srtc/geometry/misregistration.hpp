@@ -30,6 +30,8 @@ struct Misregistration {
 
   /// p' = shift + R(rotation) diag(mag) p, for a point p in metres.
   Eigen::Vector2d apply(const Eigen::Vector2d& p) const;
+  /// The inverse map: p = diag(mag)^-1 R(-rotation) (q - shift).
+  Eigen::Vector2d invert(const Eigen::Vector2d& q) const;
   bool is_identity() const {
     return shift_x_m == 0 && shift_y_m == 0 && rotation_deg == 0 && magnification_x == 1 && magnification_y == 1;
   }

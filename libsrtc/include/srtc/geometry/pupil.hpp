@@ -3,6 +3,7 @@
 // spiders, missing segments, rotation; sampled with fractional (anti-aliased) coverage on any
 // square grid; the six petals labelled as fragments. See DESIGN.md sections 2 and 3.1.
 #include <Eigen/Core>
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -54,13 +55,26 @@ struct PupilOptions {
   void validate(Problems& problems, const std::string& path) const;
 };
 
-/// One hexagonal segment: centre and 6 corners (after bowl correction and rotation), in metres.
+/// One hexagonal segment, in metres, after bowl correction and rotation.
+///
+/// Ordering (libsrtc/doc/pupil_model.md): segments are numbered 0..797 over the full ring (missing
+/// ones keep their number) by petal (1..n_petals), then by increasing lattice radius
+/// i^2 + i j + j^2 (exact integers), then by increasing angle counter-clockwise from the petal's
+/// first spider. The lattice centre is pitch * (i + j/2, j sqrt(3)/2) before bowl correction and
+/// rotation; lattice neighbours differ by (+-1, 0), (0, +-1), (+1, -1), (-1, +1).
 struct Segment {
-  int index = 0;
+  int index = 0;                          ///< Number in the full ring (see above).
+  int lattice_i = 0;                      ///< Hexagonal lattice coordinates of the centre.
+  int lattice_j = 0;
   Eigen::Vector2d centre_m;
-  Eigen::Matrix<double, 2, 6> corners_m;  ///< Counter-clockwise.
-  int petal = 0;                          ///< 1..6, the petal the segment centre falls into.
+  Eigen::Matrix<double, 2, 6> corners_m;       ///< Reflective polygon (edges moved in by gap/2), counter-clockwise.
+  Eigen::Matrix<double, 2, 6> cell_corners_m;  ///< Lattice cell without gap (tiles the ring), counter-clockwise.
+  int petal = 0;                          ///< 1..n_petals, the sector (between spiders) of the segment centre.
 };
+
+/// 4-connected components of a mask: label 0 outside, 1..n inside (in order of first pixel in
+/// column-major order). Returns n through n_fragments.
+Eigen::ArrayXXi label_fragments(const Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic>& mask, int& n_fragments);
 
 class ElPupil {
  public:
@@ -73,7 +87,13 @@ class ElPupil {
   /// Present segments (missing ones removed).
   const std::vector<Segment>& segments() const { return segments_; }
   int n_segments() const { return static_cast<int>(segments_.size()); }
-  int n_petals() const { return static_cast<int>(options_.spider_angles_deg.size()); }
+  int n_petals() const { return std::max(1, static_cast<int>(options_.spider_angles_deg.size())); }
+  /// Every segment of the ring, missing ones included (index = position in this vector).
+  const std::vector<Segment>& all_segments() const { return all_segments_; }
+  /// Indices (into all_segments()) of the lattice neighbours of segment `index` (up to 6).
+  std::vector<int> neighbours(int index) const;
+  /// Petal (1..n_petals) of a direction given in the pupil frame (rotation included) [rad].
+  int petal_of_angle(double angle_rad) const;
 
   /// Transmission in [0, 1] on the grid: fractional coverage by the segments (gaps included)
   /// minus the spiders.
@@ -86,14 +106,19 @@ class ElPupil {
 
   /// Analytic area: segment polygons (with gaps) minus the spider strips over them [m^2].
   double area_m2() const;
-  /// Largest corner-to-corner extent through the centre [m].
+  /// Analytic area of each petal (index 0 = petal 1) [m^2].
+  std::vector<double> petal_areas_m2() const;
+  /// Twice the largest corner radius of the present segments (= the corner-to-corner extent
+  /// through the centre for the centrally symmetric ring; 39.146 m for the default) [m].
   double outer_diameter_m() const;
   /// Radius of the largest circle centred on the origin that contains no segment [m].
   double central_obstruction_diameter_m() const;
 
  private:
   PupilOptions options_;
+  std::vector<Segment> all_segments_;
   std::vector<Segment> segments_;
+  std::vector<int> lattice_lookup_;  // (i + L) + (2L+1) (j + L) -> index, -1 when none
 };
 
 }  // namespace srtc::geometry
