@@ -5,7 +5,9 @@
 //
 // To add a section: add a member here and a line in Config::visit_fields; the options struct
 // needs visit_fields() and validate() (see core/fields.hpp, core/problems.hpp).
+#include <initializer_list>
 #include <string>
+#include <string_view>
 
 #include "srtc/core/problems.hpp"
 #include "srtc/dm/m4.hpp"
@@ -48,6 +50,13 @@ std::string to_json(const Config& config);
 /// Stable hash (16 hex digits) of the normalised configuration: independent of key order,
 /// comments and formatting, and of fields that do not change any computed matrix ("name").
 std::string config_hash(const Config& config);
+/// Hash (16 hex digits) of the named top-level sections only, in the order given, for caches
+/// keyed by what affects a stage: section_hash(c, {"pupil", "wfs", "vdm"}) for the IM.
+/// Throws InvalidArgument for a name that is not a section of Config.
+std::string section_hash(const Config& config, std::initializer_list<std::string_view> sections);
+/// The canonical text hashed by config_hash: one "key.path = value" line per field, in the
+/// order of visit_fields, doubles in shortest round-trip form, "name" excluded.
+std::string canonical_text(const Config& config);
 /// Markdown table of every key, its type, default and documentation (for the README).
 std::string config_reference_markdown();
 
