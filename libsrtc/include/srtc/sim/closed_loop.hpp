@@ -1,0 +1,254 @@
+#pragma once
+// The closed-loop validation simulator (DESIGN.md section 3 item 8; derivation and frame timing
+// in libsrtc/doc/simulation.md).
+//
+// Per frame k (all OPDs in metres on the PWFS pupil grid, which is also the science grid):
+//   phi_k   = atmosphere OPD (frozen flow, advanced by one frame period) + static aberration
+//   x_k     = m2c y_{k-1}                         M4 surface [m], y the controller's mirror command
+//   r_k     = phi_k - c2p_true(theta_sim, misreg_sim) x_k       WFS-path residual
+//   s_k     = PWFS(r_k) with photon and read noise              signals (n_signals)
+//   e_k     = s2m s_k                             modal error (float32 gemv)
+//   c_k     = PI(e_k); a_k = CCS(c_k); accept(a_k)              control module
+//   y_k     = delay line (1.1 frames: (1 - f) a_{k-n} + f a_{k-n-1})
+//   q_k     = r_k + ncpa                           science-path residual, fed to the observers
+// c2p_true uses the TRUE influence functions (a dm::M4Options that may differ from the one the CM
+// was calibrated with: IF model error), the SIMULATION's pupil angle and mis-registration (which
+// may differ from those the CM was made for). The PWFS sees the simulation's pupil.
+//
+// Model / data split (Pinocchio style): the constructor (prepare) builds every operator and work
+// buffer; step() then allocates nothing in the sim module itself (the PWFS forward model of the wfs
+// module returns its image and signals by value: see libsrtc/doc/perf/sim.md).
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+#include <functional>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "srtc/atmos/atmosphere.hpp"
+#include "srtc/control/ccs.hpp"
+#include "srtc/control/controller.hpp"
+#include "srtc/core/problems.hpp"
+#include "srtc/dm/m4.hpp"
+#include "srtc/geometry/misregistration.hpp"
+#include "srtc/geometry/pupil.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
+
+namespace srtc::sim {
+
+/// Pass/fail thresholds of a validation (section `validation.thresholds`). A threshold of 0
+/// disables its check.
+struct ThresholdOptions {
+  /// Minimum Strehl at the science wavelength (peak of the long exposure; the seed's METIS
+  /// requirement is 0.6 at 3.7 um).
+  double min_strehl = 0.6;
+  /// Maximum rms over time of the piston of any pupil fragment (petal) [nm].
+  double max_petal_piston_nm = 50.0;
+  /// Maximum mean residual wavefront rms [nm] (0 = not checked).
+  double max_wavefront_rms_nm = 0.0;
+  /// Maximum tip-tilt jitter from the wavefront [mas] (0 = not checked).
+  double max_tt_jitter_mas = 0.0;
+  /// Maximum fraction of frames the CCS dropped (0.05 = 5 %; negative = not checked).
+  double max_dropped_fraction = 0.05;
+
+  template <class V>
+  void visit_fields(V& v) {
+    v.field("min_strehl", min_strehl, "Minimum long-exposure Strehl at the science wavelength (0 = no check).");
+    v.field("max_petal_piston_nm", max_petal_piston_nm, "Maximum petal piston rms over time [nm] (0 = no check).");
+    v.field("max_wavefront_rms_nm", max_wavefront_rms_nm, "Maximum mean residual wavefront rms [nm] (0 = no check).");
+    v.field("max_tt_jitter_mas", max_tt_jitter_mas, "Maximum tip-tilt jitter from the wavefront [mas] (0 = no check).");
+    v.field("max_dropped_fraction", max_dropped_fraction, "Maximum fraction of CCS-dropped frames (< 0 = no check).");
+  }
+  void validate(Problems& problems, const std::string& path) const;
+};
+
+/// The closed-loop validation (section `validation:`).
+struct SimOptions {
+  /// Frames simulated (at wfs.frame_rate_hz).
+  int n_frames = 2000;
+  /// First frames left out of the metrics (loop convergence). The seed measured 6000 frames after
+  /// a closure period; 200 frames (0.2 s at 1 kHz) is several times the closed-loop time constant
+  /// at gain 0.45.
+  int warmup_frames = 200;
+  /// Science wavelength [m] (L band, 3.7 um).
+  double science_wavelength_m = 3.7e-6;
+  /// Side of the science PSF array [pixels]; 0 = automatic (twice the pupil grid, rounded up to
+  /// an even size), i.e. Nyquist sampling of lambda / grid span.
+  int psf_size = 0;
+  /// Pupil angle of the simulated telescope, added to pupil.rotation_deg [deg, counter-clockwise].
+  /// M4 co-rotates with the pupil. The CM's own angle may differ: that is the test.
+  double rotation_deg = 0.0;
+  /// true: the M4 mis-registration of the simulation is the configuration's m4_misregistration
+  /// (the one the CM was made for); false: validation.m4_misregistration below.
+  bool use_config_misregistration = true;
+  geometry::Misregistration m4_misregistration;
+  /// True influence-function coupling of M4 (IF model error); 0 = the model's m4.coupling.
+  double true_m4_coupling = 0.0;
+  /// Frames with the loop open (mirror flat, no command) before it closes; 0 = the loop is
+  /// closed from frame 0 starting from a flat mirror.
+  int open_loop_frames = 0;
+  /// Frames that use the initial CM (a more regularised one, `--initial-cm`), as the seed does
+  /// for loop closure (its reconstructor alpha 5 for 1200 frames). Ignored without one.
+  int initial_cm_frames = 0;
+  /// Static NCPA between WFS and science path: Zernike coefficients in nm rms, Noll order from
+  /// j = 1 (piston), seen by the science path only.
+  std::vector<double> ncpa_zernike_nm = {};
+  /// Static NCPA OPD map (FITS, nm, on the PWFS pupil grid), read by the CLI (empty = none).
+  std::string ncpa_fits = "";
+  /// Project the residual on the modes every frame (residual modal variance vs mode index).
+  bool modal_residuals = true;
+  /// Random seed of the WFS noise of the loop (the atmosphere has its own seed).
+  int noise_seed = 4321;
+  ThresholdOptions thresholds;
+
+  template <class V>
+  void visit_fields(V& v) {
+    v.field("n_frames", n_frames, "Frames simulated.");
+    v.field("warmup_frames", warmup_frames, "First frames excluded from the metrics.");
+    v.field("science_wavelength_m", science_wavelength_m, "Science wavelength [m].");
+    v.field("psf_size", psf_size, "Science PSF array side [px] (0 = twice the pupil grid).");
+    v.field("rotation_deg", rotation_deg, "Simulated pupil angle added to pupil.rotation_deg [deg].");
+    v.field("use_config_misregistration", use_config_misregistration,
+            "Simulate M4 with the configuration's m4_misregistration (false: validation.m4_misregistration).");
+    v.section("m4_misregistration", m4_misregistration, "True M4 mis-registration of the simulation.");
+    v.field("true_m4_coupling", true_m4_coupling, "True M4 influence-function coupling (0 = the model's).");
+    v.field("open_loop_frames", open_loop_frames, "Frames with the loop open before closing (0 = closed on a flat mirror).");
+    v.field("initial_cm_frames", initial_cm_frames, "Frames using the initial (more regularised) CM.");
+    v.field("ncpa_zernike_nm", ncpa_zernike_nm, "Static NCPA, Zernike coefficients [nm rms], Noll order from j = 1.");
+    v.field("ncpa_fits", ncpa_fits, "Static NCPA OPD map (FITS, nm, PWFS pupil grid; empty = none).");
+    v.field("modal_residuals", modal_residuals, "Project the residual on the modes every frame.");
+    v.field("noise_seed", noise_seed, "Seed of the loop's WFS noise.");
+    v.section("thresholds", thresholds, "Pass/fail thresholds.");
+  }
+  void validate(Problems& problems, const std::string& path) const;
+};
+
+/// Everything the loop needs (assembled by the CLI from the configuration, the CM file and the
+/// calibration directory, or by a test).
+struct LoopInputs {
+  geometry::PupilOptions pupil;                   ///< Telescope pupil (its rotation_deg is the base angle).
+  wfs::PyramidOptions wfs;                        ///< PWFS of the simulation (noise included).
+  dm::M4Options m4;                               ///< TRUE M4 model (coupling override already applied).
+  geometry::Misregistration m4_misregistration;   ///< TRUE mis-registration.
+  double rotation_deg = 0.0;                      ///< Extra pupil angle of the simulation [deg].
+  atmos::AtmosphereOptions atmosphere;
+  bool turbulence = true;                         ///< false: no atmosphere (static aberration only).
+  control::ControllerOptions controller;
+  control::CcsOptions ccs;
+  /// Modal CM, n_modes x n_signals (float32, signal units -> modal coefficients).
+  Eigen::MatrixXf s2m;
+  /// Optional initial CM of the same size, used for the first initial_cm_frames (empty = none).
+  Eigen::MatrixXf s2m_initial;
+  int initial_cm_frames = 0;
+  int open_loop_frames = 0;
+  /// Modal basis, n_act x n_modes [m of surface per unit modal coefficient].
+  Eigen::MatrixXf m2c;
+  /// Valid subapertures of the calibration (n_sub x n_sub); empty = those of the simulated pupil.
+  wfs::BoolMap valid_subapertures;
+  /// Static aberration in the common path (WFS and science) [m], n_pupil x n_pupil; empty = none.
+  geometry::Map static_opd_m;
+  /// NCPA: static OPD in the science path only [m], n_pupil x n_pupil; empty = none.
+  geometry::Map ncpa_opd_m;
+  /// Stiffness for the CCS [N/m]; empty = the true M4 model's.
+  Eigen::SparseMatrix<double> stiffness_n_per_m;
+  /// Project residuals on the modes (least squares on the true B = c2p_true m2c).
+  bool modal_residuals = true;
+  int noise_seed = 4321;
+};
+
+/// Per-frame timings accumulated by step() [s] (profile of the frame).
+struct FrameProfile {
+  double atmosphere_s = 0, mirror_s = 0, wfs_s = 0, cm_s = 0, control_s = 0, ccs_s = 0, modal_s = 0,
+         observers_s = 0;
+  long frames = 0;
+  double total_s() const { return atmosphere_s + mirror_s + wfs_s + cm_s + control_s + ccs_s + modal_s + observers_s; }
+};
+
+/// One frame as the observers see it (references valid during the call only).
+struct FrameView {
+  long frame = 0;                          ///< 0-based frame index.
+  const geometry::Map& science_residual_m; ///< q_k on the pupil grid [m] (global piston not removed).
+  const geometry::Map& wfs_residual_m;     ///< r_k [m].
+  const geometry::Map& turbulence_m;       ///< phi_k [m] (open-loop phase incl. static aberration).
+  const Eigen::VectorXf& modal_residual;   ///< Least-squares modal coefficients of r_k [m rms] (empty if off).
+  const control::CcsFrame& ccs;            ///< What the CCS did.
+};
+using FrameObserver = std::function<void(const FrameView&)>;
+
+class ClosedLoop {
+ public:
+  /// prepare(): builds the pupils, the true c2p (float, sparse), the PWFS, the atmosphere, the
+  /// controller and CCS, the modal projector and every work buffer. Throws DimensionMismatch when
+  /// the CM does not fit the PWFS signals or m2c, InvalidArgument / ConfigError for bad options.
+  explicit ClosedLoop(LoopInputs inputs);
+  ~ClosedLoop();
+  ClosedLoop(const ClosedLoop&) = delete;
+  ClosedLoop& operator=(const ClosedLoop&) = delete;
+
+  /// One frame (see the top of this file); calls every observer with the frame.
+  void step();
+  /// n frames.
+  void run(int n_frames);
+  void add_observer(FrameObserver observer) { observers_.push_back(std::move(observer)); }
+
+  // ---- Model
+  const LoopInputs& inputs() const { return in_; }
+  const geometry::SquareGrid& grid() const { return grid_; }
+  /// Transmission of the simulated (rotated) pupil on the grid.
+  const geometry::Map& pupil() const { return pupil_map_; }
+  /// Petal labels of the simulated pupil on the grid (0 outside).
+  const Eigen::ArrayXXi& petal_labels() const { return petals_; }
+  const Eigen::SparseMatrix<float>& c2p_true() const { return c2p_; }
+  int n_modes() const { return static_cast<int>(in_.s2m.rows()); }
+  int n_signals() const { return static_cast<int>(in_.s2m.cols()); }
+  int n_actuators() const { return static_cast<int>(in_.m2c.rows()); }
+  double frame_period_s() const { return 1.0 / in_.wfs.frame_rate_hz; }
+  wfs::PyramidWfs& wfs() { return *wfs_; }
+
+  // ---- State
+  long frame() const { return frame_; }
+  const control::ModalController& controller() const { return controller_; }
+  const control::Ccs& ccs() const { return ccs_; }
+  /// Restarts the CCS counters (e.g. after the warm-up).
+  void reset_ccs_counters() noexcept { ccs_.reset_counters(); }
+  /// M4 surface of the last frame [m] (n_act).
+  const Eigen::VectorXf& mirror_positions() const { return x_; }
+  /// Piston-removed rms over the pupil (transmission-weighted) of the last science residual and
+  /// of the last open-loop phase [m].
+  double last_residual_rms_m() const { return last_res_rms_; }
+  double last_turbulence_rms_m() const { return last_turb_rms_; }
+  const FrameProfile& profile() const { return profile_; }
+
+  /// Piston-removed rms of an OPD map over a transmission map (weights) [same unit as opd].
+  static double weighted_rms(const geometry::Map& opd, const geometry::Map& weight);
+
+ private:
+  LoopInputs in_;
+  geometry::SquareGrid grid_;
+  geometry::Map pupil_map_;
+  Eigen::ArrayXXi petals_;
+  Eigen::SparseMatrix<float> c2p_;          // N_pix x n_act (true IFs)
+  std::unique_ptr<wfs::PyramidWfs> wfs_;
+  std::unique_ptr<atmos::Atmosphere> atmosphere_;
+  control::ModalController controller_;
+  control::Ccs ccs_;
+  // Modal projection: a = Q c2p^T W r (Q = G^-1 m2c^T, G = B^T W B).
+  Eigen::MatrixXf q_;
+  Eigen::VectorXf w_;                       // pupil weights w / sum(w), N_pix
+  // Work buffers.
+  geometry::Map turb_, wfs_res_, sci_res_;
+  Eigen::VectorXf x_, opd_m4_, signals_, error_, applied_, zero_modes_, u_, modal_, r_f_;
+  control::CcsFrame ccs_frame_;
+  std::mt19937_64 rng_;
+  long frame_ = 0;
+  double last_res_rms_ = 0, last_turb_rms_ = 0;
+  FrameProfile profile_;
+  std::vector<FrameObserver> observers_;
+};
+
+/// The pupil transmission of the simulated telescope on a grid: ElPupil(pupil).rotated(rotation_deg).
+geometry::Map simulated_pupil(const geometry::PupilOptions& pupil, double rotation_deg,
+                              const geometry::SquareGrid& grid);
+
+}  // namespace srtc::sim

@@ -1,0 +1,217 @@
+#include "srtc/sim/closed_loop.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "srtc/core/error.hpp"
+#include "srtc/core/timer.hpp"
+#include "srtc/fitting/fitting.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/linalg/blas.hpp"
+
+namespace srtc::sim {
+namespace {
+
+/// Fitting regularisation of the residual projector: G = B^T W B + alpha s I with this tiny
+/// alpha keeps G invertible for modes the pupil barely sees without biasing the others (relative
+/// penalty 1e-6 of the mean modal norm).
+constexpr double kProjectorAlpha = 1e-6;
+
+std::string dims(Eigen::Index r, Eigen::Index c) { return std::to_string(r) + " x " + std::to_string(c); }
+
+}  // namespace
+
+void ThresholdOptions::validate(Problems& problems, const std::string& path) const {
+  check_range(problems, join_path(path, "min_strehl"), min_strehl, 0.0, 1.0);
+  check_min(problems, join_path(path, "max_petal_piston_nm"), max_petal_piston_nm, 0.0);
+  check_min(problems, join_path(path, "max_wavefront_rms_nm"), max_wavefront_rms_nm, 0.0);
+  check_min(problems, join_path(path, "max_tt_jitter_mas"), max_tt_jitter_mas, 0.0);
+}
+
+void SimOptions::validate(Problems& problems, const std::string& path) const {
+  check_min(problems, join_path(path, "n_frames"), n_frames, 1);
+  check_min(problems, join_path(path, "warmup_frames"), warmup_frames, 0);
+  if (warmup_frames >= n_frames)
+    problems.add(join_path(path, "warmup_frames"), value_text(warmup_frames),
+                 "must be < validation.n_frames (" + value_text(n_frames) + ")");
+  check_greater(problems, join_path(path, "science_wavelength_m"), science_wavelength_m, 0.0);
+  check_min(problems, join_path(path, "psf_size"), psf_size, 0);
+  if (psf_size % 2 != 0) problems.add(join_path(path, "psf_size"), value_text(psf_size), "must be even");
+  m4_misregistration.validate(problems, join_path(path, "m4_misregistration"));
+  check_range(problems, join_path(path, "true_m4_coupling"), true_m4_coupling, 0.0, 0.99);
+  check_min(problems, join_path(path, "open_loop_frames"), open_loop_frames, 0);
+  check_min(problems, join_path(path, "initial_cm_frames"), initial_cm_frames, 0);
+  thresholds.validate(problems, join_path(path, "thresholds"));
+}
+
+geometry::Map simulated_pupil(const geometry::PupilOptions& pupil, double rotation_deg,
+                              const geometry::SquareGrid& grid) {
+  return geometry::ElPupil(pupil).rotated(rotation_deg).sample(grid);
+}
+
+double ClosedLoop::weighted_rms(const geometry::Map& opd, const geometry::Map& weight) {
+  const double sw = weight.sum();
+  if (!(sw > 0)) return 0.0;
+  const double mean = (opd * weight).sum() / sw;
+  return std::sqrt(std::max(0.0, ((opd - mean).square() * weight).sum() / sw));
+}
+
+ClosedLoop::~ClosedLoop() = default;
+
+ClosedLoop::ClosedLoop(LoopInputs inputs)
+    : in_(std::move(inputs)), controller_(in_.controller), ccs_(in_.ccs), rng_(static_cast<unsigned>(in_.noise_seed)) {
+  const geometry::WfsGrid wfs_grid(in_.wfs.grid);
+  grid_ = wfs_grid.pupil_grid();
+  const geometry::ElPupil pupil = geometry::ElPupil(in_.pupil).rotated(in_.rotation_deg);
+  pupil_map_ = pupil.sample(grid_);
+  petals_ = pupil.petal_labels(grid_);
+
+  // PWFS of the simulated pupil, with the calibration's valid subapertures.
+  wfs_ = std::make_unique<wfs::PyramidWfs>(pupil_map_, in_.wfs);
+  if (in_.valid_subapertures.size() > 0) {
+    if (in_.valid_subapertures.rows() != wfs_grid.n_subapertures() ||
+        in_.valid_subapertures.cols() != wfs_grid.n_subapertures())
+      throw DimensionMismatch(expected_got("valid subaperture mask", dims(wfs_grid.n_subapertures(), wfs_grid.n_subapertures()),
+                                           dims(in_.valid_subapertures.rows(), in_.valid_subapertures.cols()),
+                                           "use the mask of the calibration the CM was made from"));
+    wfs_->set_valid_subapertures(in_.valid_subapertures);
+  }
+  if (in_.s2m.cols() != wfs_->n_signals())
+    throw DimensionMismatch(expected_got("CM s2m columns (= PWFS signals)", std::to_string(wfs_->n_signals()),
+                                         std::to_string(in_.s2m.cols()),
+                                         "the CM was made for other valid subapertures or signal type: pass the "
+                                         "calibration directory (--calibration) or the matching configuration"));
+  if (in_.m2c.cols() != in_.s2m.rows())
+    throw DimensionMismatch(expected_got("m2c columns (= CM modes)", std::to_string(in_.s2m.rows()),
+                                         std::to_string(in_.m2c.cols()), "m2c and s2m must come from the same CM"));
+  if (in_.s2m_initial.size() > 0 && (in_.s2m_initial.rows() != in_.s2m.rows() || in_.s2m_initial.cols() != in_.s2m.cols()))
+    throw DimensionMismatch(expected_got("initial CM", dims(in_.s2m.rows(), in_.s2m.cols()),
+                                         dims(in_.s2m_initial.rows(), in_.s2m_initial.cols()),
+                                         "the initial CM must come from the same calibration"));
+
+  // True M4 influence functions at the simulation's angle and mis-registration.
+  const dm::M4 m4(in_.m4);
+  if (m4.n_actuators() != in_.m2c.rows())
+    throw DimensionMismatch(expected_got("m2c rows (= M4 actuators of the true model)", std::to_string(m4.n_actuators()),
+                                         std::to_string(in_.m2c.rows()),
+                                         "the true M4 model (m4:, validation.true_m4_coupling) must have the CM's actuators"));
+  const Eigen::SparseMatrix<double> c2p = m4.c2p(grid_, in_.pupil.rotation_deg + in_.rotation_deg, in_.m4_misregistration);
+  c2p_ = c2p.cast<float>();
+  c2p_.makeCompressed();
+
+  // Controller and CCS.
+  const int n_modes = static_cast<int>(in_.s2m.rows());
+  controller_.prepare(n_modes);
+  const Eigen::SparseMatrix<double>& k = in_.stiffness_n_per_m.size() > 0 ? in_.stiffness_n_per_m : m4.stiffness_n_per_m();
+  ccs_.prepare(in_.m2c, k, frame_period_s());
+
+  // Atmosphere on the pupil grid.
+  if (in_.turbulence) atmosphere_ = std::make_unique<atmos::Atmosphere>(in_.atmosphere, grid_, frame_period_s());
+
+  const Eigen::Index np = grid_.size();
+  for (const geometry::Map* m : {&in_.static_opd_m, &in_.ncpa_opd_m})
+    if (m->size() > 0 && (m->rows() != grid_.n || m->cols() != grid_.n))
+      throw DimensionMismatch(expected_got("static / NCPA OPD map", dims(grid_.n, grid_.n), dims(m->rows(), m->cols()),
+                                           "sample it on the PWFS pupil grid"));
+
+  // Modal projector Q = G^-1 m2c^T, G = m2c^T c2p^T W c2p m2c (fitting module, tiny alpha).
+  const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(pupil_map_.data(), np);
+  w_ = (w / w.sum()).cast<float>();
+  if (in_.modal_residuals) {
+    fitting::FittingOptions fo;
+    fo.alpha_f = kProjectorAlpha;
+    const fitting::FittingCache cache =
+        fitting::build_fitting_cache(c2p, w, in_.m2c.cast<double>(), Eigen::VectorXd::Ones(n_modes), fo);
+    q_ = cache.q;
+  }
+
+  turb_ = geometry::Map::Zero(grid_.n, grid_.n);
+  wfs_res_ = turb_;
+  sci_res_ = turb_;
+  x_ = Eigen::VectorXf::Zero(in_.m2c.rows());
+  opd_m4_ = Eigen::VectorXf::Zero(np);
+  r_f_ = Eigen::VectorXf::Zero(np);
+  signals_ = Eigen::VectorXf::Zero(in_.s2m.cols());
+  error_ = Eigen::VectorXf::Zero(n_modes);
+  applied_ = Eigen::VectorXf::Zero(n_modes);
+  zero_modes_ = Eigen::VectorXf::Zero(n_modes);
+  u_ = Eigen::VectorXf::Zero(in_.m2c.rows());
+  modal_ = in_.modal_residuals ? Eigen::VectorXf::Zero(n_modes) : Eigen::VectorXf();
+}
+
+void ClosedLoop::step() {
+  Timer t;
+  const Eigen::Index np = grid_.size();
+  // Open-loop phase phi_k.
+  if (atmosphere_) {
+    if (frame_ > 0) atmosphere_->advance();
+    atmosphere_->opd(turb_);
+  } else {
+    turb_.setZero();
+  }
+  if (in_.static_opd_m.size() > 0) turb_ += in_.static_opd_m;
+  profile_.atmosphere_s += t.elapsed_s();
+  t.reset();
+
+  // M4 surface x = m2c y_{k-1} and its OPD c2p x (float).
+  linalg::gemv(in_.m2c, controller_.mirror_command(), x_);
+  opd_m4_.noalias() = c2p_ * x_;
+  Eigen::Map<Eigen::ArrayXd> res(wfs_res_.data(), np);
+  res = Eigen::Map<const Eigen::ArrayXd>(turb_.data(), np) - opd_m4_.cast<double>().array();
+  profile_.mirror_s += t.elapsed_s();
+  t.reset();
+
+  // PWFS with noise.
+  Eigen::ArrayXXd image = wfs_->detector_image(wfs_res_);
+  wfs_->add_noise(image, rng_);
+  signals_ = wfs_->signals(image).cast<float>();
+  profile_.wfs_s += t.elapsed_s();
+  t.reset();
+
+  // CM: e = s2m s.
+  const bool open = frame_ < in_.open_loop_frames;
+  const bool initial = in_.s2m_initial.size() > 0 && frame_ < in_.open_loop_frames + in_.initial_cm_frames;
+  linalg::gemv(initial ? in_.s2m_initial : in_.s2m, signals_, error_);
+  profile_.cm_s += t.elapsed_s();
+  t.reset();
+
+  // Controller, CCS, echo. Open loop: the request is replaced by zero (mirror stays flat).
+  const Eigen::VectorXf& request = controller_.step(open ? zero_modes_ : error_);
+  profile_.control_s += t.elapsed_s();
+  t.reset();
+  ccs_frame_ = ccs_.apply(request, applied_);
+  profile_.ccs_s += t.elapsed_s();
+  t.reset();
+  controller_.accept(applied_);
+  profile_.control_s += t.elapsed_s();
+  t.reset();
+
+  // Science path and modal projection of the residual.
+  sci_res_ = wfs_res_;
+  if (in_.ncpa_opd_m.size() > 0) sci_res_ += in_.ncpa_opd_m;
+  last_res_rms_ = weighted_rms(sci_res_, pupil_map_);
+  last_turb_rms_ = weighted_rms(turb_, pupil_map_);
+  if (in_.modal_residuals) {
+    // u = c2p^T W r with W r = (w r - w (w . r)) / sum(w)  (piston removed, pupil mean metric).
+    r_f_ = res.cast<float>();
+    const float mean = w_.dot(r_f_);
+    r_f_ = (w_.array() * (r_f_.array() - mean)).matrix();
+    u_.noalias() = c2p_.transpose() * r_f_;
+    linalg::gemv(q_, u_, modal_);
+  }
+  profile_.modal_s += t.elapsed_s();
+  t.reset();
+
+  const FrameView view{frame_, sci_res_, wfs_res_, turb_, modal_, ccs_frame_};
+  for (auto& o : observers_) o(view);
+  profile_.observers_s += t.elapsed_s();
+  ++profile_.frames;
+  ++frame_;
+}
+
+void ClosedLoop::run(int n_frames) {
+  for (int i = 0; i < n_frames; ++i) step();
+}
+
+}  // namespace srtc::sim

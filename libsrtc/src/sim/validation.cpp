@@ -1,0 +1,178 @@
+#include "srtc/sim/validation.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "srtc/core/timer.hpp"
+#include "srtc/core/units.hpp"
+#include "sim/metrics_bridge.hpp"
+
+namespace srtc::sim {
+namespace {
+
+constexpr double kMasPerRad = 180.0 / units::kPi * 3600.0 * 1e3;
+constexpr double kNmPerM = 1e9;
+
+/// Per-frame time series of the summary sheet (see validation.hpp), allocation-free per frame.
+class TimeSeries {
+ public:
+  TimeSeries(const geometry::Map& w, const Eigen::ArrayXXi& petals, int n_petals, const geometry::SquareGrid& grid,
+             double wavelength_m, int n_frames)
+      : w_(w), petals_(petals), n_petals_(n_petals), wavelength_m_(wavelength_m) {
+    const int n = grid.n;
+    x_.resize(n, n);
+    y_.resize(n, n);
+    for (int ix = 0; ix < n; ++ix)
+      for (int iy = 0; iy < n; ++iy) {
+        x_(iy, ix) = grid.x_m(ix);
+        y_(iy, ix) = grid.y_m(iy);
+      }
+    Eigen::Matrix3d m;
+    m << w.sum(), (w * x_).sum(), (w * y_).sum(), (w * x_).sum(), (w * x_ * x_).sum(), (w * x_ * y_).sum(),
+        (w * y_).sum(), (w * x_ * y_).sum(), (w * y_ * y_).sum();
+    plane_inverse_ = m.inverse();
+    petal_weight_.assign(n_petals, 0.0);
+    for (Eigen::Index i = 0; i < w.size(); ++i)
+      if (petals(i) > 0) petal_weight_[petals(i) - 1] += w(i);
+    strehl.reserve(n_frames);
+    tip.reserve(n_frames);
+    tilt.reserve(n_frames);
+    petal.assign(n_petals, {});
+    for (auto& p : petal) p.reserve(n_frames);
+    petal_sum_.assign(n_petals, 0.0);
+    sum_ = geometry::Map::Zero(n, n);
+  }
+
+  void add(const geometry::Map& q, const geometry::Map& turbulence) {
+    const double sw = w_.sum();
+    const double mean = (w_ * q).sum() / sw;
+    const double var = std::max(0.0, (w_ * (q - mean).square()).sum() / sw);
+    const double phase = 2.0 * units::kPi / wavelength_m_;
+    strehl.push_back(std::exp(-phase * phase * var));
+    const Eigen::Vector3d b((w_ * q).sum(), (w_ * x_ * q).sum(), (w_ * y_ * q).sum());
+    const Eigen::Vector3d c = plane_inverse_ * b;
+    tip.push_back(c[1] * kMasPerRad);
+    tilt.push_back(c[2] * kMasPerRad);
+    std::fill(petal_sum_.begin(), petal_sum_.end(), 0.0);
+    for (Eigen::Index i = 0; i < q.size(); ++i)
+      if (petals_(i) > 0) petal_sum_[petals_(i) - 1] += w_(i) * q(i);
+    for (int p = 0; p < n_petals_; ++p)
+      petal[p].push_back(petal_weight_[p] > 0 ? (petal_sum_[p] / petal_weight_[p] - mean) * kNmPerM : 0.0);
+    sum_ += q;
+    const double tm = (w_ * turbulence).sum() / sw;
+    turb_var_sum_ += std::sqrt(std::max(0.0, (w_ * (turbulence - tm).square()).sum() / sw));
+    ++frames_;
+  }
+  geometry::Map mean_nm() const {
+    if (frames_ == 0) return sum_;
+    return (sum_ / frames_ * kNmPerM) * (w_ > 0).cast<double>();
+  }
+  double open_loop_rms_nm() const { return frames_ ? turb_var_sum_ / frames_ * kNmPerM : 0.0; }
+
+  std::vector<double> strehl, tip, tilt;
+  std::vector<std::vector<double>> petal;
+
+ private:
+  geometry::Map w_;
+  Eigen::ArrayXXi petals_;
+  int n_petals_;
+  double wavelength_m_;
+  geometry::Map x_, y_, sum_;
+  Eigen::Matrix3d plane_inverse_;
+  std::vector<double> petal_weight_, petal_sum_;
+  double turb_var_sum_ = 0;
+  long frames_ = 0;
+};
+
+std::string fmt(double v) {
+  std::ostringstream os;
+  os.precision(4);
+  os << v;
+  return os.str();
+}
+
+}  // namespace
+
+double ValidationResult::max_petal_piston_rms_nm() const {
+  double m = 0;
+  for (const auto& f : fragments) m = std::max(m, f.piston_rms_nm);
+  return m;
+}
+
+void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
+  r.failures.clear();
+  if (t.min_strehl > 0 && !(r.strehl_peak >= t.min_strehl))
+    r.failures.push_back("strehl_peak " + fmt(r.strehl_peak) + " < validation.thresholds.min_strehl " + fmt(t.min_strehl));
+  if (t.max_petal_piston_nm > 0 && !(r.max_petal_piston_rms_nm() <= t.max_petal_piston_nm))
+    r.failures.push_back("petal piston rms " + fmt(r.max_petal_piston_rms_nm()) +
+                         " nm > validation.thresholds.max_petal_piston_nm " + fmt(t.max_petal_piston_nm));
+  if (t.max_wavefront_rms_nm > 0 && !(r.wavefront_rms_nm <= t.max_wavefront_rms_nm))
+    r.failures.push_back("wavefront_rms_nm " + fmt(r.wavefront_rms_nm) + " > validation.thresholds.max_wavefront_rms_nm " +
+                         fmt(t.max_wavefront_rms_nm));
+  if (t.max_tt_jitter_mas > 0 && !(r.tt_jitter_wf_mas <= t.max_tt_jitter_mas))
+    r.failures.push_back("tt_jitter_wf_mas " + fmt(r.tt_jitter_wf_mas) + " > validation.thresholds.max_tt_jitter_mas " +
+                         fmt(t.max_tt_jitter_mas));
+  const double dropped = r.ccs.frames > 0 ? double(r.ccs.dropped_frames) / r.ccs.frames : 0.0;
+  if (t.max_dropped_fraction >= 0 && dropped > t.max_dropped_fraction)
+    r.failures.push_back("CCS dropped fraction " + fmt(dropped) + " > validation.thresholds.max_dropped_fraction " +
+                         fmt(t.max_dropped_fraction));
+  r.passed = r.failures.empty();
+}
+
+ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
+                                const std::function<void(const geometry::Map&)>& dump, const FrameProgress& progress) {
+  Problems problems;
+  options.validate(problems, "validation");
+  problems.throw_if_any("validation options");
+
+  ValidationResult r;
+  r.n_frames = options.n_frames;
+  r.warmup_frames = options.warmup_frames;
+  r.science_wavelength_m = options.science_wavelength_m;
+  r.rotation_deg = loop.inputs().pupil.rotation_deg + loop.inputs().rotation_deg;
+  r.pupil = loop.pupil();
+  const int measured = options.n_frames - options.warmup_frames;
+  const int n_petals = loop.petal_labels().maxCoeff();
+  TimeSeries series(loop.pupil(), loop.petal_labels(), n_petals, loop.grid(), options.science_wavelength_m, measured);
+  MetricsBridge metrics(loop, options);
+  Eigen::VectorXd modal_sum = Eigen::VectorXd::Zero(loop.n_modes());
+  long modal_frames = 0;
+
+  loop.add_observer([&](const FrameView& f) {
+    if (f.frame < options.warmup_frames) return;
+    series.add(f.science_residual_m, f.turbulence_m);
+    metrics.add(f.science_residual_m);
+    if (f.modal_residual.size() > 0) {
+      modal_sum += f.modal_residual.cast<double>().array().square().matrix();
+      ++modal_frames;
+    }
+    if (dump) dump(f.science_residual_m);
+  });
+
+  Timer timer;
+  for (int k = 0; k < options.n_frames; ++k) {
+    if (k == options.warmup_frames) loop.reset_ccs_counters();
+    loop.step();
+    if (progress) progress(k + 1, options.n_frames);
+  }
+  const double elapsed = timer.elapsed_s();
+  r.frames_per_second = elapsed > 0 ? options.n_frames / elapsed : 0.0;
+  r.profile = loop.profile();
+  r.ccs = loop.ccs().counters();
+
+  r.strehl_t = std::move(series.strehl);
+  r.tip_mas_t = std::move(series.tip);
+  r.tilt_mas_t = std::move(series.tilt);
+  r.petal_piston_nm_t = std::move(series.petal);
+  r.mean_residual_nm = series.mean_nm();
+  r.open_loop_rms_nm = series.open_loop_rms_nm();
+  r.modal_variance_nm2 = modal_frames > 0 ? Eigen::VectorXd(modal_sum / modal_frames * kNmPerM * kNmPerM)
+                                          : Eigen::VectorXd();
+  metrics.finish(r);
+  apply_thresholds(options.thresholds, r);
+  return r;
+}
+
+}  // namespace srtc::sim
