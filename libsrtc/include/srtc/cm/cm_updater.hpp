@@ -1,0 +1,101 @@
+#pragma once
+// On-the-fly CM updates for a new pupil rotation and/or M4 mis-registration (DESIGN.md
+// section 3.7, libsrtc/doc/fitting.md). Everything that does not depend on the angle lives in a
+// Calibration (IM-derived reconstructor s2v, modal basis m2c, variances Lambda, VDM influence
+// functions v2p, the fitting cache Q = G^-1 m2c^T); an update only rebuilds the sparse projector
+// P(theta) = c2p(theta, misreg)^T W(theta) v2p and computes
+//   X = P(theta) s2v      (sparse x dense, 2 nnz(P) n_signals flop)
+//   s2m = Q X             (ONE sgemm, n_modes x n_act x n_signals)
+// and, for a zonal CM, s2c = m2c s2m (a second sgemm).
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "srtc/cm/command_matrix.hpp"
+#include "srtc/fitting/fitting.hpp"
+#include "srtc/geometry/grid.hpp"
+#include "srtc/geometry/misregistration.hpp"
+
+namespace srtc::dm {
+class M4;
+}
+namespace srtc::geometry {
+class ElPupil;
+}
+
+namespace srtc::cm {
+
+/// The angle-independent calibration (stored in a calibration directory by io/calibration_files).
+struct Calibration {
+  Eigen::MatrixXd s2v;                   ///< n_vdm x n_signals reconstructor (kept VDM actuators).
+  Eigen::MatrixXd m2c;                   ///< n_act x n_modes modal basis [m surface per mode unit].
+  Eigen::VectorXd lambda;                ///< n_modes modal variances.
+  Eigen::SparseMatrix<double> v2p;       ///< N_pix x n_vdm VDM influence functions (kept actuators).
+  geometry::SquareGrid pupil_grid;       ///< Grid of v2p and of c2p.
+  fitting::FittingCache fitting;         ///< Q = G^-1 m2c^T and the penalty.
+  double alpha = 0.0;                    ///< Reconstructor regularisation factor.
+  std::string calibration_pupil = "envelope";  ///< Pupil of the IM: "envelope" or "actual".
+  double calibration_rotation_deg = 0.0; ///< Pupil angle of an "actual" calibration.
+  std::string config_hash;               ///< Configuration the calibration was computed from.
+
+  Eigen::Index n_vdm() const { return s2v.rows(); }
+  Eigen::Index n_signals() const { return s2v.cols(); }
+  Eigen::Index n_act() const { return m2c.rows(); }
+  Eigen::Index n_modes() const { return m2c.cols(); }
+  /// Throws DimensionMismatch naming the first inconsistent pair of sizes.
+  void check() const;
+};
+
+/// What depends on the angle: M4 influence functions on the pupil grid and the pupil weight.
+struct AngleModel {
+  /// N_pix x n_act OPD per metre of command for the pupil rotated by rotation_deg, M4 mis-registered.
+  std::function<Eigen::SparseMatrix<double>(double rotation_deg, const geometry::Misregistration&)> c2p;
+  /// Pupil transmission (flattened, N_pix) of the actual telescope pupil rotated by rotation_deg.
+  std::function<Eigen::VectorXd(double rotation_deg)> pupil;
+};
+
+/// The angle model of the real system: dm::M4::c2p and ElPupil::rotated(theta).sample(grid).
+/// m4 and pupil must outlive the returned model.
+AngleModel make_angle_model(const dm::M4& m4, const geometry::ElPupil& pupil, const geometry::SquareGrid& grid);
+
+/// Timing of the last update [s].
+struct UpdateTiming {
+  double projector_s = 0.0;  ///< c2p(theta), W(theta), P(theta) = c2p^T W v2p.
+  double sparse_s = 0.0;     ///< X = P s2v.
+  double gemm_s = 0.0;       ///< s2m = Q X (and s2c = m2c s2m).
+  double refit_s = 0.0;      ///< G recomputed (exact mis-registration mode only).
+  double total_s = 0.0;
+  Eigen::Index projector_nnz = 0;
+};
+
+class CmUpdater {
+ public:
+  /// Keeps a reference to calibration (must outlive the updater) and a float32 copy of s2v^T.
+  CmUpdater(const Calibration& calibration, AngleModel model, const fitting::FittingOptions& options);
+
+  /// The CM for the pupil at rotation_deg with M4 mis-registered by misreg. Fast mode reuses
+  /// the cached Q; exact mode (options.misregistration_mode) recomputes G when misreg is not
+  /// the identity. Not real-time (allocates the result).
+  CommandMatrix update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind = CmKind::kModal);
+
+  const UpdateTiming& last_timing() const { return timing_; }
+  const Calibration& calibration() const { return cal_; }
+
+ private:
+  const Calibration& cal_;
+  AngleModel model_;
+  fitting::FittingOptions options_;
+  Eigen::MatrixXf s2v_t_;  ///< n_signals x n_vdm.
+  Eigen::MatrixXf m2c_f_;  ///< n_act x n_modes (zonal CMs).
+  Eigen::MatrixXf x_t_;    ///< Workspace n_signals x n_act.
+  UpdateTiming timing_;
+};
+
+/// Brute-force reference from the definition: s2m = v2m_direct(c2p, w, m2c, Lambda, v2p) s2v
+/// (dense, double). For tests on small systems.
+Eigen::MatrixXd s2m_direct(const Calibration& calibration, const AngleModel& model, double rotation_deg,
+                           const geometry::Misregistration& misreg, double alpha_f);
+
+}  // namespace srtc::cm

@@ -1,0 +1,99 @@
+// On-the-fly CM updates (srtc/cm/cm_updater.hpp).
+#include "srtc/cm/cm_updater.hpp"
+
+#include "srtc/core/error.hpp"
+#include "srtc/core/timer.hpp"
+#include "srtc/core/version.hpp"
+#include "srtc/linalg/blas.hpp"
+
+namespace srtc::cm {
+namespace {
+std::string shape(Eigen::Index r, Eigen::Index c) { return std::to_string(r) + " x " + std::to_string(c); }
+}  // namespace
+
+void Calibration::check() const {
+  const Eigen::Index n_pix = pupil_grid.size();
+  if (v2p.cols() != n_vdm() || v2p.rows() != n_pix)
+    throw DimensionMismatch(expected_got("calibration v2p", shape(n_pix, n_vdm()) + " (N_pix x n_vdm of s2v)",
+                                         shape(v2p.rows(), v2p.cols())));
+  if (lambda.size() != n_modes())
+    throw DimensionMismatch(expected_got("calibration lambda", std::to_string(n_modes()) + " modal variances",
+                                         std::to_string(lambda.size())));
+  if (fitting.q.rows() != n_modes() || fitting.q.cols() != n_act())
+    throw DimensionMismatch(expected_got("calibration fitting cache Q", shape(n_modes(), n_act()) + " (n_modes x n_act)",
+                                         shape(fitting.q.rows(), fitting.q.cols()),
+                                         "the fitting cache was computed for another basis: rerun srtc calibrate"));
+}
+
+CmUpdater::CmUpdater(const Calibration& calibration, AngleModel model, const fitting::FittingOptions& options)
+    : cal_(calibration), model_(std::move(model)), options_(options) {
+  cal_.check();
+  if (!model_.c2p || !model_.pupil)
+    throw InvalidArgument("CmUpdater: the angle model needs both c2p and pupil functions");
+  s2v_t_ = cal_.s2v.transpose().cast<float>();
+  x_t_.resize(cal_.n_signals(), cal_.n_act());
+}
+
+CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind) {
+  Timer total;
+  timing_ = {};
+  Timer t;
+  const Eigen::SparseMatrix<double> c2p = model_.c2p(rotation_deg, misreg);
+  const Eigen::VectorXd w = model_.pupil(rotation_deg);
+  if (c2p.rows() != cal_.pupil_grid.size() || c2p.cols() != cal_.n_act())
+    throw DimensionMismatch(expected_got("CmUpdater c2p", shape(cal_.pupil_grid.size(), cal_.n_act()),
+                                         shape(c2p.rows(), c2p.cols()), "the M4 model differs from the calibration's"));
+  const fitting::Projector p = fitting::make_projector(c2p, w, cal_.v2p, options_.projector_drop_tolerance);
+  timing_.projector_s = t.elapsed_s();
+  timing_.projector_nnz = p.s.nonZeros();
+
+  const bool exact = options_.misregistration_mode == fitting::FittingMode::kExact && !misreg.is_identity();
+  fitting::FittingCache refit;
+  if (exact) {
+    t.reset();
+    refit = fitting::build_fitting_cache_with_penalty(c2p, w, cal_.m2c, cal_.fitting);
+    timing_.refit_s = t.elapsed_s();
+  }
+  const Eigen::MatrixXf& q = exact ? refit.q : cal_.fitting.q;
+
+  t.reset();
+  fitting::apply_projector_transposed(p, s2v_t_, x_t_);  // X^T = (P s2v)^T
+  timing_.sparse_s = t.elapsed_s();
+
+  t.reset();
+  CommandMatrix cm;
+  Eigen::MatrixXf s2m(cal_.n_modes(), cal_.n_signals());
+  linalg::gemm(1.0f, q, false, x_t_, true, 0.0f, s2m);  // s2m = Q X
+  if (kind == CmKind::kZonal) {
+    if (m2c_f_.size() == 0) m2c_f_ = cal_.m2c.cast<float>();
+    cm.data.resize(cal_.n_act(), cal_.n_signals());
+    linalg::gemm(1.0f, m2c_f_, false, s2m, false, 0.0f, cm.data);  // s2c = m2c s2m
+  } else {
+    cm.data = std::move(s2m);
+  }
+  timing_.gemm_s = t.elapsed_s();
+
+  cm.kind = kind;
+  cm.rotation_deg = rotation_deg;
+  cm.misregistration = misreg;
+  cm.alpha = cal_.alpha;
+  cm.alpha_f = cal_.fitting.alpha_f;
+  cm.n_modes = static_cast<int>(cal_.n_modes());
+  cm.fitting_mode = exact ? "exact" : "fast";
+  cm.calibration_pupil = cal_.calibration_pupil;
+  cm.config_hash = cal_.config_hash;
+  cm.srtc_version = version();
+  timing_.total_s = total.elapsed_s();
+  return cm;
+}
+
+Eigen::MatrixXd s2m_direct(const Calibration& calibration, const AngleModel& model, double rotation_deg,
+                           const geometry::Misregistration& misreg, double alpha_f) {
+  const Eigen::SparseMatrix<double> c2p = model.c2p(rotation_deg, misreg);
+  const Eigen::VectorXd w = model.pupil(rotation_deg);
+  return fitting::v2m_direct(c2p, w, calibration.m2c, calibration.lambda, calibration.v2p, alpha_f,
+                             calibration.fitting.scale_s) *
+         calibration.s2v;
+}
+
+}  // namespace srtc::cm
