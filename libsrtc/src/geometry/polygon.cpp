@@ -71,9 +71,9 @@ Polygon inset_convex(const Polygon& poly, double d) {
   Polygon out(m);
   for (std::size_t i = 0; i < m; ++i) {
     const std::size_t j = (i + m - 1) % m;
-    Eigen::Matrix2d a;
-    a << u[j].transpose(), u[i].transpose();
-    out[i] = a.inverse() * Eigen::Vector2d(c[j], c[i]);
+    // Solve [u_j^T; u_i^T] x = [c_j; c_i] by Cramer's rule.
+    const double det = u[j].x() * u[i].y() - u[j].y() * u[i].x();
+    out[i] = Eigen::Vector2d((c[j] * u[i].y() - u[j].y() * c[i]) / det, (u[j].x() * c[i] - c[j] * u[i].x()) / det);
   }
   return out;
 }

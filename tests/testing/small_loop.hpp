@@ -1,0 +1,49 @@
+#pragma once
+// A complete small closed-loop system for the sim tests, the validate CLI test and benchmarks:
+// the 798-segment ELT pupil on a coarse PWFS grid (testing::make_sample_system), its IM (the
+// calibration module), the MMSE reconstructor (reconstruction), force-aware KL modes of the coarse
+// M4 (basis), the fit and the modal CM s2m = v2m s2v (fitting). Builds in about a second for
+// 16 x 16 subapertures.
+#include <Eigen/Core>
+#include <memory>
+
+#include "srtc/basis/kl_basis.hpp"
+#include "srtc/sim/closed_loop.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
+#include "testing/sample_systems.hpp"
+
+namespace srtc::testing {
+
+struct SmallLoopOptions {
+  int n_subapertures = 16;
+  /// Modes kept (0 = all that the pupil sees).
+  int n_modes = 0;
+  /// Modulation radius [lambda/D].
+  double modulation_lambda_over_d = 3.0;
+  /// Reconstructor regularisation alpha (baseline 0.1).
+  double alpha = 0.1;
+  /// r0 at 500 nm at zenith of the turbulence the reconstructor and the modes assume [m].
+  double r0_m = 0.157;
+  double L0_m = 25.0;
+  double zenith_deg = 30.0;
+};
+
+struct SmallLoop {
+  SmallLoopOptions options;
+  std::unique_ptr<SampleSystem> system;
+  wfs::PyramidOptions wfs;         ///< PWFS options of the calibration (noise off).
+  basis::ModalBasis basis;
+  Eigen::MatrixXf s2m;             ///< n_modes x n_signals.
+  Eigen::MatrixXf m2c;             ///< n_act x n_modes.
+  wfs::BoolMap valid;              ///< Valid subapertures of the calibration.
+  Eigen::SparseMatrix<double> c2p; ///< M4 on the pupil grid at rotation 0 (model IFs).
+
+  /// Loop inputs with this CM: no noise, 3 layers of the median profile (r0 of the options).
+  sim::LoopInputs loop_inputs() const;
+  /// OPD [m] on the pupil grid of the model M4 shape with modal coefficients a (n_modes).
+  geometry::Map mode_opd(const Eigen::VectorXd& a) const;
+};
+
+std::unique_ptr<SmallLoop> make_small_loop(const SmallLoopOptions& options = {});
+
+}  // namespace srtc::testing
