@@ -1,0 +1,156 @@
+// CCS saturation management of M4 (see control/ccs.hpp and doc/control.md).
+#include "srtc/control/ccs.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "srtc/core/error.hpp"
+#include "srtc/linalg/blas.hpp"
+
+namespace srtc::control {
+namespace {
+
+/// Step 1 aims this fraction below the limits, so that float rounding of s * x never puts a
+/// scaled shape above a limit (which step 3 would then drop): 8 float epsilons.
+constexpr float kScaleMargin = 8 * std::numeric_limits<float>::epsilon();
+
+float max_abs(const Eigen::VectorXf& v) noexcept { return v.size() ? v.cwiseAbs().maxCoeff() : 0.0f; }
+float max_abs_diff(const Eigen::VectorXf& a, const Eigen::VectorXf& b) noexcept {
+  return a.size() ? (a - b).cwiseAbs().maxCoeff() : 0.0f;
+}
+
+/// Largest s in [0, 1] with |s a_i| <= g and |s a_i - b_i| <= v for every i; when no s meets
+/// every speed bound, the largest s meeting the gap bound alone (step 3 then decides).
+float feasible_scale(const Eigen::VectorXf& a, const Eigen::VectorXf& b, float g, float v) noexcept {
+  float hi = 1.0f, lo = 0.0f;
+  float gap_hi = 1.0f;
+  bool feasible = true;
+  for (Eigen::Index i = 0; i < a.size(); ++i) {
+    const float ai = a(i), bi = b(i);
+    if (ai == 0.0f) {
+      if (std::abs(bi) > v) feasible = false;
+      continue;
+    }
+    const float aa = std::abs(ai);
+    gap_hi = std::min(gap_hi, g / aa);
+    // b - v <= s a <= b + v
+    const float s1 = (bi - v) / ai, s2 = (bi + v) / ai;
+    lo = std::max(lo, std::min(s1, s2));
+    hi = std::min(hi, std::max(s1, s2));
+  }
+  hi = std::min(hi, gap_hi);
+  if (!feasible || lo > hi) return std::max(0.0f, gap_hi);
+  return std::max(0.0f, hi);
+}
+
+}  // namespace
+
+void CcsOptions::validate(Problems& p, const std::string& path) const {
+  check_greater(p, join_path(path, "max_gap_m"), max_gap_m, 0.0);
+  check_greater(p, join_path(path, "max_speed_m_per_s"), max_speed_m_per_s, 0.0);
+  check_greater(p, join_path(path, "max_force_n"), max_force_n, 0.0);
+  check_min(p, join_path(path, "modes_cut_per_iteration"), modes_cut_per_iteration, 1);
+  check_min(p, join_path(path, "modes_in_gap_analysis"), modes_in_gap_analysis, 1);
+}
+
+Ccs::Ccs(CcsOptions options) : options_(options) {
+  Problems problems;
+  options_.validate(problems, "ccs");
+  problems.throw_if_any("ccs options");
+}
+
+void Ccs::prepare(const Eigen::Ref<const Eigen::MatrixXf>& m2c, const Eigen::SparseMatrix<double>& stiffness,
+                  double frame_period_s) {
+  const Eigen::Index n_act = m2c.rows(), n_modes = m2c.cols();
+  if (n_act < 1 || n_modes < 1)
+    throw DimensionMismatch(expected_got("Ccs::prepare m2c", "n_act x n_modes with both >= 1",
+                                         std::to_string(n_act) + "x" + std::to_string(n_modes)));
+  if (stiffness.rows() != n_act || stiffness.cols() != n_act)
+    throw DimensionMismatch(expected_got("Ccs::prepare stiffness K",
+                                         std::to_string(n_act) + "x" + std::to_string(n_act) + " (n_act of m2c)",
+                                         std::to_string(stiffness.rows()) + "x" + std::to_string(stiffness.cols())));
+  if (!(frame_period_s > 0))
+    throw InvalidArgument(expected_got("Ccs::prepare frame_period_s", "> 0", std::to_string(frame_period_s)));
+  period_s_ = frame_period_s;
+  m2c_ = m2c;
+  // K m2c in double (sparse times dense), stored in float: forces per unit modal coefficient.
+  km_ = (stiffness * m2c.cast<double>()).cast<float>();
+  n50_ = static_cast<int>(std::min<Eigen::Index>(options_.modes_in_gap_analysis, n_modes));
+  c_.resize(n_modes);
+  a_prev_.resize(n_modes);
+  x50_.resize(n_act);
+  x50_prev_.resize(n_act);
+  x_.resize(n_act);
+  f_.resize(n_act);
+  x_prev_.resize(n_act);
+  f_prev_.resize(n_act);
+  reset();
+}
+
+void Ccs::reset() noexcept {
+  a_prev_.setZero();
+  x50_prev_.setZero();
+  x_prev_.setZero();
+  f_prev_.setZero();
+  counters_ = {};
+}
+
+CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref<Eigen::VectorXf> applied) noexcept {
+  CcsFrame frame;
+  const float gap = static_cast<float>(options_.max_gap_m);
+  const float step = static_cast<float>(options_.max_speed_m_per_s * period_s_);  // max |dx| per frame
+  const float force = static_cast<float>(options_.max_force_n);
+  const Eigen::Index n_modes = c_.size();
+  c_ = request;
+  ++counters_.frames;
+
+  if (options_.enabled) {
+    // (1) Gap and speed of the shape of the first N50 modes; scale the whole request if needed.
+    linalg::gemv(m2c_.leftCols(n50_), c_.head(n50_), x50_);
+    if (max_abs(x50_) > gap || max_abs_diff(x50_, x50_prev_) > step) {
+      frame.scale = feasible_scale(x50_, x50_prev_, gap * (1 - kScaleMargin), step * (1 - kScaleMargin));
+      c_ *= frame.scale;
+      ++counters_.scaled_frames;
+    }
+  }
+  // (2) Forces f = K m2c c; cut the highest modes still in the command until max |f| <= limit.
+  linalg::gemv(km_, c_, f_);
+  frame.requested_force_n = max_abs(f_);
+  if (options_.enabled && options_.cut_modes) {
+    Eigen::Index n_active = n_modes;
+    while (n_active > 0 && max_abs(f_) > force) {
+      const Eigen::Index cut = std::min<Eigen::Index>(options_.modes_cut_per_iteration, n_active);
+      const Eigen::Index first = n_active - cut;
+      f_.noalias() -= km_.middleCols(first, cut) * c_.segment(first, cut);
+      c_.segment(first, cut).setZero();
+      n_active = first;
+    }
+    frame.modes_cut = static_cast<int>(n_modes - n_active);
+    if (n_active == 0) f_.setZero();  // nothing left: exactly no force (no rounding residue)
+  }
+  // (3) Gap and speed of the full requested shape; drop the frame when either is violated.
+  linalg::gemv(m2c_, c_, x_);
+  if (options_.enabled && (max_abs(x_) > gap || max_abs_diff(x_, x_prev_) > step)) {
+    frame.dropped = true;
+    ++counters_.dropped_frames;
+  } else {
+    const float speed = max_abs_diff(x_, x_prev_);
+    counters_.max_speed_m_per_s = std::max<double>(counters_.max_speed_m_per_s, speed / period_s_);
+    a_prev_ = c_;
+    x_prev_ = x_;
+    f_prev_ = f_;
+    linalg::gemv(m2c_.leftCols(n50_), a_prev_.head(n50_), x50_prev_);
+  }
+  // (4) Echo.
+  applied = a_prev_;
+  frame.applied_force_n = max_abs(f_prev_);
+  if (frame.modes_cut > 0) ++counters_.cut_frames;
+  counters_.max_modes_cut = std::max(counters_.max_modes_cut, frame.modes_cut);
+  counters_.max_force_n = std::max<double>(counters_.max_force_n, frame.applied_force_n);
+  counters_.max_requested_force_n = std::max<double>(counters_.max_requested_force_n, frame.requested_force_n);
+  counters_.max_gap_m = std::max<double>(counters_.max_gap_m, max_abs(x_prev_));
+  return frame;
+}
+
+}  // namespace srtc::control
