@@ -1,0 +1,109 @@
+#pragma once
+// The synthetic interaction matrix v2s of the virtual Fried DM through the pyramid WFS model
+// (DESIGN.md section 3 item 3; derivation of the exact fast method in
+// libsrtc/doc/interaction_matrix.md).
+//
+//   v2s(:, j) = (s(+a h_j) - s(-a h_j)) / (2 a)        a = vdm.push_amplitude_m, noise-free
+//
+// h_j: unit-peak influence function of valid VDM actuator j (column j of VirtualDm::v2p()), so v2s
+// is in signal units per metre of OPD at the actuator. Columns whose norm is below
+// norm_threshold x (median column norm) are dropped; the kept list is returned.
+#include <Eigen/Core>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "srtc/core/fields.hpp"
+#include "srtc/core/problems.hpp"
+#include "srtc/core/progress.hpp"
+#include "srtc/core/status.hpp"
+#include "srtc/dm/virtual_dm.hpp"
+#include "srtc/geometry/pupil.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
+
+namespace srtc::calibration {
+
+/// How the push-pull frames are computed.
+enum class ImMethod {
+  kFast,   ///< Exact superposition of precomputed template responses (one FFT pair per modulation
+           ///< point and sign for all actuators), see interaction_matrix.md.
+  kBrute,  ///< One full PWFS propagation per push (2 n_act n_mod FFT pairs): the reference.
+};
+std::string_view to_string(ImMethod m);
+bool parse(std::string_view text, ImMethod& out);
+std::vector<std::string_view> enum_names(ImMethod);
+
+/// Pupil on which the IM is calibrated.
+enum class CalibrationPupil {
+  kEnvelope,  ///< ElPupil::sample_envelope: no spiders, gaps or missing segments (rotation-invariant).
+  kActual,    ///< ElPupil::sample of the pupil rotated by calibration.rotation_deg.
+};
+std::string_view to_string(CalibrationPupil p);
+bool parse(std::string_view text, CalibrationPupil& out);
+std::vector<std::string_view> enum_names(CalibrationPupil);
+
+/// Options of the interaction-matrix calibration (section `calibration:`).
+struct ImOptions {
+  ImMethod method = ImMethod::kFast;
+  /// Norm-thresholding filter: keep actuator j when |v2s(:, j)| >= norm_threshold x median |v2s(:, k)|
+  /// (the seed's "threshold 0.03" with filter method norm thresholding).
+  double norm_threshold = 0.03;
+  CalibrationPupil pupil = CalibrationPupil::kEnvelope;
+  /// Extra rotation of the calibration pupil, counter-clockwise, on top of pupil.rotation_deg [deg].
+  double rotation_deg = 0.0;
+  /// Worker threads of the fast method (0 = all cores).
+  int n_threads = 0;
+
+  template <class V>
+  void visit_fields(V& v) {
+    v.field("method", method, "IM method: fast (exact template superposition) or brute (one propagation per push).");
+    v.field("norm_threshold", norm_threshold, "Drop actuators whose IM column norm < this x median column norm.");
+    v.field("pupil", pupil, "Calibration pupil: envelope (rotation-invariant) or actual.");
+    v.field("rotation_deg", rotation_deg, "Extra rotation of the calibration pupil [deg, counter-clockwise].");
+    v.field("n_threads", n_threads, "Worker threads of the fast method (0 = all cores).");
+  }
+  void validate(Problems& problems, const std::string& path) const {
+    check_min(problems, join_path(path, "norm_threshold"), norm_threshold, 0.0);
+    check_min(problems, join_path(path, "n_threads"), n_threads, 0);
+  }
+};
+
+/// The calibration pupil transmission on grid.pupil_grid().
+geometry::Map calibration_pupil(const geometry::PupilOptions& pupil, const geometry::WfsGrid& grid,
+                                const ImOptions& options);
+
+struct ImReport : Report {
+  std::string method;
+  int n_valid_actuators = 0;   ///< VDM valid actuators pushed.
+  int n_kept = 0;              ///< Kept by the norm filter.
+  int n_signals = 0;
+  int n_valid_subapertures = 0;
+  int n_patterns = 0;          ///< Distinct influence-function templates (fast method).
+  int n_edge_actuators = 0;    ///< Actuators with partly illuminated support (fast method).
+  double median_column_norm = 0.0;
+  double time_setup_s = 0.0;   ///< Templates, reference fields.
+  double time_columns_s = 0.0;
+};
+
+struct ImResult {
+  Eigen::MatrixXd v2s;             ///< n_signals x n_kept [signal units per m of OPD].
+  std::vector<int> kept;           ///< Indices into VirtualDm::valid_indices() of the kept columns.
+  Eigen::VectorXd column_norms;    ///< Norm of every column before filtering (n_valid_actuators).
+  Eigen::VectorXd reference;       ///< The WFS reference (flat-wavefront) signals.
+  ImReport report;
+};
+
+/// Push-pull columns of the given valid actuators (indices into vdm.valid_indices()), unfiltered:
+/// n_signals x actuators.size(). wfs is used for its optics and signals (its frame buffers are
+/// overwritten by the brute-force method).
+Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                                    ImMethod method, int n_threads = 0, const ProgressFn& progress = {},
+                                    ImReport* report = nullptr);
+
+/// The full IM of every valid actuator, then the norm filter. Throws DimensionMismatch when the
+/// VDM and the WFS do not share the pupil grid.
+ImResult compute_interaction_matrix(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const ImOptions& options,
+                                    const ProgressFn& progress = {});
+
+}  // namespace srtc::calibration

@@ -1,0 +1,436 @@
+// Synthetic interaction matrix of the virtual DM (see interaction_matrix.hpp and
+// libsrtc/doc/interaction_matrix.md for the derivation of the exact fast method).
+#include "srtc/calibration/interaction_matrix.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <complex>
+#include <exception>
+#include <mutex>
+#include <thread>
+
+#include "srtc/core/error.hpp"
+#include "srtc/core/timer.hpp"
+#include "srtc/core/units.hpp"
+#include "srtc/linalg/fft.hpp"
+
+namespace srtc::calibration {
+namespace {
+
+constexpr EnumName<ImMethod> kMethodNames[] = {{ImMethod::kFast, "fast"}, {ImMethod::kBrute, "brute"}};
+constexpr EnumName<CalibrationPupil> kPupilNames[] = {{CalibrationPupil::kEnvelope, "envelope"},
+                                                      {CalibrationPupil::kActual, "actual"}};
+constexpr int kFaces = 4;
+/// Two influence functions share a template when their values agree to this (they are computed by
+/// the same bilinear formula, so they agree to rounding).
+constexpr double kPatternTolerance = 1e-12;
+/// Progress is polled at this period while worker threads run.
+constexpr auto kProgressPeriod = std::chrono::milliseconds(200);
+
+using cfloat = std::complex<float>;
+
+int resolve_threads(int n) {
+  if (n > 0) return n;
+  const unsigned h = std::thread::hardware_concurrency();
+  return h > 0 ? static_cast<int>(h) : 1;
+}
+
+/// exp(i theta) - 1 = 2 i sin(theta / 2) exp(i theta / 2), accurate for small theta.
+std::complex<double> expm1i(double theta) {
+  return std::polar(2.0 * std::sin(0.5 * theta), 0.5 * theta + 0.5 * units::kPi);
+}
+
+/// One influence-function shape: offsets (dy, dx) >= 0 from the support corner and values h.
+struct Pattern {
+  std::vector<int> dy, dx;
+  std::vector<double> h;
+  bool same_as(const Pattern& o) const {
+    if (dy != o.dy || dx != o.dx) return false;
+    for (std::size_t i = 0; i < h.size(); ++i)
+      if (std::abs(h[i] - o.h[i]) > kPatternTolerance) return false;
+    return true;
+  }
+};
+
+struct Support {
+  int corner_y = 0, corner_x = 0;  // pupil-grid pixel of the support corner
+  int pattern = 0;
+  std::vector<int> edge_entries;   // pattern entries whose pupil amplitude is not 1
+  std::vector<double> edge_amplitude;
+};
+
+/// The support of every requested actuator, grouped into patterns.
+void extract_supports(const dm::VirtualDm& vdm, const std::vector<int>& actuators, int n_pupil,
+                      const geometry::Map& pupil, std::vector<Pattern>& patterns, std::vector<Support>& supports) {
+  const auto& v2p = vdm.v2p();
+  for (int j : actuators) {
+    std::vector<std::tuple<int, int, double>> e;  // (ix, iy, h)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(v2p, j); it; ++it)
+      if (it.value() != 0.0) e.emplace_back(static_cast<int>(it.row() / n_pupil), static_cast<int>(it.row() % n_pupil), it.value());
+    if (e.empty()) throw InvalidArgument(expected_got("VDM influence function " + std::to_string(j), "non-empty", "empty"));
+    std::sort(e.begin(), e.end());
+    Support s;
+    s.corner_x = std::get<0>(e.front());
+    s.corner_y = n_pupil;
+    for (const auto& t : e) s.corner_y = std::min(s.corner_y, std::get<1>(t));
+    Pattern p;
+    for (const auto& t : e) {
+      p.dx.push_back(std::get<0>(t) - s.corner_x);
+      p.dy.push_back(std::get<1>(t) - s.corner_y);
+      p.h.push_back(std::get<2>(t));
+    }
+    auto found = std::find_if(patterns.begin(), patterns.end(), [&](const Pattern& q) { return q.same_as(p); });
+    s.pattern = static_cast<int>(found - patterns.begin());
+    if (found == patterns.end()) patterns.push_back(p);
+    const Pattern& pat = patterns[s.pattern];
+    for (std::size_t i = 0; i < pat.h.size(); ++i) {
+      const double a = pupil(s.corner_y + pat.dy[i], s.corner_x + pat.dx[i]);
+      if (a != 1.0) {
+        s.edge_entries.push_back(static_cast<int>(i));
+        s.edge_amplitude.push_back(a);
+      }
+    }
+    supports.push_back(std::move(s));
+  }
+}
+
+/// A periodic N x N response unrolled on the window [lo, lo + w)^2 of offsets (no modulo in the kernel).
+std::vector<cfloat> unroll(const cfloat* r, int n, int lo, int w) {
+  std::vector<cfloat> ext(static_cast<std::size_t>(w) * w);
+  for (int x = 0; x < w; ++x) {
+    const int sx = ((lo + x) % n + n) % n;
+    for (int y = 0; y < w; ++y) {
+      const int sy = ((lo + y) % n + n) % n;
+      ext[y + static_cast<std::size_t>(w) * x] = r[sy + static_cast<std::size_t>(n) * sx];
+    }
+  }
+  return ext;
+}
+
+/// Runs body(i) for i in [0, count) on n_threads workers, reporting progress from this thread.
+template <class Body>
+void parallel_for(int count, int n_threads, const ProgressFn& progress, std::string_view stage, Body body) {
+  std::atomic<int> next{0}, done{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  auto worker = [&] {
+    for (;;) {
+      const int i = next.fetch_add(1);
+      if (i >= count) return;
+      try {
+        body(i);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+        next = count;
+      }
+      done.fetch_add(1);
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 0; t < std::min(n_threads, std::max(count, 1)); ++t) threads.emplace_back(worker);
+  if (progress) {
+    while (done.load() < count && !error) {
+      std::this_thread::sleep_for(kProgressPeriod);
+      report_progress(progress, stage, static_cast<double>(done.load()) / std::max(count, 1));
+    }
+  }
+  for (auto& t : threads) t.join();
+  if (error) std::rethrow_exception(error);
+  report_progress(progress, stage, 1.0);
+}
+
+Eigen::MatrixXd brute_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                              const ProgressFn& progress) {
+  const int np = wfs.layout().n_pupil;
+  const double a = vdm.options().push_amplitude_m;
+  Eigen::MatrixXd v2s(wfs.n_signals(), static_cast<Eigen::Index>(actuators.size()));
+  geometry::Map opd = geometry::Map::Zero(np, np);
+  for (std::size_t c = 0; c < actuators.size(); ++c) {
+    Eigen::VectorXd s[2];
+    for (int sign = 0; sign < 2; ++sign) {
+      const double amp = sign == 0 ? a : -a;
+      for (Eigen::SparseMatrix<double>::InnerIterator it(vdm.v2p(), actuators[c]); it; ++it)
+        opd(it.row() % np, it.row() / np) = amp * it.value();
+      s[sign] = wfs.signals(wfs.detector_image(opd));
+      for (Eigen::SparseMatrix<double>::InnerIterator it(vdm.v2p(), actuators[c]); it; ++it)
+        opd(it.row() % np, it.row() / np) = 0.0;
+    }
+    v2s.col(static_cast<Eigen::Index>(c)) = (s[0] - s[1]) / (2.0 * a);
+    report_progress(progress, "imat (brute force)", static_cast<double>(c + 1) / actuators.size());
+  }
+  return v2s;
+}
+
+Eigen::MatrixXd fast_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                             int n_threads, const ProgressFn& progress, ImReport* report) {
+  Timer setup_timer;
+  const auto& l = wfs.layout();
+  const int n = l.n_fft, np = l.n_pupil, ns = l.n_sub, p = l.p, o = l.pupil_offset;
+  const int n_mod = wfs.n_modulation_points();
+  const double a = vdm.options().push_amplitude_m;
+  const double k0 = 2.0 * units::kPi / wfs.options().wavelength_m;
+  const std::size_t nn = static_cast<std::size_t>(n) * n;
+  const auto& tilts = wfs.modulation_tilts();
+  const auto& weights = wfs.modulation_weights();
+
+  std::vector<Pattern> patterns;
+  std::vector<Support> supports;
+  extract_supports(vdm, actuators, np, wfs.pupil(), patterns, supports);
+
+  // Windows: detector pixels x in [xlo, xhi] (bounding box of the four images); offsets
+  // z = x - Q - u with Q the array corner of a support, u its entry offset.
+  const int xlo = o - l.image_shift, xhi = o + l.image_shift + np - 1;
+  int qmin = np, qmax = 0, umax = 0;
+  for (const auto& s : supports) {
+    qmin = std::min({qmin, s.corner_x, s.corner_y});
+    qmax = std::max({qmax, s.corner_x, s.corner_y});
+  }
+  for (const auto& pt : patterns)
+    for (std::size_t i = 0; i < pt.h.size(); ++i) umax = std::max({umax, pt.dx[i], pt.dy[i]});
+  const int zlo = xlo - (o + qmax) - umax, zhi = xhi - (o + qmin);
+  const int w = zhi - zlo + 1;
+  const int box = xhi - xlo + 1;
+
+  cfloat* buf = linalg::Fft2f::allocate(nn);
+  struct BufferGuard {
+    cfloat* p;
+    ~BufferGuard() { linalg::Fft2f::release(p); }
+  } guard{buf};
+
+  // Reference fields E0_k = L[A exp(i alpha_k . (x - C))] on the image bounding box.
+  const double c = 0.5 * (np - 1);
+  std::vector<std::vector<cfloat>> e0(n_mod, std::vector<cfloat>(static_cast<std::size_t>(box) * box));
+  for (int k = 0; k < n_mod; ++k) {
+    std::fill(buf, buf + nn, cfloat(0.0f, 0.0f));
+    for (int ix = 0; ix < np; ++ix)
+      for (int iy = 0; iy < np; ++iy)
+        buf[(o + iy) + static_cast<std::size_t>(n) * (o + ix)] =
+            cfloat(std::polar(wfs.pupil()(iy, ix), tilts[k].x() * (ix - c) + tilts[k].y() * (iy - c)));
+    wfs.apply_optics(buf);
+    for (int x = 0; x < box; ++x)
+      for (int y = 0; y < box; ++y)
+        e0[k][y + static_cast<std::size_t>(box) * x] = buf[(xlo + y) + static_cast<std::size_t>(n) * (xlo + x)];
+    report_progress(progress, "imat (templates)", 0.5 * (k + 1) / n_mod);
+  }
+  // Impulse response g = L[delta_0].
+  std::fill(buf, buf + nn, cfloat(0.0f, 0.0f));
+  buf[0] = 1.0f;
+  wfs.apply_optics(buf);
+  const std::vector<cfloat> g = unroll(buf, n, zlo, w);
+
+  // Templates R_{P,sigma,k} = L[tau] with tau(u) = exp(i alpha_k . u) (exp(i sigma k0 a h(u)) - 1) at
+  // array offset u; kappa_{P,sigma,k}(u) = tau(u) exp(i ramp(u)) for the edge corrections.
+  struct Templates {
+    std::vector<std::vector<cfloat>> r[2];        // [sigma][k] unrolled window
+    std::vector<std::vector<cfloat>> kappa[2];    // [sigma][k][entry]
+  };
+  std::vector<Templates> tpl(patterns.size());
+  for (std::size_t ip = 0; ip < patterns.size(); ++ip) {
+    const Pattern& pt = patterns[ip];
+    for (int sg = 0; sg < 2; ++sg) {
+      const double sigma = sg == 0 ? 1.0 : -1.0;
+      tpl[ip].r[sg].resize(n_mod);
+      tpl[ip].kappa[sg].resize(n_mod);
+      for (int k = 0; k < n_mod; ++k) {
+        std::fill(buf, buf + nn, cfloat(0.0f, 0.0f));
+        for (std::size_t e = 0; e < pt.h.size(); ++e) {
+          const std::complex<double> tau =
+              std::polar(1.0, tilts[k].x() * pt.dx[e] + tilts[k].y() * pt.dy[e]) * expm1i(sigma * k0 * a * pt.h[e]);
+          buf[pt.dy[e] + static_cast<std::size_t>(n) * pt.dx[e]] = cfloat(tau);
+          tpl[ip].kappa[sg][k].push_back(cfloat(tau * std::polar(1.0, wfs.ramp_phase_rad(pt.dy[e], pt.dx[e]))));
+        }
+        wfs.apply_optics(buf);
+        tpl[ip].r[sg][k] = unroll(buf, n, zlo, w);
+      }
+    }
+    report_progress(progress, "imat (templates)", 0.5 + 0.5 * (ip + 1) / patterns.size());
+  }
+
+  // Valid row range per subaperture column (rows between the first and last valid subaperture).
+  const auto& valid = wfs.valid_subapertures();
+  std::vector<int> row_lo(ns, 0), row_hi(ns, 0);
+  for (int bx = 0; bx < ns; ++bx) {
+    int lo = ns, hi = -1;
+    for (int by = 0; by < ns; ++by)
+      if (valid(by, bx)) {
+        lo = std::min(lo, by);
+        hi = std::max(hi, by);
+      }
+    row_lo[bx] = lo;
+    row_hi[bx] = hi + 1;
+  }
+  const double scale = wfs.photons_per_unit_intensity();
+  const double centre = l.centre();
+  int n_edge = 0;
+  for (const auto& s : supports) n_edge += s.edge_entries.empty() ? 0 : 1;
+  if (report) {
+    report->n_patterns = static_cast<int>(patterns.size());
+    report->n_edge_actuators = n_edge;
+    report->time_setup_s = setup_timer.elapsed_s();
+  }
+
+  Timer column_timer;
+  Eigen::MatrixXd v2s(wfs.n_signals(), static_cast<Eigen::Index>(actuators.size()));
+  const wfs::PyramidWfs& cwfs = wfs;
+  parallel_for(static_cast<int>(actuators.size()), resolve_threads(n_threads), progress, "imat (fast)", [&](int col) {
+    const Support& s = supports[col];
+    const Pattern& pt = patterns[s.pattern];
+    const Templates& tp = tpl[s.pattern];
+    const int qx = o + s.corner_x, qy = o + s.corner_y;  // array corner Q
+    const int ne = static_cast<int>(s.edge_entries.size());
+    std::vector<float> acc[2] = {std::vector<float>(kFaces * ns * ns, 0.0f), std::vector<float>(kFaces * ns * ns, 0.0f)};
+    std::vector<float> t[2] = {std::vector<float>(np), std::vector<float>(np)};
+    std::vector<cfloat> d[2] = {std::vector<cfloat>(np), std::vector<cfloat>(np)};
+    std::vector<cfloat> ce[2] = {std::vector<cfloat>(ne), std::vector<cfloat>(ne)};
+    for (int k = 0; k < n_mod; ++k) {
+      // ph = exp(i (alpha_k . (Q - C) + ramp(Q)))
+      const double phase = tilts[k].x() * (qx - centre) + tilts[k].y() * (qy - centre) + cwfs.ramp_phase_rad(qy, qx);
+      const cfloat ph(std::polar(1.0, phase));
+      const float pr = ph.real(), pi = ph.imag();
+      for (int sg = 0; sg < 2; ++sg)
+        for (int e = 0; e < ne; ++e)
+          ce[sg][e] = ph * static_cast<float>(s.edge_amplitude[e] - 1.0) * tp.kappa[sg][k][s.edge_entries[e]];
+      const float wk = static_cast<float>(weights[k]);
+      const cfloat* e0k = e0[k].data();
+      for (int q = 0; q < kFaces; ++q) {
+        for (int bx = 0; bx < ns; ++bx) {
+          if (row_hi[bx] <= row_lo[bx]) continue;
+          const int len = (row_hi[bx] - row_lo[bx]) * p;
+          const int ya = l.image_y0[q] + row_lo[bx] * p;
+          for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
+            const int xa = l.image_x0[q] + cx;
+            const float* ev = reinterpret_cast<const float*>(e0k + (ya - xlo) + static_cast<std::size_t>(box) * (xa - xlo));
+            const std::size_t roff = (ya - qy - zlo) + static_cast<std::size_t>(w) * (xa - qx - zlo);
+            for (int sg = 0; sg < 2; ++sg) {
+              const float* rv = reinterpret_cast<const float*>(tp.r[sg][k].data() + roff);
+              float* tv = t[sg].data();
+              if (ne == 0) {
+                for (int i = 0; i < len; ++i) {
+                  const float rr = rv[2 * i], ri = rv[2 * i + 1];
+                  const float fr = ev[2 * i] + (pr * rr - pi * ri), fi = ev[2 * i + 1] + (pr * ri + pi * rr);
+                  tv[i] = fr * fr + fi * fi;
+                }
+              } else {
+                float* dv = reinterpret_cast<float*>(d[sg].data());
+                for (int i = 0; i < len; ++i) {
+                  const float rr = rv[2 * i], ri = rv[2 * i + 1];
+                  dv[2 * i] = pr * rr - pi * ri;
+                  dv[2 * i + 1] = pr * ri + pi * rr;
+                }
+                for (int e = 0; e < ne; ++e) {
+                  const int ent = s.edge_entries[e];
+                  const float* gv = reinterpret_cast<const float*>(
+                      g.data() + (roff - pt.dy[ent] - static_cast<std::size_t>(w) * pt.dx[ent]));
+                  const float cr = ce[sg][e].real(), ci = ce[sg][e].imag();
+                  for (int i = 0; i < len; ++i) {
+                    const float gr = gv[2 * i], gi = gv[2 * i + 1];
+                    dv[2 * i] += cr * gr - ci * gi;
+                    dv[2 * i + 1] += cr * gi + ci * gr;
+                  }
+                }
+                for (int i = 0; i < len; ++i) {
+                  const float fr = ev[2 * i] + dv[2 * i], fi = ev[2 * i + 1] + dv[2 * i + 1];
+                  tv[i] = fr * fr + fi * fi;
+                }
+              }
+              float* av = acc[sg].data() + static_cast<std::size_t>(q) * ns * ns + static_cast<std::size_t>(ns) * bx + row_lo[bx];
+              for (int i = 0; i < len; ++i) av[i / p] += wk * tv[i];
+            }
+          }
+        }
+      }
+    }
+    Eigen::VectorXd sig[2];
+    for (int sg = 0; sg < 2; ++sg) {
+      Eigen::ArrayXXd image = Eigen::ArrayXXd::Zero(2 * ns, 2 * ns);
+      for (int q = 0; q < kFaces; ++q) {
+        const int r0 = wfs::kQuadrantSignY[q] > 0 ? ns : 0, c0 = wfs::kQuadrantSignX[q] > 0 ? ns : 0;
+        for (int bx = 0; bx < ns; ++bx)
+          for (int by = 0; by < ns; ++by)
+            image(r0 + by, c0 + bx) = scale * acc[sg][static_cast<std::size_t>(q) * ns * ns + static_cast<std::size_t>(ns) * bx + by];
+      }
+      sig[sg] = cwfs.signals(image);
+    }
+    v2s.col(col) = (sig[0] - sig[1]) / (2.0 * a);
+  });
+  if (report) report->time_columns_s = column_timer.elapsed_s();
+  return v2s;
+}
+
+}  // namespace
+
+std::string_view to_string(ImMethod m) { return enum_to_string(m, kMethodNames); }
+bool parse(std::string_view text, ImMethod& out) { return enum_parse(text, out, kMethodNames); }
+std::vector<std::string_view> enum_names(ImMethod) { return enum_names_of(kMethodNames); }
+std::string_view to_string(CalibrationPupil p) { return enum_to_string(p, kPupilNames); }
+bool parse(std::string_view text, CalibrationPupil& out) { return enum_parse(text, out, kPupilNames); }
+std::vector<std::string_view> enum_names(CalibrationPupil) { return enum_names_of(kPupilNames); }
+
+geometry::Map calibration_pupil(const geometry::PupilOptions& pupil, const geometry::WfsGrid& grid,
+                                const ImOptions& options) {
+  const geometry::ElPupil el = geometry::ElPupil(pupil).rotated(options.rotation_deg);
+  return options.pupil == CalibrationPupil::kEnvelope ? el.sample_envelope(grid.pupil_grid())
+                                                       : el.sample(grid.pupil_grid());
+}
+
+Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                                    ImMethod method, int n_threads, const ProgressFn& progress, ImReport* report) {
+  if (vdm.pupil_grid().n != wfs.layout().n_pupil)
+    throw DimensionMismatch(expected_got("VDM pupil grid", std::to_string(wfs.layout().n_pupil) + " pixels per side",
+                                         std::to_string(vdm.pupil_grid().n),
+                                         "build the VDM and the WFS on the same WfsGrid"));
+  for (int j : actuators)
+    if (j < 0 || j >= vdm.n_valid())
+      throw InvalidArgument(expected_got("actuator index", "in [0, " + std::to_string(vdm.n_valid()) + ")", std::to_string(j)));
+  if (!(vdm.options().push_amplitude_m > 0.0))
+    throw InvalidArgument(expected_got("vdm.push_amplitude_m", "> 0", std::to_string(vdm.options().push_amplitude_m)));
+  if (report) report->method = std::string(to_string(method));
+  if (actuators.empty()) return Eigen::MatrixXd(wfs.n_signals(), 0);
+  if (method == ImMethod::kBrute) {
+    Timer t;
+    Eigen::MatrixXd m = brute_columns(wfs, vdm, actuators, progress);
+    if (report) report->time_columns_s = t.elapsed_s();
+    return m;
+  }
+  return fast_columns(wfs, vdm, actuators, n_threads, progress, report);
+}
+
+ImResult compute_interaction_matrix(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const ImOptions& options,
+                                    const ProgressFn& progress) {
+  Problems problems;
+  options.validate(problems, "calibration");
+  problems.throw_if_any("calibration options");
+  Timer timer;
+  ImResult result;
+  std::vector<int> all(vdm.n_valid());
+  for (int j = 0; j < vdm.n_valid(); ++j) all[j] = j;
+  Eigen::MatrixXd full = interaction_columns(wfs, vdm, all, options.method, options.n_threads, progress, &result.report);
+  result.column_norms = full.colwise().norm().transpose();
+  std::vector<double> sorted(result.column_norms.data(), result.column_norms.data() + result.column_norms.size());
+  double median = 0.0;
+  if (!sorted.empty()) {
+    std::sort(sorted.begin(), sorted.end());
+    const std::size_t m = sorted.size();
+    median = m % 2 ? sorted[m / 2] : 0.5 * (sorted[m / 2 - 1] + sorted[m / 2]);
+  }
+  for (int j = 0; j < vdm.n_valid(); ++j)
+    if (result.column_norms[j] >= options.norm_threshold * median) result.kept.push_back(j);
+  result.v2s.resize(full.rows(), static_cast<Eigen::Index>(result.kept.size()));
+  for (std::size_t c = 0; c < result.kept.size(); ++c) result.v2s.col(static_cast<Eigen::Index>(c)) = full.col(result.kept[c]);
+  result.reference = wfs.reference_signals();
+  auto& r = result.report;
+  r.n_valid_actuators = vdm.n_valid();
+  r.n_kept = static_cast<int>(result.kept.size());
+  r.n_signals = wfs.n_signals();
+  r.n_valid_subapertures = wfs.n_valid_subapertures();
+  r.median_column_norm = median;
+  r.wall_time_s = timer.elapsed_s();
+  r.status = Status::kSuccess;
+  r.message = std::to_string(r.n_kept) + " of " + std::to_string(r.n_valid_actuators) + " actuators kept";
+  return result;
+}
+
+}  // namespace srtc::calibration

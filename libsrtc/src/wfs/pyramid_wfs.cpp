@@ -1,0 +1,410 @@
+// Modulated pyramid WFS, Fourier-optics model (see pyramid_wfs.hpp and libsrtc/doc/pyramid_model.md).
+#include "srtc/wfs/pyramid_wfs.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "srtc/core/error.hpp"
+#include "srtc/core/units.hpp"
+#include "srtc/linalg/fft.hpp"
+
+namespace srtc::wfs {
+namespace {
+
+constexpr EnumName<FieldStop> kFieldStopNames[] = {
+    {FieldStop::kNone, "none"}, {FieldStop::kRound, "round"}, {FieldStop::kSquare, "square"}};
+constexpr EnumName<SignalType> kSignalNames[] = {{SignalType::kSlopes, "slopes"},
+                                                 {SignalType::kFullFrame, "full_frame"}};
+constexpr EnumName<Normalisation> kNormNames[] = {{Normalisation::kMeanFlux, "mean_flux"},
+                                                  {Normalisation::kIncidentFlux, "incident_flux"}};
+
+/// Guard band of the automatic FFT size between neighbouring pupil images and between an image and
+/// its periodic copy, in subapertures (diffraction and modulation spread light over the edge).
+constexpr int kAutoGuardSubapertures = 1;
+/// Number of faces of the pyramid.
+constexpr int kFaces = 4;
+
+/// True when n is even and has no prime factor above 5 (fast FFTW sizes).
+bool is_fft_friendly(int n) {
+  if (n % 2 != 0) return false;
+  for (int f : {2, 3, 5})
+    while (n % f == 0) n /= f;
+  return n == 1;
+}
+
+/// Focal-plane frequency of FFT index f on the half-pixel shifted grid: f + 1/2 folded into (-N/2, N/2).
+inline double nu(int f, int n) { return f < n / 2 ? f + 0.5 : f + 0.5 - n; }
+
+/// Quadrant index 0..3 (I1..I4) of signs (sx, sy).
+inline int quadrant_of(bool right, bool up) { return up ? (right ? 0 : 1) : (right ? 3 : 2); }
+
+}  // namespace
+
+std::string_view to_string(FieldStop f) { return enum_to_string(f, kFieldStopNames); }
+bool parse(std::string_view text, FieldStop& out) { return enum_parse(text, out, kFieldStopNames); }
+std::vector<std::string_view> enum_names(FieldStop) { return enum_names_of(kFieldStopNames); }
+std::string_view to_string(SignalType s) { return enum_to_string(s, kSignalNames); }
+bool parse(std::string_view text, SignalType& out) { return enum_parse(text, out, kSignalNames); }
+std::vector<std::string_view> enum_names(SignalType) { return enum_names_of(kSignalNames); }
+std::string_view to_string(Normalisation n) { return enum_to_string(n, kNormNames); }
+bool parse(std::string_view text, Normalisation& out) { return enum_parse(text, out, kNormNames); }
+std::vector<std::string_view> enum_names(Normalisation) { return enum_names_of(kNormNames); }
+
+void PyramidOptions::validate(Problems& problems, const std::string& path) const {
+  grid.validate(problems, path);
+  check_greater(problems, join_path(path, "wavelength_m"), wavelength_m, 0.0);
+  check_greater(problems, join_path(path, "frame_rate_hz"), frame_rate_hz, 0.0);
+  check_greater(problems, join_path(path, "lambda_over_d_diameter_m"), lambda_over_d_diameter_m, 0.0);
+  check_min(problems, join_path(path, "modulation_radius_lambda_over_d"), modulation_radius_lambda_over_d, 0.0);
+  if (!(modulation_points == -1 || modulation_points >= 1))
+    problems.add(join_path(path, "modulation_points"), value_text(modulation_points),
+                 "must be -1 (automatic) or >= 1: a modulated pyramid needs at least one modulation point");
+  check_greater(problems, join_path(path, "modulation_error_factor"), modulation_error_factor, 0.0);
+  if (!(fft_size == 0 || (fft_size >= 2 && fft_size % 2 == 0)))
+    problems.add(join_path(path, "fft_size"), value_text(fft_size), "must be 0 (automatic) or an even size >= 2");
+  check_greater(problems, join_path(path, "min_samples_per_lambda_over_d"), min_samples_per_lambda_over_d, 0.0);
+  if (field_stop != FieldStop::kNone)
+    check_greater(problems, join_path(path, "field_stop_size_lambda_over_d"), field_stop_size_lambda_over_d, 0.0);
+  if (!(face_shifts_px.empty() || face_shifts_px.size() == 2 * kFaces))
+    problems.add(join_path(path, "face_shifts_px"), value_text(face_shifts_px.size()) + " values",
+                 "must be empty or hold 8 values x1, y1, ..., x4, y4");
+  check_min(problems, join_path(path, "n_threads"), n_threads, 0);
+  noise.validate(problems, join_path(path, "noise"));
+}
+
+int resolved_modulation_points(const PyramidOptions& o) {
+  if (o.modulation_points > 0) return o.modulation_points;
+  if (o.modulation_radius_lambda_over_d <= 0.0) return 1;
+  const int n = kFaces * static_cast<int>(std::ceil(2.0 * units::kPi * o.modulation_radius_lambda_over_d / kFaces));
+  return std::max(n, kFaces);
+}
+
+PyramidLayout make_layout(const PyramidOptions& o) {
+  PyramidLayout l;
+  l.n_sub = o.grid.n_subapertures;
+  l.p = o.grid.pixels_per_subaperture;
+  l.n_pupil = l.n_sub * l.p;
+  l.pixel_m = o.grid.grid_span_m / l.n_pupil;
+  const double d_px = o.lambda_over_d_diameter_m / l.pixel_m;  // pupil pixels across D
+  if (o.fft_size == 0) {
+    const int guard = kAutoGuardSubapertures * l.p;
+    int n = std::max(2 * (l.n_pupil + guard), static_cast<int>(std::ceil(o.min_samples_per_lambda_over_d * d_px)));
+    while (!is_fft_friendly(n) || 2 * (n / 4) < l.n_pupil + guard ||
+           n - 2 * (n / 4) < l.n_pupil + guard)
+      ++n;
+    l.n_fft = n;
+  } else {
+    l.n_fft = o.fft_size;
+  }
+  l.image_shift = l.n_fft / 4;
+  l.pupil_offset = (l.n_fft - l.n_pupil) / 2;
+  l.samples_per_lambda_over_d = l.n_fft / d_px;
+  const int s = l.image_shift;
+  if (2 * s < l.n_pupil || l.n_fft - 2 * s < l.n_pupil)
+    throw ConfigError("wfs.fft_size: " + std::to_string(l.n_fft) +
+                      " is too small for the four pupil images (expected >= 2 x " + std::to_string(l.n_pupil) +
+                      " pupil pixels so that images of " + std::to_string(l.n_pupil) +
+                      " pixels shifted by N/4 do not overlap; use 0 for automatic)");
+  if (l.samples_per_lambda_over_d < o.min_samples_per_lambda_over_d)
+    throw ConfigError("wfs.fft_size: " + std::to_string(l.n_fft) + " gives " +
+                      std::to_string(l.samples_per_lambda_over_d) + " samples per lambda/D (expected >= " +
+                      std::to_string(o.min_samples_per_lambda_over_d) +
+                      ", wfs.min_samples_per_lambda_over_d; need N >= " +
+                      std::to_string(static_cast<int>(std::ceil(o.min_samples_per_lambda_over_d * d_px))) + ")");
+  for (int q = 0; q < kFaces; ++q) {
+    l.image_x0[q] = l.pupil_offset + kQuadrantSignX[q] * s;
+    l.image_y0[q] = l.pupil_offset + kQuadrantSignY[q] * s;
+  }
+  return l;
+}
+
+struct PyramidWfs::Impl {
+  linalg::Fft2f forward, backward;
+  std::complex<float>* buffer = nullptr;
+  std::vector<std::complex<float>> mask;                  // M / N^2, N x N
+  std::vector<std::vector<std::complex<float>>> phasors;  // per k: A exp(i (tilt_k + ramp)) on the pupil
+  std::vector<std::complex<float>> phase;                 // exp(i 2 pi opd / lambda) of the current frame
+  std::array<Eigen::ArrayXXf, 4> acc;                     // high-resolution image accumulators
+  Eigen::ArrayXXf full;                                   // full-plane accumulator (diagnostics)
+  Impl(int n, int n_threads)
+      : forward(n, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure, n_threads),
+        backward(n, 1, linalg::FftDirection::kBackward, linalg::FftPlanning::kMeasure, n_threads),
+        buffer(linalg::Fft2f::allocate(static_cast<std::size_t>(n) * n)) {}
+  ~Impl() { linalg::Fft2f::release(buffer); }
+  Impl(const Impl&) = delete;
+  Impl& operator=(const Impl&) = delete;
+};
+
+PyramidWfs::~PyramidWfs() = default;
+PyramidWfs::PyramidWfs(PyramidWfs&&) noexcept = default;
+PyramidWfs& PyramidWfs::operator=(PyramidWfs&&) noexcept = default;
+
+PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options) : options_(options), pupil_(pupil) {
+  Problems problems;
+  options_.validate(problems, "wfs");
+  problems.throw_if_any("pyramid WFS options");
+  layout_ = make_layout(options_);
+  const auto& l = layout_;
+  if (pupil.rows() != l.n_pupil || pupil.cols() != l.n_pupil)
+    throw DimensionMismatch(expected_got("PyramidWfs pupil", std::to_string(l.n_pupil) + "x" + std::to_string(l.n_pupil),
+                                         std::to_string(pupil.rows()) + "x" + std::to_string(pupil.cols()),
+                                         "sample the pupil on WfsGrid(options.grid).pupil_grid()"));
+  const int n = l.n_fft;
+  impl_ = std::make_unique<Impl>(n, options_.n_threads);
+
+  // Modulation: alpha_k = 2 pi r pixel_m / D (cos theta_k, sin theta_k), theta_k = 2 pi k / n_mod.
+  const int n_mod = resolved_modulation_points(options_);
+  const double r = options_.modulation_radius_lambda_over_d * options_.modulation_error_factor;
+  const double alpha = 2.0 * units::kPi * r * l.pixel_m / options_.lambda_over_d_diameter_m;
+  for (int k = 0; k < n_mod; ++k) {
+    const double theta = 2.0 * units::kPi * k / n_mod;
+    tilts_.emplace_back(alpha * std::cos(theta), alpha * std::sin(theta));
+    weights_.push_back(1.0 / n_mod);
+  }
+
+  // Focal-plane mask M = field stop x exp(i Phi), Phi = -2 pi (nu_x dx_q + nu_y dy_q) / N on face q.
+  impl_->mask.resize(static_cast<std::size_t>(n) * n);
+  const double fs_half = 0.5 * options_.field_stop_size_lambda_over_d * l.samples_per_lambda_over_d;
+  const double inv_n2 = 1.0 / (static_cast<double>(n) * n);
+  for (int fx = 0; fx < n; ++fx)
+    for (int fy = 0; fy < n; ++fy) {
+      const double vx = nu(fx, n), vy = nu(fy, n);
+      double stop = 1.0;
+      if (options_.field_stop == FieldStop::kRound) stop = (vx * vx + vy * vy <= fs_half * fs_half) ? 1.0 : 0.0;
+      if (options_.field_stop == FieldStop::kSquare) stop = (std::max(std::abs(vx), std::abs(vy)) <= fs_half) ? 1.0 : 0.0;
+      const int q = quadrant_of(vx > 0, vy > 0);
+      double dx = kQuadrantSignX[q] * l.image_shift, dy = kQuadrantSignY[q] * l.image_shift;
+      if (!options_.face_shifts_px.empty()) {
+        dx += options_.face_shifts_px[2 * q];
+        dy += options_.face_shifts_px[2 * q + 1];
+      }
+      const double phi = -2.0 * units::kPi * (vx * dx + vy * dy) / n;
+      impl_->mask[fy + static_cast<std::size_t>(n) * fx] =
+          std::complex<float>(std::polar(stop * inv_n2, phi));
+    }
+
+  // Per-point pupil phasors A exp(i (alpha_k . (x - c) + ramp)).
+  const double c = 0.5 * (l.n_pupil - 1);
+  impl_->phasors.assign(n_mod, std::vector<std::complex<float>>(static_cast<std::size_t>(l.n_pupil) * l.n_pupil));
+  for (int k = 0; k < n_mod; ++k)
+    for (int ix = 0; ix < l.n_pupil; ++ix)
+      for (int iy = 0; iy < l.n_pupil; ++iy) {
+        const double ph = tilts_[k].x() * (ix - c) + tilts_[k].y() * (iy - c) +
+                          ramp_phase_rad(l.pupil_offset + iy, l.pupil_offset + ix);
+        impl_->phasors[k][iy + static_cast<std::size_t>(l.n_pupil) * ix] =
+            std::complex<float>(std::polar(pupil_(iy, ix), ph));
+      }
+  impl_->phase.resize(static_cast<std::size_t>(l.n_pupil) * l.n_pupil);
+  for (auto& a : impl_->acc) a = Eigen::ArrayXXf::Zero(l.n_pupil, l.n_pupil);
+
+  // Photometry: photons through the collecting area sum(t) pixel^2; the model carries sum(t^2) units
+  // of intensity (Parseval), hence q = N_ph / sum(t^2).
+  const double area_m2 = pupil_.sum() * l.pixel_m * l.pixel_m;
+  photons_per_frame_ = options_.noise.zero_point_ph_s_m2 * std::pow(10.0, -0.4 * options_.noise.magnitude) *
+                       options_.noise.throughput * area_m2 / options_.frame_rate_hz;
+  const double energy = pupil_.square().sum();
+  if (!(energy > 0.0))
+    throw InvalidArgument(expected_got("PyramidWfs pupil", "a transmission map with some light", "an all-zero map"));
+  photon_scale_ = photons_per_frame_ / energy;
+  incident_per_sub_ = photon_scale_ * l.p * l.p;
+
+  compute_reference_and_valid();
+}
+
+geometry::SquareGrid PyramidWfs::pupil_grid() const { return {layout_.n_pupil, layout_.pixel_m}; }
+
+double PyramidWfs::ramp_phase_rad(int iy, int ix) const { return -units::kPi * (ix + iy) / layout_.n_fft; }
+
+void PyramidWfs::apply_optics(std::complex<float>* data) const {
+  const int n = layout_.n_fft;
+  for (int ix = 0; ix < n; ++ix)
+    for (int iy = 0; iy < n; ++iy)
+      data[iy + static_cast<std::size_t>(n) * ix] *= std::complex<float>(std::polar(1.0, ramp_phase_rad(iy, ix)));
+  impl_->forward.execute(data);
+  const std::size_t nn = static_cast<std::size_t>(n) * n;
+  for (std::size_t i = 0; i < nn; ++i) data[i] *= impl_->mask[i];
+  impl_->backward.execute(data);
+}
+
+void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
+  const auto& l = layout_;
+  const int n = l.n_fft, np = l.n_pupil;
+  const std::size_t nn = static_cast<std::size_t>(n) * n;
+  if (opd_m) {
+    if (opd_m->rows() != np || opd_m->cols() != np)
+      throw DimensionMismatch(expected_got("OPD map", std::to_string(np) + "x" + std::to_string(np),
+                                           std::to_string(opd_m->rows()) + "x" + std::to_string(opd_m->cols()),
+                                           "the OPD [m] must be sampled on the pupil grid"));
+    const double k0 = 2.0 * units::kPi / options_.wavelength_m;
+    for (int ix = 0; ix < np; ++ix)
+      for (int iy = 0; iy < np; ++iy)
+        impl_->phase[iy + static_cast<std::size_t>(np) * ix] =
+            std::complex<float>(std::polar(1.0, k0 * (*opd_m)(iy, ix)));
+  }
+  for (auto& a : impl_->acc) a.setZero();
+  impl_->full = Eigen::ArrayXXf::Zero(n, n);
+  std::complex<float>* buf = impl_->buffer;
+  for (int k = 0; k < n_modulation_points(); ++k) {
+    std::fill(buf, buf + nn, std::complex<float>(0.0f, 0.0f));
+    const auto& ph = impl_->phasors[k];
+    for (int ix = 0; ix < np; ++ix) {
+      std::complex<float>* col = buf + l.pupil_offset + static_cast<std::size_t>(n) * (l.pupil_offset + ix);
+      const std::complex<float>* a = ph.data() + static_cast<std::size_t>(np) * ix;
+      if (opd_m) {
+        const std::complex<float>* e = impl_->phase.data() + static_cast<std::size_t>(np) * ix;
+        for (int iy = 0; iy < np; ++iy) col[iy] = a[iy] * e[iy];
+      } else {
+        for (int iy = 0; iy < np; ++iy) col[iy] = a[iy];
+      }
+    }
+    impl_->forward.execute(buf);
+    for (std::size_t i = 0; i < nn; ++i) buf[i] *= impl_->mask[i];
+    impl_->backward.execute(buf);
+    const float w = static_cast<float>(weights_[k]);
+    Eigen::Map<Eigen::ArrayXXcf> out(buf, n, n);
+    impl_->full += w * out.abs2();
+  }
+  for (int q = 0; q < kFaces; ++q) impl_->acc[q] = impl_->full.block(l.image_y0[q], l.image_x0[q], np, np);
+}
+
+Eigen::ArrayXXd PyramidWfs::bin_images(const std::array<Eigen::ArrayXXf, 4>& acc) const {
+  const auto& l = layout_;
+  Eigen::ArrayXXd image = Eigen::ArrayXXd::Zero(2 * l.n_sub, 2 * l.n_sub);
+  for (int q = 0; q < kFaces; ++q) {
+    const int r0 = kQuadrantSignY[q] > 0 ? l.n_sub : 0, c0 = kQuadrantSignX[q] > 0 ? l.n_sub : 0;
+    for (int ix = 0; ix < l.n_pupil; ++ix)
+      for (int iy = 0; iy < l.n_pupil; ++iy) image(r0 + iy / l.p, c0 + ix / l.p) += acc[q](iy, ix);
+  }
+  return image * photon_scale_;
+}
+
+Eigen::ArrayXXd PyramidWfs::detector_image(const geometry::Map& opd_m) {
+  propagate_accumulate(&opd_m);
+  return bin_images(impl_->acc);
+}
+
+Eigen::ArrayXXd PyramidWfs::full_plane_intensity(const geometry::Map& opd_m) {
+  propagate_accumulate(&opd_m);
+  return impl_->full.cast<double>() * photon_scale_;
+}
+
+double PyramidWfs::quadrant_flux(const Eigen::ArrayXXd& image, int n_sub, int q, int iy, int ix) {
+  return image((kQuadrantSignY[q] > 0 ? n_sub : 0) + iy, (kQuadrantSignX[q] > 0 ? n_sub : 0) + ix);
+}
+
+void PyramidWfs::compute_reference_and_valid() {
+  propagate_accumulate(nullptr);
+  reference_image_ = bin_images(impl_->acc);
+  const int ns = layout_.n_sub;
+  const double thr = options_.grid.valid_subaperture_threshold * incident_per_sub_ / kFaces;
+  BoolMap valid = BoolMap::Constant(ns, ns, false);
+  for (int ix = 0; ix < ns; ++ix)
+    for (int iy = 0; iy < ns; ++iy)
+      for (int q = 0; q < kFaces; ++q)
+        if (quadrant_flux(reference_image_, ns, q, iy, ix) >= thr) valid(iy, ix) = true;
+  set_valid_subapertures(valid);
+}
+
+void PyramidWfs::set_valid_subapertures(const BoolMap& valid) {
+  const int ns = layout_.n_sub;
+  if (valid.rows() != ns || valid.cols() != ns)
+    throw DimensionMismatch(expected_got("valid subaperture mask", std::to_string(ns) + "x" + std::to_string(ns),
+                                         std::to_string(valid.rows()) + "x" + std::to_string(valid.cols())));
+  valid_ = valid;
+  valid_index_.clear();
+  for (int ix = 0; ix < ns; ++ix)
+    for (int iy = 0; iy < ns; ++iy)
+      if (valid_(iy, ix)) valid_index_.push_back(iy + ns * ix);
+  if (valid_index_.empty())
+    throw InvalidArgument(expected_got("valid subapertures", ">= 1", "0",
+                                       "the pupil images are dark: check the pupil and wfs.valid_subaperture_threshold"));
+  reference_ = raw_signals(reference_image_);
+}
+
+void PyramidWfs::set_reference_signals(const Eigen::VectorXd& reference) {
+  if (reference.size() != n_signals())
+    throw DimensionMismatch(expected_got("reference signals", std::to_string(n_signals()), std::to_string(reference.size())));
+  reference_ = reference;
+}
+
+int PyramidWfs::n_signals() const {
+  return (options_.signal == SignalType::kSlopes ? 2 : kFaces) * n_valid_subapertures();
+}
+
+Eigen::VectorXd PyramidWfs::raw_signals(const Eigen::ArrayXXd& image) const {
+  const int ns = layout_.n_sub, nv = n_valid_subapertures();
+  if (image.rows() != 2 * ns || image.cols() != 2 * ns)
+    throw DimensionMismatch(expected_got("detector image", std::to_string(2 * ns) + "x" + std::to_string(2 * ns),
+                                         std::to_string(image.rows()) + "x" + std::to_string(image.cols())));
+  double norm = incident_per_sub_;
+  if (options_.normalisation == Normalisation::kMeanFlux) {
+    double sum = 0.0;
+    for (int idx : valid_index_)
+      for (int q = 0; q < kFaces; ++q) sum += quadrant_flux(image, ns, q, idx % ns, idx / ns);
+    norm = sum / nv;
+  }
+  const double inv = norm > 0.0 ? 1.0 / norm : 0.0;
+  Eigen::VectorXd s(n_signals());
+  for (int v = 0; v < nv; ++v) {
+    const int iy = valid_index_[v] % ns, ix = valid_index_[v] / ns;
+    const double i1 = quadrant_flux(image, ns, 0, iy, ix), i2 = quadrant_flux(image, ns, 1, iy, ix);
+    const double i3 = quadrant_flux(image, ns, 2, iy, ix), i4 = quadrant_flux(image, ns, 3, iy, ix);
+    if (options_.signal == SignalType::kSlopes) {
+      s[v] = (i1 - i2 + i4 - i3) * inv;
+      s[nv + v] = (i1 + i2 - i3 - i4) * inv;
+    } else {
+      s[v] = i1 * inv;
+      s[nv + v] = i2 * inv;
+      s[2 * nv + v] = i3 * inv;
+      s[3 * nv + v] = i4 * inv;
+    }
+  }
+  return s;
+}
+
+Eigen::VectorXd PyramidWfs::signals(const Eigen::ArrayXXd& image) const { return raw_signals(image) - reference_; }
+
+void PyramidWfs::add_noise(Eigen::ArrayXXd& image, std::mt19937_64& rng) const {
+  if (!options_.noise.enabled) return;
+  const double f = std::sqrt(options_.noise.excess_noise_factor);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (Eigen::Index i = 0; i < image.size(); ++i) {
+    const double mean = std::max(image(i), 0.0);
+    double v = mean;
+    if (mean > 0.0) {
+      std::poisson_distribution<long long> poisson(mean);
+      // Excess noise: keep the mean, scale the photon-noise deviation by sqrt(F^2).
+      v = mean + f * (static_cast<double>(poisson(rng)) - mean);
+    }
+    if (options_.noise.read_noise_e > 0.0) v += options_.noise.read_noise_e * gauss(rng);
+    image(i) = v;
+  }
+}
+
+Eigen::VectorXd PyramidWfs::noise_variance() const {
+  const int ns = layout_.n_sub, nv = n_valid_subapertures();
+  const double fe = options_.noise.excess_noise_factor, ron2 = options_.noise.read_noise_e * options_.noise.read_noise_e;
+  double norm = incident_per_sub_;
+  if (options_.normalisation == Normalisation::kMeanFlux) {
+    double sum = 0.0;
+    for (int idx : valid_index_)
+      for (int q = 0; q < kFaces; ++q) sum += quadrant_flux(reference_image_, ns, q, idx % ns, idx / ns);
+    norm = sum / nv;
+  }
+  const double inv2 = 1.0 / (norm * norm);
+  Eigen::VectorXd var(n_signals());
+  for (int v = 0; v < nv; ++v) {
+    const int iy = valid_index_[v] % ns, ix = valid_index_[v] / ns;
+    double total = 0.0;
+    for (int q = 0; q < kFaces; ++q) {
+      const double iq = quadrant_flux(reference_image_, ns, q, iy, ix);
+      total += iq;
+      if (options_.signal == SignalType::kFullFrame) var[q * nv + v] = (fe * iq + ron2) * inv2;
+    }
+    if (options_.signal == SignalType::kSlopes) var[v] = var[nv + v] = (fe * total + kFaces * ron2) * inv2;
+  }
+  return var;
+}
+
+}  // namespace srtc::wfs
