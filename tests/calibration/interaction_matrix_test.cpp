@@ -1,0 +1,227 @@
+// Tests of the synthetic interaction matrix: fast vs brute force, push-pull, symmetry, filter.
+#include "srtc/calibration/interaction_matrix.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "srtc/core/error.hpp"
+#include "testing/sample_systems.hpp"
+
+namespace srtc::calibration {
+namespace {
+
+/// The fast method is exact; both run in single precision: agreement to ~1e-5 is expected and
+/// the requirement is 1e-3 (relative column error).
+constexpr double kRequiredAgreement = 1e-3;
+/// Symmetries hold to the single-precision rounding of the optical model.
+constexpr double kFloatTol = 1e-4;
+
+geometry::Map annulus(int n, double pixel_m, double r_out, double r_in, int sub = 8) {
+  geometry::Map m(n, n);
+  for (int ix = 0; ix < n; ++ix)
+    for (int iy = 0; iy < n; ++iy) {
+      int in = 0;
+      for (int a = 0; a < sub; ++a)
+        for (int b = 0; b < sub; ++b) {
+          const double x = (ix - 0.5 * (n - 1) + (a + 0.5) / sub - 0.5) * pixel_m;
+          const double y = (iy - 0.5 * (n - 1) + (b + 0.5) / sub - 0.5) * pixel_m;
+          const double r = std::hypot(x, y);
+          in += (r <= r_out && r >= r_in) ? 1 : 0;
+        }
+      m(iy, ix) = static_cast<double>(in) / (sub * sub);
+    }
+  return m;
+}
+
+/// A small annular system: 10 subapertures of 2 px over 8 m, r_mod = 3 lambda/D.
+struct Annular {
+  wfs::PyramidOptions options;
+  geometry::Map pupil;
+  std::unique_ptr<geometry::WfsGrid> grid;
+  std::unique_ptr<dm::VirtualDm> vdm;
+  std::unique_ptr<wfs::PyramidWfs> wfs;
+  explicit Annular(int n_sub = 10) {
+    options.grid.n_subapertures = n_sub;
+    options.grid.grid_span_m = 8.0;
+    options.grid.pixels_per_subaperture = 2;
+    options.lambda_over_d_diameter_m = 7.6;
+    options.modulation_radius_lambda_over_d = 3.0;
+    options.n_threads = 1;
+    const int n = n_sub * 2;
+    pupil = annulus(n, 8.0 / n, 3.8, 1.0);
+    grid = std::make_unique<geometry::WfsGrid>(options.grid);
+    vdm = std::make_unique<dm::VirtualDm>(*grid, pupil, dm::VdmOptions{});
+    wfs = std::make_unique<wfs::PyramidWfs>(pupil, options);
+  }
+};
+
+double max_relative_column_error(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  double e = 0.0;
+  for (Eigen::Index j = 0; j < a.cols(); ++j) e = std::max(e, (a.col(j) - b.col(j)).norm() / b.col(j).norm());
+  return e;
+}
+
+std::vector<int> all_actuators(const dm::VirtualDm& vdm) {
+  std::vector<int> a(vdm.n_valid());
+  for (int j = 0; j < vdm.n_valid(); ++j) a[j] = j;
+  return a;
+}
+
+TEST(InteractionMatrix, FastAgreesWithBruteForceOnTheElPupil) {
+  // The real ELT pupil (spiders, gaps, fractional edges): most actuators need edge corrections.
+  auto sys = testing::small_elt_16();
+  wfs::PyramidOptions o;
+  o.grid = sys->options.wfs;
+  o.n_threads = 1;
+  wfs::PyramidWfs w(sys->pupil_map, o);
+  const auto acts = all_actuators(sys->vdm);
+  ImReport report;
+  const Eigen::MatrixXd fast = interaction_columns(w, sys->vdm, acts, ImMethod::kFast, 2, {}, &report);
+  const Eigen::MatrixXd brute = interaction_columns(w, sys->vdm, acts, ImMethod::kBrute);
+  ASSERT_EQ(fast.rows(), w.n_signals());
+  ASSERT_EQ(fast.cols(), sys->vdm.n_valid());
+  EXPECT_GT(report.n_edge_actuators, 0);
+  const double err = max_relative_column_error(fast, brute);
+  EXPECT_LT(err, kRequiredAgreement);
+  RecordProperty("max_relative_column_error", std::to_string(err));
+}
+
+TEST(InteractionMatrix, FastAgreesWithBruteForceOnAnAnnulus) {
+  Annular a;
+  const auto acts = all_actuators(*a.vdm);
+  const Eigen::MatrixXd fast = interaction_columns(*a.wfs, *a.vdm, acts, ImMethod::kFast, 2);
+  const Eigen::MatrixXd brute = interaction_columns(*a.wfs, *a.vdm, acts, ImMethod::kBrute);
+  EXPECT_LT(max_relative_column_error(fast, brute), kRequiredAgreement);
+}
+
+TEST(InteractionMatrix, MirroredActuatorsGiveMirroredColumns) {
+  Annular a;
+  const auto& vdm = *a.vdm;
+  const Eigen::MatrixXd v2s = interaction_columns(*a.wfs, vdm, all_actuators(vdm), ImMethod::kFast, 2);
+  const int ns = a.wfs->layout().n_sub, nv = a.wfs->n_valid_subapertures(), side = vdm.n_side();
+  const auto& vi = a.wfs->valid_subaperture_indices();
+  auto as_map = [&](const Eigen::VectorXd& c, int b) {
+    Eigen::ArrayXXd m = Eigen::ArrayXXd::Zero(ns, ns);
+    for (int v = 0; v < nv; ++v) m(vi[v] % ns, vi[v] / ns) = c[b * nv + v];
+    return m;
+  };
+  auto find = [&](int ix, int iy) {
+    for (int j = 0; j < vdm.n_valid(); ++j)
+      if (vdm.grid_position(j) == Eigen::Vector2i(ix, iy)) return j;
+    return -1;
+  };
+  const double scale = v2s.cwiseAbs().maxCoeff();
+  int pairs = 0;
+  double err = 0.0;
+  for (int j = 0; j < vdm.n_valid(); ++j) {
+    const Eigen::Vector2i g = vdm.grid_position(j);
+    const int jx = find(side - 1 - g.x(), g.y());  // mirror across the y axis (x -> -x)
+    const int jy = find(g.x(), side - 1 - g.y());  // mirror across the x axis (y -> -y)
+    ASSERT_GE(jx, 0);
+    ASSERT_GE(jy, 0);
+    const Eigen::ArrayXXd sx = as_map(v2s.col(j), 0), sy = as_map(v2s.col(j), 1);
+    const Eigen::ArrayXXd mx = as_map(v2s.col(jx), 0), my = as_map(v2s.col(jx), 1);
+    const Eigen::ArrayXXd nx = as_map(v2s.col(jy), 0), ny = as_map(v2s.col(jy), 1);
+    for (int bx = 0; bx < ns; ++bx)
+      for (int by = 0; by < ns; ++by) {
+        err = std::max({err, std::abs(mx(by, bx) + sx(by, ns - 1 - bx)), std::abs(my(by, bx) - sy(by, ns - 1 - bx)),
+                        std::abs(nx(by, bx) - sx(ns - 1 - by, bx)), std::abs(ny(by, bx) + sy(ns - 1 - by, bx))});
+      }
+    ++pairs;
+  }
+  EXPECT_GT(pairs, 50);
+  EXPECT_LT(err, kFloatTol * scale);
+}
+
+TEST(InteractionMatrix, PushPullDiffersFromSingleSidedByTheSecondOrderTerm) {
+  Annular a;
+  auto& w = *a.wfs;
+  const auto& vdm = *a.vdm;
+  const double amp = vdm.options().push_amplitude_m;
+  const int np = w.layout().n_pupil;
+  auto signal = [&](int j, double c) {
+    geometry::Map opd = geometry::Map::Zero(np, np);
+    for (Eigen::SparseMatrix<double>::InnerIterator it(vdm.v2p(), j); it; ++it)
+      opd(it.row() % np, it.row() / np) = c * it.value();
+    return Eigen::VectorXd(w.signals(w.detector_image(opd)));
+  };
+  for (int j : {0, vdm.n_valid() / 3, vdm.n_valid() / 2}) {
+    const Eigen::VectorXd sp = signal(j, amp), sm = signal(j, -amp), sp2 = signal(j, 2 * amp), sm2 = signal(j, -2 * amp);
+    const Eigen::VectorXd push_pull = (sp - sm) / (2 * amp);
+    const Eigen::VectorXd single = sp / amp;  // s(0) = 0 after the reference subtraction
+    // single - push_pull = (s(a) + s(-a)) / (2a) = (a / 2) s'' + O(a^3); the same from +-2a is
+    // twice as large, so half of it predicts the difference up to O(a^3) terms.
+    const Eigen::VectorXd diff = single - push_pull;
+    const Eigen::VectorXd predicted = 0.5 * (sp2 + sm2) / (2 * 2 * amp);
+    EXPECT_GT(diff.norm(), 1e-4 * push_pull.norm()) << "the second-order term must be visible";
+    EXPECT_LT((diff - predicted).norm(), 0.1 * diff.norm());
+    EXPECT_LT(diff.norm(), 0.1 * push_pull.norm());
+    // The IM column is the push-pull difference.
+    const Eigen::MatrixXd col = interaction_columns(w, vdm, {j}, ImMethod::kFast, 1);
+    EXPECT_LT((col.col(0) - push_pull).norm(), kRequiredAgreement * push_pull.norm());
+  }
+}
+
+TEST(InteractionMatrix, PredictsTheSignalOfASmallVdmShape) {
+  // v2s c equals the WFS signal of the OPD v2p c in the linear regime: checks the scale (per
+  // metre of OPD) and the column order.
+  Annular a;
+  auto& w = *a.wfs;
+  const auto& vdm = *a.vdm;
+  const Eigen::MatrixXd v2s = interaction_columns(w, vdm, all_actuators(vdm), ImMethod::kFast, 2);
+  const double t = 0.02 * a.options.wavelength_m / a.options.lambda_over_d_diameter_m;  // rad
+  Eigen::VectorXd c(vdm.n_valid());
+  for (int j = 0; j < vdm.n_valid(); ++j) c[j] = t * vdm.position_m(j).x() + 0.5 * t * vdm.position_m(j).y();
+  const Eigen::VectorXd opd_vec = vdm.v2p() * c;
+  const int np = w.layout().n_pupil;
+  const geometry::Map opd = Eigen::Map<const Eigen::ArrayXXd>(opd_vec.data(), np, np);
+  const Eigen::VectorXd s = w.signals(w.detector_image(opd));
+  EXPECT_LT((v2s * c - s).norm(), 2e-2 * s.norm());
+}
+
+TEST(InteractionMatrix, NormFilterKeepsColumnsAboveTheThreshold) {
+  Annular a;
+  ImOptions o;
+  o.norm_threshold = 0.8;
+  const ImResult r = compute_interaction_matrix(*a.wfs, *a.vdm, o);
+  ASSERT_EQ(r.v2s.rows(), a.wfs->n_signals());
+  ASSERT_EQ(r.v2s.cols(), static_cast<Eigen::Index>(r.kept.size()));
+  EXPECT_LT(r.kept.size(), static_cast<std::size_t>(a.vdm->n_valid()));
+  EXPECT_GT(r.kept.size(), 0u);
+  for (std::size_t c = 0; c < r.kept.size(); ++c) {
+    EXPECT_GE(r.column_norms[r.kept[c]], 0.8 * r.report.median_column_norm);
+    EXPECT_DOUBLE_EQ(r.v2s.col(c).norm(), r.column_norms[r.kept[c]]);
+  }
+  int dropped = 0;
+  for (int j = 0; j < a.vdm->n_valid(); ++j)
+    if (r.column_norms[j] < 0.8 * r.report.median_column_norm) ++dropped;
+  EXPECT_EQ(dropped + static_cast<int>(r.kept.size()), a.vdm->n_valid());
+  EXPECT_EQ(r.reference.size(), a.wfs->n_signals());
+  EXPECT_EQ(r.report.n_kept, static_cast<int>(r.kept.size()));
+}
+
+TEST(InteractionMatrix, MismatchedGridsAreRefused) {
+  Annular a(10), b(12);
+  EXPECT_THROW(interaction_columns(*a.wfs, *b.vdm, {0}, ImMethod::kFast), DimensionMismatch);
+  EXPECT_THROW(interaction_columns(*a.wfs, *a.vdm, {a.vdm->n_valid()}, ImMethod::kFast), InvalidArgument);
+  ImOptions o;
+  o.norm_threshold = -1.0;
+  EXPECT_THROW(compute_interaction_matrix(*a.wfs, *a.vdm, o), ConfigError);
+}
+
+TEST(InteractionMatrix, CalibrationPupilIsTheEnvelopeOrTheActualPupil) {
+  auto sys = testing::small_elt_16();
+  ImOptions o;
+  const geometry::Map env = calibration_pupil(sys->options.pupil, sys->wfs, o);
+  o.pupil = CalibrationPupil::kActual;
+  const geometry::Map act = calibration_pupil(sys->options.pupil, sys->wfs, o);
+  EXPECT_EQ(env.rows(), sys->wfs.pupil_grid().n);
+  // The envelope has no spiders or gaps: it transmits at least as much everywhere.
+  EXPECT_GE((env - act).minCoeff(), -1e-9);
+  EXPECT_GT(env.sum(), act.sum());
+}
+
+}  // namespace
+}  // namespace srtc::calibration
