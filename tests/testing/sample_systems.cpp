@@ -1,4 +1,4 @@
-#include "sample_systems.hpp"
+#include "testing/sample_systems.hpp"
 
 #include <cmath>
 

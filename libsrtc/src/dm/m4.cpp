@@ -250,7 +250,7 @@ Eigen::SparseMatrix<double> M4::thin_plate_stiffness() const {
   std::vector<int> nb;
   for (Eigen::Index i = 0; i < n; ++i) {
     const Eigen::Vector2d pi = positions_.row(i).transpose();
-    Eigen::MatrixXd coef;  // 3 x n_nb: rows w_xx, w_yy, w_xy per unit neighbour value
+    Eigen::MatrixXd coef;  // 3 x n_nb: rows w_xx, w_xy, w_yy per unit neighbour value
     bool ok = false;
     for (double radius : kFitRadiiPitches) {
       nb.clear();
@@ -280,7 +280,7 @@ Eigen::SparseMatrix<double> M4::thin_plate_stiffness() const {
     Eigen::MatrixXd ops(3, m);
     ops.rightCols(m - 1) = coef;
     ops.col(0) = -coef.rowwise().sum();
-    const Eigen::RowVectorXd a = ops.row(0), b = ops.row(1), c = ops.row(2), l = a + b;
+    const Eigen::RowVectorXd a = ops.row(0), c = ops.row(1), b = ops.row(2), l = a + b;  // xx, xy, yy
     const Eigen::MatrixXd local =
         dp * area * (nu * l.transpose() * l + (1 - nu) * (a.transpose() * a + b.transpose() * b + 2 * c.transpose() * c));
     const auto node = [&](int k) { return k == 0 ? int(i) : nb[std::size_t(k - 1)]; };
