@@ -1,0 +1,203 @@
+// `srtc geometry CONFIG [--json] [--out DIR]`: the ELT pupil, PWFS grid, virtual DM and M4 of a
+// configuration, as a report (text or JSON) and, with --out, maps as FITS (and PNG when the io
+// module provides srtc/io/plot.hpp). README text: libsrtc/doc/readme/geometry.md.
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <sstream>
+
+#include "cli_common.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/dm/m4.hpp"
+#include "srtc/dm/virtual_dm.hpp"
+#include "srtc/geometry/pupil.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/json.hpp"
+#if __has_include("srtc/io/plot.hpp")
+#include "srtc/io/plot.hpp"
+#define SRTC_GEOMETRY_PNG 1
+#endif
+
+namespace srtc::cli {
+namespace {
+
+struct GeometryArgs {
+  std::string config_path;
+  std::string out_dir;
+};
+
+/// Pixels per M4 pitch in the actuator map written with --out.
+constexpr int kM4MapPixelsPerPitch = 4;
+/// ESO's stiffness files are in N/um (physics.md section 2): BUNIT 'N/um' is scaled to N/m.
+constexpr double kNPerUmToNPerM = 1e6;
+
+// M4 from the configuration: analytic parts, replaced by FITS data where m4.*_fits is set
+// (layouts in libsrtc/doc/m4_model.md section 5).
+dm::M4 load_m4(const dm::M4Options& o) {
+  std::optional<Eigen::MatrixX2d> positions;
+  std::optional<dm::InfluenceCube> cube;
+  std::optional<Eigen::SparseMatrix<double>> stiffness;
+  if (!o.positions_fits.empty()) {
+    const auto img = io::read_fits_image(o.positions_fits);
+    if (img.data.cols() != 2)
+      throw IoError(expected_got(o.positions_fits, "an n_act x 2 image (NAXIS1 = 2: x, y in metres on M1)",
+                                 std::to_string(img.data.rows()) + " x " + std::to_string(img.data.cols())));
+    positions = img.data;
+  }
+  if (!o.influence_fits.empty()) {
+    auto c = io::read_fits_cube(o.influence_fits);
+    dm::InfluenceCube ic;
+    ic.pixel_m = c.header.get_double("PIXSIZE");
+    ic.origin_m = {c.header.get_double("X0"), c.header.get_double("Y0")};
+    ic.maps = std::move(c.frames);
+    cube = std::move(ic);
+  }
+  if (!o.stiffness_fits.empty()) {
+    const auto img = io::read_fits_image(o.stiffness_fits);
+    const std::string unit = img.header.find_string("BUNIT").value_or("N/m");
+    double scale = 1.0;
+    if (unit == "N/um") scale = kNPerUmToNPerM;
+    else if (unit != "N/m") throw IoError(expected_got(o.stiffness_fits + " BUNIT", "'N/m' or 'N/um'", "'" + unit + "'"));
+    stiffness = (scale * img.data).sparseView();
+  }
+  if (!positions && !cube && !stiffness) return dm::M4(o);
+  return dm::M4(o, std::move(positions), std::move(cube), std::move(stiffness));
+}
+
+// Actuator map: each actuator a disc of radius pitch/4 with value 1 + petal, on a grid that holds M4.
+Eigen::MatrixXd m4_actuator_map(const dm::M4& m4) {
+  const double extent = 2.0 * m4.positions_m().rowwise().norm().maxCoeff() + 2 * m4.pitch_m();
+  const double pix = m4.pitch_m() / kM4MapPixelsPerPitch;
+  const geometry::SquareGrid g{static_cast<int>(std::ceil(extent / pix)), pix};
+  Eigen::MatrixXd map = Eigen::MatrixXd::Zero(g.n, g.n);
+  const double r = 0.25 * m4.pitch_m();
+  for (int a = 0; a < m4.n_actuators(); ++a) {
+    const double x = m4.positions_m()(a, 0), y = m4.positions_m()(a, 1);
+    const int ix0 = std::max(0, int(std::floor((x - r) / pix + 0.5 * (g.n - 1)))), ix1 = std::min(g.n - 1, int(std::ceil((x + r) / pix + 0.5 * (g.n - 1))));
+    const int iy0 = std::max(0, int(std::floor((y - r) / pix + 0.5 * (g.n - 1)))), iy1 = std::min(g.n - 1, int(std::ceil((y + r) / pix + 0.5 * (g.n - 1))));
+    for (int ix = ix0; ix <= ix1; ++ix)
+      for (int iy = iy0; iy <= iy1; ++iy)
+        if (std::hypot(g.x_m(ix) - x, g.y_m(iy) - y) <= r) map(iy, ix) = 1 + m4.petal()(a);
+  }
+  return map;
+}
+
+void write_map(const std::filesystem::path& dir, const std::string& name, const Eigen::MatrixXd& map, io::FitsHeader header,
+               double pixel_m, const std::string& title) {
+  header.set("PIXSIZE", pixel_m, "pixel size [m in the pupil]");
+  header.set("MAPNAME", name, "srtc geometry map");
+  io::write_fits_image((dir / (name + ".fits")).string(), map, header);
+#ifdef SRTC_GEOMETRY_PNG
+  io::write_png_map((dir / (name + ".png")).string(), map.array(), title, false);
+#else
+  (void)title;
+#endif
+}
+
+int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
+  const io::Config cfg = io::load_config(args.config_path);
+  const std::string hash = io::config_hash(cfg);
+  const geometry::ElPupil pupil(cfg.pupil);
+  const geometry::WfsGrid wfs(cfg.wfs.grid);
+  const geometry::SquareGrid grid = wfs.pupil_grid();
+  const geometry::Map pupil_map = pupil.sample(grid);
+  const auto valid = wfs.valid_subapertures(pupil_map);
+  const dm::VirtualDm vdm(wfs, pupil_map, cfg.vdm);
+  const dm::M4 m4 = load_m4(cfg.m4);
+  const int n_valid_sub = static_cast<int>(valid.count());
+  const double r_out_m4 = m4.positions_m().rowwise().norm().maxCoeff();
+  const double sampled_area = pupil_map.sum() * grid.pixel_m * grid.pixel_m;
+
+  if (!args.out_dir.empty()) {
+    const std::filesystem::path dir(args.out_dir);
+    std::filesystem::create_directories(dir);
+    const io::FitsHeader prov = io::provenance_header(io::make_provenance(hash));
+    write_map(dir, "pupil", pupil_map.matrix(), prov, grid.pixel_m, "ELT pupil transmission");
+    write_map(dir, "pupil_envelope", pupil.sample_envelope(grid).matrix(), prov, grid.pixel_m, "Pupil envelope");
+    write_map(dir, "petals", pupil.petal_labels(grid).cast<double>().matrix(), prov, grid.pixel_m, "Petal labels");
+    write_map(dir, "valid_subapertures", valid.cast<double>().matrix(), prov, wfs.subaperture_m(), "Valid subapertures");
+    // VDM: 2 = valid, 1 = rejected by the overlap threshold, on the (n+1)^2 actuator grid.
+    Eigen::MatrixXd vmap = Eigen::MatrixXd::Ones(vdm.n_side(), vdm.n_side());
+    for (int j = 0; j < vdm.n_valid(); ++j) vmap(vdm.grid_position(j).y(), vdm.grid_position(j).x()) = 2.0;
+    write_map(dir, "vdm_actuators", vmap, prov, wfs.subaperture_m(), "VDM actuators (2 valid, 1 rejected)");
+    write_map(dir, "m4_actuators", m4_actuator_map(m4), prov, m4.pitch_m() / kM4MapPixelsPerPitch, "M4 actuators (value 1 + petal)");
+    Eigen::MatrixXd pos(m4.n_actuators(), 2);
+    pos = m4.positions_m();
+    io::FitsHeader ph = prov;
+    ph.set("BUNIT", "m", "actuator x, y on M1 (M4 frame)");
+    io::write_fits_image((dir / "m4_positions.fits").string(), pos, ph);
+  }
+
+  if (global.json) {
+    io::Json j = io::Json::object();
+    j.set("config", args.config_path).set("config_hash", hash);
+    io::Json p = io::Json::object();
+    p.set("n_segments", pupil.n_segments())
+        .set("n_petals", pupil.n_petals())
+        .set("area_m2", pupil.area_m2())
+        .set("sampled_area_m2", sampled_area)
+        .set("petal_areas_m2", io::Json::array_of(pupil.petal_areas_m2()))
+        .set("outer_diameter_m", pupil.outer_diameter_m())
+        .set("central_obstruction_m", pupil.central_obstruction_diameter_m())
+        .set("nominal_diameter_m", cfg.pupil.nominal_diameter_m)
+        .set("segment_pitch_m", cfg.pupil.segment_pitch_m)
+        .set("rotation_deg", cfg.pupil.rotation_deg);
+    io::Json w = io::Json::object();
+    w.set("n_subapertures", wfs.n_subapertures())
+        .set("grid_span_m", cfg.wfs.grid.grid_span_m)
+        .set("subaperture_m", wfs.subaperture_m())
+        .set("valid_subaperture_threshold", cfg.wfs.grid.valid_subaperture_threshold)
+        .set("n_valid_subapertures", n_valid_sub)
+        .set("n_slopes", 2 * n_valid_sub)
+        .set("pupil_grid_pixels", grid.n)
+        .set("pupil_pixel_m", grid.pixel_m);
+    io::Json v = io::Json::object();
+    v.set("n_actuators", vdm.n_valid()).set("n_actuators_total", vdm.n_actuators_total()).set("valid_threshold", cfg.vdm.valid_threshold);
+    io::Json m = io::Json::object();
+    m.set("n_actuators", m4.n_actuators())
+        .set("n_petals", m4.n_petals())
+        .set("pitch_m", m4.pitch_m())
+        .set("outer_actuator_radius_m", r_out_m4)
+        .set("coupling", cfg.m4.coupling)
+        .set("plate_rigidity_n_m", m4.plate_rigidity_n_m())
+        .set("stiffness_nnz", static_cast<long long>(m4.stiffness_n_per_m().nonZeros()))
+        .set("layout", m4.generated_layout() ? "generated" : "data");
+    j.set("pupil", std::move(p)).set("wfs", std::move(w)).set("vdm", std::move(v)).set("m4", std::move(m));
+    if (!args.out_dir.empty()) j.set("out_dir", args.out_dir);
+    std::cout << j.dump(2) << "\n";
+  } else {
+    std::ostringstream os;
+    os << std::fixed << std::setprecision(3);
+    os << "Configuration " << args.config_path << " (hash " << hash << ")\n"
+       << "ELT pupil: " << pupil.n_segments() << " segments in " << pupil.n_petals() << " petals, area " << pupil.area_m2()
+       << " m^2 (sampled " << sampled_area << "), outer diameter " << pupil.outer_diameter_m()
+       << " m, central obstruction " << pupil.central_obstruction_diameter_m() << " m\n"
+       << "PWFS: " << wfs.n_subapertures() << " x " << wfs.n_subapertures() << " subapertures of " << wfs.subaperture_m()
+       << " m over " << cfg.wfs.grid.grid_span_m << " m; " << n_valid_sub << " valid (illumination >= "
+       << cfg.wfs.grid.valid_subaperture_threshold << "), " << 2 * n_valid_sub << " slopes; pupil grid " << grid.n << " x "
+       << grid.n << " px of " << grid.pixel_m << " m\n"
+       << "Virtual DM: " << vdm.n_valid() << " valid of " << vdm.n_actuators_total() << " actuators (overlap >= "
+       << cfg.vdm.valid_threshold << ")\n"
+       << "M4: " << m4.n_actuators() << " actuators in " << m4.n_petals() << " petals, pitch " << m4.pitch_m()
+       << " m, outer actuator radius " << r_out_m4 << " m, D_p " << m4.plate_rigidity_n_m() << " N m ("
+       << (m4.generated_layout() ? "generated layout" : "layout from data") << ")\n";
+    if (!args.out_dir.empty()) os << "Maps written to " << args.out_dir << "\n";
+    std::cout << os.str();
+  }
+  return kExitOk;
+}
+
+Registrar reg([](CLI::App& app, GlobalOptions& global) {
+  auto args = std::make_shared<GeometryArgs>();
+  auto* cmd = app.add_subcommand("geometry", "Report the pupil, PWFS grid, virtual DM and M4 of a configuration");
+  cmd->add_option("config", args->config_path, "Configuration file (YAML)")->required();
+  cmd->add_option("--out", args->out_dir, "Write the pupil, valid-subaperture, VDM and M4 actuator maps (FITS) into DIR");
+  cmd->callback([args, &global] { run_guarded(global, [&] { return run_geometry(*args, global); }); });
+});
+
+}  // namespace
+}  // namespace srtc::cli
