@@ -1,0 +1,144 @@
+// `srtc analyze --phase CUBE.fits --pupil PUPIL.fits --pixel-scale-m P [--unit nm] [--wavelength-m L]
+//  [--psf-size N] [--loop-hz F] [--n-zernike J] [--json OUT.json]`: AOSAT's metrics (PSF, PHS, TVC,
+// FRG, ZRN; libsrtc/doc/metrics.md) on residual wavefronts a user already has. The cube holds
+// the frames along NAXIS3 (NAXIS1 = x, NAXIS2 = y), the pupil is a 2-D mask or transmission map
+// of the same size. Frames are streamed into metrics::MetricsAccumulator.
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "cli_common.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/core/units.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/json.hpp"
+#include "srtc/metrics/metrics_accumulator.hpp"
+
+namespace {
+
+struct AnalyzeArgs {
+  std::string phase_path, pupil_path, json_path, unit = "nm";
+  double pixel_scale_m = 0.0;
+  double wavelength_m = 3.7e-6;  ///< METIS L band (MetricsOptions default).
+  int psf_size = 512;
+  double loop_hz = 1000.0;       ///< Frame rate of the cube (time axis of the report).
+  int n_zernike = 21;
+};
+
+/// Metres per unit of the cube; "rad" is phase at the analysis wavelength.
+double metres_per_unit(const std::string& unit, double wavelength_m) {
+  if (unit == "m") return 1.0;
+  if (unit == "um") return srtc::units::kMicrometre;
+  if (unit == "nm") return srtc::units::kNanometre;
+  if (unit == "rad") return wavelength_m / (2.0 * srtc::units::kPi);
+  throw srtc::InvalidArgument(srtc::expected_got("--unit", "m, um, nm or rad", unit));
+}
+
+srtc::io::Json curves(const std::vector<double>& mean, const std::vector<double>& mn, const std::vector<double>& mx) {
+  using srtc::io::Json;
+  Json j = Json::object();
+  j.set("mean", Json::array_of(mean)).set("min", Json::array_of(mn)).set("max", Json::array_of(mx));
+  return j;
+}
+
+srtc::io::Json to_json(const srtc::metrics::MetricsSummary& s, const AnalyzeArgs& a) {
+  using srtc::io::Json;
+  Json j = Json::object();
+  j.set("n_frames", Json(s.n_frames))
+      .set("wavelength_m", Json(s.wavelength_m))
+      .set("pixel_scale_m", Json(a.pixel_scale_m))
+      .set("loop_hz", Json(a.loop_hz))
+      .set("duration_s", Json(static_cast<double>(s.n_frames) / a.loop_hz))
+      .set("psf_pixel_mas", Json(s.psf_pixel_mas))
+      .set("strehl_peak", Json(s.strehl_peak))
+      .set("strehl_wavefront", Json(s.strehl_wavefront))
+      .set("tt_jitter_psf_mas", Json(s.tt_jitter_psf_mas))
+      .set("tt_q90_psf_mas", Json(s.tt_q90_psf_mas))
+      .set("tt_jitter_wf_mas", Json(s.tt_jitter_wf_mas))
+      .set("tt_q90_wf_mas", Json(s.tt_q90_wf_mas))
+      .set("wavefront_rms_nm", Json(s.wavefront_rms_nm));
+  Json frags = Json::array();
+  for (const auto& f : s.fragments) {
+    Json o = Json::object();
+    o.set("piston_mean_nm", Json(f.piston_mean_nm))
+        .set("piston_rms_nm", Json(f.piston_rms_nm))
+        .set("tip_mean_mas", Json(f.tip_mean_mas))
+        .set("tip_rms_mas", Json(f.tip_rms_mas))
+        .set("tilt_mean_mas", Json(f.tilt_mean_mas))
+        .set("tilt_rms_mas", Json(f.tilt_rms_mas))
+        .set("n_pixels", Json(f.n_pixels));
+    frags.push(std::move(o));
+  }
+  j.set("fragments", std::move(frags));
+  j.set("zernike_mean_nm", Json::array_of(s.zernike_mean_nm)).set("zernike_rms_nm", Json::array_of(s.zernike_rms_nm));
+  Json tvc = Json::object();
+  tvc.set("separation_arcsec", Json::array_of(s.tvc.separation_arcsec))
+      .set("nocor", curves(s.tvc.nocor_mean, s.tvc.nocor_min, s.tvc.nocor_max))
+      .set("icor", curves(s.tvc.icor_mean, s.tvc.icor_min, s.tvc.icor_max))
+      .set("raw_contrast", Json::array_of(s.tvc.raw_contrast))
+      .set("raw_contrast_icor", Json::array_of(s.tvc.raw_contrast_icor));
+  j.set("tvc", std::move(tvc));
+  return j;
+}
+
+int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
+  using namespace srtc;
+  const double to_m = metres_per_unit(a.unit, a.wavelength_m);
+  const io::FitsImage pupil = io::read_fits_image(a.pupil_path);
+  if (pupil.data.rows() != pupil.data.cols())
+    throw DimensionMismatch(expected_got("--pupil " + a.pupil_path, "a square map (NAXIS1 = NAXIS2)",
+                                         std::to_string(pupil.data.cols()) + " x " + std::to_string(pupil.data.rows())));
+  const io::FitsCube cube = io::read_fits_cube(a.phase_path);
+  const int n = static_cast<int>(pupil.data.rows());
+  metrics::MetricsOptions o;
+  o.wavelength_m = a.wavelength_m;
+  o.psf_size = a.psf_size;
+  o.n_zernike = a.n_zernike;
+  metrics::MetricsAccumulator acc(o, geometry::SquareGrid{n, a.pixel_scale_m}, pupil.data.array());
+  acc.reserve(static_cast<long>(cube.frames.size()));
+  const auto progress = cli::make_progress(global);
+  for (std::size_t k = 0; k < cube.frames.size(); ++k) {
+    const auto& f = cube.frames[k];
+    if (f.rows() != n || f.cols() != n)
+      throw DimensionMismatch(expected_got("--phase frame size", std::to_string(n) + " x " + std::to_string(n) + " (the pupil's)",
+                                           std::to_string(f.cols()) + " x " + std::to_string(f.rows())));
+    acc.add(f * to_m);
+    if (progress) progress("analyze", static_cast<double>(k + 1) / cube.frames.size());
+  }
+  if (acc.n_frames() == 0) throw IoError(expected_got("--phase " + a.phase_path, "at least one frame", "0"));
+  const auto s = acc.summary();
+  const std::string text = to_json(s, a).dump(2) + "\n";
+  if (!a.json_path.empty()) {
+    std::ofstream out(a.json_path);
+    if (!(out << text)) throw IoError("cannot write " + a.json_path);
+  }
+  if (global.json && a.json_path.empty()) {
+    std::cout << text;
+  } else {
+    std::cout << "frames " << s.n_frames << " at " << a.wavelength_m * 1e6 << " um: Strehl (peak) " << s.strehl_peak
+              << ", Strehl (wavefront) " << s.strehl_wavefront << ", wavefront rms " << s.wavefront_rms_nm
+              << " nm, tip-tilt jitter " << s.tt_jitter_wf_mas << " mas (wavefront), " << s.tt_jitter_psf_mas
+              << " mas (PSF), " << s.fragments.size() << " fragments\n";
+  }
+  return cli::kExitOk;
+}
+
+srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
+  auto args = std::make_shared<AnalyzeArgs>();
+  auto* cmd = app.add_subcommand("analyze", "AOSAT metrics (PSF, PHS, TVC, FRG, ZRN) of a residual wavefront cube");
+  cmd->add_option("--phase", args->phase_path, "Residual cube (FITS, frames along NAXIS3)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--pupil", args->pupil_path, "Pupil mask or transmission (FITS, same size)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--pixel-scale-m", args->pixel_scale_m, "Pupil pixel size [m]")->required()->check(CLI::PositiveNumber);
+  cmd->add_option("--unit", args->unit, "Unit of the cube: m, um, nm or rad (phase at the wavelength)")
+      ->check(CLI::IsMember({"m", "um", "nm", "rad"}));
+  cmd->add_option("--wavelength-m", args->wavelength_m, "Wavelength of the metrics [m]")->check(CLI::PositiveNumber);
+  cmd->add_option("--psf-size", args->psf_size, "PSF array side [px] (pupil zero-padded, centred)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--loop-hz", args->loop_hz, "Frame rate of the cube [Hz]")->check(CLI::PositiveNumber);
+  cmd->add_option("--n-zernike", args->n_zernike, "Zernike coefficients (Noll j = 1..J)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--json", args->json_path, "Write the metrics as JSON to this file");
+  cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_analyze(*args, global); }); });
+});
+
+}  // namespace
