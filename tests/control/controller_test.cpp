@@ -191,12 +191,12 @@ TEST(ModalController, PerModeGainsOverrideTtAndHo) {
   ctl.prepare(3);
   EXPECT_FLOAT_EQ(ctl.gain_p()(2), 0.3f);
   EXPECT_FLOAT_EQ(ctl.gain_i()(0), 0.4f);
-  ModalController defaults;
-  defaults.prepare(4);
-  EXPECT_FLOAT_EQ(defaults.gain_p()(1), 0.3f);   // TT
-  EXPECT_FLOAT_EQ(defaults.gain_i()(1), 0.29f);  // TT
-  EXPECT_FLOAT_EQ(defaults.gain_p()(2), 0.0f);   // HO
-  EXPECT_FLOAT_EQ(defaults.gain_i()(3), 0.45f);  // HO
+  ModalController defaults;  // basis order: 6 petal pistons, tip (6), tilt (7), KL modes
+  defaults.prepare(10);
+  EXPECT_FLOAT_EQ(defaults.gain_p()(6), 0.3f);   // TT
+  EXPECT_FLOAT_EQ(defaults.gain_i()(7), 0.29f);  // TT
+  EXPECT_FLOAT_EQ(defaults.gain_p()(2), 0.0f);   // HO (petal)
+  EXPECT_FLOAT_EQ(defaults.gain_i()(8), 0.45f);  // HO (KL)
   EXPECT_THROW(ctl.prepare(4), InvalidArgument);   // 3 per-mode gains for 4 modes
   ControllerOptions bad_tt;
   bad_tt.tt_modes = {0, 5};

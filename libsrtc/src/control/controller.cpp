@@ -46,7 +46,10 @@ void ModalController::prepare(int n_modes) {
   check_vector(options_.gain_i_per_mode, "gain_i_per_mode");
   gain_p_ = Eigen::VectorXf::Constant(n_modes, static_cast<float>(options_.ho_gain_p));
   gain_i_ = Eigen::VectorXf::Constant(n_modes, static_cast<float>(options_.ho_gain_i));
+  // With both per-mode vectors given the TT/HO gains are not used, nor are the TT indices.
+  const bool per_mode = !options_.gain_p_per_mode.empty() && !options_.gain_i_per_mode.empty();
   for (int j : options_.tt_modes) {
+    if (per_mode) break;
     if (j >= n_modes)
       throw InvalidArgument(expected_got("controller.tt_modes index", "< " + std::to_string(n_modes), std::to_string(j)));
     gain_p_(j) = static_cast<float>(options_.tt_gain_p);

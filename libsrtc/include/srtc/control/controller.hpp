@@ -34,8 +34,9 @@ struct ControllerOptions {
   /// time constant of 1000 frames (1 s at 1 kHz); the static error it leaves on a constant
   /// disturbance is (1 - gamma) / (1 - gamma + gI), 0.2 % for gI = 0.45.
   double leakage = 0.999;
-  /// Indices of the tip-tilt modes in the modal basis (they get the TT gains).
-  std::vector<int> tt_modes = {0, 1};
+  /// Indices of the tip-tilt modes in the modal basis (they get the TT gains). Default: the
+  /// order of basis::compute_kl_basis, 6 petal pistons (0-5), then tip (6) and tilt (7).
+  std::vector<int> tt_modes = {6, 7};
   /// Optional per-mode proportional gains (empty: TT/HO gains above; else one per mode).
   std::vector<double> gain_p_per_mode;
   /// Optional per-mode integral gains (empty: TT/HO gains above; else one per mode).
