@@ -127,7 +127,10 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
 
   const Eigen::SparseMatrix<double> h = sparse_columns(in.c2p, vis);  // H (visible columns)
   const Eigen::SparseMatrix<double> u = w.asDiagonal() * h;           // W H
-  const Eigen::MatrixXd delta = Eigen::MatrixXd(Eigen::SparseMatrix<double>(h.transpose() * u));  // Delta
+  // Delta is sparse (influence functions overlap only their neighbours): products use the sparse
+  // form; the dense copy is for the Cholesky of the specific modes.
+  const Eigen::SparseMatrix<double> delta_s = h.transpose() * u;
+  const Eigen::MatrixXd delta = Eigen::MatrixXd(delta_s);
   const Eigen::SparseMatrix<double> k_cols = sparse_columns(in.stiffness_n_per_m, vis);  // K(:, V)
   const Eigen::MatrixXd k_vv = dense_columns(in.stiffness_n_per_m, vis, true);
   Eigen::MatrixXd hht(nv, nv);
@@ -156,7 +159,7 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
       rep.specific_rms_residual = std::max(rep.specific_rms_residual, std::sqrt(r.dot(w.asDiagonal() * r) / tt));
     }
   }
-  const Eigen::MatrixXd gs = c.transpose() * delta * c / n_pup;  // small Gram matrix
+  const Eigen::MatrixXd gs = c.transpose() * (delta_s * c) / n_pup;  // small Gram matrix
   Eigen::LLT<Eigen::MatrixXd> llt(gs);
   if (llt.info() != Eigen::Success) {
     rep.status = Status::kNumericalIssue;
@@ -181,11 +184,14 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
       return out;
     }
     const Eigen::MatrixXd fb = chol_k.inverse();
-    pf = fb - c_spm * (multiply(c_spm, multiply(delta, fb), true, false) / n_pup);
+    // c_spm^T Delta F_B = (Delta c_spm)^T F_B (Delta symmetric).
+    const Eigen::MatrixXd dc = delta_s * c_spm;
+    pf = fb - c_spm * (multiply(dc, fb, true, false) / n_pup);
   } else {
-    pf = Eigen::MatrixXd::Identity(nv, nv) - c_spm * (c_spm.transpose() * delta) / n_pup;
+    const Eigen::MatrixXd dc = delta_s * c_spm;
+    pf = Eigen::MatrixXd::Identity(nv, nv) - c_spm * (dc.transpose() / n_pup);
   }
-  const Eigen::MatrixXd dpf = multiply(delta, pf);
+  const Eigen::MatrixXd dpf = delta_s * pf;
   Eigen::MatrixXd m = multiply(pf, dpf, true, false);
   m = 0.5 * (m + m.transpose()).eval();
   const linalg::SymmetricEigen seed = linalg::symmetric_eigen(m);
@@ -227,11 +233,22 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   out.kind[std::size_t(n_petals)] = ModeKind::kTip;
   out.kind[std::size_t(n_petals + 1)] = ModeKind::kTilt;
 
-  // 4. Diagnostics: C_mo = m2c^T HHt m2c / N^2 (the basis is orthonormal: Delta_B = N I).
-  const Eigen::MatrixXd c_mo = multiply(m2c_v, multiply(hht, m2c_v), true, false) / (n_pup * n_pup);
-  out.variance_m2 = c_mo.diagonal();
+  // 4. Diagnostics: C_mo = m2c^T HHt m2c / N^2 (the basis is orthonormal: Delta_B = N I). Its KL
+  // block is diag(Lambda) by construction, so only the n_spm rows of the specific modes are formed:
+  //   C_mo = [C_ss C_sk; C_sk^T diag(Lambda)],  C_s. = C_spm^T HHt [C_spm | KL] / N^2.
+  const Eigen::MatrixXd hc = multiply(hht, c_spm);
+  const Eigen::MatrixXd c_s = multiply(hc, m2c_v, true, false) / (n_pup * n_pup);  // n_spm x n_modes
+  out.variance_m2.resize(n_modes);
+  out.variance_m2.head(n_spm) = c_s.leftCols(n_spm).diagonal();
+  out.variance_m2.tail(n_kl) = kl.values.head(n_kl);
   const Eigen::MatrixXd f = k_cols * m2c_v;  // forces per unit mode [N per m rms], n_act x n_modes
-  out.rms_force_n = (multiply(f, c_mo).array() * f.array()).rowwise().sum().max(0.0).sqrt().matrix();
+  // diag(F C_mo F^T) = sum_k Lambda_k F_k^2 (KL) + F_s C_ss F_s^T + 2 F_s C_sk F_k^T (diagonals).
+  Eigen::ArrayXd force2 = (f.rightCols(n_kl).array().square().rowwise() * kl.values.head(n_kl).transpose().array())
+                              .rowwise().sum();
+  const Eigen::MatrixXd fs_c = f.leftCols(n_spm) * c_s;  // n_act x n_modes
+  force2 += (fs_c.leftCols(n_spm).array() * f.leftCols(n_spm).array()).rowwise().sum();
+  force2 += 2.0 * (fs_c.rightCols(n_kl).array() * f.rightCols(n_kl).array()).rowwise().sum();
+  out.rms_force_n = force2.max(0.0).sqrt().matrix();
   out.mode_rms_force_n = (out.variance_m2.array().max(0.0).sqrt() *
                           (f.colwise().norm().transpose().array() / std::sqrt(double(n_act))))
                              .matrix();
