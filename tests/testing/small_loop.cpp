@@ -79,6 +79,10 @@ sim::LoopInputs SmallLoop::loop_inputs() const {
   in.s2m = s2m;
   in.m2c = m2c;
   in.valid_subapertures = valid;
+  // The coarse M4 carries the thin-plate stiffness of the real shell with 30 x fewer actuators, so
+  // its forces per actuator are far above the real ones (2 N for 100 nm of low-order modes): the
+  // CCS measures forces but does not cut modes here (the CCS has its own tests).
+  in.ccs.cut_modes = false;
   return in;
 }
 

@@ -22,8 +22,11 @@ struct SmallLoopOptions {
   double modulation_lambda_over_d = 3.0;
   /// Reconstructor regularisation alpha (baseline 0.1).
   double alpha = 0.1;
-  /// r0 at 500 nm at zenith of the turbulence the reconstructor and the modes assume [m].
-  double r0_m = 0.157;
+  /// r0 at 500 nm at zenith of the turbulence (and of the priors of the reconstructor and the
+  /// modes) [m]. METIS has d / r0 = 0.44 m / 0.83 m = 0.5 at 2.2 um (median seeing, 30 deg); the
+  /// 16 x 16 system has d = 2.5 m, so the same d / r0 needs r0(2.2 um) = 5 m, i.e. r0 = 0.8 m at
+  /// 500 nm: the PWFS then works in the same (linear) regime as at full scale.
+  double r0_m = 0.8;
   double L0_m = 25.0;
   double zenith_deg = 30.0;
 };

@@ -36,8 +36,6 @@ void SimOptions::validate(Problems& problems, const std::string& path) const {
     problems.add(join_path(path, "warmup_frames"), value_text(warmup_frames),
                  "must be < validation.n_frames (" + value_text(n_frames) + ")");
   check_greater(problems, join_path(path, "science_wavelength_m"), science_wavelength_m, 0.0);
-  check_min(problems, join_path(path, "psf_size"), psf_size, 0);
-  if (psf_size % 2 != 0) problems.add(join_path(path, "psf_size"), value_text(psf_size), "must be even");
   m4_misregistration.validate(problems, join_path(path, "m4_misregistration"));
   check_range(problems, join_path(path, "true_m4_coupling"), true_m4_coupling, 0.0, 0.99);
   check_min(problems, join_path(path, "open_loop_frames"), open_loop_frames, 0);

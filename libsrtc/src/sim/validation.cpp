@@ -7,7 +7,6 @@
 
 #include "srtc/core/timer.hpp"
 #include "srtc/core/units.hpp"
-#include "sim/metrics_bridge.hpp"
 
 namespace srtc::sim {
 namespace {
@@ -42,7 +41,6 @@ class TimeSeries {
     petal.assign(n_petals, {});
     for (auto& p : petal) p.reserve(n_frames);
     petal_sum_.assign(n_petals, 0.0);
-    sum_ = geometry::Map::Zero(n, n);
   }
 
   void add(const geometry::Map& q, const geometry::Map& turbulence) {
@@ -60,14 +58,9 @@ class TimeSeries {
       if (petals_(i) > 0) petal_sum_[petals_(i) - 1] += w_(i) * q(i);
     for (int p = 0; p < n_petals_; ++p)
       petal[p].push_back(petal_weight_[p] > 0 ? (petal_sum_[p] / petal_weight_[p] - mean) * kNmPerM : 0.0);
-    sum_ += q;
     const double tm = (w_ * turbulence).sum() / sw;
     turb_var_sum_ += std::sqrt(std::max(0.0, (w_ * (turbulence - tm).square()).sum() / sw));
     ++frames_;
-  }
-  geometry::Map mean_nm() const {
-    if (frames_ == 0) return sum_;
-    return (sum_ / frames_ * kNmPerM) * (w_ > 0).cast<double>();
   }
   double open_loop_rms_nm() const { return frames_ ? turb_var_sum_ / frames_ * kNmPerM : 0.0; }
 
@@ -79,7 +72,7 @@ class TimeSeries {
   Eigen::ArrayXXi petals_;
   int n_petals_;
   double wavelength_m_;
-  geometry::Map x_, y_, sum_;
+  geometry::Map x_, y_;
   Eigen::Matrix3d plane_inverse_;
   std::vector<double> petal_weight_, petal_sum_;
   double turb_var_sum_ = 0;
@@ -97,22 +90,22 @@ std::string fmt(double v) {
 
 double ValidationResult::max_petal_piston_rms_nm() const {
   double m = 0;
-  for (const auto& f : fragments) m = std::max(m, f.piston_rms_nm);
+  for (const auto& f : metrics.fragments) m = std::max(m, f.piston_rms_nm);
   return m;
 }
 
 void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
   r.failures.clear();
-  if (t.min_strehl > 0 && !(r.strehl_peak >= t.min_strehl))
-    r.failures.push_back("strehl_peak " + fmt(r.strehl_peak) + " < validation.thresholds.min_strehl " + fmt(t.min_strehl));
+  if (t.min_strehl > 0 && !(r.metrics.strehl_peak >= t.min_strehl))
+    r.failures.push_back("strehl_peak " + fmt(r.metrics.strehl_peak) + " < validation.thresholds.min_strehl " + fmt(t.min_strehl));
   if (t.max_petal_piston_nm > 0 && !(r.max_petal_piston_rms_nm() <= t.max_petal_piston_nm))
     r.failures.push_back("petal piston rms " + fmt(r.max_petal_piston_rms_nm()) +
                          " nm > validation.thresholds.max_petal_piston_nm " + fmt(t.max_petal_piston_nm));
-  if (t.max_wavefront_rms_nm > 0 && !(r.wavefront_rms_nm <= t.max_wavefront_rms_nm))
-    r.failures.push_back("wavefront_rms_nm " + fmt(r.wavefront_rms_nm) + " > validation.thresholds.max_wavefront_rms_nm " +
+  if (t.max_wavefront_rms_nm > 0 && !(r.metrics.wavefront_rms_nm <= t.max_wavefront_rms_nm))
+    r.failures.push_back("wavefront_rms_nm " + fmt(r.metrics.wavefront_rms_nm) + " > validation.thresholds.max_wavefront_rms_nm " +
                          fmt(t.max_wavefront_rms_nm));
-  if (t.max_tt_jitter_mas > 0 && !(r.tt_jitter_wf_mas <= t.max_tt_jitter_mas))
-    r.failures.push_back("tt_jitter_wf_mas " + fmt(r.tt_jitter_wf_mas) + " > validation.thresholds.max_tt_jitter_mas " +
+  if (t.max_tt_jitter_mas > 0 && !(r.metrics.tt_jitter_wf_mas <= t.max_tt_jitter_mas))
+    r.failures.push_back("tt_jitter_wf_mas " + fmt(r.metrics.tt_jitter_wf_mas) + " > validation.thresholds.max_tt_jitter_mas " +
                          fmt(t.max_tt_jitter_mas));
   const double dropped = r.ccs.frames > 0 ? double(r.ccs.dropped_frames) / r.ccs.frames : 0.0;
   if (t.max_dropped_fraction >= 0 && dropped > t.max_dropped_fraction)
@@ -122,6 +115,7 @@ void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
 }
 
 ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
+                                const metrics::MetricsOptions& metrics_options,
                                 const std::function<void(const geometry::Map&)>& dump, const FrameProgress& progress) {
   Problems problems;
   options.validate(problems, "validation");
@@ -136,7 +130,10 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   const int measured = options.n_frames - options.warmup_frames;
   const int n_petals = loop.petal_labels().maxCoeff();
   TimeSeries series(loop.pupil(), loop.petal_labels(), n_petals, loop.grid(), options.science_wavelength_m, measured);
-  MetricsBridge metrics(loop, options);
+  metrics::MetricsOptions mo = metrics_options;
+  mo.wavelength_m = options.science_wavelength_m;
+  metrics::MetricsAccumulator metrics(mo, loop.grid(), loop.pupil());
+  metrics.reserve(measured);
   Eigen::VectorXd modal_sum = Eigen::VectorXd::Zero(loop.n_modes());
   long modal_frames = 0;
 
@@ -166,11 +163,10 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.tip_mas_t = std::move(series.tip);
   r.tilt_mas_t = std::move(series.tilt);
   r.petal_piston_nm_t = std::move(series.petal);
-  r.mean_residual_nm = series.mean_nm();
   r.open_loop_rms_nm = series.open_loop_rms_nm();
   r.modal_variance_nm2 = modal_frames > 0 ? Eigen::VectorXd(modal_sum / modal_frames * kNmPerM * kNmPerM)
                                           : Eigen::VectorXd();
-  metrics.finish(r);
+  r.metrics = metrics.summary();
   apply_thresholds(options.thresholds, r);
   return r;
 }

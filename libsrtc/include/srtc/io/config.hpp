@@ -9,11 +9,19 @@
 #include <string>
 #include <string_view>
 
+#include "srtc/atmos/atmosphere.hpp"
+#include "srtc/basis/kl_basis.hpp"
+#include "srtc/calibration/interaction_matrix.hpp"
+#include "srtc/control/ccs.hpp"
+#include "srtc/control/controller.hpp"
 #include "srtc/core/problems.hpp"
 #include "srtc/dm/m4.hpp"
+#include "srtc/fitting/fitting.hpp"
 #include "srtc/dm/virtual_dm.hpp"
 #include "srtc/geometry/misregistration.hpp"
 #include "srtc/geometry/pupil.hpp"
+#include "srtc/reconstruction/mmse_reconstructor.hpp"
+#include "srtc/sim/closed_loop.hpp"
 #include "srtc/wfs/pyramid_options.hpp"
 
 namespace srtc::io {
@@ -25,6 +33,14 @@ struct Config {
   dm::VdmOptions vdm;
   dm::M4Options m4;
   geometry::Misregistration m4_misregistration;
+  reconstruction::MmseOptions reconstruction;
+  basis::KlOptions basis;
+  calibration::ImOptions calibration;
+  fitting::FittingOptions fitting;
+  sim::SimOptions validation;
+  atmos::AtmosphereOptions atmosphere;
+  control::ControllerOptions controller;
+  control::CcsOptions ccs;
 
   template <class V>
   void visit_fields(V& v) {
@@ -34,6 +50,14 @@ struct Config {
     v.section("vdm", vdm, "Virtual Fried DM used for reconstruction.");
     v.section("m4", m4, "ELT M4 adaptive mirror.");
     v.section("m4_misregistration", m4_misregistration, "M4 mis-registration relative to the PWFS grid.");
+    v.section("reconstruction", reconstruction, "MMSE reconstructor on the virtual DM (step i).");
+    v.section("basis", basis, "Force-aware KL modal basis of M4.");
+    v.section("calibration", calibration, "Synthetic interaction matrix of the virtual DM.");
+    v.section("fitting", fitting, "Regularised fit of the VDM wavefront onto the M4 modes (step ii).");
+    v.section("validation", validation, "Closed-loop validation of a CM (srtc validate).");
+    v.section("atmosphere", atmosphere, "Turbulence of the validation loop (ESO-258292 profiles, frozen flow).");
+    v.section("controller", controller, "Modal PI controller of the validation loop (gains, leakage, delay).");
+    v.section("ccs", ccs, "CCS saturation management of M4 (gap, speed, force limits).");
   }
   /// Checks every section; adds one Problem per violated rule.
   void validate(Problems& problems) const;

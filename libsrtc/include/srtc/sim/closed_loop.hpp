@@ -71,11 +71,8 @@ struct SimOptions {
   /// a closure period; 200 frames (0.2 s at 1 kHz) is several times the closed-loop time constant
   /// at gain 0.45.
   int warmup_frames = 200;
-  /// Science wavelength [m] (L band, 3.7 um).
+  /// Science wavelength [m] (L band, 3.7 um); replaces metrics.wavelength_m in a validation.
   double science_wavelength_m = 3.7e-6;
-  /// Side of the science PSF array [pixels]; 0 = automatic (twice the pupil grid, rounded up to
-  /// an even size), i.e. Nyquist sampling of lambda / grid span.
-  int psf_size = 0;
   /// Pupil angle of the simulated telescope, added to pupil.rotation_deg [deg, counter-clockwise].
   /// M4 co-rotates with the pupil. The CM's own angle may differ: that is the test.
   double rotation_deg = 0.0;
@@ -107,7 +104,6 @@ struct SimOptions {
     v.field("n_frames", n_frames, "Frames simulated.");
     v.field("warmup_frames", warmup_frames, "First frames excluded from the metrics.");
     v.field("science_wavelength_m", science_wavelength_m, "Science wavelength [m].");
-    v.field("psf_size", psf_size, "Science PSF array side [px] (0 = twice the pupil grid).");
     v.field("rotation_deg", rotation_deg, "Simulated pupil angle added to pupil.rotation_deg [deg].");
     v.field("use_config_misregistration", use_config_misregistration,
             "Simulate M4 with the configuration's m4_misregistration (false: validation.m4_misregistration).");

@@ -10,31 +10,17 @@
 //                    angle of the wavefront [mas]: t [m/m] x 206264806 mas/rad
 //   petal(k, p)    = mean of q over petal p minus the mean over the pupil [nm]
 // The summary statistics (Strehl from the long-exposure PSF, TVC, fragments, Zernike) come from
-// the metrics module with AOSAT's definitions.
+// the metrics module (metrics::MetricsAccumulator) with AOSAT's definitions.
 #include <Eigen/Core>
 #include <functional>
 #include <string>
 #include <vector>
 
 #include "srtc/control/ccs.hpp"
+#include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/sim/closed_loop.hpp"
 
 namespace srtc::sim {
-
-/// Per-fragment statistics (FRG), AOSAT definitions (metrics module).
-struct FragmentSummary {
-  double piston_mean_nm = 0, piston_rms_nm = 0;
-  double tip_mean_mas = 0, tip_rms_mas = 0, tilt_mean_mas = 0, tilt_rms_mas = 0;
-  int n_pixels = 0;
-};
-
-/// Temporal variance contrast versus separation (no coronagraph and ideal coronagraph).
-struct TvcCurves {
-  std::vector<double> separation_arcsec;
-  std::vector<double> nocor_mean, nocor_min, nocor_max;
-  std::vector<double> icor_mean, icor_min, icor_max;
-  std::vector<double> raw_contrast;  ///< Radial mean of the long-exposure PSF / its peak.
-};
 
 struct ValidationResult {
   // ---- Run
@@ -45,20 +31,8 @@ struct ValidationResult {
   double frames_per_second = 0;     ///< Simulation speed (wall clock).
   FrameProfile profile;
 
-  // ---- AOSAT metrics (metrics module)
-  double strehl_peak = 0;           ///< Long-exposure PSF peak / perfect PSF peak.
-  double strehl_wavefront = 0;      ///< Mean over frames of exp(-sigma^2).
-  double tt_jitter_psf_mas = 0, tt_q90_psf_mas = 0;
-  double tt_jitter_wf_mas = 0, tt_q90_wf_mas = 0;
-  double wavefront_rms_nm = 0;      ///< Mean over frames of the wavefront rms.
-  std::vector<FragmentSummary> fragments;
-  std::vector<double> zernike_mean_nm, zernike_rms_nm;  ///< Noll order from j = 1.
-  TvcCurves tvc;
-
-  // ---- Images
-  Eigen::ArrayXXd long_exposure_psf;   ///< Normalised to the perfect PSF's peak (psf_size^2).
-  double psf_pixel_mas = 0;            ///< PSF pixel [mas].
-  Eigen::ArrayXXd mean_residual_nm;    ///< Mean science residual over frames [nm] (0 outside the pupil).
+  // ---- AOSAT metrics (metrics module: PSF, PHS, TVC, FRG, ZRN; doc/metrics.md)
+  metrics::MetricsSummary metrics;
   Eigen::ArrayXXd pupil;               ///< Simulated pupil transmission.
 
   // ---- Time series (after the warm-up)
@@ -85,10 +59,12 @@ void apply_thresholds(const ThresholdOptions& thresholds, ValidationResult& resu
 /// Progress: frames done, total.
 using FrameProgress = std::function<void(long done, long total)>;
 
-/// Runs options.n_frames frames of the loop, accumulates the metrics after options.warmup_frames,
-/// fills the result and applies the thresholds. `dump` (optional) is called with every science
+/// Runs options.n_frames frames of the loop, accumulates the metrics (metrics_options, with
+/// wavelength_m replaced by options.science_wavelength_m) after options.warmup_frames, fills the
+/// result and applies the thresholds. `dump` (optional) is called with every science
 /// residual after the warm-up (e.g. to write the residual cube) [m].
 ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
+                                const metrics::MetricsOptions& metrics_options,
                                 const std::function<void(const geometry::Map&)>& dump = {},
                                 const FrameProgress& progress = {});
 

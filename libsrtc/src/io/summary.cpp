@@ -1,0 +1,156 @@
+#include "srtc/io/summary.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "srtc/io/atomic_file.hpp"
+#include "io/summary_plots.hpp"
+
+namespace srtc::io {
+namespace {
+
+Json vec(const std::vector<double>& v) { return Json::array_of(v); }
+Json vec(const Eigen::VectorXd& v) {
+  Json a = Json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push(Json(v[i]));
+  return a;
+}
+
+std::string line(const std::string& key, double value, int precision = 5) {
+  std::ostringstream os;
+  os.precision(precision);
+  os << key;
+  for (std::size_t i = key.size(); i < 34; ++i) os << ' ';
+  os << value << "\n";
+  return os.str();
+}
+
+}  // namespace
+
+Json summary_json(const sim::ValidationResult& r, const Json& run) {
+  Json j = Json::object();
+  j.set("passed", r.passed);
+  Json failures = Json::array();
+  for (const auto& f : r.failures) failures.push(Json(f));
+  j.set("failures", failures);
+  j.set("run", run);
+  j.set("n_frames", r.n_frames);
+  j.set("warmup_frames", r.warmup_frames);
+  j.set("science_wavelength_m", r.science_wavelength_m);
+  j.set("rotation_deg", r.rotation_deg);
+  j.set("frames_per_second", r.frames_per_second);
+  j.set("strehl_peak", r.metrics.strehl_peak);
+  j.set("strehl_wavefront", r.metrics.strehl_wavefront);
+  j.set("tt_jitter_psf_mas", r.metrics.tt_jitter_psf_mas);
+  j.set("tt_q90_psf_mas", r.metrics.tt_q90_psf_mas);
+  j.set("tt_jitter_wf_mas", r.metrics.tt_jitter_wf_mas);
+  j.set("tt_q90_wf_mas", r.metrics.tt_q90_wf_mas);
+  j.set("wavefront_rms_nm", r.metrics.wavefront_rms_nm);
+  j.set("open_loop_rms_nm", r.open_loop_rms_nm);
+  j.set("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm());
+  Json frg = Json::array();
+  for (const auto& f : r.metrics.fragments) {
+    Json o = Json::object();
+    o.set("piston_mean_nm", f.piston_mean_nm).set("piston_rms_nm", f.piston_rms_nm);
+    o.set("tip_mean_mas", f.tip_mean_mas).set("tip_rms_mas", f.tip_rms_mas);
+    o.set("tilt_mean_mas", f.tilt_mean_mas).set("tilt_rms_mas", f.tilt_rms_mas);
+    o.set("n_pixels", f.n_pixels);
+    frg.push(o);
+  }
+  j.set("fragments", frg);
+  j.set("zernike_mean_nm", vec(r.metrics.zernike_mean_nm));
+  j.set("zernike_rms_nm", vec(r.metrics.zernike_rms_nm));
+  Json tvc = Json::object();
+  tvc.set("separation_arcsec", vec(r.metrics.tvc.separation_arcsec));
+  Json nocor = Json::object(), icor = Json::object();
+  nocor.set("mean", vec(r.metrics.tvc.nocor_mean)).set("min", vec(r.metrics.tvc.nocor_min)).set("max", vec(r.metrics.tvc.nocor_max));
+  icor.set("mean", vec(r.metrics.tvc.icor_mean)).set("min", vec(r.metrics.tvc.icor_min)).set("max", vec(r.metrics.tvc.icor_max));
+  tvc.set("nocor", nocor).set("icor", icor).set("raw_contrast", vec(r.metrics.tvc.raw_contrast));
+  j.set("tvc", tvc);
+  j.set("modal_variance_nm2", vec(r.modal_variance_nm2));
+  Json ccs = Json::object();
+  ccs.set("frames", r.ccs.frames).set("scaled_frames", r.ccs.scaled_frames).set("cut_frames", r.ccs.cut_frames);
+  ccs.set("dropped_frames", r.ccs.dropped_frames).set("max_modes_cut", r.ccs.max_modes_cut);
+  ccs.set("max_force_n", r.ccs.max_force_n).set("max_requested_force_n", r.ccs.max_requested_force_n);
+  ccs.set("max_gap_m", r.ccs.max_gap_m).set("max_speed_m_per_s", r.ccs.max_speed_m_per_s);
+  j.set("ccs", ccs);
+  Json prof = Json::object();
+  const double nf = std::max<long>(1, r.profile.frames);
+  prof.set("atmosphere_ms", 1e3 * r.profile.atmosphere_s / nf).set("mirror_ms", 1e3 * r.profile.mirror_s / nf);
+  prof.set("wfs_ms", 1e3 * r.profile.wfs_s / nf).set("cm_ms", 1e3 * r.profile.cm_s / nf);
+  prof.set("control_ms", 1e3 * r.profile.control_s / nf).set("ccs_ms", 1e3 * r.profile.ccs_s / nf);
+  prof.set("modal_ms", 1e3 * r.profile.modal_s / nf).set("metrics_ms", 1e3 * r.profile.observers_s / nf);
+  j.set("profile_per_frame", prof);
+  Json ts = Json::object();
+  ts.set("strehl", vec(r.strehl_t)).set("tip_mas", vec(r.tip_mas_t)).set("tilt_mas", vec(r.tilt_mas_t));
+  Json pp = Json::array();
+  for (const auto& p : r.petal_piston_nm_t) pp.push(vec(p));
+  ts.set("petal_piston_nm", pp);
+  j.set("time_series", ts);
+  return j;
+}
+
+std::string summary_text(const sim::ValidationResult& r, const Json& run) {
+  std::ostringstream os;
+  os << "srtc validation summary\n";
+  if (run.kind() == Json::Kind::kObject && run.size() > 0) os << "run: " << run.dump(0) << "\n";
+  os << line("frames (warm-up excluded)", r.n_frames - r.warmup_frames) << line("warmup_frames", r.warmup_frames)
+     << line("science_wavelength_um", r.science_wavelength_m * 1e6) << line("pupil_rotation_deg", r.rotation_deg)
+     << line("frames_per_second", r.frames_per_second, 4) << "\n"
+     << line("strehl_peak", r.metrics.strehl_peak) << line("strehl_wavefront", r.metrics.strehl_wavefront)
+     << line("wavefront_rms_nm", r.metrics.wavefront_rms_nm) << line("open_loop_rms_nm", r.open_loop_rms_nm)
+     << line("tt_jitter_psf_mas", r.metrics.tt_jitter_psf_mas) << line("tt_q90_psf_mas", r.metrics.tt_q90_psf_mas)
+     << line("tt_jitter_wf_mas", r.metrics.tt_jitter_wf_mas) << line("tt_q90_wf_mas", r.metrics.tt_q90_wf_mas)
+     << line("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm()) << "\n";
+  for (std::size_t i = 0; i < r.metrics.fragments.size(); ++i) {
+    const auto& f = r.metrics.fragments[i];
+    std::ostringstream k;
+    k << "fragment " << i + 1 << " piston mean/rms nm";
+    os << k.str();
+    for (std::size_t c = k.str().size(); c < 34; ++c) os << ' ';
+    os << f.piston_mean_nm << " / " << f.piston_rms_nm << "  (tip rms " << f.tip_rms_mas << " mas, tilt rms "
+       << f.tilt_rms_mas << " mas, " << f.n_pixels << " px)\n";
+  }
+  if (!r.metrics.zernike_rms_nm.empty()) {
+    os << "zernike rms nm (Noll 1..)         ";
+    for (std::size_t i = 0; i < std::min<std::size_t>(r.metrics.zernike_rms_nm.size(), 11); ++i) os << r.metrics.zernike_rms_nm[i] << " ";
+    os << "\n";
+  }
+  if (!r.metrics.tvc.separation_arcsec.empty()) {
+    // TVC at a few separations (nearest sample).
+    for (double sep : {0.1, 0.2, 0.5}) {
+      std::size_t best = 0;
+      for (std::size_t i = 0; i < r.metrics.tvc.separation_arcsec.size(); ++i)
+        if (std::abs(r.metrics.tvc.separation_arcsec[i] - sep) < std::abs(r.metrics.tvc.separation_arcsec[best] - sep)) best = i;
+      std::ostringstream k;
+      k << "tvc nocor/icor at " << r.metrics.tvc.separation_arcsec[best] << "\"";
+      os << k.str();
+      for (std::size_t c = k.str().size(); c < 34; ++c) os << ' ';
+      os << (best < r.metrics.tvc.nocor_mean.size() ? r.metrics.tvc.nocor_mean[best] : NAN) << " / "
+         << (best < r.metrics.tvc.icor_mean.size() ? r.metrics.tvc.icor_mean[best] : NAN) << "\n";
+    }
+  }
+  os << "\nCCS\n"
+     << line("frames", r.ccs.frames) << line("scaled_frames", r.ccs.scaled_frames) << line("cut_frames", r.ccs.cut_frames)
+     << line("dropped_frames", r.ccs.dropped_frames) << line("max_modes_cut", r.ccs.max_modes_cut)
+     << line("max_force_n", r.ccs.max_force_n) << line("max_requested_force_n", r.ccs.max_requested_force_n)
+     << line("max_gap_um", r.ccs.max_gap_m * 1e6) << line("max_speed_m_per_s", r.ccs.max_speed_m_per_s) << "\n";
+  os << "verdict: " << (r.passed ? "PASSED" : "FAILED") << "\n";
+  for (const auto& f : r.failures) os << "  " << f << "\n";
+  return os.str();
+}
+
+std::vector<std::string> write_summary(const std::string& dir, const sim::ValidationResult& r, const Json& run) {
+  create_directories(dir);
+  std::vector<std::string> written;
+  const std::filesystem::path d(dir);
+  write_text_file((d / "summary.txt").string(), summary_text(r, run));
+  written.push_back((d / "summary.txt").string());
+  write_text_file((d / "summary.json").string(), summary_json(r, run).dump(2) + "\n");
+  written.push_back((d / "summary.json").string());
+  for (auto& p : write_summary_plots(dir, r)) written.push_back(std::move(p));
+  return written;
+}
+
+}  // namespace srtc::io

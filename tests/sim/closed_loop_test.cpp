@@ -1,0 +1,156 @@
+// Closed loop on the 16 x 16 sample system: option checks, frame timing of the delay, convergence
+// on a static aberration, turbulence rejection.
+#include "srtc/sim/closed_loop.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+
+#include "srtc/core/error.hpp"
+#include "testing/small_loop.hpp"
+
+namespace srtc::sim {
+namespace {
+
+const testing::SmallLoop& small() {
+  static const std::unique_ptr<testing::SmallLoop> s = testing::make_small_loop();
+  return *s;
+}
+
+/// A static aberration of a few low-order KL modes (after the petal pistons, tip and tilt), 100 nm
+/// rms each.
+geometry::Map static_aberration(const testing::SmallLoop& s) {
+  constexpr double kModeRmsM = 100e-9;
+  Eigen::VectorXd a = Eigen::VectorXd::Zero(s.basis.m2c.cols());
+  const int first = s.system->m4.n_petals() + 2;
+  for (int k = first; k < first + 5; ++k) a[k] = kModeRmsM;
+  return s.mode_opd(a);
+}
+
+TEST(SimOptions, DefaultsAreValidAndErrorsNamed) {
+  Problems ok;
+  SimOptions{}.validate(ok, "validation");
+  EXPECT_TRUE(ok.empty()) << ok.to_string();
+  SimOptions bad;
+  bad.n_frames = 10;
+  bad.warmup_frames = 10;
+  bad.science_wavelength_m = -1;
+  bad.thresholds.min_strehl = 2;
+  Problems p;
+  bad.validate(p, "validation");
+  std::string all = p.to_string();
+  for (const char* key : {"validation.warmup_frames", "validation.science_wavelength_m",
+                          "validation.thresholds.min_strehl"})
+    EXPECT_NE(all.find(key), std::string::npos) << key << " missing in\n" << all;
+}
+
+TEST(ClosedLoop, WeightedRmsOfTiltAndPiston) {
+  // A tilt x over a uniform square has rms = pixel sqrt((n^2 - 1) / 12); a piston has rms 0.
+  const int n = 8;
+  geometry::Map w = geometry::Map::Ones(n, n), tilt(n, n);
+  for (int ix = 0; ix < n; ++ix) tilt.col(ix).setConstant(ix + 3.0);
+  EXPECT_NEAR(ClosedLoop::weighted_rms(tilt, w), std::sqrt((n * n - 1) / 12.0), 1e-12);
+  EXPECT_NEAR(ClosedLoop::weighted_rms(geometry::Map::Constant(n, n, 5.0), w), 0.0, 1e-12);
+}
+
+TEST(ClosedLoop, RejectsACmOfTheWrongSize) {
+  LoopInputs in = small().loop_inputs();
+  in.s2m = Eigen::MatrixXf::Zero(in.s2m.rows(), in.s2m.cols() + 2);
+  EXPECT_THROW(ClosedLoop{in}, DimensionMismatch);
+  in = small().loop_inputs();
+  in.m2c = Eigen::MatrixXf::Zero(in.m2c.rows() + 1, in.m2c.cols());
+  EXPECT_THROW(ClosedLoop{in}, DimensionMismatch);
+}
+
+TEST(ClosedLoop, DelayOf1p1FramesFirstCorrectsFrame2) {
+  // y_k = 0.9 a_{k-1} + 0.1 a_{k-2} is on M4 during frame k+1: frames 0 and 1 see the flat mirror,
+  // frame 2 the first correction.
+  LoopInputs in = small().loop_inputs();
+  in.turbulence = false;
+  in.static_opd_m = static_aberration(small());
+  ClosedLoop loop(in);
+  std::vector<double> rms;
+  loop.add_observer([&](const FrameView& f) { rms.push_back(ClosedLoop::weighted_rms(f.science_residual_m, loop.pupil())); });
+  loop.run(3);
+  const double initial = ClosedLoop::weighted_rms(in.static_opd_m, loop.pupil());
+  EXPECT_NEAR(rms[0], initial, 1e-12 * initial);
+  EXPECT_NEAR(rms[1], initial, 1e-12 * initial);
+  EXPECT_LT(rms[2], 0.9 * initial);  // at least a fraction of gI 0.9 = 0.4 removed
+  EXPECT_GT(loop.mirror_positions().norm(), 0.0);
+}
+
+TEST(ClosedLoop, OpenLoopFramesKeepTheMirrorFlat) {
+  LoopInputs in = small().loop_inputs();
+  in.turbulence = false;
+  in.static_opd_m = static_aberration(small());
+  in.open_loop_frames = 5;
+  ClosedLoop loop(in);
+  loop.run(5);
+  EXPECT_EQ(loop.mirror_positions().norm(), 0.0f);
+  loop.run(3);
+  EXPECT_GT(loop.mirror_positions().norm(), 0.0f);
+}
+
+TEST(ClosedLoop, ConvergesOnAStaticAberration) {
+  // Integrator with gain 0.45 and delay 1.1: |1 - gI| per frame once in lock; 60 frames reduce a
+  // correctable error by many decades, leaving what the CM cannot see (reconstruction and fitting
+  // error of these modes), which is far below the initial error.
+  LoopInputs in = small().loop_inputs();
+  in.turbulence = false;
+  in.controller.leakage = 1.0;
+  in.static_opd_m = static_aberration(small());
+  ClosedLoop loop(in);
+  const double initial = ClosedLoop::weighted_rms(in.static_opd_m, loop.pupil());
+  loop.run(60);
+  const double final_rms = loop.last_residual_rms_m();
+  const auto& c = loop.ccs().counters();
+  std::cout << "static aberration " << initial * 1e9 << " nm -> " << final_rms * 1e9 << " nm; CCS scaled " << c.scaled_frames
+            << " cut " << c.cut_frames << " dropped " << c.dropped_frames << " max force " << c.max_requested_force_n << " N\n";
+  EXPECT_LT(final_rms, 0.05 * initial);
+  // The modal residual of the corrected modes is small too.
+  EXPECT_EQ(loop.ccs().counters().dropped_frames, 0);
+}
+
+TEST(ClosedLoop, TurbulenceResidualWellBelowOpenLoop) {
+  LoopInputs in = small().loop_inputs();
+  ClosedLoop loop(in);
+  constexpr int kWarmup = 50, kFrames = 250;
+  double res2 = 0, turb2 = 0;
+  loop.add_observer([&](const FrameView& f) {
+    if (f.frame < kWarmup) return;
+    res2 += std::pow(ClosedLoop::weighted_rms(f.science_residual_m, loop.pupil()), 2);
+    turb2 += std::pow(ClosedLoop::weighted_rms(f.turbulence_m, loop.pupil()), 2);
+  });
+  loop.run(kFrames);
+  const double res = std::sqrt(res2 / (kFrames - kWarmup)), turb = std::sqrt(turb2 / (kFrames - kWarmup));
+  const double fitting = small().basis.report.fitting_error_m;
+  std::cout << "open loop " << turb * 1e9 << " nm rms, closed loop " << res * 1e9 << " nm rms, fitting error "
+            << fitting * 1e9 << " nm\n";
+  EXPECT_LT(res, 0.6 * turb);
+  // The residual is dominated by what M4 cannot fit (pitch 2.8 m here): within a factor 2 of
+  // the modal fitting error (the rest: aliasing, temporal error at 1 kHz, reconstruction).
+  EXPECT_LT(res, 2.0 * fitting);
+  EXPECT_EQ(loop.profile().frames, kFrames);
+}
+
+}  // namespace
+}  // namespace srtc::sim
+
+namespace srtc::sim {
+namespace {
+TEST(SmallLoopCm, ReconstructsTheModesOfASmallAberration) {
+  // s2m applied to the PWFS signals of B a (small, linear regime) gives back a for well-sensed
+  // low-order modes: the loop gain is 1 x the controller gain.
+  const testing::SmallLoop& s = small();
+  const geometry::Map opd = static_aberration(s);
+  wfs::PyramidWfs pwfs(s.system->pupil_map, s.wfs);
+  pwfs.set_valid_subapertures(s.valid);
+  const Eigen::VectorXf sig = pwfs.signals(pwfs.detector_image(opd)).cast<float>();
+  const Eigen::VectorXf e = s.s2m * sig;
+  const int first = s.system->m4.n_petals() + 2;
+  for (int k = 0; k < first + 8; ++k) std::cout << k << ": " << e[k] * 1e9 << " nm\n";
+  for (int k = first; k < first + 5; ++k) EXPECT_NEAR(e[k], 100e-9, 20e-9) << "mode " << k;
+}
+}  // namespace
+}  // namespace srtc::sim
