@@ -30,8 +30,13 @@ struct SyntheticSystem {
   Eigen::MatrixX2d act;          ///< M4 actuator positions (M4 frame).
   Eigen::MatrixX2d vdm;          ///< Kept VDM actuator positions (PWFS frame).
 
-  explicit SyntheticSystem(double pixel_m = 0.1, int n = 56) {
+  explicit SyntheticSystem(double pixel_m = 0.1, int n = 56, double r_out = 2.5, double r_in = 0.6,
+                           double vdm_pitch = 0.4, double spider_width = 0.1) {
     grid = {n, pixel_m};
+    r_out_m = r_out;
+    r_in_m = r_in;
+    vdm_pitch_m = vdm_pitch;
+    spider_width_m = spider_width;
     std::vector<Eigen::Vector2d> pts;
     const int k = static_cast<int>(std::ceil(r_out_m / pitch_m)) + 2;
     for (int i = -k; i <= k; ++i)

@@ -1,0 +1,75 @@
+#pragma once
+// Calibration directories and CM files (layout documented in libsrtc/doc/readme/cm.md).
+//
+// Calibration directory DIR (written by `srtc calibrate`, read by `srtc cm` / `srtc validate`):
+//   DIR/calibration.h5, root attributes = provenance (srtc_version, git_revision, created_utc,
+//   config_hash, option.*) plus alpha, alpha_f, scale_s, rcond_g, calibration_pupil,
+//   calibration_rotation_deg, pupil_grid_n, pupil_grid_pixel_m; datasets:
+//     s2v (float64, n_vdm x n_signals)    reconstructor
+//     m2c (float64, n_act x n_modes)      modal basis
+//     lambda (float64, n_modes)           modal variances
+//     v2p (CSC sparse, N_pix x n_vdm)     VDM influence functions of the kept actuators
+//     q (float32, n_modes x n_act)        fitting cache Q = G^-1 m2c^T
+//     penalty (float64, n_modes)          alpha_f s / lambda
+//   and, when the calibration stage has them: v2s (float64, n_signals x n_vdm, the IM),
+//   vdm_kept (int, n_vdm: indices into VirtualDm::valid_indices()), valid_subapertures
+//   (float64 0/1 map, n_sub x n_sub), reference (float64, n_signals).
+//
+// CM files (by extension):
+//   FILE.h5: dataset s2m (modal) or s2c (zonal), float32, rows x n_signals; m2c (float32,
+//     n_act x n_modes); root attributes: provenance + kind, rotation_deg, shift_x_m, shift_y_m,
+//     misregistration_rotation_deg, magnification_x, magnification_y, alpha, alpha_f, n_modes,
+//     fitting_mode, calibration_pupil.
+//   FILE.fits: one float32 image, NAXIS1 = signals, NAXIS2 = modes (or actuators), keywords
+//     CMKIND, ROTATION [deg], SHIFTX, SHIFTY [m], MISROT [deg], MAGX, MAGY, ALPHA, ALPHAF, NMODES,
+//     CFGHASH, SRTCVER, FITMODE, CALPUPIL (+ the provenance keywords of io/fits.hpp); and
+//     FILE_m2c.fits: float32 image NAXIS1 = modes, NAXIS2 = actuators, same keywords.
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "srtc/cm/cm_updater.hpp"
+#include "srtc/cm/command_matrix.hpp"
+#include "srtc/io/provenance.hpp"
+
+namespace srtc::io {
+
+/// Optional calibration products stored alongside the angle-independent calibration.
+struct CalibrationExtras {
+  std::optional<Eigen::MatrixXd> v2s;                 ///< n_signals x n_vdm interaction matrix.
+  std::optional<std::vector<int>> vdm_kept;           ///< Kept VDM actuators (indices into valid ones).
+  std::optional<Eigen::MatrixXd> valid_subapertures;  ///< 0/1 map of valid subapertures.
+  std::optional<Eigen::VectorXd> reference;           ///< Reference (flat-wavefront) signals.
+};
+
+struct Config;
+
+/// Hash of the configuration sections a calibration depends on (pupil, wfs, vdm, m4,
+/// reconstruction, basis, calibration, fitting, atmosphere): the provenance config_hash of a
+/// calibration directory and of its CMs. Changing the name, the M4 mis-registration or the
+/// validation options does not invalidate a calibration; changing anything else does.
+std::string calibration_hash(const Config& config);
+
+/// Name of the HDF5 file inside a calibration directory.
+inline constexpr const char* kCalibrationFile = "calibration.h5";
+
+/// Writes DIR/calibration.h5 (creates DIR; atomic). provenance.config_hash should equal
+/// calibration.config_hash.
+void write_calibration(const std::string& dir, const cm::Calibration& calibration, const Provenance& provenance,
+                       const CalibrationExtras& extras = {});
+/// Reads DIR/calibration.h5 (IoError naming the file and dataset when anything is missing).
+cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras = nullptr,
+                                 Provenance* provenance = nullptr);
+
+/// Writes a CM by the extension of path (".fits" or ".h5"; IoError otherwise). m2c (n_act x
+/// n_modes) goes into the HDF5 file, or into "<stem>_m2c.fits" next to a FITS CM.
+void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen::MatrixXd& m2c,
+              const Provenance& provenance);
+/// Reads a CM written by write_cm (data and every provenance field).
+cm::CommandMatrix read_cm(const std::string& path);
+/// "<dir>/<stem>_m2c.fits" for a FITS CM path.
+std::string m2c_fits_path(const std::string& cm_fits_path);
+
+}  // namespace srtc::io

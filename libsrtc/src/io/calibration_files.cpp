@@ -1,0 +1,203 @@
+// Calibration directories and CM files (srtc/io/calibration_files.hpp).
+#include "srtc/io/calibration_files.hpp"
+
+#include <filesystem>
+
+#include "srtc/core/error.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/hdf5.hpp"
+
+namespace srtc::io {
+namespace fs = std::filesystem;
+namespace {
+
+std::string extension_of(const std::string& path) { return fs::path(path).extension().string(); }
+
+void cm_attributes(Hdf5Writer& w, const cm::CommandMatrix& cm) {
+  w.set_attribute("/", "kind", std::string(cm::to_string(cm.kind)));
+  w.set_attribute("/", "rotation_deg", cm.rotation_deg);
+  w.set_attribute("/", "shift_x_m", cm.misregistration.shift_x_m);
+  w.set_attribute("/", "shift_y_m", cm.misregistration.shift_y_m);
+  w.set_attribute("/", "misregistration_rotation_deg", cm.misregistration.rotation_deg);
+  w.set_attribute("/", "magnification_x", cm.misregistration.magnification_x);
+  w.set_attribute("/", "magnification_y", cm.misregistration.magnification_y);
+  w.set_attribute("/", "alpha", cm.alpha);
+  w.set_attribute("/", "alpha_f", cm.alpha_f);
+  w.set_attribute("/", "n_modes", static_cast<std::int64_t>(cm.n_modes));
+  w.set_attribute("/", "fitting_mode", cm.fitting_mode);
+  w.set_attribute("/", "calibration_pupil", cm.calibration_pupil);
+}
+
+FitsHeader cm_header(const cm::CommandMatrix& cm, const Provenance& provenance) {
+  FitsHeader h = provenance_header(provenance);
+  h.set("CMKIND", std::string(cm::to_string(cm.kind)), "modal: rows = modes (s2m); zonal: rows = actuators (s2c)");
+  h.set("ROTATION", cm.rotation_deg, "[deg] pupil rotation, counter-clockwise");
+  h.set("SHIFTX", cm.misregistration.shift_x_m, "[m] M4 shift along x (pupil plane)");
+  h.set("SHIFTY", cm.misregistration.shift_y_m, "[m] M4 shift along y (pupil plane)");
+  h.set("MISROT", cm.misregistration.rotation_deg, "[deg] M4 mis-registration rotation");
+  h.set("MAGX", cm.misregistration.magnification_x, "M4 magnification along x");
+  h.set("MAGY", cm.misregistration.magnification_y, "M4 magnification along y");
+  h.set("ALPHA", cm.alpha, "reconstructor regularisation factor");
+  h.set("ALPHAF", cm.alpha_f, "fitting regularisation factor");
+  h.set("NMODES", cm.n_modes, "number of controlled modes");
+  h.set("CFGHASH", cm.config_hash, "configuration hash of the calibration");
+  h.set("SRTCVER", cm.srtc_version, "srtc version that computed the CM");
+  h.set("FITMODE", cm.fitting_mode, "fast or exact mis-registration fitting");
+  h.set("CALPUPIL", cm.calibration_pupil, "pupil of the interaction matrix");
+  return h;
+}
+
+}  // namespace
+
+std::string calibration_hash(const Config& config) {
+  return section_hash(config,
+                      {"pupil", "wfs", "vdm", "m4", "reconstruction", "basis", "calibration", "fitting", "atmosphere"});
+}
+
+std::string m2c_fits_path(const std::string& cm_fits_path) {
+  const fs::path p(cm_fits_path);
+  return (p.parent_path() / (p.stem().string() + "_m2c.fits")).string();
+}
+
+void write_calibration(const std::string& dir, const cm::Calibration& c, const Provenance& provenance,
+                       const CalibrationExtras& extras) {
+  c.check();
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw IoError("cannot create calibration directory " + dir + ": " + ec.message());
+  Hdf5Writer w((fs::path(dir) / kCalibrationFile).string());
+  w.write("s2v", c.s2v);
+  w.write("m2c", c.m2c);
+  w.write("lambda", c.lambda);
+  w.write("v2p", c.v2p);
+  w.write("q", c.fitting.q);
+  w.write("penalty", c.fitting.penalty);
+  if (extras.v2s) w.write("v2s", *extras.v2s);
+  if (extras.vdm_kept) w.write("vdm_kept", *extras.vdm_kept);
+  if (extras.valid_subapertures) w.write("valid_subapertures", *extras.valid_subapertures);
+  if (extras.reference) w.write("reference", *extras.reference);
+  w.set_provenance(provenance);
+  w.set_attribute("/", "alpha", c.alpha);
+  w.set_attribute("/", "alpha_f", c.fitting.alpha_f);
+  w.set_attribute("/", "scale_s", c.fitting.scale_s);
+  w.set_attribute("/", "rcond_g", c.fitting.rcond);
+  w.set_attribute("/", "calibration_pupil", c.calibration_pupil);
+  w.set_attribute("/", "calibration_rotation_deg", c.calibration_rotation_deg);
+  w.set_attribute("/", "pupil_grid_n", static_cast<std::int64_t>(c.pupil_grid.n));
+  w.set_attribute("/", "pupil_grid_pixel_m", c.pupil_grid.pixel_m);
+  w.commit();
+}
+
+cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras, Provenance* provenance) {
+  const std::string path = (fs::path(dir) / kCalibrationFile).string();
+  if (!fs::exists(path))
+    throw IoError(expected_got("calibration directory " + dir, std::string("a file ") + kCalibrationFile,
+                               "no such file", "run `srtc calibrate CONFIG --out " + dir + "` first"));
+  Hdf5Reader r(path);
+  cm::Calibration c;
+  c.s2v = r.read_matrix("s2v");
+  c.m2c = r.read_matrix("m2c");
+  c.lambda = r.read_vector("lambda");
+  c.v2p = r.read_sparse("v2p");
+  c.fitting.q = r.read_matrix_f32("q", c.m2c.cols(), c.m2c.rows());
+  c.fitting.penalty = r.read_vector("penalty");
+  c.alpha = r.double_attribute("/", "alpha");
+  c.fitting.alpha_f = r.double_attribute("/", "alpha_f");
+  c.fitting.scale_s = r.double_attribute("/", "scale_s");
+  c.fitting.rcond = r.double_attribute("/", "rcond_g");
+  c.calibration_pupil = r.string_attribute("/", "calibration_pupil");
+  c.calibration_rotation_deg = r.double_attribute("/", "calibration_rotation_deg");
+  c.pupil_grid.n = static_cast<int>(r.int_attribute("/", "pupil_grid_n"));
+  c.pupil_grid.pixel_m = r.double_attribute("/", "pupil_grid_pixel_m");
+  const Provenance p = r.provenance();
+  c.config_hash = p.config_hash;
+  if (provenance) *provenance = p;
+  if (extras) {
+    *extras = {};
+    if (r.has("v2s")) extras->v2s = r.read_matrix("v2s");
+    if (r.has("vdm_kept")) {
+      const Eigen::VectorXi k = r.read_vector_int("vdm_kept");
+      extras->vdm_kept = std::vector<int>(k.data(), k.data() + k.size());
+    }
+    if (r.has("valid_subapertures")) extras->valid_subapertures = r.read_matrix("valid_subapertures");
+    if (r.has("reference")) extras->reference = r.read_vector("reference");
+  }
+  try {
+    c.check();
+  } catch (const DimensionMismatch& e) {
+    throw IoError(path + ": inconsistent calibration: " + e.what());
+  }
+  return c;
+}
+
+void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen::MatrixXd& m2c,
+              const Provenance& provenance) {
+  const std::string ext = extension_of(path);
+  if (m2c.cols() != cm.n_modes)
+    throw DimensionMismatch(expected_got("write_cm m2c", "n_act x " + std::to_string(cm.n_modes),
+                                         std::to_string(m2c.rows()) + " x " + std::to_string(m2c.cols())));
+  if (ext == ".h5") {
+    Hdf5Writer w(path);
+    w.write(cm.kind == cm::CmKind::kModal ? "s2m" : "s2c", cm.data);
+    w.write("m2c", Eigen::MatrixXf(m2c.cast<float>()));
+    w.set_provenance(provenance);
+    cm_attributes(w, cm);
+    w.commit();
+  } else if (ext == ".fits") {
+    const FitsHeader h = cm_header(cm, provenance);
+    write_fits_image(path, cm.data, h);
+    write_fits_image(m2c_fits_path(path), Eigen::MatrixXf(m2c.cast<float>()), h);
+  } else {
+    throw IoError(expected_got("CM output " + path, "a .fits or .h5 extension", "'" + ext + "'",
+                               "name the file FILE.fits or FILE.h5"));
+  }
+}
+
+cm::CommandMatrix read_cm(const std::string& path) {
+  cm::CommandMatrix cm;
+  const std::string ext = extension_of(path);
+  if (ext == ".h5") {
+    Hdf5Reader r(path);
+    std::string kind = r.string_attribute("/", "kind");
+    if (!cm::parse(kind, cm.kind)) throw IoError(path + ": unknown CM kind '" + kind + "'");
+    cm.data = r.read_matrix_f32(cm.kind == cm::CmKind::kModal ? "s2m" : "s2c");
+    cm.rotation_deg = r.double_attribute("/", "rotation_deg");
+    cm.misregistration.shift_x_m = r.double_attribute("/", "shift_x_m");
+    cm.misregistration.shift_y_m = r.double_attribute("/", "shift_y_m");
+    cm.misregistration.rotation_deg = r.double_attribute("/", "misregistration_rotation_deg");
+    cm.misregistration.magnification_x = r.double_attribute("/", "magnification_x");
+    cm.misregistration.magnification_y = r.double_attribute("/", "magnification_y");
+    cm.alpha = r.double_attribute("/", "alpha");
+    cm.alpha_f = r.double_attribute("/", "alpha_f");
+    cm.n_modes = static_cast<int>(r.int_attribute("/", "n_modes"));
+    cm.fitting_mode = r.string_attribute("/", "fitting_mode");
+    cm.calibration_pupil = r.string_attribute("/", "calibration_pupil");
+    const Provenance p = r.provenance();
+    cm.config_hash = p.config_hash;
+    cm.srtc_version = p.srtc_version;
+  } else if (ext == ".fits") {
+    const FitsImage img = read_fits_image(path);
+    const FitsHeader& h = img.header;
+    cm.data = img.data.cast<float>();
+    if (!cm::parse(h.get_string("CMKIND"), cm.kind)) throw IoError(path + ": unknown CMKIND");
+    cm.rotation_deg = h.get_double("ROTATION");
+    cm.misregistration.shift_x_m = h.get_double("SHIFTX");
+    cm.misregistration.shift_y_m = h.get_double("SHIFTY");
+    cm.misregistration.rotation_deg = h.get_double("MISROT");
+    cm.misregistration.magnification_x = h.get_double("MAGX");
+    cm.misregistration.magnification_y = h.get_double("MAGY");
+    cm.alpha = h.get_double("ALPHA");
+    cm.alpha_f = h.get_double("ALPHAF");
+    cm.n_modes = static_cast<int>(h.get_int("NMODES"));
+    cm.config_hash = h.get_string("CFGHASH");
+    cm.srtc_version = h.get_string("SRTCVER");
+    cm.fitting_mode = h.get_string("FITMODE");
+    cm.calibration_pupil = h.get_string("CALPUPIL");
+  } else {
+    throw IoError(expected_got("CM file " + path, "a .fits or .h5 extension", "'" + ext + "'"));
+  }
+  return cm;
+}
+
+}  // namespace srtc::io
