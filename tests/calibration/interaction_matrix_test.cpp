@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
 
 #include "srtc/core/error.hpp"
@@ -86,6 +88,13 @@ TEST(InteractionMatrix, FastAgreesWithBruteForceOnTheElPupil) {
   const double err = max_relative_column_error(fast, brute);
   EXPECT_LT(err, kRequiredAgreement);
   RecordProperty("max_relative_column_error", std::to_string(err));
+  if (std::getenv("SRTC_IM_DEBUG")) {
+    const double med = fast.colwise().norm().mean();
+    for (Eigen::Index j = 0; j < fast.cols(); ++j) {
+      const double e = (fast.col(j) - brute.col(j)).norm() / brute.col(j).norm();
+      if (e > 1e-5) std::printf("col %ld err %.3g norm/mean %.3g\n", (long)j, e, brute.col(j).norm() / med);
+    }
+  }
 }
 
 TEST(InteractionMatrix, FastAgreesWithBruteForceOnAnAnnulus) {

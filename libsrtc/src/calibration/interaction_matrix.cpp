@@ -142,30 +142,12 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
   report_progress(progress, stage, 1.0);
 }
 
-Eigen::MatrixXd brute_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
-                              const ProgressFn& progress) {
-  const int np = wfs.layout().n_pupil;
-  const double a = vdm.options().push_amplitude_m;
-  Eigen::MatrixXd v2s(wfs.n_signals(), static_cast<Eigen::Index>(actuators.size()));
-  geometry::Map opd = geometry::Map::Zero(np, np);
-  for (std::size_t c = 0; c < actuators.size(); ++c) {
-    Eigen::VectorXd s[2];
-    for (int sign = 0; sign < 2; ++sign) {
-      const double amp = sign == 0 ? a : -a;
-      for (Eigen::SparseMatrix<double>::InnerIterator it(vdm.v2p(), actuators[c]); it; ++it)
-        opd(it.row() % np, it.row() / np) = amp * it.value();
-      s[sign] = wfs.signals(wfs.detector_image(opd));
-      for (Eigen::SparseMatrix<double>::InnerIterator it(vdm.v2p(), actuators[c]); it; ++it)
-        opd(it.row() % np, it.row() / np) = 0.0;
-    }
-    v2s.col(static_cast<Eigen::Index>(c)) = (s[0] - s[1]) / (2.0 * a);
-    report_progress(progress, "imat (brute force)", static_cast<double>(c + 1) / actuators.size());
-  }
-  return v2s;
-}
-
-Eigen::MatrixXd fast_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
-                             int n_threads, const ProgressFn& progress, ImReport* report) {
+/// Push-pull columns. Both methods write the pushed frame as E0_k + dF_jk and accumulate the exact
+/// intensity change dI = 2 Re(conj(E0_k) dF) + |dF|^2 (no cancellation of |E0|^2 in single precision);
+/// the frames are I0 + dI in double. fast: dF from the shifted template responses (no FFT per push);
+/// brute: dF = L[dE_jk] by a full FFT pair per push and modulation point.
+Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                                  bool brute, int n_threads, const ProgressFn& progress, ImReport* report) {
   Timer setup_timer;
   const auto& l = wfs.layout();
   const int n = l.n_fft, np = l.n_pupil, ns = l.n_sub, p = l.p, o = l.pupil_offset;
@@ -228,7 +210,7 @@ Eigen::MatrixXd fast_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, con
     std::vector<std::vector<cfloat>> kappa[2];    // [sigma][k][entry]
   };
   std::vector<Templates> tpl(patterns.size());
-  for (std::size_t ip = 0; ip < patterns.size(); ++ip) {
+  for (std::size_t ip = 0; ip < (brute ? 0 : patterns.size()); ++ip) {
     const Pattern& pt = patterns[ip];
     for (int sg = 0; sg < 2; ++sg) {
       const double sigma = sg == 0 ? 1.0 : -1.0;
@@ -275,7 +257,10 @@ Eigen::MatrixXd fast_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, con
   Timer column_timer;
   Eigen::MatrixXd v2s(wfs.n_signals(), static_cast<Eigen::Index>(actuators.size()));
   const wfs::PyramidWfs& cwfs = wfs;
-  parallel_for(static_cast<int>(actuators.size()), resolve_threads(n_threads), progress, "imat (fast)", [&](int col) {
+  const Eigen::ArrayXXd& i0 = wfs.reference_image();
+  // The brute force shares the WFS's FFT plans: one actuator at a time.
+  parallel_for(static_cast<int>(actuators.size()), brute ? 1 : resolve_threads(n_threads), progress,
+               brute ? "imat (brute force)" : "imat (fast)", [&](int col) {
     const Support& s = supports[col];
     const Pattern& pt = patterns[s.pattern];
     const Templates& tp = tpl[s.pattern];
@@ -290,30 +275,40 @@ Eigen::MatrixXd fast_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, con
       const double phase = tilts[k].x() * (qx - centre) + tilts[k].y() * (qy - centre) + cwfs.ramp_phase_rad(qy, qx);
       const cfloat ph(std::polar(1.0, phase));
       const float pr = ph.real(), pi = ph.imag();
-      for (int sg = 0; sg < 2; ++sg)
-        for (int e = 0; e < ne; ++e)
-          ce[sg][e] = ph * static_cast<float>(s.edge_amplitude[e] - 1.0) * tp.kappa[sg][k][s.edge_entries[e]];
+      if (!brute)
+        for (int sg = 0; sg < 2; ++sg)
+          for (int e = 0; e < ne; ++e)
+            ce[sg][e] = ph * static_cast<float>(s.edge_amplitude[e] - 1.0) * tp.kappa[sg][k][s.edge_entries[e]];
       const float wk = static_cast<float>(weights[k]);
       const cfloat* e0k = e0[k].data();
-      for (int q = 0; q < kFaces; ++q) {
-        for (int bx = 0; bx < ns; ++bx) {
-          if (row_hi[bx] <= row_lo[bx]) continue;
-          const int len = (row_hi[bx] - row_lo[bx]) * p;
-          const int ya = l.image_y0[q] + row_lo[bx] * p;
-          for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
-            const int xa = l.image_x0[q] + cx;
-            const float* ev = reinterpret_cast<const float*>(e0k + (ya - xlo) + static_cast<std::size_t>(box) * (xa - xlo));
-            const std::size_t roff = (ya - qy - zlo) + static_cast<std::size_t>(w) * (xa - qx - zlo);
-            for (int sg = 0; sg < 2; ++sg) {
-              const float* rv = reinterpret_cast<const float*>(tp.r[sg][k].data() + roff);
+      for (int sg = 0; sg < 2; ++sg) {
+        if (brute) {
+          // dE_jk(q) = A(q) exp(i alpha_k . (q - C)) (exp(i sigma k0 a h(q)) - 1), full FFT pair.
+          const double sigma = sg == 0 ? 1.0 : -1.0;
+          std::fill(buf, buf + nn, cfloat(0.0f, 0.0f));
+          for (std::size_t e = 0; e < pt.h.size(); ++e) {
+            const int iy = s.corner_y + pt.dy[e], ix = s.corner_x + pt.dx[e];
+            buf[(o + iy) + static_cast<std::size_t>(n) * (o + ix)] = cfloat(
+                wfs.pupil()(iy, ix) * std::polar(1.0, tilts[k].x() * (ix - c) + tilts[k].y() * (iy - c)) *
+                expm1i(sigma * k0 * a * pt.h[e]));
+          }
+          wfs.apply_optics(buf);
+        }
+        for (int q = 0; q < kFaces; ++q) {
+          for (int bx = 0; bx < ns; ++bx) {
+            if (row_hi[bx] <= row_lo[bx]) continue;
+            const int len = (row_hi[bx] - row_lo[bx]) * p;
+            const int ya = l.image_y0[q] + row_lo[bx] * p;
+            for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
+              const int xa = l.image_x0[q] + cx;
+              const float* ev = reinterpret_cast<const float*>(e0k + (ya - xlo) + static_cast<std::size_t>(box) * (xa - xlo));
               float* tv = t[sg].data();
-              if (ne == 0) {
-                for (int i = 0; i < len; ++i) {
-                  const float rr = rv[2 * i], ri = rv[2 * i + 1];
-                  const float fr = ev[2 * i] + (pr * rr - pi * ri), fi = ev[2 * i + 1] + (pr * ri + pi * rr);
-                  tv[i] = fr * fr + fi * fi;
-                }
+              const float* dsrc;
+              if (brute) {
+                dsrc = reinterpret_cast<const float*>(buf + ya + static_cast<std::size_t>(n) * xa);
               } else {
+                const std::size_t roff = (ya - qy - zlo) + static_cast<std::size_t>(w) * (xa - qx - zlo);
+                const float* rv = reinterpret_cast<const float*>(tp.r[sg][k].data() + roff);
                 float* dv = reinterpret_cast<float*>(d[sg].data());
                 for (int i = 0; i < len; ++i) {
                   const float rr = rv[2 * i], ri = rv[2 * i + 1];
@@ -331,10 +326,12 @@ Eigen::MatrixXd fast_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, con
                     dv[2 * i + 1] += cr * gi + ci * gr;
                   }
                 }
-                for (int i = 0; i < len; ++i) {
-                  const float fr = ev[2 * i] + dv[2 * i], fi = ev[2 * i + 1] + dv[2 * i + 1];
-                  tv[i] = fr * fr + fi * fi;
-                }
+                dsrc = dv;
+              }
+              // dI = 2 Re(conj(E0) dF) + |dF|^2
+              for (int i = 0; i < len; ++i) {
+                const float dr = dsrc[2 * i], di = dsrc[2 * i + 1];
+                tv[i] = 2.0f * (ev[2 * i] * dr + ev[2 * i + 1] * di) + dr * dr + di * di;
               }
               float* av = acc[sg].data() + static_cast<std::size_t>(q) * ns * ns + static_cast<std::size_t>(ns) * bx + row_lo[bx];
               for (int i = 0; i < len; ++i) av[i / p] += wk * tv[i];
@@ -345,12 +342,12 @@ Eigen::MatrixXd fast_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, con
     }
     Eigen::VectorXd sig[2];
     for (int sg = 0; sg < 2; ++sg) {
-      Eigen::ArrayXXd image = Eigen::ArrayXXd::Zero(2 * ns, 2 * ns);
+      Eigen::ArrayXXd image = i0;
       for (int q = 0; q < kFaces; ++q) {
         const int r0 = wfs::kQuadrantSignY[q] > 0 ? ns : 0, c0 = wfs::kQuadrantSignX[q] > 0 ? ns : 0;
         for (int bx = 0; bx < ns; ++bx)
           for (int by = 0; by < ns; ++by)
-            image(r0 + by, c0 + bx) = scale * acc[sg][static_cast<std::size_t>(q) * ns * ns + static_cast<std::size_t>(ns) * bx + by];
+            image(r0 + by, c0 + bx) += scale * acc[sg][static_cast<std::size_t>(q) * ns * ns + static_cast<std::size_t>(ns) * bx + by];
       }
       sig[sg] = cwfs.signals(image);
     }
@@ -389,13 +386,7 @@ Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& v
     throw InvalidArgument(expected_got("vdm.push_amplitude_m", "> 0", std::to_string(vdm.options().push_amplitude_m)));
   if (report) report->method = std::string(to_string(method));
   if (actuators.empty()) return Eigen::MatrixXd(wfs.n_signals(), 0);
-  if (method == ImMethod::kBrute) {
-    Timer t;
-    Eigen::MatrixXd m = brute_columns(wfs, vdm, actuators, progress);
-    if (report) report->time_columns_s = t.elapsed_s();
-    return m;
-  }
-  return fast_columns(wfs, vdm, actuators, n_threads, progress, report);
+  return push_pull_columns(wfs, vdm, actuators, method == ImMethod::kBrute, n_threads, progress, report);
 }
 
 ImResult compute_interaction_matrix(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const ImOptions& options,

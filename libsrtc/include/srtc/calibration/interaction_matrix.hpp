@@ -28,7 +28,8 @@ namespace srtc::calibration {
 enum class ImMethod {
   kFast,   ///< Exact superposition of precomputed template responses (one FFT pair per modulation
            ///< point and sign for all actuators), see interaction_matrix.md.
-  kBrute,  ///< One full PWFS propagation per push (2 n_act n_mod FFT pairs): the reference.
+  kBrute,  ///< One full propagation per push and modulation point (2 n_act n_mod FFT pairs) of the
+           ///< pushed field, written E0 + L[dE] so that single precision does not cancel: the reference.
 };
 std::string_view to_string(ImMethod m);
 bool parse(std::string_view text, ImMethod& out);
