@@ -24,6 +24,11 @@ foreach(m ${SRTC_MODULES})
   endif()
 endforeach()
 
+# The io tests check the on-disk layout with the raw HDF5 / cfitsio APIs.
+if(TARGET srtc_io_test)
+  target_link_libraries(srtc_io_test PRIVATE HDF5::HDF5 PkgConfig::CFITSIO)
+endif()
+
 # CLI tests (tests/tools/*_test.cpp) run the built `srtc` binary.
 file(GLOB tool_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cpp)
 if(tool_tests)

@@ -209,21 +209,34 @@ struct Hdf5Writer::Impl {
   void check_open(const std::string& name) const {
     if (!file.ok()) throw IoError(where(name) + ": the file was already committed");
   }
-  Hid link_properties() const {
-    Hid lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
-    H5Pset_create_intermediate_group(lcpl.get(), 1);  // "calibration/v2s" creates the group
-    return lcpl;
+  /// Groups remember the creation order of their links, so inspect lists in writing order.
+  static Hid ordered_gcpl() {
+    Hid gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
+    H5Pset_link_creation_order(gcpl.get(), H5P_CRT_ORDER_TRACKED | H5P_CRT_ORDER_INDEXED);
+    return gcpl;
+  }
+  /// Creates the missing parent groups of name ("calibration/v2s" needs "calibration").
+  void make_parents(const std::string& name) {
+    for (std::size_t pos = name.find('/'); pos != std::string::npos; pos = name.find('/', pos + 1)) {
+      const std::string parent = name.substr(0, pos);
+      if (parent.empty()) continue;
+      if (H5Lexists(file.get(), parent.c_str(), H5P_DEFAULT) > 0) continue;
+      H5Eclear2(H5E_DEFAULT);
+      Hid gcpl = ordered_gcpl();
+      Hid g(H5Gcreate2(file.get(), parent.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose);
+      if (!g.ok()) throw IoError(where(name) + ": cannot create group " + parent + " (" + hdf5_error_text() + ")");
+    }
   }
 
   /// Creates a dataset of the given file type and dims.
   Hid create(const std::string& name, hid_t ftype, const std::vector<hsize_t>& dims) {
     check_open(name);
+    make_parents(name);
     if (H5Lexists(file.get(), name.c_str(), H5P_DEFAULT) > 0) throw IoError(where(name) + ": already written");
     H5Eclear2(H5E_DEFAULT);
     Hid space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
     Hid dcpl = make_dcpl(dims);
-    Hid lcpl = link_properties();
-    Hid ds(H5Dcreate2(file.get(), name.c_str(), ftype, space.get(), lcpl.get(), dcpl.get(), H5P_DEFAULT), H5Dclose);
+    Hid ds(H5Dcreate2(file.get(), name.c_str(), ftype, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), H5Dclose);
     if (!ds.ok()) throw IoError(where(name) + ": cannot create (" + hdf5_error_text() + ")");
     return ds;
   }
@@ -327,10 +340,11 @@ void Hdf5Writer::write(const std::string& name, const Eigen::SparseMatrix<double
   std::vector<std::int64_t> indices(static_cast<std::size_t>(nnz)), indptr(static_cast<std::size_t>(m.cols() + 1));
   for (Eigen::Index k = 0; k < nnz; ++k) indices[k] = m.innerIndexPtr()[k];
   for (Eigen::Index c = 0; c <= m.cols(); ++c) indptr[c] = m.outerIndexPtr()[c];
-  Hid lcpl = impl_->link_properties();
+  impl_->make_parents(name);
   if (H5Lexists(impl_->file.get(), name.c_str(), H5P_DEFAULT) > 0) throw IoError(impl_->where(name) + ": already written");
   H5Eclear2(H5E_DEFAULT);
-  Hid group(H5Gcreate2(impl_->file.get(), name.c_str(), lcpl.get(), H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+  Hid gcpl = Impl::ordered_gcpl();
+  Hid group(H5Gcreate2(impl_->file.get(), name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose);
   if (!group.ok()) throw IoError(impl_->where(name) + ": cannot create group (" + hdf5_error_text() + ")");
   impl_->write_1d(name + "/data", m.valuePtr(), static_cast<std::size_t>(nnz));
   impl_->write_1d(name + "/indices", indices.data(), indices.size());

@@ -1,0 +1,104 @@
+#pragma once
+// FITS images and cubes (cfitsio stays in src/io/fits.cpp).
+//
+// Axis order (DESIGN.md section 1): an R x C matrix is an image with NAXIS1 = C (fastest axis,
+// columns) and NAXIS2 = R, so astropy reads it as shape (R, C) with data[i, j] == M(i, j); a map
+// map(iy, ix) therefore has NAXIS1 = x. A cube of frames (R x C each) has NAXIS3 = frames.
+// Pixels are float64 (BITPIX -64) or float32 (BITPIX -32); reading accepts any BITPIX (BSCALE
+// and BZERO applied) and reports the stored BITPIX.
+//
+// Writes are atomic ("<path>.tmp.<pid>" renamed on success). Errors are IoError naming the
+// file: missing, not FITS, truncated, wrong dimensionality ("expected a 2-D image, got NAXIS = 3").
+// Paths are used literally (cfitsio's extended file-name syntax such as "file.fits[1]" is off).
+#include <Eigen/Core>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "srtc/io/provenance.hpp"
+
+namespace srtc::io {
+
+struct FitsKeyword {
+  std::string key;  ///< Up to 8 characters for standard keywords; longer names use HIERARCH.
+  std::variant<std::string, double, std::int64_t, bool> value;
+  std::string comment;
+};
+
+/// Ordered list of header keywords (structural ones such as BITPIX/NAXISn are not included).
+struct FitsHeader {
+  std::vector<FitsKeyword> keywords;
+
+  /// Appends, or replaces the value of an existing key (case-insensitive, as in FITS).
+  FitsHeader& set(const std::string& key, const std::string& value, const std::string& comment = "");
+  FitsHeader& set(const std::string& key, const char* value, const std::string& comment = "") {
+    return set(key, std::string(value), comment);
+  }
+  FitsHeader& set(const std::string& key, double value, const std::string& comment = "");
+  FitsHeader& set(const std::string& key, int value, const std::string& comment = "") {
+    return set(key, static_cast<std::int64_t>(value), comment);
+  }
+  FitsHeader& set(const std::string& key, std::int64_t value, const std::string& comment = "");
+  FitsHeader& set(const std::string& key, bool value, const std::string& comment = "");
+
+  const FitsKeyword* find(const std::string& key) const;
+  bool has(const std::string& key) const { return find(key) != nullptr; }
+  /// Typed access; IoError when missing or of another type (integers convert to double).
+  std::string get_string(const std::string& key) const;
+  double get_double(const std::string& key) const;
+  std::int64_t get_int(const std::string& key) const;
+  bool get_bool(const std::string& key) const;
+  std::optional<double> find_double(const std::string& key) const;
+  std::optional<std::string> find_string(const std::string& key) const;
+};
+
+/// Provenance as keywords SRTCVERS, GITREV, DATE, CFGHASH and HIERARCH SRTC OPT <key> per option.
+FitsHeader provenance_header(const Provenance& provenance);
+/// Provenance from a header (fields empty where keywords are missing). FITS keywords are upper
+/// case, so option keys come back in lower case (srtc option keys are snake_case).
+Provenance provenance_from_header(const FitsHeader& header);
+
+enum class FitsPixel { kFloat32, kFloat64 };
+
+struct FitsImage {
+  Eigen::MatrixXd data;  ///< NAXIS2 rows x NAXIS1 columns.
+  FitsHeader header;
+  int bitpix = 0;        ///< Stored BITPIX (-64, -32, 16, ...).
+};
+
+struct FitsCube {
+  std::vector<Eigen::ArrayXXd> frames;  ///< NAXIS3 frames of NAXIS2 x NAXIS1.
+  FitsHeader header;
+  int bitpix = 0;
+};
+
+/// Writes a float64 image (NAXIS1 = cols, NAXIS2 = rows).
+void write_fits_image(const std::string& path, const Eigen::MatrixXd& data, const FitsHeader& header = {});
+/// Writes a float32 image.
+void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, const FitsHeader& header = {});
+/// Reads the primary HDU, which must be a 2-D image.
+FitsImage read_fits_image(const std::string& path);
+
+/// Writes frames (all of one size) as a cube, NAXIS3 = frames.size().
+void write_fits_cube(const std::string& path, const std::vector<Eigen::ArrayXXd>& frames, const FitsHeader& header = {},
+                     FitsPixel pixel = FitsPixel::kFloat64);
+/// Reads a 3-D primary HDU.
+FitsCube read_fits_cube(const std::string& path);
+
+/// One HDU, for inspect.
+struct FitsHduInfo {
+  int index = 0;                    ///< 0 = primary.
+  std::string type;                 ///< "image", "ascii_table", "binary_table".
+  std::string extname;
+  int bitpix = 0;
+  std::vector<std::int64_t> naxes;  ///< NAXIS1, NAXIS2, ... (FITS order; astropy's shape is reversed).
+  FitsHeader header;
+};
+std::vector<FitsHduInfo> list_fits_hdus(const std::string& path);
+
+/// True when the file starts with "SIMPLE  =".
+bool is_fits_file(const std::string& path);
+
+}  // namespace srtc::io

@@ -1,0 +1,500 @@
+// FITS images and cubes with cfitsio (kept out of the public header).
+#include "srtc/io/fits.hpp"
+
+#include <fitsio.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cstdio>
+#include <fstream>
+
+#include "srtc/core/error.hpp"
+#include "srtc/io/atomic_file.hpp"
+
+namespace srtc::io {
+namespace {
+
+std::string upper(std::string s) {
+  for (auto& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return s;
+}
+
+/// cfitsio's status text plus its message stack ("tried to move past end of file").
+std::string fits_error_text(int status) {
+  char text[FLEN_STATUS] = {};
+  fits_get_errstatus(status, text);
+  std::string out = text;
+  char msg[FLEN_ERRMSG];
+  std::string stack;
+  while (fits_read_errmsg(msg)) {
+    if (!stack.empty()) stack += "; ";
+    stack += msg;
+  }
+  if (!stack.empty() && stack != out) out += " [" + stack + "]";
+  return out;
+}
+
+/// Owns a fitsfile*; closing errors are ignored (the file is being abandoned).
+struct FitsHandle {
+  fitsfile* f = nullptr;
+  ~FitsHandle() { close_quietly(); }
+  void close_quietly() {
+    if (f) {
+      int status = 0;
+      fits_close_file(f, &status);
+      f = nullptr;
+    }
+  }
+};
+
+void check(int status, const std::string& path, const std::string& what) {
+  if (status != 0) throw IoError(path + ": " + what + " (" + fits_error_text(status) + ")");
+}
+
+/// Keywords cfitsio writes from the data layout; they are not part of FitsHeader.
+bool is_structural(const std::string& key) {
+  static const char* const kStructural[] = {"SIMPLE", "BITPIX", "NAXIS", "EXTEND", "PCOUNT", "GCOUNT", "XTENSION",
+                                            "END",    "BSCALE", "BZERO", "CONTINUE", "LONGSTRN"};
+  for (const char* k : kStructural)
+    if (key == k) return true;
+  if (key.rfind("NAXIS", 0) == 0 && key.size() > 5 && std::all_of(key.begin() + 5, key.end(), ::isdigit)) return true;
+  return false;
+}
+
+/// 'it''s  ' -> it's (FITS string value: quotes doubled, trailing blanks not significant).
+std::string unquote(const std::string& v) {
+  std::string s = v;
+  if (s.size() >= 2 && s.front() == '\'' && s.back() == '\'') s = s.substr(1, s.size() - 2);
+  std::string out;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    out += s[i];
+    if (s[i] == '\'' && i + 1 < s.size() && s[i + 1] == '\'') ++i;
+  }
+  while (!out.empty() && out.back() == ' ') out.pop_back();
+  return out;
+}
+
+void write_header(fitsfile* f, const FitsHeader& header, const std::string& path) {
+  int status = 0;
+  bool warned = false;
+  for (const auto& kw : header.keywords) {
+    const std::string key = kw.key;
+    char* comment = const_cast<char*>(kw.comment.c_str());
+    if (upper(key) == "COMMENT" || upper(key) == "HISTORY") {
+      const auto* s = std::get_if<std::string>(&kw.value);
+      const std::string text = s ? *s : kw.comment;
+      if (upper(key) == "COMMENT") fits_write_comment(f, text.c_str(), &status);
+      else fits_write_history(f, text.c_str(), &status);
+    } else if (const auto* s = std::get_if<std::string>(&kw.value)) {
+      if (s->size() > 68 && !warned) {  // longer than one card: the CONTINUE convention
+        fits_write_key_longwarn(f, &status);
+        warned = true;
+      }
+      fits_write_key_longstr(f, key.c_str(), s->c_str(), comment, &status);
+    } else if (const auto* d = std::get_if<double>(&kw.value)) {
+      // 17 significant digits: the value reads back bit-exact.
+      constexpr int kRoundTripDigits = -17;
+      fits_write_key_dbl(f, key.c_str(), *d, kRoundTripDigits, comment, &status);
+    } else if (const auto* i = std::get_if<std::int64_t>(&kw.value)) {
+      LONGLONG v = *i;
+      fits_write_key(f, TLONGLONG, key.c_str(), &v, comment, &status);
+    } else if (const auto* b = std::get_if<bool>(&kw.value)) {
+      int v = *b ? 1 : 0;
+      fits_write_key(f, TLOGICAL, key.c_str(), &v, comment, &status);
+    }
+    check(status, path, "cannot write keyword " + key);
+  }
+}
+
+FitsHeader read_header(fitsfile* f, const std::string& path) {
+  FitsHeader header;
+  int status = 0, nkeys = 0, more = 0;
+  fits_get_hdrspace(f, &nkeys, &more, &status);
+  check(status, path, "cannot read the header");
+  for (int i = 1; i <= nkeys; ++i) {
+    char name[FLEN_KEYWORD] = {}, value[FLEN_VALUE] = {}, comment[FLEN_COMMENT] = {};
+    fits_read_keyn(f, i, name, value, comment, &status);
+    check(status, path, "cannot read keyword " + std::to_string(i));
+    const std::string key = name;
+    if (key.empty() || is_structural(key)) continue;
+    if (key == "COMMENT" || key == "HISTORY") {
+      // cfitsio's two boilerplate cards of every new file (the FITS standard reference).
+      const std::string text = comment;
+      if (text.find("FITS (Flexible Image Transport System) format") != std::string::npos ||
+          text.find("376, page 359; bibcode") != std::string::npos)
+        continue;
+      header.keywords.push_back({key, text, ""});
+      continue;
+    }
+    if (value[0] == '\0') continue;  // a keyword without value
+    char type = 'C';
+    fits_get_keytype(value, &type, &status);
+    if (status) {
+      status = 0;
+      fits_clear_errmsg();
+      header.keywords.push_back({key, std::string(value), comment});
+      continue;
+    }
+    FitsKeyword kw{key, std::string(), comment};
+    if (type == 'C') {
+      char* longstr = nullptr;
+      fits_read_key_longstr(f, name, &longstr, nullptr, &status);
+      if (status == 0 && longstr) {
+        kw.value = std::string(longstr);
+      } else {  // fall back to the card's own text
+        status = 0;
+        fits_clear_errmsg();
+        kw.value = unquote(value);
+      }
+      if (longstr) fits_free_memory(longstr, &status);
+    } else if (type == 'L') {
+      kw.value = std::string(value) == "T";
+    } else if (type == 'I') {
+      try {
+        kw.value = static_cast<std::int64_t>(std::stoll(value));
+      } catch (const std::exception&) {
+        kw.value = std::stod(value);  // beyond 64 bits: keep it as a number
+      }
+    } else if (type == 'F') {
+      std::string v = value;
+      std::replace(v.begin(), v.end(), 'D', 'E');  // Fortran exponent
+      kw.value = std::stod(v);
+    } else {
+      kw.value = std::string(value);  // complex: keep the text
+    }
+    header.keywords.push_back(std::move(kw));
+  }
+  return header;
+}
+
+FitsHandle open_for_reading(const std::string& path) {
+  if (!path_exists(path)) throw IoError(path + ": file not found");
+  if (!is_fits_file(path)) throw IoError(path + ": not a FITS file (it does not start with SIMPLE  =)");
+  FitsHandle h;
+  int status = 0;
+  fits_open_diskfile(&h.f, path.c_str(), READONLY, &status);
+  if (status) {
+    h.f = nullptr;
+    throw IoError(path + ": cannot open FITS file, it is truncated or corrupt (" + fits_error_text(status) + ")");
+  }
+  return h;
+}
+
+/// Moves to the first HDU holding an image with data (the primary unless it is empty).
+void move_to_image(fitsfile* f, const std::string& path) {
+  int status = 0, naxis = 0;
+  fits_get_img_dim(f, &naxis, &status);
+  check(status, path, "cannot read the image dimensions");
+  if (naxis > 0) return;
+  int hdutype = 0;
+  fits_movabs_hdu(f, 2, &hdutype, &status);
+  if (status || hdutype != IMAGE_HDU) {
+    fits_clear_errmsg();
+    throw IoError(path + ": no image data (the primary HDU is empty and HDU 1 is not an image)");
+  }
+}
+
+struct ImageParams {
+  int bitpix = 0;
+  std::vector<long> naxes;
+};
+
+ImageParams image_params(fitsfile* f, const std::string& path) {
+  constexpr int kMaxDims = 9;  // FITS allows 999; srtc reads at most cubes
+  int status = 0, bitpix = 0, naxis = 0;
+  long naxes[kMaxDims] = {};
+  fits_get_img_param(f, kMaxDims, &bitpix, &naxis, naxes, &status);
+  check(status, path, "cannot read the image parameters");
+  return {bitpix, std::vector<long>(naxes, naxes + std::min(naxis, kMaxDims))};
+}
+
+std::string naxes_text(const std::vector<long>& naxes) {
+  std::string s;
+  for (std::size_t i = 0; i < naxes.size(); ++i) s += (i ? " x " : "") + std::to_string(naxes[i]);
+  return s.empty() ? "none" : s;
+}
+
+void read_pixels(fitsfile* f, const std::string& path, LONGLONG first, LONGLONG n, double* out) {
+  int status = 0, anynul = 0;
+  double nulval = 0;
+  fits_read_img(f, TDOUBLE, first, n, &nulval, out, &anynul, &status);
+  check(status, path, "cannot read the pixels, the file is truncated or corrupt");
+}
+
+/// Creates the temporary file of an atomic write (removing a stale one of a crashed run).
+FitsHandle create_file(const AtomicFile& atomic) {
+  std::remove(atomic.temp_path().c_str());
+  FitsHandle h;
+  int status = 0;
+  fits_create_diskfile(&h.f, atomic.temp_path().c_str(), &status);
+  if (status) {
+    h.f = nullptr;
+    throw IoError("cannot create FITS file " + atomic.temp_path() + " (" + fits_error_text(status) +
+                  "; hint: the folder must exist and be writable)");
+  }
+  return h;
+}
+
+void finish(FitsHandle& h, AtomicFile& atomic) {
+  int status = 0;
+  fits_close_file(h.f, &status);
+  h.f = nullptr;
+  check(status, atomic.temp_path(), "cannot close");
+  atomic.commit();
+}
+
+template <class Scalar>
+void write_image(const std::string& path, const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& data,
+                 const FitsHeader& header) {
+  constexpr bool kSingle = std::is_same_v<Scalar, float>;
+  AtomicFile atomic(path);
+  FitsHandle h = create_file(atomic);
+  int status = 0;
+  long naxes[2] = {static_cast<long>(data.cols()), static_cast<long>(data.rows())};  // NAXIS1 = columns
+  fits_create_img(h.f, kSingle ? FLOAT_IMG : DOUBLE_IMG, 2, naxes, &status);
+  check(status, atomic.temp_path(), "cannot create the image");
+  write_header(h.f, header, atomic.temp_path());
+  // Row-major = FITS order (NAXIS1 fastest).
+  const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm = data;
+  if (rm.size() > 0) {
+    fits_write_img(h.f, kSingle ? TFLOAT : TDOUBLE, 1, rm.size(), const_cast<Scalar*>(rm.data()), &status);
+    check(status, atomic.temp_path(), "cannot write the pixels");
+  }
+  finish(h, atomic);
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------------------------------------
+// Header
+
+FitsHeader& FitsHeader::set(const std::string& key, const std::string& value, const std::string& comment) {
+  for (auto& kw : keywords)
+    if (upper(kw.key) == upper(key) && upper(key) != "COMMENT" && upper(key) != "HISTORY") {
+      kw.value = value;
+      kw.comment = comment;
+      return *this;
+    }
+  keywords.push_back({key, value, comment});
+  return *this;
+}
+FitsHeader& FitsHeader::set(const std::string& key, double value, const std::string& comment) {
+  for (auto& kw : keywords)
+    if (upper(kw.key) == upper(key)) return kw.value = value, kw.comment = comment, *this;
+  keywords.push_back({key, value, comment});
+  return *this;
+}
+FitsHeader& FitsHeader::set(const std::string& key, std::int64_t value, const std::string& comment) {
+  for (auto& kw : keywords)
+    if (upper(kw.key) == upper(key)) return kw.value = value, kw.comment = comment, *this;
+  keywords.push_back({key, value, comment});
+  return *this;
+}
+FitsHeader& FitsHeader::set(const std::string& key, bool value, const std::string& comment) {
+  for (auto& kw : keywords)
+    if (upper(kw.key) == upper(key)) return kw.value = value, kw.comment = comment, *this;
+  keywords.push_back({key, value, comment});
+  return *this;
+}
+
+const FitsKeyword* FitsHeader::find(const std::string& key) const {
+  const std::string k = upper(key);
+  for (const auto& kw : keywords)
+    if (upper(kw.key) == k) return &kw;
+  return nullptr;
+}
+
+std::string FitsHeader::get_string(const std::string& key) const {
+  const auto* kw = find(key);
+  if (!kw) throw IoError("FITS keyword " + key + " not found");
+  if (const auto* s = std::get_if<std::string>(&kw->value)) return *s;
+  throw IoError(expected_got("FITS keyword " + key, "a string", "a number or logical"));
+}
+
+double FitsHeader::get_double(const std::string& key) const {
+  const auto d = find_double(key);
+  if (!d) {
+    if (!find(key)) throw IoError("FITS keyword " + key + " not found");
+    throw IoError(expected_got("FITS keyword " + key, "a number", "a string or logical"));
+  }
+  return *d;
+}
+
+std::int64_t FitsHeader::get_int(const std::string& key) const {
+  const auto* kw = find(key);
+  if (!kw) throw IoError("FITS keyword " + key + " not found");
+  if (const auto* i = std::get_if<std::int64_t>(&kw->value)) return *i;
+  throw IoError(expected_got("FITS keyword " + key, "an integer", "another type"));
+}
+
+bool FitsHeader::get_bool(const std::string& key) const {
+  const auto* kw = find(key);
+  if (!kw) throw IoError("FITS keyword " + key + " not found");
+  if (const auto* b = std::get_if<bool>(&kw->value)) return *b;
+  throw IoError(expected_got("FITS keyword " + key, "a logical (T/F)", "another type"));
+}
+
+std::optional<double> FitsHeader::find_double(const std::string& key) const {
+  const auto* kw = find(key);
+  if (!kw) return std::nullopt;
+  if (const auto* d = std::get_if<double>(&kw->value)) return *d;
+  if (const auto* i = std::get_if<std::int64_t>(&kw->value)) return static_cast<double>(*i);
+  return std::nullopt;
+}
+
+std::optional<std::string> FitsHeader::find_string(const std::string& key) const {
+  const auto* kw = find(key);
+  if (!kw) return std::nullopt;
+  if (const auto* s = std::get_if<std::string>(&kw->value)) return *s;
+  return std::nullopt;
+}
+
+namespace {
+constexpr const char* kOptionKeyPrefix = "SRTC OPT ";  // written as HIERARCH SRTC OPT <key>
+}
+
+FitsHeader provenance_header(const Provenance& p) {
+  FitsHeader h;
+  h.set("SRTCVERS", p.srtc_version, "srtc version");
+  h.set("GITREV", p.git_revision, "srtc git revision");
+  h.set("DATE", p.created_utc, "file creation time (UTC)");
+  h.set("CFGHASH", p.config_hash, "hash of the normalised srtc configuration");
+  for (const auto& [k, v] : p.options) h.set(kOptionKeyPrefix + k, v);
+  return h;
+}
+
+Provenance provenance_from_header(const FitsHeader& h) {
+  Provenance p;
+  p.srtc_version = h.find_string("SRTCVERS").value_or("");
+  p.git_revision = h.find_string("GITREV").value_or("");
+  p.created_utc = h.find_string("DATE").value_or("");
+  p.config_hash = h.find_string("CFGHASH").value_or("");
+  const std::string prefix = upper(kOptionKeyPrefix);
+  for (const auto& kw : h.keywords) {
+    if (upper(kw.key).rfind(prefix, 0) != 0) continue;
+    std::string value;
+    if (const auto* s = std::get_if<std::string>(&kw.value)) value = *s;
+    // FITS keywords are upper case; srtc option keys are snake_case, so lower case restores them.
+    std::string key = kw.key.substr(prefix.size());
+    for (auto& c : key) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    p.options[key] = value;
+  }
+  return p;
+}
+
+// ------------------------------------------------------------------------------------------------
+// Images and cubes
+
+bool is_fits_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char card[9] = {};
+  if (!in.read(card, 9)) return false;
+  return std::string(card, 9) == "SIMPLE  =";
+}
+
+void write_fits_image(const std::string& path, const Eigen::MatrixXd& data, const FitsHeader& header) {
+  write_image(path, data, header);
+}
+void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, const FitsHeader& header) {
+  write_image(path, data, header);
+}
+
+FitsImage read_fits_image(const std::string& path) {
+  FitsHandle h = open_for_reading(path);
+  move_to_image(h.f, path);
+  const ImageParams ip = image_params(h.f, path);
+  if (ip.naxes.size() != 2)
+    throw IoError(expected_got(path, "a 2-D image", "NAXIS = " + std::to_string(ip.naxes.size()) + " (" +
+                                                        naxes_text(ip.naxes) + ")",
+                               ip.naxes.size() == 3 ? "read it as a cube" : ""));
+  FitsImage img;
+  img.bitpix = ip.bitpix;
+  img.header = read_header(h.f, path);
+  const long cols = ip.naxes[0], rows = ip.naxes[1];
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
+  if (rm.size() > 0) read_pixels(h.f, path, 1, rm.size(), rm.data());
+  img.data = rm;
+  return img;
+}
+
+void write_fits_cube(const std::string& path, const std::vector<Eigen::ArrayXXd>& frames, const FitsHeader& header,
+                     FitsPixel pixel) {
+  const Eigen::Index rows = frames.empty() ? 0 : frames.front().rows();
+  const Eigen::Index cols = frames.empty() ? 0 : frames.front().cols();
+  for (std::size_t k = 0; k < frames.size(); ++k)
+    if (frames[k].rows() != rows || frames[k].cols() != cols)
+      throw DimensionMismatch(expected_got("write_fits_cube " + path + ": frame " + std::to_string(k),
+                                           std::to_string(rows) + " x " + std::to_string(cols),
+                                           std::to_string(frames[k].rows()) + " x " + std::to_string(frames[k].cols()),
+                                           "every frame of a cube has the same size"));
+  AtomicFile atomic(path);
+  FitsHandle h = create_file(atomic);
+  int status = 0;
+  long naxes[3] = {static_cast<long>(cols), static_cast<long>(rows), static_cast<long>(frames.size())};
+  fits_create_img(h.f, pixel == FitsPixel::kFloat32 ? FLOAT_IMG : DOUBLE_IMG, 3, naxes, &status);
+  check(status, atomic.temp_path(), "cannot create the cube");
+  write_header(h.f, header, atomic.temp_path());
+  Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm;
+  const LONGLONG frame_size = static_cast<LONGLONG>(rows) * cols;
+  for (std::size_t k = 0; k < frames.size() && frame_size > 0; ++k) {
+    rm = frames[k];
+    fits_write_img(h.f, TDOUBLE, 1 + static_cast<LONGLONG>(k) * frame_size, frame_size, rm.data(), &status);
+    check(status, atomic.temp_path(), "cannot write frame " + std::to_string(k));
+  }
+  finish(h, atomic);
+}
+
+FitsCube read_fits_cube(const std::string& path) {
+  FitsHandle h = open_for_reading(path);
+  move_to_image(h.f, path);
+  const ImageParams ip = image_params(h.f, path);
+  if (ip.naxes.size() != 3)
+    throw IoError(expected_got(path, "a 3-D cube (NAXIS = 3)",
+                               "NAXIS = " + std::to_string(ip.naxes.size()) + " (" + naxes_text(ip.naxes) + ")"));
+  FitsCube cube;
+  cube.bitpix = ip.bitpix;
+  cube.header = read_header(h.f, path);
+  const long cols = ip.naxes[0], rows = ip.naxes[1], n = ip.naxes[2];
+  const LONGLONG frame_size = static_cast<LONGLONG>(rows) * cols;
+  Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
+  cube.frames.reserve(static_cast<std::size_t>(n));
+  for (long k = 0; k < n; ++k) {
+    if (frame_size > 0) read_pixels(h.f, path, 1 + k * frame_size, frame_size, rm.data());
+    cube.frames.emplace_back(rm);
+  }
+  return cube;
+}
+
+std::vector<FitsHduInfo> list_fits_hdus(const std::string& path) {
+  FitsHandle h = open_for_reading(path);
+  int status = 0, n = 0;
+  fits_get_num_hdus(h.f, &n, &status);
+  check(status, path, "cannot count the HDUs");
+  std::vector<FitsHduInfo> out;
+  for (int i = 1; i <= n; ++i) {
+    int hdutype = 0;
+    fits_movabs_hdu(h.f, i, &hdutype, &status);
+    check(status, path, "cannot move to HDU " + std::to_string(i - 1));
+    FitsHduInfo info;
+    info.index = i - 1;
+    info.type = hdutype == IMAGE_HDU ? "image" : hdutype == ASCII_TBL ? "ascii_table" : "binary_table";
+    info.header = read_header(h.f, path);
+    info.extname = info.header.find_string("EXTNAME").value_or("");
+    if (hdutype == IMAGE_HDU) {
+      const ImageParams ip = image_params(h.f, path);
+      info.bitpix = ip.bitpix;
+      info.naxes.assign(ip.naxes.begin(), ip.naxes.end());
+    } else {
+      long rows = 0;
+      int cols = 0;
+      fits_get_num_rows(h.f, &rows, &status);
+      fits_get_num_cols(h.f, &cols, &status);
+      check(status, path, "cannot read the table size");
+      info.naxes = {cols, rows};
+    }
+    out.push_back(std::move(info));
+  }
+  return out;
+}
+
+}  // namespace srtc::io

@@ -1,0 +1,279 @@
+#include "srtc/io/config.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "io/config_visitors.hpp"
+#include "srtc/core/error.hpp"
+
+namespace srtc::io {
+namespace {
+
+/// The ConfigError message of parse_config, or "" when it parses.
+std::string error_of(const std::string& yaml) {
+  try {
+    parse_config(yaml, "test.yaml");
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+int count_lines_with(const std::string& text, const std::string& needle) {
+  int n = 0;
+  std::size_t pos = 0;
+  while ((pos = text.find(needle, pos)) != std::string::npos) ++n, pos += needle.size();
+  return n;
+}
+
+TEST(Config, EmptyDocumentIsTheDefaults) {
+  const Config c = parse_config("", "empty");
+  EXPECT_EQ(canonical_text(c), canonical_text(Config{}));
+  EXPECT_EQ(parse_config("# only a comment\n").wfs.grid.n_subapertures, Config{}.wfs.grid.n_subapertures);
+}
+
+TEST(Config, ReadsNestedAndInlineKeys) {
+  const Config c = parse_config(
+      "name: lite\n"
+      "wfs:\n  n_subapertures: 40\n  wavelength_m: 1.65e-6\n"
+      "pupil:\n  spider_widths_m: [0.5, 0.51, 0.52, 0.53, 0.54, 0.55]\n  missing_segments: [3, 7]\n"
+      "  bowl_correction: false\n");
+  EXPECT_EQ(c.name, "lite");
+  EXPECT_EQ(c.wfs.grid.n_subapertures, 40);  // grid keys sit directly under wfs:
+  EXPECT_EQ(c.wfs.wavelength_m, 1.65e-6);
+  EXPECT_EQ(c.pupil.spider_widths_m.size(), 6u);
+  EXPECT_EQ(c.pupil.spider_widths_m[5], 0.55);
+  EXPECT_EQ(c.pupil.missing_segments, (std::vector<int>{3, 7}));
+  EXPECT_FALSE(c.pupil.bowl_correction);
+  // Untouched keys keep their defaults.
+  EXPECT_EQ(c.m4.actuators_per_petal, Config{}.m4.actuators_per_petal);
+}
+
+TEST(Config, EveryProblemIsReportedInOneError) {
+  const std::string yaml =
+      "wfs:\n"
+      "  n_subapertures: \"abc\"\n"       // wrong type
+      "  grid_span_m: -1\n"               // range
+      "  n_subaperture: 40\n"             // unknown key (typo)
+      "pupil:\n"
+      "  spider_angles_deg: [30, x, 150]\n"  // wrong element type
+      "  gap_m: [1, 2]\n"                 // list for a number
+      "vdm: 3\n"                          // section that is not a mapping
+      "m4:\n  pitch_m: 0\n"               // range
+      "turbulence_zoo: {}\n";             // unknown section
+  const std::string msg = error_of(yaml);
+  ASSERT_FALSE(msg.empty());
+  EXPECT_NE(msg.find("wfs.n_subapertures: \"abc\" (must be an integer)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("wfs.grid_span_m: -1 (must be > 0)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("wfs.n_subaperture: \"40\" (unknown key; did you mean wfs.n_subapertures?)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("pupil.spider_angles_deg[1]: \"x\" (must be a number)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("pupil.gap_m: [1, 2] (must be a number)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("vdm: \"3\" (must be a mapping of keys)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("m4.pitch_m: 0 (must be > 0)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("turbulence_zoo: {} (unknown key)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("test.yaml: 8 problems"), std::string::npos) << msg;
+  // The field with the wrong type keeps its (valid) default: no extra range line for it.
+  EXPECT_EQ(count_lines_with(msg, "wfs.n_subapertures:"), 1) << msg;
+}
+
+TEST(Config, RangeProblemsCarryTheRule) {
+  const std::string msg = error_of("wfs:\n  n_subapertures: -3\n");
+  EXPECT_NE(msg.find("wfs.n_subapertures: -3 (must be >= 2)"), std::string::npos) << msg;
+}
+
+TEST(Config, StrictScalarTypes) {
+  // Quoted numbers are strings, "yes" is not a bool, 2.5 is not an integer, 3e9 overflows int.
+  EXPECT_NE(error_of("wfs:\n  n_subapertures: \"40\"\n").find("must be an integer"), std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  n_subapertures: 2.5\n").find("must be an integer"), std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  n_subapertures: 3000000000\n").find("must be an integer"), std::string::npos);
+  EXPECT_NE(error_of("pupil:\n  bowl_correction: yes\n").find("must be true or false"), std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  wavelength_m: ~\n").find("must be a number"), std::string::npos);
+  EXPECT_NE(error_of("name: [a]\n").find("must be a string"), std::string::npos);
+  // Integers are numbers; a single value stands for a one-element list.
+  EXPECT_EQ(parse_config("wfs:\n  wavelength_m: 2\n").wfs.wavelength_m, 2.0);
+  EXPECT_EQ(parse_config("pupil:\n  spider_widths_m: 0.5\n").pupil.spider_widths_m, std::vector<double>{0.5});
+}
+
+TEST(Config, DuplicateKeysAndBadNames) {
+  EXPECT_NE(error_of("wfs:\n  n_subapertures: 40\n  n_subapertures: 50\n").find("wfs.n_subapertures: \"50\" (duplicate key)"),
+            std::string::npos);
+  EXPECT_NE(error_of("name: \"a/b\"\n").find("name: \"a/b\""), std::string::npos);
+  EXPECT_NE(error_of("name: \"\"\n").find("name: \"\""), std::string::npos);
+}
+
+TEST(Config, SyntaxErrorNamesTheLine) {
+  const std::string msg = error_of("wfs:\n  n_subapertures: [40\n");
+  EXPECT_NE(msg.find("test.yaml: invalid YAML at line"), std::string::npos) << msg;
+  EXPECT_NE(error_of("- 1\n- 2\n").find("must be a mapping of sections"), std::string::npos);
+  EXPECT_NE(error_of("a: 1\n---\nb: 2\n").find("one YAML document"), std::string::npos);
+}
+
+TEST(Config, MissingFileIsAnIoError) {
+  EXPECT_THROW(load_config("/nonexistent/srtc.yaml"), IoError);
+}
+
+TEST(Config, ResolvedYamlRoundTripsExactly) {
+  Config c;
+  c.name = "round-trip_1.0";
+  c.wfs.wavelength_m = 1.0 / 3.0;  // needs all 17 digits
+  c.pupil.gap_m = 4e-3;
+  c.pupil.rotation_deg = -0.0;
+  c.pupil.spider_widths_m = {0.1, 0.2, std::nextafter(0.3, 1.0), 0.4, 0.5, 0.6};
+  c.pupil.missing_segments = {};
+  c.m4.pitch_m = 1e-300;
+  c.m4.positions_fits = "a \"b\"\\c\n.fits";  // quotes, backslash, newline
+  const Config back = parse_config(to_yaml(c), "resolved");
+  EXPECT_EQ(canonical_text(back), canonical_text(c));
+  EXPECT_EQ(back.name, c.name);
+  EXPECT_EQ(back.wfs.wavelength_m, c.wfs.wavelength_m);
+  EXPECT_EQ(back.pupil.spider_widths_m[2], c.pupil.spider_widths_m[2]);
+  EXPECT_EQ(back.m4.positions_fits, c.m4.positions_fits);
+  // Every field appears in the resolved text with its default (one line per field).
+  const std::string yaml = to_yaml(Config{});
+  EXPECT_NE(yaml.find("  n_subapertures: 90"), std::string::npos);
+  EXPECT_NE(yaml.find("  pitch_m: 0.5"), std::string::npos);
+}
+
+TEST(Config, JsonHasEverySectionAndValue) {
+  const std::string json = to_json(Config{});
+  EXPECT_NE(json.find("\"wfs\": {"), std::string::npos);
+  EXPECT_NE(json.find("\"n_subapertures\": 90"), std::string::npos);
+  EXPECT_NE(json.find("\"spider_angles_deg\": [30, 90, 150, 210, 270, 330]"), std::string::npos) << json;
+  EXPECT_EQ(count_lines_with(json, "{"), count_lines_with(json, "}"));
+  const auto entries = detail::flatten_options(Config{});
+  int sections = 0;
+  for (const auto& e : entries) sections += e.is_section;
+  EXPECT_EQ(count_lines_with(json, "{"), sections + 1);  // one object per section, plus the root
+}
+
+TEST(Config, HashIgnoresOrderCommentsAndName) {
+  const Config a = parse_config("wfs:\n  n_subapertures: 40\n  wavelength_m: 2.2e-6\nm4:\n  pitch_m: 1.125\n");
+  const Config b = parse_config(
+      "# the same system written differently\nm4: {pitch_m: 1.1250}   # comment\n"
+      "name: another\nwfs:\n  wavelength_m: 0.0000022\n  n_subapertures: +40\n");
+  EXPECT_EQ(config_hash(a), config_hash(b));
+  EXPECT_EQ(config_hash(a).size(), 16u);
+  Config c = a;
+  c.m4.pitch_m = std::nextafter(1.125, 2.0);  // one ulp
+  EXPECT_NE(config_hash(a), config_hash(c));
+  c = a;
+  c.pupil.missing_segments = {1};
+  EXPECT_NE(config_hash(a), config_hash(c));
+}
+
+TEST(Config, SectionHashFollowsOnlyItsSections) {
+  const Config a;
+  Config b = a;
+  b.m4.coupling = 0.3;  // M4 does not affect the VDM interaction matrix
+  EXPECT_EQ(section_hash(a, {"pupil", "wfs", "vdm"}), section_hash(b, {"pupil", "wfs", "vdm"}));
+  EXPECT_NE(config_hash(a), config_hash(b));
+  b = a;
+  b.vdm.push_amplitude_m = 20e-9;
+  EXPECT_NE(section_hash(a, {"pupil", "wfs", "vdm"}), section_hash(b, {"pupil", "wfs", "vdm"}));
+  EXPECT_NE(section_hash(a, {"pupil"}), section_hash(a, {"pupil", "wfs"}));
+  EXPECT_THROW(section_hash(a, {"pupil", "nope"}), InvalidArgument);
+}
+
+TEST(Config, ReferenceListsEveryField) {
+  const std::string md = config_reference_markdown();
+  int fields = 0;
+  for (const auto& e : detail::flatten_options(Config{})) {
+    if (e.is_section) continue;
+    ++fields;
+    EXPECT_NE(md.find("| `" + e.path + "` |"), std::string::npos) << e.path;
+  }
+  EXPECT_EQ(count_lines_with(md, "\n| `"), fields);
+  EXPECT_NE(md.find("| `wfs.n_subapertures` | integer | `90` |"), std::string::npos);
+}
+
+TEST(Config, ExamplesLoad) {
+  const Config full = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis.yaml");
+  const Config lite = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis-lite.yaml");
+  EXPECT_EQ(config_hash(full), config_hash(Config{})) << "examples/metis.yaml is the baseline (all defaults)";
+  EXPECT_EQ(lite.wfs.grid.n_subapertures, 40);
+  EXPECT_EQ(lite.m4.pitch_m, 1.125);
+  // M4 proportionally coarser: 892 (40/90)^2 actuators per petal, rounded.
+  EXPECT_EQ(lite.m4.actuators_per_petal, static_cast<int>(std::lround(892.0 * (40.0 / 90.0) * (40.0 / 90.0))));
+  EXPECT_EQ(section_hash(lite, {"pupil"}), section_hash(full, {"pupil"}));  // same ELT pupil
+}
+
+// The visitors are generic: a test-only struct with an enum, string lists and a nested section.
+enum class Colour { kRed, kGreen };
+constexpr EnumName<Colour> kColourNames[] = {{Colour::kRed, "red"}, {Colour::kGreen, "green"}};
+std::string_view to_string(Colour c) { return enum_to_string(c, kColourNames); }
+bool parse(std::string_view s, Colour& c) { return enum_parse(s, c, kColourNames); }
+std::vector<std::string_view> enum_names(Colour) { return enum_names_of(kColourNames); }
+
+struct Inner {
+  std::vector<std::string> labels = {"a", "b"};
+  unsigned count = 3;
+  template <class V>
+  void visit_fields(V& v) {
+    v.field("labels", labels, "Labels.");
+    v.field("count", count, "Count.");
+  }
+};
+struct Outer {
+  Colour colour = Colour::kRed;
+  std::vector<Colour> palette = {Colour::kGreen};
+  float gain = 0.5f;
+  Inner inner;
+  template <class V>
+  void visit_fields(V& v) {
+    v.field("colour", colour, "Colour.");
+    v.field("palette", palette, "Palette.");
+    v.field("gain", gain, "Gain.");
+    v.section("inner", inner, "Nested.");
+  }
+};
+
+TEST(ConfigVisitors, EnumsListsAndNestedSections) {
+  Outer o;
+  Problems problems;
+  detail::read_options(YAML::Load("colour: green\npalette: [red, green]\ninner: {labels: [x], count: 7}\n"), o, problems);
+  EXPECT_TRUE(problems.empty()) << problems.to_string();
+  EXPECT_EQ(o.colour, Colour::kGreen);
+  EXPECT_EQ(o.palette, (std::vector<Colour>{Colour::kRed, Colour::kGreen}));
+  EXPECT_EQ(o.inner.labels, std::vector<std::string>{"x"});
+  EXPECT_EQ(o.inner.count, 7u);
+
+  Outer bad;
+  Problems p2;
+  detail::read_options(YAML::Load("colour: blue\npalette: [red, 1]\ninner: {count: -1, extra: 0}\n"), bad, p2);
+  const std::string text = p2.to_string();
+  EXPECT_EQ(p2.size(), 4u) << text;
+  EXPECT_NE(text.find("colour: \"blue\" (must be one of: red, green)"), std::string::npos) << text;
+  EXPECT_NE(text.find("palette[1]: \"1\" (must be one of: red, green)"), std::string::npos) << text;
+  EXPECT_NE(text.find("inner.count: \"-1\" (must be an integer)"), std::string::npos) << text;
+  EXPECT_NE(text.find("inner.extra: \"0\" (unknown key)"), std::string::npos) << text;
+
+  const auto entries = detail::flatten_options(o);
+  ASSERT_EQ(entries.size(), 6u);  // 3 fields, the section, 2 nested fields
+  EXPECT_EQ(entries[0].yaml, "green");
+  EXPECT_EQ(entries[0].type, "one of: red, green");
+  EXPECT_EQ(entries[1].yaml, "[red, green]");
+  EXPECT_EQ(entries[2].yaml, "0.5");
+  EXPECT_EQ(entries[4].path, "inner.labels");
+  EXPECT_EQ(entries[4].yaml, "[\"x\"]");
+}
+
+TEST(ConfigVisitors, DoublesPrintRoundTrip) {
+  for (const double d : {0.1, 1.0 / 3.0, 2.2e-6, 1e-300, 5e-324, 1e300, 40.0, -7.25}) {
+    const std::string text = detail::yaml_scalar(d);
+    double back = 0;
+    ASSERT_TRUE(detail::parse_floating(text, back)) << text;
+    EXPECT_EQ(back, d) << text;
+    EXPECT_NE(text.find_first_of(".e"), std::string::npos) << text;  // reads back as a number
+  }
+  EXPECT_EQ(detail::yaml_scalar(std::numeric_limits<double>::infinity()), ".inf");
+  double inf = 0;
+  EXPECT_TRUE(detail::parse_floating("-.inf", inf));
+  EXPECT_EQ(inf, -std::numeric_limits<double>::infinity());
+}
+
+}  // namespace
+}  // namespace srtc::io

@@ -1,0 +1,163 @@
+#include "srtc/io/fits.hpp"
+
+#include <fitsio.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "srtc/core/error.hpp"
+#include "temp_dir.hpp"
+
+namespace srtc::io {
+namespace {
+
+using testing::TempDir;
+
+template <class F>
+std::string io_error(F&& f) {
+  try {
+    f();
+  } catch (const IoError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Fits, ImageRoundTripWithKeywords) {
+  TempDir dir;
+  const std::string path = dir.file("map.fits");
+  const Eigen::MatrixXd m = Eigen::MatrixXd::Random(5, 8);
+  FitsHeader h;
+  h.set("PIXSIZE", 0.25, "pixel size [m]")
+      .set("NACT", std::int64_t{5352})
+      .set("VALID", true)
+      .set("UNIT", "m")
+      .set("LONGTEXT", std::string(150, 'x') + "end", "longer than one card")
+      .set("HIERARCH SRTC ROTATION", 1.0 / 3.0)
+      .set("QUOTE", "it's");
+  write_fits_image(path, m, h);
+  EXPECT_EQ(dir.count(), 1);
+  const FitsImage img = read_fits_image(path);
+  EXPECT_EQ(img.bitpix, -64);
+  EXPECT_EQ(img.data, m);  // bit-exact, not transposed
+  EXPECT_EQ(img.header.get_double("PIXSIZE"), 0.25);
+  EXPECT_EQ(img.header.find("pixsize")->comment, "pixel size [m]");
+  EXPECT_EQ(img.header.get_int("NACT"), 5352);
+  EXPECT_TRUE(img.header.get_bool("VALID"));
+  EXPECT_EQ(img.header.get_string("UNIT"), "m");
+  EXPECT_EQ(img.header.get_string("LONGTEXT"), std::string(150, 'x') + "end");
+  EXPECT_EQ(img.header.get_double("SRTC ROTATION"), 1.0 / 3.0);  // 17 digits: exact
+  EXPECT_EQ(img.header.get_string("QUOTE"), "it's");
+  EXPECT_THROW(img.header.get_string("PIXSIZE"), IoError);
+  EXPECT_THROW(img.header.get_double("NOPE"), IoError);
+}
+
+TEST(Fits, AxisOrderIsNaxis1Columns) {
+  // Read back with raw cfitsio: NAXIS1 = columns, NAXIS2 = rows, pixel (x=2, y=1) == M(0, 1).
+  TempDir dir;
+  const std::string path = dir.file("axes.fits");
+  Eigen::MatrixXf m(2, 3);
+  m << 1, 2, 3, 4, 5, 6;
+  write_fits_image(path, m);
+  fitsfile* f = nullptr;
+  int status = 0;
+  fits_open_diskfile(&f, path.c_str(), READONLY, &status);
+  ASSERT_EQ(status, 0);
+  int bitpix = 0, naxis = 0;
+  long naxes[3] = {};
+  fits_get_img_param(f, 3, &bitpix, &naxis, naxes, &status);
+  EXPECT_EQ(bitpix, FLOAT_IMG);
+  EXPECT_EQ(naxis, 2);
+  EXPECT_EQ(naxes[0], 3);  // NAXIS1 = columns
+  EXPECT_EQ(naxes[1], 2);  // NAXIS2 = rows
+  long fpixel[2] = {2, 1};  // FITS 1-based (x, y)
+  float v = 0;
+  int anynul = 0;
+  fits_read_pix(f, TFLOAT, fpixel, 1, nullptr, &v, &anynul, &status);
+  EXPECT_EQ(v, m(0, 1));
+  fpixel[0] = 1, fpixel[1] = 2;
+  fits_read_pix(f, TFLOAT, fpixel, 1, nullptr, &v, &anynul, &status);
+  EXPECT_EQ(v, m(1, 0));
+  fits_close_file(f, &status);
+  EXPECT_EQ(status, 0);
+  EXPECT_EQ(read_fits_image(path).bitpix, -32);
+  EXPECT_EQ(read_fits_image(path).data, m.cast<double>());
+}
+
+TEST(Fits, CubeRoundTrip) {
+  TempDir dir;
+  const std::string path = dir.file("cube.fits");
+  std::vector<Eigen::ArrayXXd> frames;
+  for (int k = 0; k < 4; ++k) frames.push_back(Eigen::ArrayXXd::Random(6, 3) + k);
+  write_fits_cube(path, frames, FitsHeader{}.set("PIXSIZE", 0.1));
+  const FitsCube cube = read_fits_cube(path);
+  ASSERT_EQ(cube.frames.size(), 4u);
+  for (int k = 0; k < 4; ++k) EXPECT_TRUE((cube.frames[k] == frames[k]).all()) << k;
+  EXPECT_EQ(cube.header.get_double("PIXSIZE"), 0.1);
+  const auto hdus = list_fits_hdus(path);
+  ASSERT_EQ(hdus.size(), 1u);
+  EXPECT_EQ(hdus[0].naxes, (std::vector<std::int64_t>{3, 6, 4}));
+
+  write_fits_cube(dir.file("c32.fits"), frames, {}, FitsPixel::kFloat32);
+  const FitsCube c32 = read_fits_cube(dir.file("c32.fits"));
+  EXPECT_EQ(c32.bitpix, -32);
+  EXPECT_TRUE((c32.frames[2] == frames[2].cast<float>().cast<double>()).all());
+
+  frames[1] = Eigen::ArrayXXd::Zero(5, 3);
+  EXPECT_THROW(write_fits_cube(dir.file("bad.fits"), frames), DimensionMismatch);
+  EXPECT_FALSE(std::filesystem::exists(dir.file("bad.fits")));
+}
+
+TEST(Fits, DimensionalityMismatch) {
+  TempDir dir;
+  write_fits_cube(dir.file("c.fits"), {Eigen::ArrayXXd::Zero(2, 2)});
+  write_fits_image(dir.file("i.fits"), Eigen::MatrixXd::Zero(2, 2).eval());
+  EXPECT_NE(io_error([&] { read_fits_image(dir.file("c.fits")); }).find("expected a 2-D image, got NAXIS = 3"),
+            std::string::npos);
+  EXPECT_NE(io_error([&] { read_fits_cube(dir.file("i.fits")); }).find("expected a 3-D cube"), std::string::npos);
+}
+
+TEST(Fits, MissingNotFitsAndTruncatedFilesAreRefused) {
+  TempDir dir;
+  EXPECT_NE(io_error([&] { read_fits_image(dir.file("none.fits")); }).find("file not found"), std::string::npos);
+  std::ofstream(dir.file("text.fits")) << "hello";
+  EXPECT_NE(io_error([&] { read_fits_image(dir.file("text.fits")); }).find("not a FITS file"), std::string::npos);
+
+  const std::string path = dir.file("full.fits");
+  write_fits_image(path, Eigen::MatrixXd::Random(100, 100).eval());
+  const auto size = std::filesystem::file_size(path);
+  std::string bytes(size, '\0');
+  std::ifstream(path, std::ios::binary).read(bytes.data(), static_cast<std::streamsize>(size));
+  const std::string cut = dir.file("cut.fits");
+  std::ofstream(cut, std::ios::binary).write(bytes.data(), static_cast<std::streamsize>(size / 2));
+  const std::string msg = io_error([&] { read_fits_image(cut); });
+  EXPECT_NE(msg.find("truncated or corrupt"), std::string::npos) << msg;
+}
+
+TEST(Fits, PathsAreLiteralAndWritesAtomic) {
+  TempDir dir;
+  // cfitsio's extended syntax would read "[1]" as an HDU selector; srtc uses the name as is.
+  const std::string path = dir.file("odd[1].fits");
+  write_fits_image(path, Eigen::MatrixXd::Ones(2, 2).eval());
+  EXPECT_TRUE(std::filesystem::exists(path));
+  EXPECT_EQ(read_fits_image(path).data(1, 1), 1.0);
+  EXPECT_EQ(dir.count(), 1);
+  EXPECT_THROW(write_fits_image("/nonexistent-folder/x.fits", Eigen::MatrixXd::Ones(2, 2).eval()), IoError);
+}
+
+TEST(Fits, ProvenanceKeywords) {
+  Provenance p = make_provenance("feedfacecafebeef", {{"alpha", "0.1"}, {"rotation_deg", "0.5"}});
+  TempDir dir;
+  write_fits_image(dir.file("cm.fits"), Eigen::MatrixXf::Zero(2, 3).eval(), provenance_header(p));
+  const Provenance back = provenance_from_header(read_fits_image(dir.file("cm.fits")).header);
+  EXPECT_EQ(back.srtc_version, p.srtc_version);
+  EXPECT_EQ(back.git_revision, p.git_revision);
+  EXPECT_EQ(back.created_utc, p.created_utc);
+  EXPECT_EQ(back.config_hash, p.config_hash);
+  EXPECT_EQ(back.options.size(), 2u);
+  EXPECT_EQ(back.options.at("alpha"), "0.1");
+}
+
+}  // namespace
+}  // namespace srtc::io
