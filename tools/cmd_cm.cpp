@@ -1,0 +1,150 @@
+// `srtc cm CONFIG --calibration DIR --rotation-deg R [mis-registration] --out FILE`: the CM for a
+// pupil angle (or a table of angles start:stop:step) from a stored calibration, without
+// recomputing anything that does not depend on the angle. FILE.fits or FILE.h5 by extension; in
+// batch form one file per angle, "{angle}" in FILE replaced by the angle (else "_rot<angle>"
+// before the extension). A calibration whose configuration hash differs from CONFIG's is refused
+// (ConfigError, exit code 3); a missing or corrupt calibration is an IoError (exit code 5).
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+#include "cli_common.hpp"
+#include "srtc/cm/cm_updater.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/dm/m4.hpp"
+#include "srtc/geometry/pupil.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/config.hpp"
+
+namespace {
+using namespace srtc;
+namespace fs = std::filesystem;
+
+/// Angles of a batch are start + k step while <= stop + this fraction of a step (round-off).
+constexpr double kStepTolerance = 1e-9;
+
+struct CmArgs {
+  std::string config_path, calibration_dir, out, rotation = "0";
+  std::optional<double> shift_x_m, shift_y_m, magnification, magnification_x, magnification_y, rotation_misreg_deg;
+  bool zonal = false;
+  std::string fitting_mode;
+};
+
+std::vector<double> parse_angles(const std::string& text) {
+  auto number = [&](const std::string& s) {
+    try {
+      size_t used = 0;
+      const double v = std::stod(s, &used);
+      if (used != s.size()) throw std::invalid_argument(s);
+      return v;
+    } catch (const std::exception&) {
+      throw InvalidArgument("--rotation-deg: expected a number or start:stop:step, got '" + text + "'");
+    }
+  };
+  std::vector<std::string> parts;
+  std::stringstream ss(text);
+  for (std::string p; std::getline(ss, p, ':');) parts.push_back(p);
+  if (parts.size() == 1) return {number(parts[0])};
+  if (parts.size() != 3) throw InvalidArgument("--rotation-deg: expected start:stop:step, got '" + text + "'");
+  const double a = number(parts[0]), b = number(parts[1]), s = number(parts[2]);
+  if (!(s > 0) || b < a) throw InvalidArgument("--rotation-deg " + text + ": need step > 0 and stop >= start");
+  std::vector<double> out;
+  for (long k = 0; a + k * s <= b + kStepTolerance * s; ++k) out.push_back(a + k * s);
+  return out;
+}
+
+std::string angle_tag(double deg) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(2);
+  os << deg;
+  return os.str();
+}
+
+std::string output_path(const std::string& pattern, double deg, bool batch) {
+  const auto pos = pattern.find("{angle}");
+  if (pos != std::string::npos) return std::string(pattern).replace(pos, 7, angle_tag(deg));
+  if (!batch) return pattern;
+  const fs::path p(pattern);
+  return (p.parent_path() / (p.stem().string() + "_rot" + angle_tag(deg) + p.extension().string())).string();
+}
+
+int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
+  const io::Config config = io::load_config(args.config_path);
+  const std::vector<double> angles = parse_angles(args.rotation);
+  const std::string ext = fs::path(args.out).extension().string();
+  if (ext != ".fits" && ext != ".h5")
+    throw InvalidArgument("--out " + args.out + ": expected a .fits or .h5 file name");
+
+  geometry::Misregistration misreg = config.m4_misregistration;
+  if (args.shift_x_m) misreg.shift_x_m = *args.shift_x_m;
+  if (args.shift_y_m) misreg.shift_y_m = *args.shift_y_m;
+  if (args.magnification) misreg.magnification_x = misreg.magnification_y = *args.magnification;
+  if (args.magnification_x) misreg.magnification_x = *args.magnification_x;
+  if (args.magnification_y) misreg.magnification_y = *args.magnification_y;
+  if (args.rotation_misreg_deg) misreg.rotation_deg = *args.rotation_misreg_deg;
+  Problems problems;
+  misreg.validate(problems, "mis-registration");
+  problems.throw_if_any("mis-registration options");
+  fitting::FittingOptions fo = config.fitting;
+  if (!args.fitting_mode.empty() && !fitting::parse(args.fitting_mode, fo.misregistration_mode))
+    throw InvalidArgument("--fitting-mode: expected fast or exact, got '" + args.fitting_mode + "'");
+
+  const cm::Calibration cal = io::read_calibration(args.calibration_dir);
+  cm::check_provenance("calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash);
+
+  // The M4 frame is the pupil at rotation 0; the CM angle adds to the configured pupil rotation.
+  geometry::PupilOptions pupil0_options = config.pupil;
+  const double base_deg = pupil0_options.rotation_deg;
+  pupil0_options.rotation_deg = 0.0;
+  const geometry::ElPupil pupil0(pupil0_options);
+  const dm::M4 m4(config.m4);
+  cm::CmUpdater updater(cal, cm::make_angle_model(m4, pupil0, cal.pupil_grid), fo);
+
+  std::string json = "[";
+  for (double deg : angles) {
+    cm::CommandMatrix cm = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
+    cm.rotation_deg = deg;
+    const std::string path = output_path(args.out, deg, angles.size() > 1);
+    io::write_cm(path, cm, cal.m2c, io::make_provenance(cal.config_hash, {{"alpha", std::to_string(cm.alpha)},
+                                                                           {"alpha_f", std::to_string(cm.alpha_f)}}));
+    const auto& tm = updater.last_timing();
+    if (global.json) {
+      if (json.size() > 1) json += ", ";
+      std::ostringstream os;
+      os << "{\"file\": \"" << cli::json_escape(path) << "\", \"rotation_deg\": " << deg << ", \"rows\": " << cm.rows()
+         << ", \"n_signals\": " << cm.n_signals() << ", \"fitting_mode\": \"" << cm.fitting_mode
+         << "\", \"time_projector_s\": " << tm.projector_s << ", \"time_sparse_s\": " << tm.sparse_s
+         << ", \"time_gemm_s\": " << tm.gemm_s << ", \"time_total_s\": " << tm.total_s << "}";
+      json += os.str();
+    } else {
+      std::cout << path << ": " << cm::to_string(cm.kind) << " CM " << cm.rows() << " x " << cm.n_signals()
+                << " at " << deg << " deg (" << cm.fitting_mode << " fit) in " << tm.total_s << " s (projector "
+                << tm.projector_s << ", P s2v " << tm.sparse_s << ", gemm " << tm.gemm_s << ")\n";
+    }
+  }
+  if (global.json) std::cout << json << "]\n";
+  return cli::kExitOk;
+}
+
+cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
+  auto args = std::make_shared<CmArgs>();
+  auto* cmd = app.add_subcommand("cm", "Command matrix for a pupil angle (or a table of angles) from a calibration");
+  cmd->add_option("config", args->config_path, "Configuration (YAML) the calibration was made from")->required();
+  cmd->add_option("--calibration", args->calibration_dir, "Calibration directory of `srtc calibrate`")->required();
+  cmd->add_option("--out", args->out, "Output FILE.fits or FILE.h5 (batch: {angle} or _rot<angle> in the name)")
+      ->required();
+  cmd->add_option("--rotation-deg", args->rotation, "Pupil rotation [deg], or start:stop:step for a batch");
+  cmd->add_option("--shift-x-m", args->shift_x_m, "M4 shift along x [m] (default: config m4_misregistration)");
+  cmd->add_option("--shift-y-m", args->shift_y_m, "M4 shift along y [m]");
+  cmd->add_option("--magnification", args->magnification, "M4 magnification (both axes)");
+  cmd->add_option("--magnification-x", args->magnification_x, "M4 magnification along x");
+  cmd->add_option("--magnification-y", args->magnification_y, "M4 magnification along y");
+  cmd->add_option("--rotation-misreg-deg", args->rotation_misreg_deg, "M4 mis-registration rotation [deg]");
+  cmd->add_flag("--zonal", args->zonal, "Write the zonal CM s2c = m2c s2m instead of s2m");
+  cmd->add_option("--fitting-mode", args->fitting_mode, "fast (reuse G) or exact (recompute G for the mis-registration)");
+  cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_cm(*args, global); }); });
+});
+
+}  // namespace
