@@ -22,7 +22,7 @@ srtc_add_module(metrics DEPS cm)
 srtc_add_module(control DEPS metrics)
 srtc_add_module(sim DEPS control)
 srtc_add_module(io DEPS sim
-  PRIVATE_LIBS HDF5::HDF5 PkgConfig::CFITSIO yaml-cpp PkgConfig::PLPLOT)
+  PRIVATE_LIBS HDF5::HDF5 PkgConfig::CFITSIO yaml-cpp PkgConfig::PLPLOT plplot)  # plplot: the C API (plplot-c++ links only the C++ wrapper)
 
 # Every module, for the tools and tests.
 add_library(srtc INTERFACE)
