@@ -196,9 +196,12 @@ TEST(M4Cube, BilinearCubeReproducesTheAnalyticOperator) {
     }
 }
 
-TEST(M4Stiffness, SymmetricPsdBlockDiagonal) {
-  const auto sys = testing::make_sample_system(24);
-  const M4& m4 = sys->m4;
+class M4StiffnessModels : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(M4StiffnessModels, SymmetricPsdBlockDiagonalWithPetalRigidBodyNullSpace) {
+  auto o = testing::sample_options(24).m4;
+  o.stiffness_model = GetParam();
+  const M4 m4(o);
   const Eigen::MatrixXd k = m4.stiffness_n_per_m();
   const double norm = k.cwiseAbs().maxCoeff();
   EXPECT_LT((k - k.transpose()).cwiseAbs().maxCoeff(), 10 * kEps * norm);
@@ -207,12 +210,51 @@ TEST(M4Stiffness, SymmetricPsdBlockDiagonal) {
       if (m4.petal()(a) != m4.petal()(b)) ASSERT_EQ(k(a, b), 0.0);
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(k);
   const double lmax = eig.eigenvalues().maxCoeff();
-  EXPECT_GT(eig.eigenvalues().minCoeff(), -double(k.rows()) * kEps * lmax);
+  EXPECT_GT(eig.eigenvalues().minCoeff(), -double(k.rows()) * 1e2 * kEps * lmax);
   // Null space: piston, tip, tilt of each petal = 3 x 6 eigenvalues ~ 0, the next one is not.
   const int null = 3 * m4.n_petals();
   EXPECT_LT(eig.eigenvalues()(null - 1), double(k.rows()) * 1e3 * kEps * lmax);
   EXPECT_GT(eig.eigenvalues()(null), 1e-8 * lmax);
 }
+
+TEST_P(M4StiffnessModels, LongSinusoidNeedsTheThinPlateForce) {
+  // Interior of a petal: f = K w ~ D_p A k^4 w for w = a cos(k x_shell) (continuum plate,
+  // A = sqrt(3)/2 h^2 the shell area per actuator), to O((k h)^2).
+  M4Options o;
+  o.stiffness_model = GetParam();
+  const M4 m4(o);
+  const double scale = o.shell_pitch_m / o.pitch_m;
+  const double area = std::sqrt(3.0) / 2 * o.shell_pitch_m * o.shell_pitch_m;
+  for (double period_pitches : {20.0, 2.0}) {
+    const double kk = 2 * std::numbers::pi / (period_pitches * o.shell_pitch_m), amp = 1e-6;
+    Eigen::VectorXd w(m4.n_actuators());
+    for (int a = 0; a < m4.n_actuators(); ++a) w(a) = amp * std::cos(kk * scale * m4.positions_m()(a, 0));
+    const Eigen::VectorXd f = m4.stiffness_n_per_m() * w;
+    const double peak = m4.plate_rigidity_n_m() * area * std::pow(kk, 4) * amp;
+    const double kh = kk * o.shell_pitch_m;
+    int n = 0;
+    double fmax = 0;
+    for (int a = 0; a < m4.n_actuators(); ++a) {
+      const Eigen::Vector2d q = m4.positions_m().row(a).transpose();
+      // Central strip of petal 0 (>= 2.3 m from every petal edge): the thin-plate-spline model
+      // treats the petal as part of an unbounded plate, so edges perturb over a wavelength.
+      if (m4.petal()(a) != 0 || std::abs(q.y()) > 2.0 || q.x() < 8.0 || q.x() > 14.0) continue;
+      if (period_pitches > 4) ASSERT_NEAR(f(a), peak * w(a) / amp, kh * kh * peak) << a;
+      fmax = std::max(fmax, std::abs(f(a)));
+      ++n;
+    }
+    EXPECT_GT(n, 50);
+    std::cout << GetParam() << ": force for 1 um of surface at period " << period_pitches << " p: " << fmax
+              << " N (continuum D_p A k^4 a = " << peak << " N)\n";
+    // At Nyquist the point-force plate (thin-plate spline) stays within a factor 2 of the continuum.
+    if (period_pitches == 2.0 && GetParam() == "thin_plate_spline") {
+      EXPECT_GT(fmax, 0.5 * peak);
+      EXPECT_LT(fmax, 1.1 * peak);
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Models, M4StiffnessModels, ::testing::Values("thin_plate_spline", "local"));
 
 TEST(M4Stiffness, PetalPistonTipTiltCostNoForce) {
   const M4& m4 = default_m4();
@@ -233,11 +275,12 @@ TEST(M4Stiffness, PetalPistonTipTiltCostNoForce) {
     }
 }
 
-TEST(M4Stiffness, QuadraticEnergyIsTheKirchhoffValue) {
+TEST(M4Stiffness, LocalModelQuadraticEnergyIsTheKirchhoffValue) {
   // The local fits are exact for quadratics: for w = s (x^2 + y^2) in shell coordinates,
   // w_xx = w_yy = 2 s, w_xy = 0, so w^T K w = D_p A N (8 + 8 nu) s^2, A = sqrt(3)/2 h^2.
-  const M4& m4 = default_m4();
-  const auto& o = m4.options();
+  M4Options o;
+  o.stiffness_model = "local";
+  const M4 m4(o);
   const double scale = o.shell_pitch_m / o.pitch_m, s = 1e-3;
   Eigen::VectorXd w(m4.n_actuators());
   for (int a = 0; a < m4.n_actuators(); ++a) w(a) = s * (scale * scale) * m4.positions_m().row(a).squaredNorm();
@@ -246,29 +289,6 @@ TEST(M4Stiffness, QuadraticEnergyIsTheKirchhoffValue) {
   EXPECT_NEAR(w.dot(m4.stiffness_n_per_m() * w), expect, 1e-8 * expect);
   // D_p = E t^3 / (12 (1 - nu^2)) = 59.3 N m for the 1.95 mm Zerodur shell (physics.md section 2).
   EXPECT_NEAR(m4.plate_rigidity_n_m(), 59.3, 0.1);
-}
-
-TEST(M4Stiffness, LongSinusoidNeedsTheThinPlateForce) {
-  // Interior of a petal: f = K w ~ D_p A k^4 w for w = a cos(k x_shell), to O((k h)^2).
-  const M4& m4 = default_m4();
-  const auto& o = m4.options();
-  const double scale = o.shell_pitch_m / o.pitch_m;
-  const double period = 20 * o.shell_pitch_m, kk = 2 * std::numbers::pi / period, amp = 1e-6;
-  Eigen::VectorXd w(m4.n_actuators());
-  for (int a = 0; a < m4.n_actuators(); ++a) w(a) = amp * std::cos(kk * scale * m4.positions_m()(a, 0));
-  const Eigen::VectorXd f = m4.stiffness_n_per_m() * w;
-  const double area = std::sqrt(3.0) / 2 * o.shell_pitch_m * o.shell_pitch_m;
-  const double peak = m4.plate_rigidity_n_m() * area * std::pow(kk, 4) * amp;
-  const double kh = kk * o.shell_pitch_m;
-  int n = 0;
-  for (int a = 0; a < m4.n_actuators(); ++a) {
-    const Eigen::Vector2d q = m4.positions_m().row(a).transpose();
-    if (edge_distance(m4, q) < 4 * o.pitch_m || q.norm() < o.inner_radius_m + 4 * o.pitch_m || q.norm() > 15.0) continue;
-    ASSERT_NEAR(f(a), peak * w(a) / amp, kh * kh * peak) << a;
-    ++n;
-  }
-  EXPECT_GT(n, 100);
-  std::cout << "force for 1 um of surface at period 20 p: " << peak << " N (D_p A k^4 a)\n";
 }
 
 TEST(M4, DataConstructorChecksSizes) {
@@ -291,9 +311,12 @@ TEST(M4, ValidateNamesEveryProblem) {
   o.coupling = 1.5;
   o.pitch_m = 0;
   o.poisson_ratio = 0.7;
+  o.stiffness_model = "fem";
   Problems p;
   o.validate(p, "m4");
-  EXPECT_EQ(p.size(), 3u);
+  EXPECT_EQ(p.size(), 4u);
+  EXPECT_THROW(parse_stiffness_model("fem"), InvalidArgument);
+  EXPECT_EQ(parse_stiffness_model(to_string(StiffnessModel::kLocal)), StiffnessModel::kLocal);
 }
 
 }  // namespace

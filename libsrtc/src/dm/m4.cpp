@@ -37,6 +37,14 @@ double wrap_deg(double a) {
 
 }  // namespace
 
+std::string to_string(StiffnessModel m) { return m == StiffnessModel::kLocal ? "local" : "thin_plate_spline"; }
+
+StiffnessModel parse_stiffness_model(std::string_view text) {
+  if (text == "thin_plate_spline") return StiffnessModel::kThinPlateSpline;
+  if (text == "local") return StiffnessModel::kLocal;
+  throw InvalidArgument(expected_got("m4.stiffness_model", "thin_plate_spline or local", "'" + std::string(text) + "'"));
+}
+
 void M4Options::validate(Problems& problems, const std::string& path) const {
   check_min(problems, join_path(path, "n_petals"), n_petals, 1);
   check_min(problems, join_path(path, "actuators_per_petal"), actuators_per_petal, 1);
@@ -49,6 +57,8 @@ void M4Options::validate(Problems& problems, const std::string& path) const {
   if (!(poisson_ratio >= 0.0 && poisson_ratio < 0.5))
     problems.add(join_path(path, "poisson_ratio"), value_text(poisson_ratio), "must be in [0, 0.5)");
   check_greater(problems, join_path(path, "shell_pitch_m"), shell_pitch_m, 0.0);
+  if (stiffness_model != "thin_plate_spline" && stiffness_model != "local")
+    problems.add(join_path(path, "stiffness_model"), stiffness_model, "must be thin_plate_spline or local");
 }
 
 int M4::petal_of(const Eigen::Vector2d& p_m) const {
@@ -143,7 +153,8 @@ M4::M4(const M4Options& options, std::optional<Eigen::MatrixX2d> positions_m, st
                                            "K is n_act x n_act in N/m, actuators in the order of the positions"));
     stiffness_ = std::move(*stiffness_n_per_m);
   } else {
-    stiffness_ = thin_plate_stiffness();
+    stiffness_ = parse_stiffness_model(options_.stiffness_model) == StiffnessModel::kLocal ? thin_plate_stiffness()
+                                                                                          : thin_plate_spline_stiffness();
   }
 }
 
@@ -292,6 +303,60 @@ Eigen::SparseMatrix<double> M4::thin_plate_stiffness() const {
   // Symmetrise the round-off of the triplet sums: K = (K + K^T) / 2.
   Eigen::SparseMatrix<double> kt = k.transpose();
   return 0.5 * (k + kt);
+}
+
+Eigen::SparseMatrix<double> M4::thin_plate_spline_stiffness() const {
+  // Free thin plate loaded by point forces F_i at the actuators (m4_model.md section 3):
+  //   D_p lap^2 w = sum_i F_i delta(x - x_i)  =>  w(x) = sum_i c_i phi(|x - x_i|) + a0 + a1 x + a2 y,
+  // phi(r) = r^2 log r (lap^2 phi = 8 pi delta), F_i = 8 pi D_p c_i, with the equilibrium
+  // conditions sum F_i = sum F_i x_i = sum F_i y_i = 0. Given w at the actuators,
+  //   [Phi P; P^T 0] [c; a] = [w; 0],  so  K = 8 pi D_p B,  B = top-left n x n block of the inverse.
+  // B is symmetric PSD with null space {1, x, y}. Solved per petal (shells are separate), in shell
+  // pitch units rho = r / h (phi scales by h^2 up to terms the constraints remove): K = 8 pi D_p B_rho / h^2.
+  const auto& o = options_;
+  const double h = o.shell_pitch_m;
+  const double scale = 1.0 / o.pitch_m;  // M1 metres -> shell pitch units
+  const double factor = 8.0 * std::numbers::pi * plate_rigidity_n_m() / (h * h);
+  std::vector<Eigen::Triplet<double>> triplets;
+  for (int q = 0; q < o.n_petals; ++q) {
+    std::vector<int> idx;
+    for (Eigen::Index a = 0; a < positions_.rows(); ++a)
+      if (petal_(a) == q) idx.push_back(int(a));
+    const int n = static_cast<int>(idx.size());
+    if (n == 0) continue;
+    if (n < 3) throw NumericalError("M4 stiffness: petal " + std::to_string(q) + " has fewer than 3 actuators");
+    Eigen::MatrixXd m = Eigen::MatrixXd::Zero(n + 3, n + 3);
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector2d pi = positions_.row(idx[i]).transpose() * scale;
+      for (int j = 0; j < i; ++j) {
+        const double r2 = (positions_.row(idx[j]).transpose() * scale - pi).squaredNorm();
+        const double phi = r2 > 0 ? 0.5 * r2 * std::log(r2) : 0.0;  // r^2 log r
+        m(i, j) = m(j, i) = phi;
+      }
+      m(i, n) = m(n, i) = 1.0;
+      m(i, n + 1) = m(n + 1, i) = pi.x();
+      m(i, n + 2) = m(n + 2, i) = pi.y();
+    }
+    const Eigen::PartialPivLU<Eigen::MatrixXd> lu(m);
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n + 3, n);
+    rhs.topRows(n).setIdentity();
+    const Eigen::MatrixXd sol = lu.solve(rhs);
+    if (!sol.allFinite()) throw NumericalError("M4 stiffness: thin-plate spline system is singular for petal " + std::to_string(q));
+    // Theory: B P = 0 and B = B^T. Enforce both against round-off (the saddle-point system has a
+    // condition number ~ 1e8 in pitch units): B <- Q (B + B^T)/2 Q, Q = I - P (P^T P)^-1 P^T.
+    Eigen::MatrixXd pm(n, 3);
+    for (int i = 0; i < n; ++i) pm.row(i) << 1.0, m(i, n + 1), m(i, n + 2);
+    const Eigen::MatrixXd pq = pm.householderQr().householderQ() * Eigen::MatrixXd::Identity(n, 3);  // orthonormal basis of span(P)
+    Eigen::MatrixXd b = 0.5 * (sol.topRows(n) + sol.topRows(n).transpose());
+    b -= pq * (pq.transpose() * b);
+    b -= (b * pq) * pq.transpose();
+    b = 0.5 * (b + b.transpose()).eval();
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) triplets.emplace_back(idx[i], idx[j], factor * b(i, j));
+  }
+  Eigen::SparseMatrix<double> k(positions_.rows(), positions_.rows());
+  k.setFromTriplets(triplets.begin(), triplets.end());
+  return k;
 }
 
 std::vector<int> M4::rotation_permutation(int k) const {

@@ -19,6 +19,15 @@
 
 namespace srtc::dm {
 
+/// Analytic stiffness models (libsrtc/doc/m4_model.md section 3).
+enum class StiffnessModel {
+  kThinPlateSpline,  ///< Exact point-force solution of a thin plate: dense per-petal blocks, like ESO's P2F.
+  kLocal,            ///< Local Kirchhoff energy from quadratic fits on the 1-ring: sparse, softer at Nyquist.
+};
+std::string to_string(StiffnessModel m);
+/// Parses "thin_plate_spline" or "local"; InvalidArgument otherwise.
+StiffnessModel parse_stiffness_model(std::string_view text);
+
 struct M4Options {
   int n_petals = 6;
   int actuators_per_petal = 892;   ///< 892 x 6 = 5352 (ESO FEM data).
@@ -36,6 +45,8 @@ struct M4Options {
   double youngs_modulus_pa = 90.3e9;
   double poisson_ratio = 0.243;
   double shell_pitch_m = 0.0315;  ///< Actuator pitch on the M4 shell itself [m].
+  /// "thin_plate_spline" (default) or "local"; see StiffnessModel.
+  std::string stiffness_model = "thin_plate_spline";
   /// Optional ESO data (FITS), empty = analytic model; see libsrtc/doc/m4_model.md for the layout.
   std::string positions_fits = "";
   std::string influence_fits = "";
@@ -54,6 +65,7 @@ struct M4Options {
     v.field("youngs_modulus_pa", youngs_modulus_pa, "Young's modulus of the shell [Pa].");
     v.field("poisson_ratio", poisson_ratio, "Poisson ratio of the shell.");
     v.field("shell_pitch_m", shell_pitch_m, "Actuator pitch on the shell [m] (for the stiffness model).");
+    v.field("stiffness_model", stiffness_model, "Analytic stiffness: thin_plate_spline (dense per petal, physical at all frequencies) or local (sparse).");
     v.field("positions_fits", positions_fits, "FITS file of actuator positions (empty: generated layout).");
     v.field("influence_fits", influence_fits, "FITS influence-function cube (empty: analytic model).");
     v.field("stiffness_fits", stiffness_fits, "FITS stiffness matrix in N/m (empty: thin-plate model).");
@@ -123,6 +135,7 @@ class M4 {
 
   double cube_value(std::size_t actuator, const Eigen::Vector2d& m4_point_m) const;
   Eigen::SparseMatrix<double> thin_plate_stiffness() const;
+  Eigen::SparseMatrix<double> thin_plate_spline_stiffness() const;
 };
 
 }  // namespace srtc::dm
