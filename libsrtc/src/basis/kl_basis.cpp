@@ -17,6 +17,8 @@ using linalg::multiply;
 // Seed modes whose singular value is below this fraction of the largest are treated as unseen
 // (rounding level of double precision times a safety margin).
 constexpr double kSeedRankTolerance = 1e-12;
+// Above this fill fraction a sparse-dense product (one thread) is slower than a dense BLAS GEMM.
+constexpr double kDenseStiffnessFraction = 0.01;
 
 Eigen::MatrixXd dense_columns(const Eigen::SparseMatrix<double>& s, const std::vector<int>& cols, bool rows_too) {
   Eigen::MatrixXd full = Eigen::MatrixXd(s);
@@ -241,7 +243,13 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   out.variance_m2.resize(n_modes);
   out.variance_m2.head(n_spm) = c_s.leftCols(n_spm).diagonal();
   out.variance_m2.tail(n_kl) = kl.values.head(n_kl);
-  const Eigen::MatrixXd f = k_cols * m2c_v;  // forces per unit mode [N per m rms], n_act x n_modes
+  // Forces per unit mode [N per m rms], n_act x n_modes. A stiffness with more than
+  // kDenseStiffnessFraction non-zeros (FEM-like blocks) goes through the threaded dense GEMM.
+  Eigen::MatrixXd f;
+  if (double(k_cols.nonZeros()) > kDenseStiffnessFraction * double(k_cols.rows()) * double(k_cols.cols()))
+    f = multiply(Eigen::MatrixXd(k_cols), m2c_v);
+  else
+    f = k_cols * m2c_v;
   // diag(F C_mo F^T) = sum_k Lambda_k F_k^2 (KL) + F_s C_ss F_s^T + 2 F_s C_sk F_k^T (diagonals).
   Eigen::ArrayXd force2 = (f.rightCols(n_kl).array().square().rowwise() * kl.values.head(n_kl).transpose().array())
                               .rowwise().sum();
