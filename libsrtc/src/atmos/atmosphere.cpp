@@ -96,14 +96,15 @@ Atmosphere::Atmosphere(const AtmosphereOptions& options, const geometry::SquareG
         s.col[p] = static_cast<int>(f);
         s.col_frac[p] = w - f;
       }
-    s.u_max = s.u0.maxCoeff();
+    s.u_min = s.u0.minCoeff();
+    s.rows.resize(static_cast<std::size_t>(n_rows));
     states_.push_back(std::move(s));
   }
 }
 
 void Atmosphere::ensure_rows(LayerState& l) noexcept {
   const double s = l.shift_px_per_s * time_s();
-  const long need = static_cast<long>(std::floor(l.u0.minCoeff() - s));
+  const long need = static_cast<long>(std::floor(l.u_min - s));
   while (l.screen->first_row() > need) l.screen->add_row();
 }
 
@@ -117,13 +118,17 @@ void Atmosphere::accumulate(const LayerState& l, geometry::Map& out) const noexc
   const double scale = l.opd_per_rad;
   double* o = out.data();
   const auto& scr = *l.screen;
+  // Row pointers of the window, resolved once per frame (not per pixel): rows[i] = row(k0 + i).
+  const long k0 = static_cast<long>(std::floor(l.u_min - s));
+  const std::size_t nr = l.rows.size();
+  for (std::size_t i = 0; i < nr; ++i) l.rows[i] = scr.row(k0 + static_cast<long>(i));
   for (Eigen::Index p = 0; p < l.u0.size(); ++p) {
     const double ku = l.u0[p] - s;
     const double fk = std::floor(ku);
     const double a = ku - fk;
-    const long k = static_cast<long>(fk);
-    const double* r0 = scr.row(k);
-    const double* r1 = scr.row(k + 1);
+    const std::size_t k = std::min(static_cast<std::size_t>(static_cast<long>(fk) - k0), nr - 2);
+    const double* r0 = l.rows[k];
+    const double* r1 = l.rows[k + 1];
     const int c = l.col[p];
     const double b = l.col_frac[p];
     const double v = (1.0 - a) * ((1.0 - b) * r0[c] + b * r0[c + 1]) + a * ((1.0 - b) * r1[c] + b * r1[c + 1]);

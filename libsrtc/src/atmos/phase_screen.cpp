@@ -91,7 +91,9 @@ InfinitePhaseScreen::InfinitePhaseScreen(std::shared_ptr<const ScreenExtension> 
                                        std::to_string(n_rows)));
   if (!(r0_m > 0.0)) throw InvalidArgument(expected_got("InfinitePhaseScreen r0_m", "> 0", std::to_string(r0_m)));
   const int w = model_->width();
-  const int m = next_pow2(2 * std::max(w, n_rows));
+  // The FFT rows only seed the extension (all of them are replaced below): a period of at least
+  // 1.5 times the strip width keeps the seed's correlations across the strip close to von Karman.
+  const int m = next_pow2(std::max((3 * w + 1) / 2, n_rows));
   Eigen::ArrayXXd sa, sb;
   fft_phase_screen_pair(m, model_->pixel_m(), r0_m, model_->L0_m(), kSubharmonicLevels, rng_, sa, sb);
   buf_ = sa.block(0, 0, w, n_rows);

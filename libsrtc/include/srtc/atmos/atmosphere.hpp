@@ -98,7 +98,8 @@ class Atmosphere {
     Eigen::ArrayXd u0;           // row coordinate of each pupil pixel at t = 0 [px]
     Eigen::ArrayXi col;          // column index (floor) of each pupil pixel
     Eigen::ArrayXd col_frac;     // column fraction
-    double u_max = 0.0;          // largest u0
+    double u_min = 0.0;          // smallest u0
+    mutable std::vector<const double*> rows;  // row pointers of the current window (scratch)
   };
   void ensure_rows(LayerState& l) noexcept;
   void accumulate(const LayerState& l, geometry::Map& out) const noexcept;

@@ -9,7 +9,7 @@
 // the last `full_rows` rows entirely and, further back, rows at offsets full_rows * 2^k sampled
 // every 2^k columns (plus the last column) up to `max_depth_px`, so the large scales (up to L0)
 // are conditioned too. The strip never wraps around: there is no periodicity. The first rows
-// come from an FFT screen (twice the strip size, zero-padded period) with 3 levels of
+// come from an FFT screen (period >= 1.5 x the strip width and >= its length) with 3 levels of
 // subharmonics (Lane et al. 1992) so that the strip starts with von Karman statistics.
 // Phases are radians at the wavelength of r0. Derivation: libsrtc/doc/atmosphere.md.
 #include <Eigen/Core>
