@@ -1,0 +1,149 @@
+// Runs the srtc binary: `srtc config` (validation, exit codes, --json), `srtc inspect`.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "srtc/io/hdf5.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code = -1;
+  std::string out;
+  std::string err;
+};
+
+class CliConfig : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("srtc_cli_config_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::string file(const std::string& name, const std::string& text = "") const {
+    const std::string p = (dir_ / name).string();
+    if (!text.empty()) std::ofstream(p) << text;
+    return p;
+  }
+  static std::string slurp(const fs::path& p) {
+    std::ifstream in(p);
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+  }
+  /// Runs `srtc <args>` with stdout and stderr captured.
+  Result run(const std::string& args) const {
+    const fs::path out = dir_ / "stdout.txt", err = dir_ / "stderr.txt";
+    const std::string cmd = std::string(SRTC_CLI) + " " + args + " >" + out.string() + " 2>" + err.string();
+    const int status = std::system(cmd.c_str());
+    Result r;
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    r.out = slurp(out);
+    r.err = slurp(err);
+    fs::remove(out);
+    fs::remove(err);
+    return r;
+  }
+  fs::path dir_;
+};
+
+constexpr int kExitConfig = 3;  // tools/cli_common.hpp
+constexpr int kExitIo = 5;
+
+TEST_F(CliConfig, PrintsTheResolvedConfiguration) {
+  const Result r = run("config " + file("c.yaml", "wfs:\n  n_subapertures: 40\n"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("  n_subapertures: 40"), std::string::npos);
+  EXPECT_NE(r.out.find("  pitch_m: 0.5"), std::string::npos) << "defaults are printed";
+  EXPECT_NE(r.out.find("# config_hash: "), std::string::npos);
+
+  const Result j = run("config " + file("c.yaml") + " --json");
+  ASSERT_EQ(j.code, 0) << j.err;
+  EXPECT_EQ(j.out.front(), '{');
+  EXPECT_NE(j.out.find("\"n_subapertures\": 40"), std::string::npos);
+
+  // The printed YAML is itself a valid configuration with the same content.
+  const std::string resolved = file("resolved.yaml", r.out);
+  const Result again = run("config " + resolved);
+  ASSERT_EQ(again.code, 0) << again.err;
+  EXPECT_EQ(again.out, r.out);
+}
+
+TEST_F(CliConfig, BrokenFileListsEveryProblemAndWritesNothing) {
+  const std::string cfg = file("bad.yaml",
+                               "wfs:\n  n_subapertures: -3\n  pixels: 2\npupil:\n  gap_m: \"abc\"\n"
+                               "m4:\n  coupling: 2\n");
+  const fs::path out_dir = dir_ / "never";
+  const Result r = run("config " + cfg + " --out " + (out_dir / "resolved.yaml").string());
+  EXPECT_EQ(r.code, kExitConfig);
+  EXPECT_NE(r.err.find("4 problems"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("wfs.n_subapertures: -3 (must be >= 2)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("wfs.pixels: \"2\" (unknown key"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("pupil.gap_m: \"abc\" (must be a number)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("m4.coupling: 2"), std::string::npos) << r.err;
+  EXPECT_TRUE(r.out.empty());
+  EXPECT_FALSE(fs::exists(out_dir)) << "nothing is written for a broken configuration";
+
+  // The same holds for a stage that writes matrices.
+  const Result g = run("geometry " + cfg + " --out " + out_dir.string());
+  EXPECT_EQ(g.code, kExitConfig) << g.err;
+  EXPECT_FALSE(fs::exists(out_dir));
+}
+
+TEST_F(CliConfig, WritesResolvedFileWhenValid) {
+  const std::string out = (dir_ / "sub" / "resolved.json").string();
+  const Result r = run("config " + file("c.yaml", "name: lite\n") + " --out " + out);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(slurp(out).find("\"name\": \"lite\""), std::string::npos);
+}
+
+TEST_F(CliConfig, MissingFileAndUsageErrors) {
+  const Result r = run("config " + (dir_ / "missing.yaml").string());
+  EXPECT_EQ(r.code, kExitIo);
+  EXPECT_NE(r.err.find("missing.yaml"), std::string::npos);
+  EXPECT_EQ(run("config --no-such-flag x.yaml").code, 2);
+  const Result ref = run("config --reference");
+  EXPECT_EQ(ref.code, 0);
+  EXPECT_NE(ref.out.find("| `wfs.n_subapertures` | integer | `90` |"), std::string::npos);
+}
+
+TEST_F(CliConfig, ExamplesValidate) {
+  for (const char* f : {"metis.yaml", "metis-lite.yaml"}) {
+    const Result r = run(std::string("config ") + SRTC_SOURCE_DIR + "/examples/" + f);
+    EXPECT_EQ(r.code, 0) << f << ": " << r.err;
+  }
+}
+
+TEST_F(CliConfig, InspectListsDatasetsAndProvenance) {
+  const std::string h5 = file("m.h5");
+  {
+    srtc::io::Hdf5Writer w(h5);
+    w.write("v2s", Eigen::MatrixXf::Zero(6, 4).eval());
+    w.set_provenance(srtc::io::make_provenance("0123456789abcdef", {{"alpha", "0.1"}}));
+    w.commit();
+  }
+  const Result r = run("inspect " + h5);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("v2s  dense float32 (6, 4)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("@config_hash = 0123456789abcdef"), std::string::npos) << r.out;
+  const Result j = run("inspect " + h5 + " --json");
+  ASSERT_EQ(j.code, 0) << j.err;
+  EXPECT_NE(j.out.find("\"shape\": [6, 4]"), std::string::npos) << j.out;
+  EXPECT_NE(j.out.find("\"option.alpha\": \"0.1\""), std::string::npos) << j.out;
+
+  EXPECT_EQ(run("inspect " + (dir_ / "none.h5").string()).code, kExitIo);
+  EXPECT_EQ(run("inspect " + file("t.txt", "text")).code, kExitIo);
+}
+
+}  // namespace

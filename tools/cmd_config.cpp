@@ -1,0 +1,50 @@
+// `srtc config CONFIG [--json] [--out FILE]`: validates a configuration and prints it fully
+// resolved (every key, defaults included) as YAML, or JSON with --json. A broken file lists every
+// problem and exits 3 (kExitConfig); a missing file exits 5 (kExitIo). `srtc config --reference`
+// prints the Markdown reference of every key (type, default, description).
+#include <filesystem>
+#include <iostream>
+
+#include "cli_common.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/io/atomic_file.hpp"
+#include "srtc/io/config.hpp"
+
+namespace {
+
+struct ConfigArgs {
+  std::string config_path;
+  std::string out;
+  bool reference = false;
+};
+
+int run_config(const ConfigArgs& args, const srtc::cli::GlobalOptions& global) {
+  if (args.reference) {
+    std::cout << srtc::io::config_reference_markdown();
+    return srtc::cli::kExitOk;
+  }
+  if (args.config_path.empty()) throw srtc::InvalidArgument("srtc config: a CONFIG file is required (or --reference)");
+  // Load and validate first: nothing is written for a broken configuration.
+  const srtc::io::Config config = srtc::io::load_config(args.config_path);
+  const bool json = global.json || (!args.out.empty() && std::filesystem::path(args.out).extension() == ".json");
+  const std::string text = json ? srtc::io::to_json(config) : srtc::io::to_yaml(config);
+  if (!args.out.empty()) {
+    const auto parent = std::filesystem::path(args.out).parent_path();
+    if (!parent.empty()) srtc::io::create_directories(parent.string());
+    srtc::io::write_text_file(args.out, text);
+    std::cerr << "srtc config: wrote " << args.out << " (config_hash " << srtc::io::config_hash(config) << ")\n";
+  }
+  if (args.out.empty() || global.json) std::cout << text;
+  return srtc::cli::kExitOk;
+}
+
+srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
+  auto args = std::make_shared<ConfigArgs>();
+  auto* cmd = app.add_subcommand("config", "Validate a configuration and print it fully resolved (YAML, or JSON with --json)");
+  cmd->add_option("CONFIG", args->config_path, "YAML configuration file");
+  cmd->add_option("--out", args->out, "Also write the resolved configuration to FILE (.json: JSON, else YAML)");
+  cmd->add_flag("--reference", args->reference, "Print the Markdown reference of every configuration key");
+  cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_config(*args, global); }); });
+});
+
+}  // namespace
