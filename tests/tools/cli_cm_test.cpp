@@ -1,0 +1,158 @@
+// `srtc calibrate` + `srtc cm` end to end on a tiny system (16 x 16 subapertures, 6 x 28 M4
+// actuators): files, batch form, provenance refusal, and the CM recovering M4 modes seen through
+// the PWFS.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "srtc/calibration/interaction_matrix.hpp"
+#include "srtc/dm/m4.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/hdf5.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
+
+namespace {
+namespace fs = std::filesystem;
+
+// The sample system of tests/testing/sample_systems: M4 pitch = 1.125 subapertures (2.8125 m for
+// 16 across 40 m), actuators per petal round(892 (0.5 / 2.8125)^2) = 28.
+std::string tiny_yaml(double alpha) {
+  std::ostringstream y;
+  y << "name: tiny\nwfs:\n  n_subapertures: 16\nm4:\n  pitch_m: 2.8125\n  actuators_per_petal: 28\n"
+    << "reconstruction:\n  alpha: " << alpha << "\n";
+  return y.str();
+}
+
+struct Tiny {
+  fs::path dir;
+  fs::path cfg;
+  fs::path cal;
+  int calibrate_rc = -1;
+  Tiny() {
+    dir = fs::temp_directory_path() / ("srtc_cli_cm_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    cfg = dir / "tiny.yaml";
+    std::ofstream(cfg) << tiny_yaml(0.1);
+    cal = dir / "calibration";
+    calibrate_rc = run("calibrate " + cfg.string() + " --out " + cal.string());
+  }
+  ~Tiny() { fs::remove_all(dir); }
+  int run(const std::string& args) const {
+    const std::string cmd = std::string(SRTC_CLI) + " " + args + " > " + (dir / "out.txt").string() + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  }
+  std::string output() const {
+    std::ifstream f(dir / "out.txt");
+    std::stringstream s;
+    s << f.rdbuf();
+    return s.str();
+  }
+};
+const Tiny& tiny() {
+  static Tiny t;
+  return t;
+}
+
+TEST(CliCm, CalibrateWritesTheAngleFreeCalibration) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.output();
+  srtc::io::CalibrationExtras extras;
+  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
+  EXPECT_EQ(cal.config_hash, srtc::io::calibration_hash(srtc::io::load_config(t.cfg.string())));
+  EXPECT_EQ(cal.calibration_pupil, "envelope");
+  EXPECT_TRUE(extras.v2s);
+  EXPECT_EQ(extras.v2s->cols(), cal.n_vdm());
+  EXPECT_EQ(cal.n_act(), 6 * 28);
+}
+
+TEST(CliCm, SingleAngleFitsAndBatchH5) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const fs::path out = t.dir / "cm.fits";
+  ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() +
+                  " --rotation-deg 12.5 --shift-x-m 0.02 --magnification 1.001 --out " + out.string()),
+            0)
+      << t.output();
+  const srtc::cm::CommandMatrix cm = srtc::io::read_cm(out.string());
+  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string());
+  EXPECT_EQ(cm.rotation_deg, 12.5);
+  EXPECT_EQ(cm.misregistration.shift_x_m, 0.02);
+  EXPECT_EQ(cm.misregistration.magnification_y, 1.001);
+  EXPECT_EQ(cm.data.rows(), cal.n_modes());
+  EXPECT_EQ(cm.data.cols(), cal.n_signals());
+  EXPECT_TRUE(fs::exists(srtc::io::m2c_fits_path(out.string())));
+
+  const fs::path batch = t.dir / "b.h5";
+  ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 0:1:0.5 --out " +
+                  batch.string()),
+            0)
+      << t.output();
+  for (const char* name : {"b_rot0.00.h5", "b_rot0.50.h5", "b_rot1.00.h5"}) {
+    ASSERT_TRUE(fs::exists(t.dir / name)) << name;
+    EXPECT_TRUE(srtc::io::Hdf5Reader((t.dir / name).string()).has("m2c"));
+  }
+  EXPECT_EQ(srtc::io::read_cm((t.dir / "b_rot0.50.h5").string()).rotation_deg, 0.5);
+}
+
+TEST(CliCm, RefusesAMismatchedCalibrationAndReportsMissingFiles) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const fs::path other = t.dir / "other.yaml";
+  std::ofstream(other) << tiny_yaml(0.2);  // another reconstructor alpha: another calibration
+  EXPECT_EQ(t.run("cm " + other.string() + " --calibration " + t.cal.string() + " --rotation-deg 0 --out " +
+                  (t.dir / "x.fits").string()),
+            3);
+  EXPECT_NE(t.output().find("configuration hash"), std::string::npos) << t.output();
+  EXPECT_FALSE(fs::exists(t.dir / "x.fits"));
+  EXPECT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + (t.dir / "nowhere").string() +
+                  " --rotation-deg 0 --out " + (t.dir / "y.fits").string()),
+            5);
+}
+
+TEST(CliCm, CmRecoversM4ModesSeenThroughThePwfs) {
+  // Synthetic signals of known M4 modes at the CM's angle: s = PWFS(c2p(theta) m2c a e_k) on the
+  // calibration pupil, s2m s ~ a e_k for the well-sensed low-order modes.
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const double theta = 12.5;
+  const fs::path out = t.dir / "e2e.h5";
+  ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 12.5 --out " +
+                  out.string()),
+            0)
+      << t.output();
+  const srtc::io::Config config = srtc::io::load_config(t.cfg.string());
+  const srtc::cm::CommandMatrix cm = srtc::io::read_cm(out.string());
+  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string());
+  const srtc::geometry::WfsGrid grid(config.wfs.grid);
+  srtc::wfs::PyramidWfs wfs(srtc::calibration::calibration_pupil(config.pupil, grid, config.calibration), config.wfs);
+  const srtc::dm::M4 m4(config.m4);
+  const Eigen::SparseMatrix<double> c2p = m4.c2p(grid.pupil_grid(), theta, {});
+  // Amplitude of 20 nm rms-per-unit-mode: well inside the PWFS linear range at 2.2 um.
+  constexpr double kAmplitude = 20e-9;
+  const int n = grid.pupil_grid().n;
+  // The first modes of the force-aware basis are petal pistons and tip/tilt (not all well sensed
+  // by a modulated PWFS on a coarse grid); test the next KL modes.
+  for (int k : {8, 10, 12, 15}) {
+    const Eigen::VectorXd opd = c2p * (cal.m2c.col(k) * kAmplitude);
+    const srtc::geometry::Map map = Eigen::Map<const Eigen::ArrayXXd>(opd.data(), n, n);
+    const Eigen::VectorXd s = wfs.signals(wfs.detector_image(map));
+    const Eigen::VectorXd m = cm.data.cast<double>() * s / kAmplitude;
+    Eigen::VectorXd others = m;
+    others[k] = 0;
+    // Stated accuracy: the regularised two-step estimate returns the mode within 25 % and
+    // leaks less than 25 % (rms over all modes) into the others.
+    EXPECT_NEAR(m[k], 1.0, 0.25) << "mode " << k;
+    EXPECT_LT(others.norm(), 0.25) << "mode " << k;
+  }
+}
+
+}  // namespace
