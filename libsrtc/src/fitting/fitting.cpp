@@ -9,6 +9,7 @@
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/linalg/blas.hpp"
+#include "srtc/linalg/dense_solvers.hpp"
 
 namespace srtc::fitting {
 namespace {
@@ -90,17 +91,19 @@ Eigen::MatrixXd symmetrised_modal_metric(const SparseMetric& a, const std::vecto
 FittingCache factor_and_solve(Eigen::MatrixXd g, const Eigen::MatrixXd& m2c, Eigen::VectorXd penalty, double alpha_f,
                               double scale_s, FittingReport* report, const Timer& timer) {
   g.diagonal() += penalty;
-  Eigen::LLT<Eigen::MatrixXd> llt(g);
-  if (llt.info() != Eigen::Success)
+  linalg::DenseCholesky chol;  // dpotrf + dpocon (LAPACKE, OpenBLAS threads)
+  if (chol.compute(g) != Status::kSuccess && chol.info() != Status::kIllConditioned)
     throw NumericalError(expected_got("fitting normal matrix G = B^T W B + alpha_f s Lambda^-1",
                                       "positive definite", "Cholesky failed",
                                       "increase fitting.alpha_f or check that every modal variance is > 0"));
   FittingCache cache;
-  cache.q = llt.solve(m2c.transpose()).cast<float>();
+  Eigen::MatrixXd q = m2c.transpose();
+  chol.solve_in_place(q);  // Q = G^-1 m2c^T (dpotrs)
+  cache.q = q.cast<float>();
   cache.penalty = std::move(penalty);
   cache.alpha_f = alpha_f;
   cache.scale_s = scale_s;
-  cache.rcond = llt.rcond();
+  cache.rcond = chol.rcond();
   if (report) {
     report->rcond = cache.rcond;
     report->n_modes = cache.q.rows();
@@ -112,6 +115,26 @@ FittingCache factor_and_solve(Eigen::MatrixXd g, const Eigen::MatrixXd& m2c, Eig
     report->wall_time_s = timer.elapsed_s();
   }
   return cache;
+}
+
+// One block of signals [s0, s0 + len) for actuators [a_begin, a_end):
+//   out(:, a) = -a_a r + sum_k S(a, k) s2v_t(:, k).
+// Compiled for AVX-512, AVX2 and a baseline; the loader picks the best for the running CPU.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void projector_block(
+    const int* outer, const int* inner, const float* values, const float* a, const float* r, const float* src,
+    Eigen::Index ld_src, float* dst, Eigen::Index ld_dst, Eigen::Index a_begin, Eigen::Index a_end, Eigen::Index s0,
+    Eigen::Index len) {
+  for (Eigen::Index act = a_begin; act < a_end; ++act) {
+    float* __restrict out = dst + act * ld_dst + s0;
+    const float pa = -a[act];
+    const float* __restrict rr = r + s0;
+    for (Eigen::Index i = 0; i < len; ++i) out[i] = pa * rr[i];
+    for (int k = outer[act]; k < outer[act + 1]; ++k) {
+      const float v = values[k];
+      const float* __restrict col = src + Eigen::Index(inner[k]) * ld_src + s0;
+      for (Eigen::Index i = 0; i < len; ++i) out[i] += v * col[i];
+    }
+  }
 }
 
 }  // namespace
@@ -175,20 +198,9 @@ void apply_projector_transposed(const Projector& p, const Eigen::Ref<const Eigen
   float* dst = x_t.data();
   const Eigen::Index ld_dst = x_t.outerStride();
   auto work = [&](Eigen::Index a_begin, Eigen::Index a_end) {
-    for (Eigen::Index s0 = 0; s0 < n_sig; s0 += kSignalBlock) {
-      const Eigen::Index len = std::min(kSignalBlock, n_sig - s0);
-      for (Eigen::Index a = a_begin; a < a_end; ++a) {
-        float* out = dst + a * ld_dst + s0;
-        const float pa = -p.a[a];
-        const float* rr = r.data() + s0;
-        for (Eigen::Index i = 0; i < len; ++i) out[i] = pa * rr[i];
-        for (auto k = outer[a]; k < outer[a + 1]; ++k) {
-          const float v = values[k];
-          const float* col = src + inner[k] * ld_src + s0;
-          for (Eigen::Index i = 0; i < len; ++i) out[i] += v * col[i];
-        }
-      }
-    }
+    for (Eigen::Index s0 = 0; s0 < n_sig; s0 += kSignalBlock)
+      projector_block(outer, inner, values, p.a.data(), r.data(), src, ld_src, dst, ld_dst, a_begin, a_end, s0,
+                      std::min(kSignalBlock, n_sig - s0));
   };
   const Eigen::Index n_act = p.n_act();
   if (n_threads == 1 || n_act < 2 * n_threads) {
