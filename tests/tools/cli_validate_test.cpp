@@ -1,0 +1,118 @@
+// `srtc validate` on a tiny system: a CM built through the library (16 x 16 subapertures, coarse
+// M4) written to HDF5, a matching YAML configuration, a few frames. Checks the summary sheet, the
+// exit code of the thresholds gate and the residual dump.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "srtc/io/fits.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/provenance.hpp"
+#include "testing/small_loop.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+/// Exit code of `srtc validate` when a threshold fails (cli::kExitValidationFailed).
+constexpr int kExitValidationFailed = 6;
+
+struct Tiny {
+  fs::path dir;
+  std::string cm;
+  int n_modes = 0, n_act = 0;
+};
+
+const Tiny& tiny() {
+  static const Tiny t = [] {
+    Tiny t;
+    t.dir = fs::temp_directory_path() / ("srtc_cli_validate_" + std::to_string(::getpid()));
+    fs::create_directories(t.dir);
+    const auto loop = srtc::testing::make_small_loop();
+    t.cm = (t.dir / "cm.h5").string();
+    srtc::cm::CommandMatrix cm;
+    cm.data = loop->s2m;
+    cm.n_modes = static_cast<int>(loop->s2m.rows());
+    srtc::io::write_cm(t.cm, cm, loop->m2c.cast<double>(), srtc::io::make_provenance("test"));
+    t.n_modes = static_cast<int>(loop->s2m.rows());
+    t.n_act = static_cast<int>(loop->m2c.rows());
+    return t;
+  }();
+  return t;
+}
+
+std::string config_text(double min_strehl) {
+  const auto o = srtc::testing::sample_options(16);
+  std::ostringstream y;
+  y.precision(17);
+  y << "name: tiny\n"
+    << "wfs:\n  n_subapertures: 16\n  pixels_per_subaperture: 2\n  modulation_radius_lambda_over_d: 3.0\n"
+    << "  n_threads: 1\n  noise:\n    magnitude: 4.537\n"
+    << "m4:\n  pitch_m: " << o.m4.pitch_m << "\n  actuators_per_petal: " << o.m4.actuators_per_petal << "\n"
+    << "calibration:\n  pupil: actual\n"  // the small loop calibrates on the actual pupil
+    << "validation:\n  n_frames: 40\n  warmup_frames: 10\n"
+    << "  thresholds:\n    min_strehl: " << min_strehl << "\n    max_petal_piston_nm: 0\n";
+  return y.str();
+}
+
+int run(const std::string& args) {
+  const std::string cmd = std::string(SRTC_CLI) + " " + args + " > " + (tiny().dir / "out.txt").string() + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+std::string read(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+TEST(CliValidate, WritesTheSummarySheetAndGatesOnThresholds) {
+  const Tiny& t = tiny();
+  const fs::path cfg = t.dir / "tiny.yaml";
+  std::ofstream(cfg) << config_text(0.01);
+  const fs::path out = t.dir / "pass";
+  const fs::path dump = t.dir / "residuals.fits";
+  const int rc = run("validate " + cfg.string() + " --cm " + t.cm + " --out " + out.string() + " --frames 40" +
+                     " --dump-residuals " + dump.string());
+  ASSERT_EQ(rc, 0) << read(t.dir / "out.txt");
+  for (const char* f : {"summary.txt", "summary.json", "psf.png", "residual_map.png", "strehl.png", "tiptilt.png",
+                        "petal_piston.png", "modal_variance.png"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  const std::string json = read(out / "summary.json");
+  for (const char* key : {"\"strehl_peak\"", "\"strehl_wavefront\"", "\"tt_jitter_wf_mas\"", "\"wavefront_rms_nm\"",
+                          "\"fragments\"", "\"ccs\"", "\"dropped_frames\"", "\"modal_variance_nm2\"", "\"passed\": true"})
+    EXPECT_NE(json.find(key), std::string::npos) << key;
+  // The dump holds the 30 measured frames of the 32 x 32 pupil grid.
+  const srtc::io::FitsCube cube = srtc::io::read_fits_cube(dump.string());
+  EXPECT_EQ(cube.frames.size(), 30u);
+  EXPECT_EQ(cube.frames.front().rows(), 32);
+
+  // An impossible Strehl requirement fails the gate with exit code 6 and says why.
+  const fs::path cfg2 = t.dir / "strict.yaml";
+  std::ofstream(cfg2) << config_text(1.0);
+  const fs::path out2 = t.dir / "fail";
+  EXPECT_EQ(run("validate " + cfg2.string() + " --cm " + t.cm + " --out " + out2.string() + " --frames 20"),
+            kExitValidationFailed);
+  EXPECT_NE(read(out2 / "summary.txt").find("min_strehl"), std::string::npos);
+}
+
+TEST(CliValidate, ACmOfAnotherSystemIsRejected) {
+  const Tiny& t = tiny();
+  const fs::path cfg = t.dir / "other.yaml";
+  std::string text = config_text(0.01);
+  text.replace(text.find("n_subapertures: 16"), 18, "n_subapertures: 20");
+  std::ofstream(cfg) << text;
+  const int rc = run("validate " + cfg.string() + " --cm " + t.cm + " --out " + (t.dir / "x").string());
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(rc, kExitValidationFailed);
+}
+
+}  // namespace

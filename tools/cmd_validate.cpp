@@ -1,0 +1,233 @@
+// `srtc validate CONFIG --cm FILE [--calibration DIR] [--initial-cm FILE] [--frames N]
+//  [--rotation-deg R] [--out DIR] [--dump-residuals FILE]`: closes the loop in simulation with a
+// CM and writes the summary sheet (summary.txt, summary.json, PNG plots) into DIR. Exits with
+// kExitValidationFailed (6) when the CM fails validation.thresholds, so it can gate an upload.
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "cli_common.hpp"
+#include "srtc/calibration/interaction_matrix.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/io/atomic_file.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/hdf5.hpp"
+#include "srtc/io/summary.hpp"
+#include "srtc/metrics/metrics_accumulator.hpp"
+#include "srtc/metrics/zernike.hpp"
+#include "srtc/sim/closed_loop.hpp"
+#include "srtc/sim/validation.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+/// Metres to nanometres (NCPA maps and dumped residual cubes are in nm).
+constexpr double kNmPerM = 1e9;
+
+
+/// What validate needs from a CM file and its calibration.
+struct LoadedCm {
+  Eigen::MatrixXf s2m;                 ///< n_modes x n_signals.
+  Eigen::MatrixXf m2c;                 ///< n_act x n_modes.
+  srtc::wfs::BoolMap valid_subapertures;
+  std::optional<double> rotation_deg;  ///< Pupil angle the CM was made for (extra to pupil.rotation_deg).
+};
+
+/// Looks for dataset `name` in the CM file, then in the HDF5 files of the calibration directory.
+template <class Read>
+bool find_dataset(const std::string& cm_path, const std::string& calibration_dir, const std::string& name, Read read) {
+  using srtc::io::Hdf5Reader;
+  if (fs::path(cm_path).extension() == ".h5") {
+    Hdf5Reader r(cm_path);
+    if (r.has(name)) return read(r), true;
+  }
+  if (!calibration_dir.empty() && fs::is_directory(calibration_dir))
+    for (const auto& e : fs::directory_iterator(calibration_dir))
+      if (e.path().extension() == ".h5") {
+        Hdf5Reader r(e.path().string());
+        if (r.has(name)) return read(r), true;
+      }
+  return false;
+}
+
+LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir) {
+  using namespace srtc;
+  LoadedCm cm;
+  const cm::CommandMatrix c = io::read_cm(cm_path);
+  if (c.kind != cm::CmKind::kModal)
+    throw ConfigError(expected_got(cm_path, "a modal CM (s2m)", "a zonal CM (s2c)",
+                                   "validate the modal CM: the controller works on modes"));
+  cm.s2m = c.data;
+  cm.rotation_deg = c.rotation_deg;
+  const bool found = find_dataset(cm_path, calibration_dir, "m2c",
+                                  [&](const io::Hdf5Reader& r) { cm.m2c = r.read_matrix_f32("m2c"); });
+  if (!found && fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path)))
+    cm.m2c = io::read_fits_image(io::m2c_fits_path(cm_path)).data.cast<float>();
+  if (cm.m2c.size() == 0)
+    throw IoError(expected_got("m2c", "a dataset m2c in the CM's HDF5 file, <stem>_m2c.fits or the calibration directory",
+                               "none found", "pass --calibration DIR (the directory of `srtc calibrate`)"));
+  find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
+    const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
+    cm.valid_subapertures = v.array() != 0.0;
+  });
+  return cm;
+}
+
+/// The loop sections of the configuration that other modules own (atmosphere, controller, CCS).
+void apply_loop_sections(const srtc::io::Config& config, srtc::sim::LoopInputs& in) {
+  in.atmosphere = config.atmosphere;
+  in.controller = config.controller;
+  in.ccs = config.ccs;
+}
+
+/// OPD [m] of Zernike coefficients [nm rms, Noll from j = 1] over the disk of the nominal diameter.
+srtc::geometry::Map zernike_opd_m(const std::vector<double>& coefficients_nm, const srtc::geometry::SquareGrid& grid,
+                                  double diameter_m) {
+  srtc::geometry::Map opd = srtc::geometry::Map::Zero(grid.n, grid.n);
+  for (int ix = 0; ix < grid.n; ++ix)
+    for (int iy = 0; iy < grid.n; ++iy) {
+      const double x = grid.x_m(ix) / (0.5 * diameter_m), y = grid.y_m(iy) / (0.5 * diameter_m);
+      const double rho = std::hypot(x, y);
+      if (rho > 1.0) continue;
+      for (std::size_t j = 0; j < coefficients_nm.size(); ++j)
+        opd(iy, ix) += coefficients_nm[j] / kNmPerM * srtc::metrics::zernike(static_cast<int>(j) + 1, rho, std::atan2(y, x));
+    }
+  return opd;
+}
+
+/// The metrics options of the configuration (the metrics module's defaults when it has none).
+srtc::metrics::MetricsOptions metrics_options(const srtc::io::Config& config) {
+  (void)config;
+  return {};
+}
+
+struct ValidateArgs {
+  std::string config_path, cm_path, calibration_dir, initial_cm_path, out_dir = "validation", dump_path;
+  int frames = 0;
+  std::optional<double> rotation_deg;
+};
+
+int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& global) {
+  using namespace srtc;
+  io::Config config = io::load_config(args.config_path);
+  sim::SimOptions& opts = config.validation;
+  if (args.frames > 0) {
+    opts.n_frames = args.frames;
+    // Keep the configured warm-up unless it would leave fewer than 3/4 of the frames to measure.
+    opts.warmup_frames = std::min(opts.warmup_frames, args.frames / 4);
+  }
+  {
+    Problems p;
+    opts.validate(p, "validation");
+    p.throw_if_any(args.config_path);
+  }
+
+  const LoadedCm cm = load_cm(args.cm_path, args.calibration_dir);
+  sim::LoopInputs in;
+  in.pupil = config.pupil;
+  in.wfs = config.wfs;
+  in.m4 = config.m4;
+  if (opts.true_m4_coupling > 0) in.m4.coupling = opts.true_m4_coupling;
+  in.m4_misregistration = opts.use_config_misregistration ? config.m4_misregistration : opts.m4_misregistration;
+  // Pupil angle: --rotation-deg, else the CM's own angle (what it was made for), else the option.
+  in.rotation_deg = args.rotation_deg ? *args.rotation_deg : (cm.rotation_deg ? *cm.rotation_deg : opts.rotation_deg);
+  apply_loop_sections(config, in);
+  in.s2m = cm.s2m;
+  in.m2c = cm.m2c;
+  in.valid_subapertures = cm.valid_subapertures;
+  if (in.valid_subapertures.size() == 0) {
+    // Not stored: the valid set of the calibration is a deterministic function of the
+    // configuration (the PWFS on the calibration pupil), so recompute it.
+    const geometry::WfsGrid g(config.wfs.grid);
+    wfs::PyramidOptions wo = config.wfs;
+    wo.noise.enabled = false;
+    const wfs::PyramidWfs calib(calibration::calibration_pupil(config.pupil, g, config.calibration), wo);
+    in.valid_subapertures = calib.valid_subapertures();
+  }
+  if (!args.initial_cm_path.empty()) {
+    in.s2m_initial = load_cm(args.initial_cm_path, args.calibration_dir).s2m;
+    in.initial_cm_frames = opts.initial_cm_frames;
+  }
+  in.open_loop_frames = opts.open_loop_frames;
+  in.modal_residuals = opts.modal_residuals;
+  in.noise_seed = opts.noise_seed;
+  const geometry::SquareGrid grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
+  if (!opts.ncpa_fits.empty()) {
+    const io::FitsImage img = io::read_fits_image(opts.ncpa_fits);
+    if (img.data.rows() != grid.n || img.data.cols() != grid.n)
+      throw DimensionMismatch(expected_got(opts.ncpa_fits, std::to_string(grid.n) + " x " + std::to_string(grid.n),
+                                           std::to_string(img.data.rows()) + " x " + std::to_string(img.data.cols()),
+                                           "the NCPA map must be on the PWFS pupil grid (nm)"));
+    in.ncpa_opd_m = img.data.array() / kNmPerM;
+  }
+  if (!opts.ncpa_zernike_nm.empty()) {
+    const geometry::Map z = zernike_opd_m(opts.ncpa_zernike_nm, grid, config.pupil.nominal_diameter_m);
+    in.ncpa_opd_m = in.ncpa_opd_m.size() > 0 ? geometry::Map(in.ncpa_opd_m + z) : z;
+  }
+
+  sim::ClosedLoop loop(in);
+  std::vector<Eigen::ArrayXXd> cube;
+  std::function<void(const geometry::Map&)> dump;
+  if (!args.dump_path.empty()) {
+    cube.reserve(opts.n_frames - opts.warmup_frames);
+    dump = [&cube](const geometry::Map& q) { cube.push_back(q * kNmPerM); };
+  }
+  const ProgressFn progress = cli::make_progress(global);
+  const sim::FrameProgress fp = progress ? sim::FrameProgress([&](long done, long total) {
+    progress("validate", static_cast<double>(done) / total);
+  })
+                                         : sim::FrameProgress();
+  const sim::ValidationResult result = sim::run_validation(loop, opts, metrics_options(config), dump, fp);
+
+  io::Json run = io::Json::object();
+  run.set("config", args.config_path).set("config_hash", io::config_hash(config)).set("cm", args.cm_path);
+  run.set("n_modes", loop.n_modes()).set("n_signals", loop.n_signals()).set("n_actuators", loop.n_actuators());
+  run.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
+  run.set("frame_rate_hz", config.wfs.frame_rate_hz);
+  if (!args.dump_path.empty()) {
+    // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
+    io::FitsHeader header;
+    io::write_fits_cube(args.dump_path, cube, header, io::FitsPixel::kFloat32);
+    const std::string pupil_path = fs::path(args.dump_path).replace_extension("").string() + "_pupil.fits";
+    io::write_fits_image(pupil_path, Eigen::MatrixXd(loop.pupil().matrix()));
+    run.set("dump_residuals", args.dump_path).set("dump_pupil", pupil_path).set("pixel_scale_m", grid.pixel_m);
+  }
+  const std::vector<std::string> files = io::write_summary(args.out_dir, result, run);
+
+  if (global.json) {
+    std::cout << io::summary_json(result, run).dump(0) << "\n";
+  } else {
+    std::cout << "strehl_peak " << result.metrics.strehl_peak << " at " << opts.science_wavelength_m * 1e6
+              << " um, wavefront rms " << result.metrics.wavefront_rms_nm << " nm, max petal piston rms "
+              << result.max_petal_piston_rms_nm() << " nm, tt jitter " << result.metrics.tt_jitter_wf_mas << " mas ("
+              << result.frames_per_second << " frames/s)\n";
+    std::cout << (result.passed ? "PASSED" : "FAILED") << ": summary in " << args.out_dir << "\n";
+    for (const auto& f : result.failures) std::cout << "  " << f << "\n";
+  }
+  return result.passed ? cli::kExitOk : cli::kExitValidationFailed;
+}
+
+srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
+  auto args = std::make_shared<ValidateArgs>();
+  auto* cmd = app.add_subcommand("validate", "Close the loop in simulation with a CM and write the summary sheet");
+  cmd->add_option("config", args->config_path, "Configuration (YAML)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--cm", args->cm_path, "CM file from `srtc cm` (.h5 or .fits)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--calibration", args->calibration_dir, "Calibration directory (m2c, valid subapertures)");
+  cmd->add_option("--initial-cm", args->initial_cm_path,
+                  "A more regularised CM for the first validation.initial_cm_frames frames");
+  cmd->add_option("--frames", args->frames, "Frames to simulate (default validation.n_frames)")->check(CLI::PositiveNumber);
+  cmd->add_option("--rotation-deg", args->rotation_deg,
+                  "Simulated pupil angle added to pupil.rotation_deg (default: the CM's angle) [deg]");
+  cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet");
+  cmd->add_option("--dump-residuals", args->dump_path,
+                  "Write the science residual cube (nm, after the warm-up) to this FITS file, and its pupil");
+  cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_validate(*args, global); }); });
+});
+
+}  // namespace
