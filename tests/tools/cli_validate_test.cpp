@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -74,6 +75,13 @@ std::string read(const fs::path& p) {
   return s.str();
 }
 
+/// The number after "key": in a JSON text (first occurrence).
+double number(const std::string& json, const std::string& key) {
+  const std::size_t p = json.find("\"" + key + "\"");
+  if (p == std::string::npos) return NAN;
+  return std::strtod(json.c_str() + json.find(':', p) + 1, nullptr);
+}
+
 TEST(CliValidate, WritesTheSummarySheetAndGatesOnThresholds) {
   const Tiny& t = tiny();
   const fs::path cfg = t.dir / "tiny.yaml";
@@ -94,6 +102,20 @@ TEST(CliValidate, WritesTheSummarySheetAndGatesOnThresholds) {
   const srtc::io::FitsCube cube = srtc::io::read_fits_cube(dump.string());
   EXPECT_EQ(cube.frames.size(), 30u);
   EXPECT_EQ(cube.frames.front().rows(), 32);
+
+  // `srtc analyze` on the dumped cube reproduces the validate metrics (same definitions, same
+  // module); the cube is float32 nm, so they agree to a few float32 epsilons relative.
+  const fs::path analyzed = t.dir / "analyze.json";
+  ASSERT_EQ(run("analyze --phase " + dump.string() + " --pupil " + (t.dir / "residuals_pupil.fits").string() +
+                " --pixel-scale-m 1.25 --unit nm --wavelength-m 3.7e-6 --psf-size 512 --loop-hz 1000 --json " +
+                analyzed.string()),
+            0)
+      << read(t.dir / "out.txt");
+  const std::string a = read(analyzed);
+  for (const char* key : {"strehl_peak", "strehl_wavefront", "wavefront_rms_nm", "tt_jitter_wf_mas"}) {
+    const double v = number(json, key), w = number(a, key);
+    EXPECT_NEAR(v, w, 1e-5 * std::abs(v) + 1e-9) << key;
+  }
 
   // An impossible Strehl requirement fails the gate with exit code 6 and says why.
   const fs::path cfg2 = t.dir / "strict.yaml";
