@@ -8,3 +8,19 @@ wfs:
 m4:                         # proportionally coarser: pitch x 90/40, actuators x (40/90)^2
   pitch_m: 1.125            # 0.5 m * 90 / 40
   actuators_per_petal: 176  # round(892 * (40/90)^2) = 176 -> 1056 actuators
+
+# The coarse lite M4 is not a real shell: its thin-plate forces are far above the real M4's for the
+# same turbulence, so the CCS limits of ESO-311982 (1.2 N, 30 um) would cut every mode. The lite
+# run validates the pipeline end to end with the CCS off; examples/metis.yaml keeps the CCS on.
+ccs:
+  enabled: false
+
+controller:
+  leakage: 0.99             # bounds the drift of the modes the coarse PWFS barely senses
+
+validation:
+  n_frames: 1000
+  warmup_frames: 200
+  thresholds:               # smoke-test gate for the lite system (1.125 m M4 pitch: ~210 nm fitting error)
+    min_strehl: 0.5
+    max_petal_piston_nm: 400

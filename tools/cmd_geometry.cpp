@@ -17,10 +17,9 @@
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
-#if __has_include("srtc/io/plot.hpp")
 #include "srtc/io/plot.hpp"
-#define SRTC_GEOMETRY_PNG 1
-#endif
+#include "srtc/calibration/interaction_matrix.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
 
 namespace srtc::cli {
 namespace {
@@ -91,11 +90,7 @@ void write_map(const std::filesystem::path& dir, const std::string& name, const 
   header.set("PIXSIZE", pixel_m, "pixel size [m in the pupil]");
   header.set("MAPNAME", name, "srtc geometry map");
   io::write_fits_image((dir / (name + ".fits")).string(), map, header);
-#ifdef SRTC_GEOMETRY_PNG
   io::write_png_map((dir / (name + ".png")).string(), map.array(), title, false);
-#else
-  (void)title;
-#endif
 }
 
 int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
@@ -105,10 +100,18 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
   const geometry::WfsGrid wfs(cfg.wfs.grid);
   const geometry::SquareGrid grid = wfs.pupil_grid();
   const geometry::Map pupil_map = pupil.sample(grid);
-  const auto valid = wfs.valid_subapertures(pupil_map);
-  const dm::VirtualDm vdm(wfs, pupil_map, cfg.vdm);
+  // The valid subapertures and VDM actuators are those the interaction matrix uses: the PWFS
+  // model's thresholded pupil images and the VDM overlap, both on the calibration pupil
+  // (calibration.pupil: the envelope by default). The plain illumination count on the actual
+  // pupil is reported beside them.
+  const geometry::Map cal_pupil = calibration::calibration_pupil(cfg.pupil, wfs, cfg.calibration);
+  const wfs::PyramidWfs pwfs(cal_pupil, cfg.wfs);
+  const auto valid = pwfs.valid_subapertures();
+  const int n_valid_illumination = static_cast<int>(wfs.valid_subapertures(pupil_map).count());
+  const dm::VirtualDm vdm(wfs, cal_pupil, cfg.vdm);
   const dm::M4 m4 = load_m4(cfg.m4);
-  const int n_valid_sub = static_cast<int>(valid.count());
+  const int n_valid_sub = pwfs.n_valid_subapertures();
+  const int n_signals = pwfs.n_signals();
   const double r_out_m4 = m4.positions_m().rowwise().norm().maxCoeff();
   const double sampled_area = pupil_map.sum() * grid.pixel_m * grid.pixel_m;
 
@@ -153,6 +156,11 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
         .set("valid_subaperture_threshold", cfg.wfs.grid.valid_subaperture_threshold)
         .set("n_valid_subapertures", n_valid_sub)
         .set("n_slopes", 2 * n_valid_sub)
+        .set("n_signals", n_signals)
+        .set("n_valid_subapertures_illumination", n_valid_illumination)
+        .set("calibration_pupil", std::string(to_string(cfg.calibration.pupil)))
+        .set("fft_size", pwfs.layout().n_fft)
+        .set("n_modulation_points", pwfs.n_modulation_points())
         .set("pupil_grid_pixels", grid.n)
         .set("pupil_pixel_m", grid.pixel_m);
     io::Json v = io::Json::object();
@@ -177,8 +185,9 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
        << " m^2 (sampled " << sampled_area << "), outer diameter " << pupil.outer_diameter_m()
        << " m, central obstruction " << pupil.central_obstruction_diameter_m() << " m\n"
        << "PWFS: " << wfs.n_subapertures() << " x " << wfs.n_subapertures() << " subapertures of " << wfs.subaperture_m()
-       << " m over " << cfg.wfs.grid.grid_span_m << " m; " << n_valid_sub << " valid (illumination >= "
-       << cfg.wfs.grid.valid_subaperture_threshold << "), " << 2 * n_valid_sub << " slopes; pupil grid " << grid.n << " x "
+       << " m over " << cfg.wfs.grid.grid_span_m << " m; " << n_valid_sub << " valid in the PWFS model on the "
+       << to_string(cfg.calibration.pupil) << " pupil (" << n_valid_illumination << " with illumination >= "
+       << cfg.wfs.grid.valid_subaperture_threshold << " on the actual pupil), " << n_signals << " signals; pupil grid " << grid.n << " x "
        << grid.n << " px of " << grid.pixel_m << " m\n"
        << "Virtual DM: " << vdm.n_valid() << " valid of " << vdm.n_actuators_total() << " actuators (overlap >= "
        << cfg.vdm.valid_threshold << ")\n"

@@ -1,4 +1,4 @@
-// Atmosphere and metrics per-frame cost at METIS-like pupil grids (libsrtc/doc/perf/atmos.md).
+// Atmosphere and metrics per-frame cost at METIS-like pupil grids (libsrtc/doc/performance.md).
 //   BM_AtmosphereSetup/n/layers : construction (stencil model + FFT initial screens) [one-off]
 //   BM_AtmosphereFrame/n/layers : advance() + opd() of one 1 kHz frame, median profile winds
 //   BM_MetricsAdd/n/psf         : MetricsAccumulator::add() of one residual (PSF FFT included)

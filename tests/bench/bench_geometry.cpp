@@ -1,4 +1,4 @@
-// Geometry and M4 operator construction at full METIS scale (libsrtc/doc/perf/geometry.md).
+// Geometry and M4 operator construction at full METIS scale (libsrtc/doc/performance.md).
 //   BM_PupilSample/n        : ElPupil::sample on an n x n grid over 40 m (180 = METIS p = 2)
 //   BM_PupilConstruct       : building the 798-segment pupil (lattice, polygons, ordering)
 //   BM_VirtualDm/p          : VDM v2p for 90 x 90 subapertures, p pixels each

@@ -1,4 +1,4 @@
-// Closed-loop frame rate at metis-lite and full METIS scale (libsrtc/doc/perf/sim.md).
+// Closed-loop frame rate at metis-lite and full METIS scale (libsrtc/doc/performance.md).
 //
 // The full calibration (IM, MMSE, KL, fit) takes minutes at full scale, so these benchmarks use a
 // SYNTHETIC CM of the right size: s2m (n_modes x n_signals, float32) and m2c (n_act x n_modes) with

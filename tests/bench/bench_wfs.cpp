@@ -1,6 +1,6 @@
 // PWFS and interaction-matrix benchmarks at full METIS scale (examples/metis.yaml): one noise-free
 // frame, the FFT at the model's size (the machine's limit for it), and the full fast IM with a
-// brute-force check of a random sample of columns. Figures: libsrtc/doc/perf/wfs.md.
+// brute-force check of a random sample of columns. Figures: libsrtc/doc/performance.md.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>

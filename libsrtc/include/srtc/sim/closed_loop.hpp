@@ -17,7 +17,7 @@
 //
 // Model / data split (Pinocchio style): the constructor (prepare) builds every operator and work
 // buffer; step() then allocates nothing in the sim module itself (the PWFS forward model of the wfs
-// module returns its image and signals by value: see libsrtc/doc/perf/sim.md).
+// module returns its image and signals by value: see libsrtc/doc/performance.md).
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <functional>
