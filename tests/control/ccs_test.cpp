@@ -10,7 +10,7 @@
 #include <numbers>
 #include <vector>
 
-#include "allocation_counter.hpp"
+#include "testing/allocation_counter.hpp"
 #include "srtc/core/error.hpp"
 
 namespace srtc::control {
@@ -212,7 +212,7 @@ TEST(Ccs, ApplyDoesNotAllocate) {
   Ccs dropping(no_force_limit);
   dropping.prepare(shell.m2c, shell.k, kPeriodS);
   Eigen::VectorXf applied(kModes);
-  testing::AllocationWindow window;
+  srtc::testing::AllocationWindow window;
   for (int k = 0; k < 50; ++k) {
     ccs.apply(requests[k % 4], applied);
     dropping.apply(requests[k % 4], applied);

@@ -10,55 +10,9 @@
 #include <limits>
 #include <vector>
 
-#include "allocation_counter.hpp"
+#include "testing/allocation_counter.hpp"
 #include "srtc/control/ccs.hpp"
 #include "srtc/core/error.hpp"
-
-// ---- Allocation counting: replaces malloc & co for the whole test binary (glibc). ----
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-}
-namespace srtc::control::testing {
-std::atomic<long> g_allocations{0};
-std::atomic<bool> g_counting{false};
-}  // namespace srtc::control::testing
-namespace {
-inline void count_allocation() {
-  if (srtc::control::testing::g_counting.load(std::memory_order_relaxed)) ++srtc::control::testing::g_allocations;
-}
-}  // namespace
-extern "C" {
-void* malloc(size_t n) {
-  count_allocation();
-  return __libc_malloc(n);
-}
-void* calloc(size_t n, size_t s) {
-  count_allocation();
-  return __libc_calloc(n, s);
-}
-void* realloc(void* p, size_t n) {
-  count_allocation();
-  return __libc_realloc(p, n);
-}
-void free(void* p) { __libc_free(p); }
-void* memalign(size_t a, size_t n) {
-  count_allocation();
-  return __libc_memalign(a, n);
-}
-void* aligned_alloc(size_t a, size_t n) {
-  count_allocation();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void** p, size_t a, size_t n) {
-  count_allocation();
-  *p = __libc_memalign(a, n);
-  return *p ? 0 : 12;  // ENOMEM
-}
-}
 
 namespace srtc::control {
 namespace {
@@ -279,7 +233,7 @@ TEST(ModalController, RealTimePathDoesNotAllocate) {
   ModalController ctl;
   ctl.prepare(n_modes);
   Eigen::VectorXf e = Eigen::VectorXf::Random(n_modes), applied(n_modes);
-  testing::AllocationWindow window;
+  srtc::testing::AllocationWindow window;
   for (int i = 0; i < 100; ++i) {
     const Eigen::VectorXf& c = ctl.step(e);
     ccs.apply(c, applied);
@@ -288,7 +242,7 @@ TEST(ModalController, RealTimePathDoesNotAllocate) {
   const long n = window.close();
   EXPECT_EQ(n, 0);
   // The counter does count: an Eigen allocation inside a window is seen.
-  testing::AllocationWindow check;
+  srtc::testing::AllocationWindow check;
   Eigen::VectorXf tmp(1000);
   tmp.setZero();
   EXPECT_GE(check.close(), 1);

@@ -11,49 +11,7 @@
 #include "srtc/core/units.hpp"
 #include "srtc/metrics/zernike.hpp"
 
-// ---- Allocation counting: replaces malloc & co for the whole test binary (glibc). ----
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-}
-namespace {
-std::atomic<long> g_allocations{0};
-std::atomic<bool> g_counting{false};
-inline void count_allocation() {
-  if (g_counting.load(std::memory_order_relaxed)) ++g_allocations;
-}
-}  // namespace
-extern "C" {
-void* malloc(size_t n) {
-  count_allocation();
-  return __libc_malloc(n);
-}
-void* calloc(size_t n, size_t s) {
-  count_allocation();
-  return __libc_calloc(n, s);
-}
-void* realloc(void* p, size_t n) {
-  count_allocation();
-  return __libc_realloc(p, n);
-}
-void free(void* p) { __libc_free(p); }
-void* memalign(size_t a, size_t n) {
-  count_allocation();
-  return __libc_memalign(a, n);
-}
-void* aligned_alloc(size_t a, size_t n) {
-  count_allocation();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void** p, size_t a, size_t n) {
-  count_allocation();
-  *p = __libc_memalign(a, n);
-  return *p ? 0 : 12;  // ENOMEM
-}
-}
+#include "testing/allocation_counter.hpp"
 
 namespace srtc::metrics {
 namespace {
@@ -233,11 +191,9 @@ TEST(MetricsAccumulator, AddDoesNotAllocateAfterReserve) {
   acc.reserve(20);
   geometry::Map res = 1e-8 * zernike_map(5, kGrid, kRadius_m, false);
   acc.add(res);
-  g_allocations = 0;
-  g_counting = true;
+  srtc::testing::AllocationWindow window;
   for (int k = 0; k < 10; ++k) acc.add(res);
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(window.close(), 0);
   EXPECT_EQ(acc.n_frames(), 11);
 }
 

@@ -1,0 +1,52 @@
+// Counting replacements of the glibc allocation functions (see allocation_counter.hpp).
+#include "testing/allocation_counter.hpp"
+
+#include <cstddef>
+
+extern "C" {
+void* __libc_malloc(size_t);
+void* __libc_calloc(size_t, size_t);
+void* __libc_realloc(void*, size_t);
+void* __libc_memalign(size_t, size_t);
+void __libc_free(void*);
+}
+
+namespace srtc::testing {
+std::atomic<long> g_allocations{0};
+std::atomic<bool> g_counting{false};
+}  // namespace srtc::testing
+
+namespace {
+inline void count_allocation() {
+  if (srtc::testing::g_counting.load(std::memory_order_relaxed)) ++srtc::testing::g_allocations;
+}
+}  // namespace
+
+extern "C" {
+void* malloc(size_t n) {
+  count_allocation();
+  return __libc_malloc(n);
+}
+void* calloc(size_t n, size_t s) {
+  count_allocation();
+  return __libc_calloc(n, s);
+}
+void* realloc(void* p, size_t n) {
+  count_allocation();
+  return __libc_realloc(p, n);
+}
+void free(void* p) { __libc_free(p); }
+void* memalign(size_t a, size_t n) {
+  count_allocation();
+  return __libc_memalign(a, n);
+}
+void* aligned_alloc(size_t a, size_t n) {
+  count_allocation();
+  return __libc_memalign(a, n);
+}
+int posix_memalign(void** p, size_t a, size_t n) {
+  count_allocation();
+  *p = __libc_memalign(a, n);
+  return *p ? 0 : 12;  // ENOMEM
+}
+}

@@ -1,0 +1,28 @@
+#pragma once
+// Counts heap allocations (malloc and everything built on it: operator new, Eigen's aligned
+// allocator) made by any thread while a counting window is open, to prove that a real-time path
+// allocates nothing. The counting replacements of malloc/calloc/realloc/aligned allocation are in
+// allocation_counter.cpp and forward to glibc's __libc_* functions; a test binary gets them as
+// soon as it uses AllocationWindow.
+#include <atomic>
+
+namespace srtc::testing {
+
+extern std::atomic<long> g_allocations;
+extern std::atomic<bool> g_counting;
+
+/// Opens a counting window on construction; close() stops counting and returns the count.
+class AllocationWindow {
+ public:
+  AllocationWindow() {
+    g_allocations = 0;
+    g_counting = true;
+  }
+  ~AllocationWindow() { g_counting = false; }
+  long close() {
+    g_counting = false;
+    return g_allocations.load();
+  }
+};
+
+}  // namespace srtc::testing
