@@ -2,6 +2,7 @@
 // interaction matrix of the VDM (on the pupil envelope by default, or on the actual pupil at an
 // angle with --pupil actual --rotation-deg R), the MMSE reconstructor, the force-aware KL basis
 // of M4 and the fitting cache Q = G^-1 m2c^T; written to DIR/calibration.h5 with provenance.
+#include <filesystem>
 #include <Eigen/Core>
 #include <cmath>
 #include <iostream>
@@ -18,6 +19,7 @@
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
+#include "srtc/io/m4_files.hpp"
 #include "srtc/reconstruction/mmse_reconstructor.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
@@ -77,7 +79,7 @@ int run_calibrate(const CalibrateArgs& args, cli::GlobalOptions& global) {
   pupil0_options.rotation_deg = 0.0;
   const geometry::ElPupil pupil0(pupil0_options);
   const geometry::Map w0 = pupil0.sample(grid);
-  const dm::M4 m4(config.m4);
+  const dm::M4 m4 = io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string());
   const Eigen::SparseMatrix<double> c2p0 = m4.c2p(grid, 0.0, {});
   t.reset();
   basis::KlInputs kin{c2p0, grid, w0, pupil0.petal_labels(grid), m4.stiffness_n_per_m()};

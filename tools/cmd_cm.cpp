@@ -16,6 +16,7 @@
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
+#include "srtc/io/m4_files.hpp"
 
 namespace {
 using namespace srtc;
@@ -99,7 +100,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const double base_deg = pupil0_options.rotation_deg;
   pupil0_options.rotation_deg = 0.0;
   const geometry::ElPupil pupil0(pupil0_options);
-  const dm::M4 m4(config.m4);
+  const dm::M4 m4 = io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string());
   cm::CmUpdater updater(cal, cm::make_angle_model(m4, pupil0, cal.pupil_grid), fo);
 
   std::string json = "[";

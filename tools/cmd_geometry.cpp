@@ -17,6 +17,7 @@
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
+#include "srtc/io/m4_files.hpp"
 #include "srtc/io/plot.hpp"
 #include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
@@ -31,42 +32,6 @@ struct GeometryArgs {
 
 /// Pixels per M4 pitch in the actuator map written with --out.
 constexpr int kM4MapPixelsPerPitch = 4;
-/// ESO's stiffness files are in N/um (physics.md section 2): BUNIT 'N/um' is scaled to N/m.
-constexpr double kNPerUmToNPerM = 1e6;
-
-// M4 from the configuration: analytic parts, replaced by FITS data where m4.*_fits is set
-// (layouts in libsrtc/doc/m4_model.md section 5).
-dm::M4 load_m4(const dm::M4Options& o) {
-  std::optional<Eigen::MatrixX2d> positions;
-  std::optional<dm::InfluenceCube> cube;
-  std::optional<Eigen::SparseMatrix<double>> stiffness;
-  if (!o.positions_fits.empty()) {
-    const auto img = io::read_fits_image(o.positions_fits);
-    if (img.data.cols() != 2)
-      throw IoError(expected_got(o.positions_fits, "an n_act x 2 image (NAXIS1 = 2: x, y in metres on M1)",
-                                 std::to_string(img.data.rows()) + " x " + std::to_string(img.data.cols())));
-    positions = img.data;
-  }
-  if (!o.influence_fits.empty()) {
-    auto c = io::read_fits_cube(o.influence_fits);
-    dm::InfluenceCube ic;
-    ic.pixel_m = c.header.get_double("PIXSIZE");
-    ic.origin_m = {c.header.get_double("X0"), c.header.get_double("Y0")};
-    ic.maps = std::move(c.frames);
-    cube = std::move(ic);
-  }
-  if (!o.stiffness_fits.empty()) {
-    const auto img = io::read_fits_image(o.stiffness_fits);
-    const std::string unit = img.header.find_string("BUNIT").value_or("N/m");
-    double scale = 1.0;
-    if (unit == "N/um") scale = kNPerUmToNPerM;
-    else if (unit != "N/m") throw IoError(expected_got(o.stiffness_fits + " BUNIT", "'N/m' or 'N/um'", "'" + unit + "'"));
-    stiffness = (scale * img.data).sparseView();
-  }
-  if (!positions && !cube && !stiffness) return dm::M4(o);
-  return dm::M4(o, std::move(positions), std::move(cube), std::move(stiffness));
-}
-
 // Actuator map: each actuator a disc of radius pitch/4 with value 1 + petal, on a grid that holds M4.
 Eigen::MatrixXd m4_actuator_map(const dm::M4& m4) {
   const double extent = 2.0 * m4.positions_m().rowwise().norm().maxCoeff() + 2 * m4.pitch_m();
@@ -109,7 +74,7 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
   const auto valid = pwfs.valid_subapertures();
   const int n_valid_illumination = static_cast<int>(wfs.valid_subapertures(pupil_map).count());
   const dm::VirtualDm vdm(wfs, cal_pupil, cfg.vdm);
-  const dm::M4 m4 = load_m4(cfg.m4);
+  const dm::M4 m4 = io::load_m4(cfg.m4, std::filesystem::path(args.config_path).parent_path().string());
   const int n_valid_sub = pwfs.n_valid_subapertures();
   const int n_signals = pwfs.n_signals();
   const double r_out_m4 = m4.positions_m().rowwise().norm().maxCoeff();
