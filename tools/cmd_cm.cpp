@@ -108,6 +108,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     cm::CommandMatrix cm = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
     cm.rotation_deg = deg;
     const std::string path = output_path(args.out, deg, angles.size() > 1);
+    // Written atomically into the folder of --out, created (only now, after every check) when missing.
+    if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) fs::create_directories(parent);
     io::write_cm(path, cm, cal.m2c, io::make_provenance(cal.config_hash, {{"alpha", std::to_string(cm.alpha)},
                                                                            {"alpha_f", std::to_string(cm.alpha_f)}}));
     const auto& tm = updater.last_timing();
