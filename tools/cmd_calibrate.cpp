@@ -5,7 +5,9 @@
 #include <filesystem>
 #include <Eigen/Core>
 #include <cmath>
+#include <algorithm>
 #include <iostream>
+#include <optional>
 
 #include "cli_common.hpp"
 #include "srtc/basis/kl_basis.hpp"
@@ -19,6 +21,7 @@
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
+#include "srtc/io/hdf5.hpp"
 #include "srtc/io/m4_files.hpp"
 #include "srtc/reconstruction/mmse_reconstructor.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
@@ -35,9 +38,39 @@ constexpr double kSymmetryTolerance = 1e-9;
 struct CalibrateArgs {
   std::string config_path, out_dir, pupil = "";
   std::optional<double> rotation_deg;
+  std::string imat_cache;  ///< Folder of `srtc imat` results to reuse (imat-<hash>.h5).
 };
 
 Eigen::VectorXd flat(const geometry::Map& m) { return Eigen::Map<const Eigen::VectorXd>(m.data(), m.size()); }
+
+/// The IM cached by `srtc imat` in folder `dir` for this configuration, when it is there, was made
+/// from the same sections (pupil, wfs, vdm, calibration: the file's provenance hash) and matches the
+/// PWFS signals and VDM actuators built here; nothing otherwise (the IM is then computed).
+std::optional<calibration::ImResult> cached_im(const std::string& dir, const io::Config& config,
+                                               const wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm) {
+  if (dir.empty()) return std::nullopt;
+  const std::string hash = io::section_hash(config, {"pupil", "wfs", "vdm", "calibration"});
+  const std::string path = (std::filesystem::path(dir) / ("imat-" + hash + ".h5")).string();
+  if (!std::filesystem::exists(path)) return std::nullopt;
+  try {
+    io::Hdf5Reader r(path);
+    if (r.provenance().config_hash != hash) return std::nullopt;
+    calibration::ImResult im;
+    im.v2s = r.read_matrix("v2s");
+    const Eigen::VectorXi kept = r.read_vector_int("kept");
+    const Eigen::VectorXi vdm_valid = r.read_vector_int("vdm_valid_indices");
+    im.column_norms = r.read_vector("column_norms");
+    im.reference = r.read_vector("reference");
+    const bool same_vdm = vdm_valid.size() == vdm.n_valid() &&
+                          std::equal(vdm.valid_indices().begin(), vdm.valid_indices().end(), vdm_valid.data());
+    if (im.v2s.rows() != wfs.n_signals() || kept.size() != im.v2s.cols() || !same_vdm) return std::nullopt;
+    im.kept.assign(kept.data(), kept.data() + kept.size());
+    im.report.method = "cached (" + path + ")";
+    return im;
+  } catch (const Error&) {
+    return std::nullopt;  // unreadable or stale: recompute
+  }
+}
 
 int run_calibrate(const CalibrateArgs& args, cli::GlobalOptions& global) {
   Timer total;
@@ -61,7 +94,9 @@ int run_calibrate(const CalibrateArgs& args, cli::GlobalOptions& global) {
   Timer t;
   wfs::PyramidWfs wfs(im_pupil, config.wfs);
   const dm::VirtualDm vdm(wfs_grid, im_pupil, config.vdm);
-  const calibration::ImResult im = calibration::compute_interaction_matrix(wfs, vdm, config.calibration, progress);
+  std::optional<calibration::ImResult> reused = cached_im(args.imat_cache, config, wfs, vdm);
+  const calibration::ImResult im =
+      reused ? std::move(*reused) : calibration::compute_interaction_matrix(wfs, vdm, config.calibration, progress);
   const double t_im = t.elapsed_s();
   Eigen::MatrixX2d positions(im.kept.size(), 2);
   for (size_t j = 0; j < im.kept.size(); ++j) positions.row(j) = vdm.position_m(im.kept[j]).transpose();
@@ -160,6 +195,8 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--out", args->out_dir, "Calibration directory to write")->required();
   cmd->add_option("--pupil", args->pupil, "IM pupil: envelope (rotation-invariant, default) or actual");
   cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil angle of an actual-pupil calibration [deg]");
+  cmd->add_option("--imat-cache", args->imat_cache,
+                  "Folder of `srtc imat` results: reuse its IM when it was made for the same pupil, wfs, vdm and calibration sections");
   cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_calibrate(*args, global); }); });
 });
 

@@ -82,7 +82,7 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
   std::vector<Stage> stages = {
       {"geometry", {"geometry", args.config_path, "--out", (root / "geometry").string()}},
       {"imat", {"imat", args.config_path, "--out", root.string()}},
-      {"calibrate", {"calibrate", args.config_path, "--out", (root / "calibration").string()}},
+      {"calibrate", {"calibrate", args.config_path, "--out", (root / "calibration").string(), "--imat-cache", root.string()}},
       {"cm", {"cm", args.config_path, "--calibration", (root / "calibration").string(), "--rotation-deg",
               angle_tag(args.rotation_deg), "--out", cm_base + ".fits"}},
       {"cm-h5", {"cm", args.config_path, "--calibration", (root / "calibration").string(), "--rotation-deg",
