@@ -156,3 +156,52 @@ TEST(CliCm, CmRecoversM4ModesSeenThroughThePwfs) {
 }
 
 }  // namespace
+
+// `srtc calibrate --imat-cache DIR` takes the IM that `srtc imat` left in DIR when its provenance
+// matches, and recomputes it otherwise. To tell reuse from recomputation, the cached v2s is
+// replaced by 2 v2s (same provenance): a calibration that reused it must hold exactly 2 v2s.
+TEST(CliCm, CalibrateReusesTheImOfSrtcImat) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const fs::path cache = t.dir / "imat_cache";
+  ASSERT_EQ(t.run("imat " + t.cfg.string() + " --out " + cache.string()), 0) << t.output();
+  fs::path imat_file;
+  for (const auto& e : fs::directory_iterator(cache))
+    if (e.path().extension() == ".h5") imat_file = e.path();
+  ASSERT_FALSE(imat_file.empty());
+
+  Eigen::MatrixXd v2s;
+  {
+    const srtc::io::Hdf5Reader r(imat_file.string());
+    v2s = r.read_matrix("v2s");
+    srtc::io::Hdf5Writer w(imat_file.string());
+    w.set_provenance(r.provenance());
+    w.write("v2s", Eigen::MatrixXd(2.0 * v2s));
+    w.write("kept", r.read_vector_int("kept"));
+    w.write("column_norms", r.read_vector("column_norms"));
+    w.write("reference", r.read_vector("reference"));
+    w.write("vdm_valid_indices", r.read_vector_int("vdm_valid_indices"));
+    w.commit();
+  }
+  const fs::path cal2 = t.dir / "calibration_reused";
+  ASSERT_EQ(t.run("calibrate " + t.cfg.string() + " --out " + cal2.string() + " --imat-cache " + cache.string()), 0)
+      << t.output();
+  srtc::io::CalibrationExtras reused;
+  srtc::io::read_calibration(cal2.string(), &reused);
+  ASSERT_TRUE(reused.v2s);
+  EXPECT_EQ((*reused.v2s - 2.0 * v2s).cwiseAbs().maxCoeff(), 0.0);
+
+  // An actual-pupil calibration has other calibration sections: the envelope IM is not reused.
+  const fs::path cal3 = t.dir / "calibration_actual";
+  ASSERT_EQ(t.run("calibrate " + t.cfg.string() + " --pupil actual --out " + cal3.string() + " --imat-cache " +
+                  cache.string()),
+            0)
+      << t.output();
+  srtc::io::CalibrationExtras actual;
+  srtc::io::read_calibration(cal3.string(), &actual);
+  ASSERT_TRUE(actual.v2s);
+  // Recomputed: another valid set (other shape), or the same shape with values far from 2 v2s.
+  const bool same_shape = actual.v2s->rows() == v2s.rows() && actual.v2s->cols() == v2s.cols();
+  EXPECT_TRUE(!same_shape ||
+              (*actual.v2s - 2.0 * v2s).cwiseAbs().maxCoeff() > 0.1 * v2s.cwiseAbs().maxCoeff());
+}
