@@ -20,23 +20,6 @@ constexpr double kRequiredAgreement = 1e-3;
 /// Symmetries hold to the single-precision rounding of the optical model.
 constexpr double kFloatTol = 1e-4;
 
-geometry::Map annulus(int n, double pixel_m, double r_out, double r_in, int sub = 8) {
-  geometry::Map m(n, n);
-  for (int ix = 0; ix < n; ++ix)
-    for (int iy = 0; iy < n; ++iy) {
-      int in = 0;
-      for (int a = 0; a < sub; ++a)
-        for (int b = 0; b < sub; ++b) {
-          const double x = (ix - 0.5 * (n - 1) + (a + 0.5) / sub - 0.5) * pixel_m;
-          const double y = (iy - 0.5 * (n - 1) + (b + 0.5) / sub - 0.5) * pixel_m;
-          const double r = std::hypot(x, y);
-          in += (r <= r_out && r >= r_in) ? 1 : 0;
-        }
-      m(iy, ix) = static_cast<double>(in) / (sub * sub);
-    }
-  return m;
-}
-
 /// A small annular system: 10 subapertures of 2 px over 8 m, r_mod = 3 lambda/D.
 struct Annular {
   wfs::PyramidOptions options;
@@ -52,7 +35,7 @@ struct Annular {
     options.modulation_radius_lambda_over_d = 3.0;
     options.n_threads = 1;
     const int n = n_sub * 2;
-    pupil = annulus(n, 8.0 / n, 3.8, 1.0);
+    pupil = srtc::testing::annulus(n, 8.0 / n, 3.8, 1.0);
     grid = std::make_unique<geometry::WfsGrid>(options.grid);
     vdm = std::make_unique<dm::VirtualDm>(*grid, pupil, dm::VdmOptions{});
     wfs = std::make_unique<wfs::PyramidWfs>(pupil, options);

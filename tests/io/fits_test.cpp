@@ -13,16 +13,7 @@ namespace srtc::io {
 namespace {
 
 using testing::TempDir;
-
-template <class F>
-std::string io_error(F&& f) {
-  try {
-    f();
-  } catch (const IoError& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::io_error;
 
 TEST(Fits, ImageRoundTripWithKeywords) {
   TempDir dir;

@@ -14,17 +14,7 @@ namespace srtc::io {
 namespace {
 
 using testing::TempDir;
-
-/// Message of the IoError thrown by f, or "" when none.
-template <class F>
-std::string io_error(F&& f) {
-  try {
-    f();
-  } catch (const IoError& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::io_error;
 
 Eigen::SparseMatrix<double> random_sparse(int rows, int cols, double density, unsigned seed) {
   std::mt19937 rng(seed);

@@ -1,10 +1,13 @@
 #pragma once
-// A fresh folder per test under the system temporary directory, removed afterwards.
+// Helpers of the io tests: a fresh folder per test under the system temporary directory, removed
+// afterwards, and the message of an expected IoError.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <string>
+
+#include "srtc/core/error.hpp"
 
 namespace srtc::io::testing {
 
@@ -33,5 +36,16 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+/// Message of the IoError thrown by f, or "" when none.
+template <class F>
+std::string io_error(F&& f) {
+  try {
+    f();
+  } catch (const IoError& e) {
+    return e.what();
+  }
+  return "";
+}
 
 }  // namespace srtc::io::testing

@@ -11,6 +11,23 @@ constexpr double kBaselineActuatorsPerPetal = 892.0;
 constexpr double kBaselinePitchM = 0.5;
 }  // namespace
 
+geometry::Map annulus(int n, double pixel_m, double r_out_m, double r_in_m, int sub) {
+  geometry::Map m(n, n);
+  for (int ix = 0; ix < n; ++ix)
+    for (int iy = 0; iy < n; ++iy) {
+      int in = 0;
+      for (int a = 0; a < sub; ++a)
+        for (int b = 0; b < sub; ++b) {
+          const double x = (ix - 0.5 * (n - 1) + (a + 0.5) / sub - 0.5) * pixel_m;
+          const double y = (iy - 0.5 * (n - 1) + (b + 0.5) / sub - 0.5) * pixel_m;
+          const double r = std::hypot(x, y);
+          in += (r <= r_out_m && r >= r_in_m) ? 1 : 0;
+        }
+      m(iy, ix) = static_cast<double>(in) / (sub * sub);
+    }
+  return m;
+}
+
 SampleOptions sample_options(int n_subapertures, int pixels_per_subaperture) {
   SampleOptions o;
   o.wfs.n_subapertures = n_subapertures;

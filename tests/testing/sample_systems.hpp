@@ -31,6 +31,11 @@ struct SampleSystem {
   dm::M4 m4;
 };
 
+/// Annulus transmission (outer radius r_out_m, inner r_in_m) on an n x n grid of pixel_m, with
+/// fractional coverage from sub x sub point sampling of each pixel (symmetric under x/y mirrors and
+/// 90-degree rotations).
+geometry::Map annulus(int n, double pixel_m, double r_out_m, double r_in_m, int sub = 8);
+
 /// 16 x 16 subapertures (pupil grid 32 x 32 px of 1.25 m; M4 of 6 x 28 actuators, pitch 2.81 m).
 std::unique_ptr<SampleSystem> small_elt_16();
 /// 24 x 24 subapertures (pupil grid 48 x 48 px of 0.83 m; M4 of 6 x 63 actuators, pitch 1.875 m).

@@ -10,31 +10,13 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "testing/sample_systems.hpp"
 
 namespace srtc::wfs {
 namespace {
 
 /// Relative precision of the single-precision optical model (FFTs of a few thousand points).
 constexpr double kFloatTol = 1e-4;
-
-/// Annulus transmission (outer radius r_out, inner r_in [m]) with fractional coverage from
-/// sub x sub point sampling of each pixel (symmetric under x/y mirrors and 90-degree rotations).
-geometry::Map annulus(int n, double pixel_m, double r_out, double r_in, int sub = 8) {
-  geometry::Map m(n, n);
-  for (int ix = 0; ix < n; ++ix)
-    for (int iy = 0; iy < n; ++iy) {
-      int in = 0;
-      for (int a = 0; a < sub; ++a)
-        for (int b = 0; b < sub; ++b) {
-          const double x = (ix - 0.5 * (n - 1) + (a + 0.5) / sub - 0.5) * pixel_m;
-          const double y = (iy - 0.5 * (n - 1) + (b + 0.5) / sub - 0.5) * pixel_m;
-          const double r = std::hypot(x, y);
-          in += (r <= r_out && r >= r_in) ? 1 : 0;
-        }
-      m(iy, ix) = static_cast<double>(in) / (sub * sub);
-    }
-  return m;
-}
 
 /// A small sensor: 12 subapertures of 2 px over 8 m, D = 7.6 m.
 PyramidOptions small_options() {
@@ -50,7 +32,7 @@ PyramidOptions small_options() {
 
 geometry::Map small_pupil(const PyramidOptions& o) {
   const int n = o.grid.n_subapertures * o.grid.pixels_per_subaperture;
-  return annulus(n, o.grid.grid_span_m / n, 0.5 * o.lambda_over_d_diameter_m, 1.2);
+  return srtc::testing::annulus(n, o.grid.grid_span_m / n, 0.5 * o.lambda_over_d_diameter_m, 1.2);
 }
 
 /// OPD of a tilt of t radians along x (t_y along y) on the pupil grid.
