@@ -187,7 +187,9 @@ TEST(MetricsAccumulator, RejectsBadInputs) {
 }
 
 TEST(MetricsAccumulator, AddDoesNotAllocateAfterReserve) {
-  MetricsAccumulator acc(small_options(), kGrid, test_pupil());
+  MetricsOptions o = small_options();
+  o.fft_threads = 1;  // threaded FFTW may start a pool worker (an allocation) under load
+  MetricsAccumulator acc(o, kGrid, test_pupil());
   acc.reserve(20);
   geometry::Map res = 1e-8 * zernike_map(5, kGrid, kRadius_m, false);
   acc.add(res);

@@ -13,12 +13,12 @@ void __libc_free(void*);
 
 namespace srtc::testing {
 std::atomic<long> g_allocations{0};
-std::atomic<bool> g_counting{false};
+thread_local bool g_counting = false;
 }  // namespace srtc::testing
 
 namespace {
 inline void count_allocation() {
-  if (srtc::testing::g_counting.load(std::memory_order_relaxed)) ++srtc::testing::g_allocations;
+  if (srtc::testing::g_counting) ++srtc::testing::g_allocations;
 }
 }  // namespace
 

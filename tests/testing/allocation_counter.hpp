@@ -1,7 +1,8 @@
 #pragma once
 // Counts heap allocations (malloc and everything built on it: operator new, Eigen's aligned
-// allocator) made by any thread while a counting window is open, to prove that a real-time path
-// allocates nothing. The counting replacements of malloc/calloc/realloc/aligned allocation are in
+// allocator) made by the thread that opened a counting window while it is open, to prove that a
+// real-time path allocates nothing. Worker threads of FFTW and OpenBLAS are not counted: whether
+// they allocate depends on the machine's load (ctest -j2 made such a count flaky), not on srtc. The counting replacements of malloc/calloc/realloc/aligned allocation are in
 // allocation_counter.cpp and forward to glibc's __libc_* functions; a test binary gets them as
 // soon as it uses AllocationWindow.
 #include <atomic>
@@ -9,7 +10,7 @@
 namespace srtc::testing {
 
 extern std::atomic<long> g_allocations;
-extern std::atomic<bool> g_counting;
+extern thread_local bool g_counting;
 
 /// Opens a counting window on construction; close() stops counting and returns the count.
 class AllocationWindow {

@@ -80,6 +80,7 @@ void MetricsOptions::validate(Problems& p, const std::string& path) const {
   if (!(psf_size == 0 || (psf_size >= 2 && psf_size % 2 == 0)))
     p.add(join_path(path, "psf_size"), value_text(psf_size), "must be 0 or even >= 2");
   check_min(p, join_path(path, "n_zernike"), n_zernike, 0);
+  check_min(p, join_path(path, "fft_threads"), fft_threads, 0);
   check_min(p, join_path(path, "zernike_radius_m"), zernike_radius_m, 0.0);
   check_greater(p, join_path(path, "tvc_sigma"), tvc_sigma, 0.0);
   if (!(tt_quantile > 0.0 && tt_quantile <= 1.0)) p.add(join_path(path, "tt_quantile"), value_text(tt_quantile), "must be in (0, 1]");
@@ -222,7 +223,8 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
                                          std::to_string(options.psf_size)));
     m.N = options.psf_size;
     m.off = (m.N - grid.n) / 2;
-    m.fft = std::make_unique<linalg::Fft2f>(m.N, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure);
+    m.fft = std::make_unique<linalg::Fft2f>(m.N, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure,
+                                             options.fft_threads);
     m.field = linalg::Fft2f::allocate(std::size_t(m.N) * m.N);
     const geometry::Map flat = geometry::Map::Zero(grid.n, grid.n);
     m.fill_field(flat.data(), 1.0);

@@ -31,10 +31,14 @@ struct MetricsOptions {
   double tt_quantile = 0.9;
   /// Pupil pixels with transmission >= this form the fragments (4-connected).
   double fragment_threshold = 0.5;
+  /// Threads of the PSF FFTs (0 = all cores). With more than one, FFTW may start a worker thread
+  /// (an allocation) inside add() when its pool is still busy; 1 makes add() allocation-free.
+  int fft_threads = 0;
 
   template <class V>
   void visit_fields(V& v) {
     v.field("wavelength_m", wavelength_m, "Science wavelength of the metrics [m].");
+    v.field("fft_threads", fft_threads, "Threads of the PSF FFTs (0 = all cores; 1 = allocation-free add()).");
     v.field("psf_size", psf_size, "PSF array side [px] (pupil zero-padded, centred); 0 = no PSF metrics.");
     v.field("n_zernike", n_zernike, "Zernike coefficients fitted (Noll order from j = 1); 0 = none.");
     v.field("zernike_radius_m", zernike_radius_m, "Zernike radius [m]; 0 = the pupil's outer radius.");
