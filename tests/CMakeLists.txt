@@ -20,13 +20,7 @@ foreach(m ${SRTC_MODULES})
     target_link_libraries(srtc_${m}_test PRIVATE srtc_testing srtc GTest::gtest_main)
     # Tests that need a private header of a module (backend tests) may include libsrtc/src.
     target_include_directories(srtc_${m}_test PRIVATE ${PROJECT_SOURCE_DIR}/libsrtc/src)
-    # Modules with allocation-counting tests run alone: under a concurrent test's load an
-    # allocation was counted intermittently inside MetricsAccumulator::add (cause not found yet).
-    if(m STREQUAL "metrics" OR m STREQUAL "atmos" OR m STREQUAL "control")
-      gtest_discover_tests(srtc_${m}_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${m} RUN_SERIAL TRUE)
-    else()
-      gtest_discover_tests(srtc_${m}_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${m})
-    endif()
+    gtest_discover_tests(srtc_${m}_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${m})
   endif()
 endforeach()
 
