@@ -128,10 +128,54 @@ TEST(KlBasis, ForceAwareNeedsLessForceThanPlain) {
   }
 }
 
+// Minimum-force slaving: every mode extends onto the actuators that do not take part with the
+// shape of least bending, so those carry no force (f_u = K_uu x_u + K_uv x_v = 0 to rounding),
+// and the same visible shapes cost less force than against actuators clamped at zero.
+TEST(KlBasis, MinForceSlavingLeavesSlavedActuatorsForceFree) {
+  const auto& f = fixture();
+  KlOptions o;
+  o.min_actuator_overlap = 0.6;  // the outer ring slaved on the small mirror
+  o.slaving = "min_force";
+  const ModalBasis mf = compute_kl_basis(f.m4.inputs, f.cov, o);
+  o.slaving = "zero";
+  const ModalBasis zr = compute_kl_basis(f.m4.inputs, f.cov, o);
+  ASSERT_TRUE(mf.report.ok() && zr.report.ok()) << mf.report.message << zr.report.message;
+  const int n_act = mf.report.n_actuators;
+  const int n_slaved = n_act - mf.report.n_visible_actuators;
+  ASSERT_GT(n_slaved, 5);
+  EXPECT_EQ(mf.report.n_slaved_actuators, n_slaved);
+  EXPECT_EQ(zr.report.n_slaved_actuators, 0);
+  const Eigen::MatrixXd forces_mf = f.m4.inputs.stiffness_n_per_m * mf.m2c;
+  const Eigen::MatrixXd forces_zr = f.m4.inputs.stiffness_n_per_m * zr.m2c;
+  double slaved_mf = 0, slaved_zr = 0;
+  int moving = 0;
+  for (int a = 0; a < n_act; ++a) {
+    const bool slaved_a = zr.m2c.row(a).cwiseAbs().maxCoeff() == 0.0;
+    if (!slaved_a) continue;
+    slaved_mf = std::max(slaved_mf, forces_mf.row(a).cwiseAbs().maxCoeff());
+    slaved_zr = std::max(slaved_zr, forces_zr.row(a).cwiseAbs().maxCoeff());
+    if (mf.m2c.row(a).cwiseAbs().maxCoeff() > 0) ++moving;
+  }
+  std::printf("slaved %d of %d: max |force| on them %.3g N (min_force) vs %.3g N (zero); rms force %.4g vs %.4g N, "
+              "fitting error %.2f vs %.2f nm\n",
+              n_slaved, n_act, slaved_mf, slaved_zr, mf.report.rms_force_n, zr.report.rms_force_n,
+              1e9 * mf.report.fitting_error_m, 1e9 * zr.report.fitting_error_m);
+  EXPECT_EQ(moving, n_slaved);                       // the slaved actuators follow the modes
+  EXPECT_LT(slaved_mf, 1e-8 * forces_mf.cwiseAbs().maxCoeff());
+  EXPECT_GT(slaved_zr, 1e-2 * forces_zr.cwiseAbs().maxCoeff());  // clamped ones are loaded
+  EXPECT_LT(mf.report.rms_force_n, zr.report.rms_force_n);
+  // Still an orthonormal basis on the pupil (the slaved actuators' influence functions included).
+  const Eigen::MatrixXd g = gram(f.m4.inputs, mf.m2c);
+  EXPECT_LT((g - Eigen::MatrixXd::Identity(g.rows(), g.cols())).cwiseAbs().maxCoeff(), 1e-9);
+}
+
 TEST(KlBasis, RejectsBadOptionsAndSizes) {
   const auto& f = fixture();
   KlOptions o;
   o.position_damping_m_per_n = 0;
+  EXPECT_THROW(compute_kl_basis(f.m4.inputs, f.cov, o), ConfigError);
+  o = KlOptions{};
+  o.slaving = "clamped";
   EXPECT_THROW(compute_kl_basis(f.m4.inputs, f.cov, o), ConfigError);
   KlInputs bad = f.m4.inputs;
   bad.stiffness_n_per_m.resize(3, 3);

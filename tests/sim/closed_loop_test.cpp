@@ -125,9 +125,14 @@ TEST(ClosedLoop, TurbulenceResidualWellBelowOpenLoop) {
   loop.run(kFrames);
   const double res = std::sqrt(res2 / (kFrames - kWarmup)), turb = std::sqrt(turb2 / (kFrames - kWarmup));
   const double fitting = small().basis.report.fitting_error_m;
+  const auto& c = loop.ccs().counters();
   std::cout << "open loop " << turb * 1e9 << " nm rms, closed loop " << res * 1e9 << " nm rms, fitting error "
-            << fitting * 1e9 << " nm\n";
+            << fitting * 1e9 << " nm; CCS scaled " << c.scaled_frames << " cut " << c.cut_frames << " dropped "
+            << c.dropped_frames << ", max gap " << c.max_gap_m * 1e6 << " um\n";
   EXPECT_LT(res, 0.6 * turb);
+  // A bounded loop: no command ever reaches the gap limit (a runaway of weakly seen modes would).
+  EXPECT_EQ(c.dropped_frames, 0);
+  EXPECT_LT(c.max_gap_m, 0.1 * in.ccs.max_gap_m);
   // The residual is dominated by what M4 cannot fit (pitch 2.8 m here): within a factor 2 of
   // the modal fitting error (the rest: aliasing, temporal error at 1 kHz, reconstruction).
   EXPECT_LT(res, 2.0 * fitting);

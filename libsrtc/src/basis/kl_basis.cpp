@@ -1,6 +1,7 @@
 #include "srtc/basis/kl_basis.hpp"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -76,6 +77,8 @@ void KlOptions::validate(Problems& problems, const std::string& path) const {
   check_min(problems, join_path(path, "force_penalty"), force_penalty, 0.0);
   check_greater(problems, join_path(path, "position_damping_m_per_n"), position_damping_m_per_n, 0.0);
   check_range(problems, join_path(path, "min_actuator_overlap"), min_actuator_overlap, 0.0, 1.0);
+  if (slaving != "min_force" && slaving != "zero")
+    problems.add(join_path(path, "slaving"), "'" + slaving + "'", "must be min_force or zero");
 }
 
 ModalBasis compute_kl_basis(const KlInputs& inputs, double r0_m, double L0_m, const KlOptions& options) {
@@ -127,23 +130,88 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
       targets(p, n_petals + 1) = in.grid.y_m(iy);
     }
 
-  const Eigen::SparseMatrix<double> h = sparse_columns(in.c2p, vis);  // H (visible columns)
-  const Eigen::SparseMatrix<double> u = w.asDiagonal() * h;           // W H
-  // Delta is sparse (influence functions overlap only their neighbours): products use the sparse
-  // form; the dense copy is for the Cholesky of the specific modes.
-  const Eigen::SparseMatrix<double> delta_s = h.transpose() * u;
-  const Eigen::MatrixXd delta = Eigen::MatrixXd(delta_s);
-  const Eigen::SparseMatrix<double> k_cols = sparse_columns(in.stiffness_n_per_m, vis);  // K(:, V)
-  const Eigen::MatrixXd k_vv = dense_columns(in.stiffness_n_per_m, vis, true);
-  Eigen::MatrixXd hht(nv, nv);
+  // Slaved actuators (not visible): zero commands, or the minimum-force extension of the visible
+  // ones, x_u = E x_v with E = -K_uu^-1 K_uv, which leaves them force-free (f_u = K_uv x_v +
+  // K_uu x_u = 0) and makes the forces of the visible ones f_v = S x_v with S = K_vv + K_vu E
+  // the Schur complement (kl_basis.md). Every operator below is then the effective one on the
+  // visible actuators: H_eff = H_v + H_u E, Delta = H_eff^T W H_eff, HHt_eff, K_eff.
+  std::vector<int> slv;
+  {
+    std::vector<char> is_vis(std::size_t(n_act), 0);
+    for (int j : vis) is_vis[std::size_t(j)] = 1;
+    for (Eigen::Index j = 0; j < n_act; ++j)
+      if (!is_vis[std::size_t(j)]) slv.push_back(int(j));
+  }
+  const bool min_force = options.slaving == "min_force" && !slv.empty();
+  const Eigen::Index ns = Eigen::Index(slv.size());
+  rep.n_slaved_actuators = min_force ? int(ns) : 0;
+  const Eigen::SparseMatrix<double> h = sparse_columns(in.c2p, vis);  // H_v (visible columns)
+  const Eigen::SparseMatrix<double> u = w.asDiagonal() * h;           // W H_v
+  Eigen::MatrixXd slave;                                              // E (ns x nv), min_force only
+  Eigen::SparseMatrix<double> h_u;                                    // H_u (slaved columns)
+  Eigen::MatrixXd delta, k_eff, hht(nv, nv);
   for (Eigen::Index j = 0; j < nv; ++j)
     for (Eigen::Index i = 0; i < nv; ++i) hht(i, j) = cov.hht_m2(vis[i], vis[j]);
+  if (min_force) {
+    const Eigen::MatrixXd k_full = Eigen::MatrixXd(in.stiffness_n_per_m);
+    Eigen::MatrixXd k_uu(ns, ns), k_uv(ns, nv), k_vv(nv, nv);
+    for (Eigen::Index j = 0; j < ns; ++j)
+      for (Eigen::Index i = 0; i < ns; ++i) k_uu(i, j) = k_full(slv[i], slv[j]);
+    for (Eigen::Index j = 0; j < nv; ++j)
+      for (Eigen::Index i = 0; i < ns; ++i) k_uv(i, j) = k_full(slv[i], vis[j]);
+    for (Eigen::Index j = 0; j < nv; ++j)
+      for (Eigen::Index i = 0; i < nv; ++i) k_vv(i, j) = k_full(vis[i], vis[j]);
+    // K_uu is positive definite unless the slaved set holds a whole petal's rigid motion; a
+    // relative ridge of 1e-12 keeps that case finite (such actuators then stay near zero).
+    Eigen::MatrixXd kr = k_uu;
+    kr.diagonal().array() += 1e-12 * std::max(1.0, k_uu.diagonal().mean());
+    linalg::DenseCholesky chol_u;
+    const Status su = chol_u.compute(kr);
+    if (su != Status::kSuccess && su != Status::kIllConditioned) {
+      rep.status = Status::kNumericalIssue;
+      rep.message = "K_uu of the slaved actuators is not positive definite (stiffness not symmetric positive semi-definite?)";
+      return out;
+    }
+    slave = -chol_u.solve(k_uv);
+    k_eff = k_vv + multiply(k_uv, slave, true, false);
+    k_eff = 0.5 * (k_eff + k_eff.transpose()).eval();
+    h_u = sparse_columns(in.c2p, slv);
+    const Eigen::SparseMatrix<double> wh_u = w.asDiagonal() * h_u;
+    const Eigen::MatrixXd d_vu = Eigen::MatrixXd(Eigen::SparseMatrix<double>(h.transpose() * wh_u));  // nv x ns
+    const Eigen::MatrixXd d_uu = Eigen::MatrixXd(Eigen::SparseMatrix<double>(h_u.transpose() * wh_u));
+    const Eigen::MatrixXd d_vu_e = multiply(d_vu, slave);
+    delta = Eigen::MatrixXd(Eigen::SparseMatrix<double>(h.transpose() * u)) + d_vu_e + d_vu_e.transpose() +
+            multiply(slave, multiply(d_uu, slave), true, false);
+    Eigen::MatrixXd c_vu(nv, ns), c_uu(ns, ns);
+    for (Eigen::Index j = 0; j < ns; ++j) {
+      for (Eigen::Index i = 0; i < nv; ++i) c_vu(i, j) = cov.hht_m2(vis[i], slv[j]);
+      for (Eigen::Index i = 0; i < ns; ++i) c_uu(i, j) = cov.hht_m2(slv[i], slv[j]);
+    }
+    const Eigen::MatrixXd c_vu_e = multiply(c_vu, slave);
+    hht += c_vu_e + c_vu_e.transpose() + multiply(slave, multiply(c_uu, slave), true, false);
+  } else {
+    delta = Eigen::MatrixXd(Eigen::SparseMatrix<double>(h.transpose() * u));
+    k_eff = dense_columns(in.stiffness_n_per_m, vis, true);
+  }
+  delta = 0.5 * (delta + delta.transpose()).eval();
+  hht = 0.5 * (hht + hht.transpose()).eval();
+  // Squared force norm of a visible command: ||K [x_v; E x_v]||^2 = ||S x_v||^2 (min_force),
+  // ||K(:, V) x_v||^2 (zero slaving).
+  Eigen::MatrixXd ktk;
+  if (min_force) {
+    ktk = multiply(k_eff, k_eff, true, false);
+  } else {
+    const Eigen::SparseMatrix<double> k_cols = sparse_columns(in.stiffness_n_per_m, vis);
+    ktk = Eigen::MatrixXd(Eigen::SparseMatrix<double>(k_cols.transpose() * k_cols));
+  }
 
   // 1. Specific modes: C = (Delta / N + alpha K^T K)^-1 H^T W T / N, then orthonormalised.
   const double alpha = options.force_aware ? options.force_penalty : 0.0;
   Eigen::MatrixXd a = delta / n_pup;
-  if (alpha > 0.0) a.noalias() += alpha * Eigen::MatrixXd(Eigen::SparseMatrix<double>(k_cols.transpose() * k_cols));
-  const Eigen::MatrixXd rhs = (u.transpose() * targets) / n_pup;  // H^T W T / N
+  if (alpha > 0.0) a.noalias() += alpha * ktk;
+  ktk.resize(0, 0);
+  Eigen::MatrixXd rhs = (u.transpose() * targets) / n_pup;  // H_eff^T W T / N
+  if (min_force) rhs.noalias() += slave.transpose() * (Eigen::MatrixXd(h_u.transpose() * (w.asDiagonal() * targets)) / n_pup);
   linalg::DenseCholesky chol_a;
   Status st = chol_a.compute(a);
   if (st != Status::kSuccess && st != Status::kIllConditioned) {
@@ -154,14 +222,15 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   Eigen::MatrixXd c = chol_a.solve(rhs);
   {
     // Misfit of each target: ||H c - t||_W^2 / ||t||_W^2.
-    const Eigen::MatrixXd hc = h * c;
+    Eigen::MatrixXd hc = h * c;
+    if (min_force) hc += h_u * (slave * c);
     for (Eigen::Index k = 0; k < n_spm; ++k) {
       const Eigen::VectorXd r = hc.col(k) - targets.col(k);
       const double tt = targets.col(k).dot(w.asDiagonal() * targets.col(k));
       rep.specific_rms_residual = std::max(rep.specific_rms_residual, std::sqrt(r.dot(w.asDiagonal() * r) / tt));
     }
   }
-  const Eigen::MatrixXd gs = c.transpose() * (delta_s * c) / n_pup;  // small Gram matrix
+  const Eigen::MatrixXd gs = c.transpose() * (delta * c) / n_pup;  // small Gram matrix
   Eigen::LLT<Eigen::MatrixXd> llt(gs);
   if (llt.info() != Eigen::Success) {
     rep.status = Status::kNumericalIssue;
@@ -176,7 +245,7 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   timer.reset();
   Eigen::MatrixXd pf;
   if (options.force_aware) {
-    Eigen::MatrixXd kb = k_vv;
+    Eigen::MatrixXd kb = k_eff;
     kb.diagonal().array() += 1.0 / options.position_damping_m_per_n;
     linalg::DenseCholesky chol_k;
     st = chol_k.compute(kb);
@@ -187,13 +256,13 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
     }
     const Eigen::MatrixXd fb = chol_k.inverse();
     // c_spm^T Delta F_B = (Delta c_spm)^T F_B (Delta symmetric).
-    const Eigen::MatrixXd dc = delta_s * c_spm;
+    const Eigen::MatrixXd dc = multiply(delta, c_spm);
     pf = fb - c_spm * (multiply(dc, fb, true, false) / n_pup);
   } else {
-    const Eigen::MatrixXd dc = delta_s * c_spm;
+    const Eigen::MatrixXd dc = multiply(delta, c_spm);
     pf = Eigen::MatrixXd::Identity(nv, nv) - c_spm * (dc.transpose() / n_pup);
   }
-  const Eigen::MatrixXd dpf = delta_s * pf;
+  const Eigen::MatrixXd dpf = multiply(delta, pf);
   Eigen::MatrixXd m = multiply(pf, dpf, true, false);
   m = 0.5 * (m + m.transpose()).eval();
   const linalg::SymmetricEigen seed = linalg::symmetric_eigen(m);
@@ -230,6 +299,10 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   m2c_v.rightCols(n_kl) = kl_modes;
   out.m2c = Eigen::MatrixXd::Zero(n_act, n_modes);
   for (Eigen::Index i = 0; i < nv; ++i) out.m2c.row(vis[i]) = m2c_v.row(i);
+  if (min_force) {
+    const Eigen::MatrixXd m2c_u = multiply(slave, m2c_v);
+    for (Eigen::Index i = 0; i < ns; ++i) out.m2c.row(slv[i]) = m2c_u.row(i);
+  }
   out.kind.assign(std::size_t(n_modes), ModeKind::kKl);
   for (int k = 0; k < n_petals; ++k) out.kind[std::size_t(k)] = ModeKind::kPetal;
   out.kind[std::size_t(n_petals)] = ModeKind::kTip;
@@ -246,10 +319,11 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   // Forces per unit mode [N per m rms], n_act x n_modes. A stiffness with more than
   // kDenseStiffnessFraction non-zeros (FEM-like blocks) goes through the threaded dense GEMM.
   Eigen::MatrixXd f;
-  if (double(k_cols.nonZeros()) > kDenseStiffnessFraction * double(k_cols.rows()) * double(k_cols.cols()))
-    f = multiply(Eigen::MatrixXd(k_cols), m2c_v);
+  const Eigen::SparseMatrix<double>& k_all = in.stiffness_n_per_m;
+  if (double(k_all.nonZeros()) > kDenseStiffnessFraction * double(k_all.rows()) * double(k_all.cols()))
+    f = multiply(Eigen::MatrixXd(k_all), out.m2c);
   else
-    f = k_cols * m2c_v;
+    f = k_all * out.m2c;
   // diag(F C_mo F^T) = sum_k Lambda_k F_k^2 (KL) + F_s C_ss F_s^T + 2 F_s C_sk F_k^T (diagonals).
   Eigen::ArrayXd force2 = (f.rightCols(n_kl).array().square().rowwise() * kl.values.head(n_kl).transpose().array())
                               .rowwise().sum();

@@ -74,8 +74,52 @@ void Ccs::prepare(const Eigen::Ref<const Eigen::MatrixXf>& m2c, const Eigen::Spa
     throw InvalidArgument(expected_got("Ccs::prepare frame_period_s", "> 0", std::to_string(frame_period_s)));
   period_s_ = frame_period_s;
   m2c_ = m2c;
-  // K m2c in double (sparse times dense), stored in float: forces per unit modal coefficient.
-  km_ = (stiffness * m2c.cast<double>()).cast<float>();
+  // Connected blocks of K (union-find over its non-zeros): the petals for M4.
+  std::vector<int> parent(static_cast<std::size_t>(n_act));
+  for (Eigen::Index i = 0; i < n_act; ++i) parent[std::size_t(i)] = int(i);
+  auto find = [&](int i) {
+    while (parent[std::size_t(i)] != i) i = parent[std::size_t(i)] = parent[std::size_t(parent[std::size_t(i)])];
+    return i;
+  };
+  for (Eigen::Index j = 0; j < stiffness.outerSize(); ++j)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(stiffness, j); it; ++it)
+      if (it.value() != 0.0) {
+        const int a = find(int(it.row())), b = find(int(j));
+        if (a != b) parent[std::size_t(std::max(a, b))] = std::min(a, b);
+      }
+  std::vector<int> block_of(static_cast<std::size_t>(n_act), -1);
+  blocks_.clear();
+  for (Eigen::Index i = 0; i < n_act; ++i) {
+    const int r = find(int(i));
+    if (block_of[std::size_t(r)] < 0) {
+      block_of[std::size_t(r)] = int(blocks_.size());
+      blocks_.emplace_back();
+    }
+    blocks_[std::size_t(block_of[std::size_t(r)])].index.push_back(int(i));
+  }
+  std::vector<int> local(static_cast<std::size_t>(n_act), 0);
+  for (auto& b : blocks_)
+    for (std::size_t i = 0; i < b.index.size(); ++i) local[std::size_t(b.index[i])] = int(i);
+  for (auto& b : blocks_) {
+    const Eigen::Index n = Eigen::Index(b.index.size());
+    b.k = Eigen::MatrixXf::Zero(n, n);
+    b.x.resize(n);
+    b.f.resize(n);
+  }
+  for (Eigen::Index j = 0; j < stiffness.outerSize(); ++j)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(stiffness, j); it; ++it) {
+      Block& b = blocks_[std::size_t(block_of[std::size_t(find(int(j)))])];
+      b.k(local[std::size_t(it.row())], local[std::size_t(j)]) = static_cast<float>(it.value());
+    }
+  // K m2c per block (BLAS), stored in float: forces per unit modal coefficient (mode cutting).
+  km_.resize(n_act, n_modes);
+  for (const auto& b : blocks_) {
+    const Eigen::Index n = Eigen::Index(b.index.size());
+    Eigen::MatrixXf rows(n, n_modes);
+    for (Eigen::Index i = 0; i < n; ++i) rows.row(i) = m2c.row(b.index[std::size_t(i)]);
+    const Eigen::MatrixXf kr = linalg::multiply(b.k, rows);
+    for (Eigen::Index i = 0; i < n; ++i) km_.row(b.index[std::size_t(i)]) = kr.row(i);
+  }
   n50_ = static_cast<int>(std::min<Eigen::Index>(options_.modes_in_gap_analysis, n_modes));
   c_.resize(n_modes);
   a_prev_.resize(n_modes);
@@ -114,8 +158,10 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
       ++counters_.scaled_frames;
     }
   }
-  // (2) Forces f = K m2c c; cut the highest modes still in the command until max |f| <= limit.
-  linalg::gemv(km_, c_, f_);
+  // (2) Shape x = m2c c and forces f = K x; cut the highest modes still in the command until
+  // max |f| <= limit (x and f updated incrementally).
+  linalg::gemv(m2c_, c_, x_);
+  stiffness_times(x_, f_);
   frame.requested_force_n = max_abs(f_);
   if (options_.enabled && options_.cut_modes) {
     Eigen::Index n_active = n_modes;
@@ -123,14 +169,17 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
       const Eigen::Index cut = std::min<Eigen::Index>(options_.modes_cut_per_iteration, n_active);
       const Eigen::Index first = n_active - cut;
       f_.noalias() -= km_.middleCols(first, cut) * c_.segment(first, cut);
+      x_.noalias() -= m2c_.middleCols(first, cut) * c_.segment(first, cut);
       c_.segment(first, cut).setZero();
       n_active = first;
     }
     frame.modes_cut = static_cast<int>(n_modes - n_active);
-    if (n_active == 0) f_.setZero();  // nothing left: exactly no force (no rounding residue)
+    if (n_active == 0) {  // nothing left: exactly no shape and no force (no rounding residue)
+      f_.setZero();
+      x_.setZero();
+    }
   }
   // (3) Gap and speed of the full requested shape; drop the frame when either is violated.
-  linalg::gemv(m2c_, c_, x_);
   if (options_.enabled && (max_abs(x_) > gap || max_abs_diff(x_, x_prev_) > step)) {
     frame.dropped = true;
     ++counters_.dropped_frames;
@@ -151,6 +200,15 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
   counters_.max_requested_force_n = std::max<double>(counters_.max_requested_force_n, frame.requested_force_n);
   counters_.max_gap_m = std::max<double>(counters_.max_gap_m, max_abs(x_prev_));
   return frame;
+}
+
+void Ccs::stiffness_times(const Eigen::VectorXf& x, Eigen::VectorXf& f) noexcept {
+  for (auto& b : blocks_) {
+    const Eigen::Index n = b.x.size();
+    for (Eigen::Index i = 0; i < n; ++i) b.x[i] = x[b.index[std::size_t(i)]];
+    linalg::gemv(b.k, b.x, b.f);
+    for (Eigen::Index i = 0; i < n; ++i) f[b.index[std::size_t(i)]] = b.f[i];
+  }
 }
 
 }  // namespace srtc::control

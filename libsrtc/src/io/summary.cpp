@@ -1,10 +1,12 @@
 #include "srtc/io/summary.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <sstream>
 
 #include "srtc/io/atomic_file.hpp"
+#include "srtc/io/fits.hpp"
 #include "io/summary_plots.hpp"
 
 namespace srtc::io {
@@ -24,6 +26,28 @@ std::string line(const std::string& key, double value, int precision = 5) {
   for (std::size_t i = key.size(); i < 34; ++i) os << ' ';
   os << value << "\n";
   return os.str();
+}
+
+/// Median of a vector (0 for an empty one).
+double median(Eigen::VectorXd v) {
+  if (v.size() == 0) return 0.0;
+  std::sort(v.data(), v.data() + v.size());
+  return v[v.size() / 2];
+}
+
+Json actuator_json(const sim::ValidationResult& r) {
+  Json a = Json::object();
+  if (r.actuator_force_rms_n.size() == 0) return a;
+  Eigen::Index imax = 0;
+  r.actuator_force_max_n.maxCoeff(&imax);
+  a.set("position_rms_um_median", 1e6 * median(r.actuator_position_rms_m))
+      .set("position_rms_um_max", 1e6 * r.actuator_position_rms_m.maxCoeff())
+      .set("position_max_um", 1e6 * r.actuator_position_max_m.maxCoeff());
+  a.set("force_rms_n_median", median(r.actuator_force_rms_n))
+      .set("force_rms_n_max", r.actuator_force_rms_n.maxCoeff())
+      .set("force_max_n", r.actuator_force_max_n.maxCoeff())
+      .set("force_max_actuator", static_cast<long>(imax));
+  return a;
 }
 
 }  // namespace
@@ -75,6 +99,7 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   ccs.set("max_force_n", r.ccs.max_force_n).set("max_requested_force_n", r.ccs.max_requested_force_n);
   ccs.set("max_gap_m", r.ccs.max_gap_m).set("max_speed_m_per_s", r.ccs.max_speed_m_per_s);
   j.set("ccs", ccs);
+  j.set("actuators", actuator_json(r));
   Json prof = Json::object();
   const double nf = std::max<long>(1, r.profile.frames);
   prof.set("atmosphere_ms", 1e3 * r.profile.atmosphere_s / nf).set("mirror_ms", 1e3 * r.profile.mirror_s / nf);
@@ -136,6 +161,16 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
      << line("dropped_frames", r.ccs.dropped_frames) << line("max_modes_cut", r.ccs.max_modes_cut)
      << line("max_force_n", r.ccs.max_force_n) << line("max_requested_force_n", r.ccs.max_requested_force_n)
      << line("max_gap_um", r.ccs.max_gap_m * 1e6) << line("max_speed_m_per_s", r.ccs.max_speed_m_per_s) << "\n";
+  if (r.actuator_force_rms_n.size() > 0) {
+    Eigen::Index imax = 0;
+    r.actuator_force_max_n.maxCoeff(&imax);
+    os << "M4 actuators (applied commands)\n"
+       << line("position_rms_um median", 1e6 * median(r.actuator_position_rms_m))
+       << line("position_rms_um max", 1e6 * r.actuator_position_rms_m.maxCoeff())
+       << line("force_rms_n median", median(r.actuator_force_rms_n))
+       << line("force_rms_n max", r.actuator_force_rms_n.maxCoeff())
+       << line("force_max_n (actuator " + std::to_string(imax) + ")", r.actuator_force_max_n.maxCoeff()) << "\n";
+  }
   os << "verdict: " << (r.passed ? "PASSED" : "FAILED") << "\n";
   for (const auto& f : r.failures) os << "  " << f << "\n";
   return os.str();
@@ -149,6 +184,18 @@ std::vector<std::string> write_summary(const std::string& dir, const sim::Valida
   written.push_back((d / "summary.txt").string());
   write_text_file((d / "summary.json").string(), summary_json(r, run).dump(2) + "\n");
   written.push_back((d / "summary.json").string());
+  if (r.actuator_force_rms_n.size() > 0) {
+    // One row per actuator (NAXIS2 = n_act): rms and max |position| [m], rms and max |force| [N].
+    Eigen::MatrixXd table(r.actuator_force_rms_n.size(), 4);
+    table << r.actuator_position_rms_m, r.actuator_position_max_m, r.actuator_force_rms_n, r.actuator_force_max_n;
+    FitsHeader h;
+    h.set("COL1", "position rms [m of surface]");
+    h.set("COL2", "position max abs [m]");
+    h.set("COL3", "force rms [N]");
+    h.set("COL4", "force max abs [N]");
+    write_fits_image((d / "actuators.fits").string(), table, h);
+    written.push_back((d / "actuators.fits").string());
+  }
   for (auto& p : write_summary_plots(dir, r)) written.push_back(std::move(p));
   return written;
 }

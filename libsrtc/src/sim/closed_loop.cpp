@@ -128,6 +128,11 @@ ClosedLoop::ClosedLoop(LoopInputs inputs)
   wfs_res_ = turb_;
   sci_res_ = turb_;
   x_ = Eigen::VectorXf::Zero(in_.m2c.rows());
+  // Delay line of applied shapes, the same n + f split as the controller's (controller.hpp).
+  delay_whole_ = static_cast<int>(std::floor(in_.controller.delay_frames));
+  delay_fraction_ = static_cast<float>(in_.controller.delay_frames - delay_whole_);
+  shape_line_.assign(static_cast<std::size_t>(delay_whole_ + 2), Eigen::VectorXf::Zero(in_.m2c.rows()));
+  shape_head_ = 0;
   opd_m4_ = Eigen::VectorXf::Zero(np);
   r_f_ = Eigen::VectorXf::Zero(np);
   signals_ = Eigen::VectorXf::Zero(in_.s2m.cols());
@@ -152,8 +157,14 @@ void ClosedLoop::step() {
   profile_.atmosphere_s += t.elapsed_s();
   t.reset();
 
-  // M4 surface x = m2c y_{k-1} and its OPD c2p x (float).
-  linalg::gemv(in_.m2c, controller_.mirror_command(), x_);
+  // M4 surface x = m2c y_{k-1} = (1 - f) m2c a_{k-1-n} + f m2c a_{k-2-n} from the applied shapes,
+  // and its OPD c2p x (float).
+  {
+    const int size = static_cast<int>(shape_line_.size());
+    const auto& s0 = shape_line_[static_cast<std::size_t>(((shape_head_ - delay_whole_) % size + size) % size)];
+    const auto& s1 = shape_line_[static_cast<std::size_t>(((shape_head_ - delay_whole_ - 1) % size + size) % size)];
+    x_ = (1.0f - delay_fraction_) * s0 + delay_fraction_ * s1;
+  }
   opd_m4_.noalias() = c2p_ * x_;
   Eigen::Map<Eigen::ArrayXd> res(wfs_res_.data(), np);
   res = Eigen::Map<const Eigen::ArrayXd>(turb_.data(), np) - opd_m4_.cast<double>().array();
@@ -182,6 +193,8 @@ void ClosedLoop::step() {
   profile_.ccs_s += t.elapsed_s();
   t.reset();
   controller_.accept(applied_);
+  shape_head_ = (shape_head_ + 1) % static_cast<int>(shape_line_.size());
+  shape_line_[static_cast<std::size_t>(shape_head_)] = ccs_.applied_positions();
   profile_.control_s += t.elapsed_s();
   t.reset();
 

@@ -136,6 +136,10 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   metrics.reserve(measured);
   Eigen::VectorXd modal_sum = Eigen::VectorXd::Zero(loop.n_modes());
   long modal_frames = 0;
+  const Eigen::Index n_act = loop.n_actuators();
+  Eigen::ArrayXd x2 = Eigen::ArrayXd::Zero(n_act), xmax = x2, f2 = x2, fmax = x2;
+  Eigen::ArrayXd a2 = Eigen::ArrayXd::Zero(loop.n_modes());
+  long actuator_frames = 0;
 
   loop.add_observer([&](const FrameView& f) {
     if (f.frame < options.warmup_frames) return;
@@ -146,6 +150,20 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
       ++modal_frames;
     }
     if (dump) dump(f.science_residual_m);
+    // Element loops: no temporaries in the per-frame path.
+    const control::Ccs& ccs = loop.ccs();
+    const Eigen::VectorXf& x = ccs.applied_positions();
+    const Eigen::VectorXf& fo = ccs.applied_forces();
+    for (Eigen::Index i = 0; i < n_act; ++i) {
+      const double xi = x[i], fi = fo[i];
+      x2[i] += xi * xi;
+      xmax[i] = std::max(xmax[i], std::abs(xi));
+      f2[i] += fi * fi;
+      fmax[i] = std::max(fmax[i], std::abs(fi));
+    }
+    const Eigen::VectorXf& a = ccs.last_applied();
+    for (Eigen::Index m = 0; m < a.size(); ++m) a2[m] += double(a[m]) * a[m];
+    ++actuator_frames;
   });
 
   Timer timer;
@@ -166,6 +184,14 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.open_loop_rms_nm = series.open_loop_rms_nm();
   r.modal_variance_nm2 = modal_frames > 0 ? Eigen::VectorXd(modal_sum / modal_frames * kNmPerM * kNmPerM)
                                           : Eigen::VectorXd();
+  if (actuator_frames > 0) {
+    const double nf = static_cast<double>(actuator_frames);
+    r.actuator_position_rms_m = (x2 / nf).sqrt().matrix();
+    r.actuator_position_max_m = xmax.matrix();
+    r.actuator_force_rms_n = (f2 / nf).sqrt().matrix();
+    r.actuator_force_max_n = fmax.matrix();
+    r.modal_command_rms = (a2 / nf).sqrt().matrix();
+  }
   r.metrics = metrics.summary();
   apply_thresholds(options.thresholds, r);
   return r;

@@ -47,8 +47,16 @@ struct KlOptions {
   /// is singular).
   double position_damping_m_per_n = 1e-5;
   /// An actuator takes part when the fraction of its influence function inside the pupil,
-  /// sum(h w) / sum(h), is at least this (the others get zero commands in every mode).
-  double min_actuator_overlap = 0.03;
+  /// sum(h w) / sum(h), is at least this (the others are slaved, see `slaving`). A barely seen
+  /// actuator costs a mode whose pupil-normalised command is huge and poorly sensed: with 0.03
+  /// the outermost actuators of full METIS moved 12 um rms in closed loop (30 N) and the 16 x 16
+  /// test loop ran into the 30 um gap limit; 0.3 keeps the loop bounded (kl_basis.md).
+  double min_actuator_overlap = 0.3;
+  /// Commands of the actuators that do not take part ("slaved"): "min_force" (default) extends
+  /// every mode onto them with the shape of least bending, x_u = -K_uu^-1 K_uv x_v, so they carry
+  /// no force and the visible edge actuators are not pulled against a clamped ring; "zero" holds
+  /// them at rest.
+  std::string slaving = "min_force";
 
   template <class V>
   void visit_fields(V& v) {
@@ -57,6 +65,7 @@ struct KlOptions {
     v.field("force_penalty", force_penalty, "Force penalty alpha of the specific modes [1/N^2].");
     v.field("position_damping_m_per_n", position_damping_m_per_n, "Position damping beta of the seed basis [m/N].");
     v.field("min_actuator_overlap", min_actuator_overlap, "Minimum fraction of an influence function inside the pupil.");
+    v.field("slaving", slaving, "Commands of the other actuators: min_force (force-free extension) or zero.");
   }
   void validate(Problems& problems, const std::string& path) const;
 };
@@ -73,6 +82,7 @@ struct KlInputs {
 struct KlReport : Report {
   int n_actuators = 0;
   int n_visible_actuators = 0;  ///< Actuators kept (overlap >= min_actuator_overlap).
+  int n_slaved_actuators = 0;   ///< Actuators given the min-force extension (0 with zero slaving).
   int n_specific = 0;
   int n_modes = 0;
   double pupil_variance_m2 = 0.0;     ///< Piston-removed turbulent OPD variance over the pupil.

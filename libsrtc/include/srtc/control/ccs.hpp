@@ -10,13 +10,17 @@
 // Scheme per frame (request c, previous applied command a_prev):
 //  (1) x50 = m2c[:, :N50] c[:N50]; if gap(x50) or speed(x50 vs the same 50-mode shape of a_prev)
 //      exceeds its limit, c <- s c with the largest s in [0, 1] meeting both (closed form).
-//  (2) while force(K m2c c) > max_force and cutting is enabled: zero the highest 40 modes still
-//      non-zero (f is updated by subtracting their contribution).
-//  (3) x = m2c c; if gap(x) or speed(x vs x_prev) exceeds its limit, drop the frame: a = a_prev.
+//  (2) x = m2c c, f = K x; while force(f) > max_force and cutting is enabled: zero the highest 40
+//      modes still non-zero (x and f are updated by subtracting their contribution, K m2c
+//      precomputed for that).
+//  (3) if gap(x) or speed(x vs x_prev) exceeds its limit, drop the frame: a = a_prev.
+// Cost per frame without cutting: one n_act x n_modes GEMV (x) and the block-diagonal stiffness
+// product (K is split into its connected blocks, the petals, held dense in float).
 //  (4) a is the echo (applied()), x its shape (applied_positions()).
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <string>
+#include <vector>
 
 #include "srtc/core/problems.hpp"
 
@@ -89,7 +93,8 @@ class Ccs {
   void reset_counters() noexcept { counters_ = {}; }
 
   /// Runs steps 1-4 on the modal request (n_modes); writes the applied command (the echo) into
-  /// applied (n_modes). Cost: two n_act x n_modes GEMVs plus two n_act x N50 ones.
+  /// applied (n_modes). Cost: one n_act x n_modes GEMV, the block stiffness product, two
+  /// n_act x N50 GEMVs, and n_act x 40 ones per force iteration.
   /// Real-time path: noexcept, allocation-free.
   CcsFrame apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref<Eigen::VectorXf> applied) noexcept;
 
@@ -107,6 +112,14 @@ class Ccs {
   double period_s_ = 1e-3;
   Eigen::MatrixXf m2c_;  ///< n_act x n_modes.
   Eigen::MatrixXf km_;   ///< K m2c, n_act x n_modes [N per unit modal coefficient].
+  /// K as dense float blocks over its connected components (the petals): f(idx) = k x(idx).
+  struct Block {
+    std::vector<int> index;
+    Eigen::MatrixXf k;
+    Eigen::VectorXf x, f;  ///< Gather / scatter work space.
+  };
+  std::vector<Block> blocks_;
+  void stiffness_times(const Eigen::VectorXf& x, Eigen::VectorXf& f) noexcept;
   int n50_ = 0;          ///< min(modes_in_gap_analysis, n_modes).
   // Work space and state (sized in prepare()).
   Eigen::VectorXf c_, x50_, x50_prev_, x_, f_, x_prev_, f_prev_, a_prev_;

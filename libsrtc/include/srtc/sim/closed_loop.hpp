@@ -5,6 +5,8 @@
 // Per frame k (all OPDs in metres on the PWFS pupil grid, which is also the science grid):
 //   phi_k   = atmosphere OPD (frozen flow, advanced by one frame period) + static aberration
 //   x_k     = m2c y_{k-1}                         M4 surface [m], y the controller's mirror command
+//             (formed from the CCS's applied shapes, which are m2c a: the delay line is linear,
+//             so no n_act x n_modes product is needed here)
 //   r_k     = phi_k - c2p_true(theta_sim, misreg_sim) x_k       WFS-path residual
 //   s_k     = PWFS(r_k) with photon and read noise              signals (n_signals)
 //   e_k     = s2m s_k                             modal error (float32 gemv)
@@ -234,6 +236,9 @@ class ClosedLoop {
   Eigen::VectorXf w_;                       // pupil weights w / sum(w), N_pix
   // Work buffers.
   geometry::Map turb_, wfs_res_, sci_res_;
+  std::vector<Eigen::VectorXf> shape_line_;  // applied shapes m2c a_k ... a_{k-n-1} (ring)
+  int shape_head_ = 0, delay_whole_ = 1;
+  float delay_fraction_ = 0.1f;
   Eigen::VectorXf x_, opd_m4_, signals_, error_, applied_, zero_modes_, u_, modal_, r_f_;
   control::CcsFrame ccs_frame_;
   std::mt19937_64 rng_;

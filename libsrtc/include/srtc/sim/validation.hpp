@@ -45,6 +45,14 @@ struct ValidationResult {
   // ---- CCS
   control::CcsCounters ccs;
 
+  // ---- M4 actuators and modal commands (after the warm-up; what the CCS applied, so with
+  //      ccs.enabled false or ccs.cut_modes false the forces are those the requests need)
+  Eigen::VectorXd actuator_position_rms_m;  ///< rms over frames of x_i [m of surface] (n_act).
+  Eigen::VectorXd actuator_position_max_m;  ///< max over frames of |x_i| [m] (n_act).
+  Eigen::VectorXd actuator_force_rms_n;     ///< rms over frames of f_i = (K x)_i [N] (n_act).
+  Eigen::VectorXd actuator_force_max_n;     ///< max over frames of |f_i| [N] (n_act).
+  Eigen::VectorXd modal_command_rms;        ///< rms over frames of each applied modal command (n_modes).
+
   // ---- Verdict
   bool passed = true;
   std::vector<std::string> failures;  ///< One line per failed threshold.
