@@ -135,9 +135,9 @@ TEST(KlBasis, MinForceSlavingLeavesSlavedActuatorsForceFree) {
   const auto& f = fixture();
   KlOptions o;
   o.min_actuator_overlap = 0.6;  // the outer ring slaved on the small mirror
-  o.slaving = "min_force";
+  o.slaving = Slaving::kMinForce;
   const ModalBasis mf = compute_kl_basis(f.m4.inputs, f.cov, o);
-  o.slaving = "zero";
+  o.slaving = Slaving::kZero;
   const ModalBasis zr = compute_kl_basis(f.m4.inputs, f.cov, o);
   ASSERT_TRUE(mf.report.ok() && zr.report.ok()) << mf.report.message << zr.report.message;
   const int n_act = mf.report.n_actuators;
@@ -174,9 +174,10 @@ TEST(KlBasis, RejectsBadOptionsAndSizes) {
   KlOptions o;
   o.position_damping_m_per_n = 0;
   EXPECT_THROW(compute_kl_basis(f.m4.inputs, f.cov, o), ConfigError);
-  o = KlOptions{};
-  o.slaving = "clamped";
-  EXPECT_THROW(compute_kl_basis(f.m4.inputs, f.cov, o), ConfigError);
+  Slaving sl = Slaving::kZero;
+  EXPECT_FALSE(parse("clamped", sl));
+  EXPECT_TRUE(parse("min_force", sl));
+  EXPECT_EQ(sl, Slaving::kMinForce);
   KlInputs bad = f.m4.inputs;
   bad.stiffness_n_per_m.resize(3, 3);
   EXPECT_THROW(compute_kl_basis(bad, f.cov, KlOptions{}), DimensionMismatch);

@@ -98,6 +98,48 @@ TEST(Ccs, WithCuttingDisabledTheRequiredForceIsMeasuredAndApplied) {
   EXPECT_NEAR(ccs.counters().max_force_n, required, required * rel_tol());
 }
 
+// The CCS splits K into its connected blocks (the petals of M4) held dense: a K made of two
+// interleaved blocks (even and odd actuators, so neither block is contiguous) and an isolated
+// actuator must give the forces of the plain sparse product, before and after cutting.
+TEST(Ccs, BlockStiffnessMatchesTheSparseProduct) {
+  Shell shell;
+  Eigen::SparseMatrix<double> k(kActuators, kActuators);
+  std::vector<Eigen::Triplet<double>> t;
+  for (int parity = 0; parity < 2; ++parity)
+    for (int i = parity; i + 4 < kActuators - 1; i += 2) {  // second differences within one parity
+      const double c = kKappaNPerM * (1.0 + 0.3 * parity);
+      const int idx[3] = {i, i + 2, i + 4};
+      const double d[3] = {1.0, -2.0, 1.0};
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) t.emplace_back(idx[a], idx[b], c * d[a] * d[b]);
+    }
+  t.emplace_back(kActuators - 1, kActuators - 1, 2.0 * kKappaNPerM);  // a block of its own
+  k.setFromTriplets(t.begin(), t.end());
+  CcsOptions o;
+  o.cut_modes = false;
+  Ccs ccs(o);
+  ccs.prepare(shell.m2c, k, kPeriodS);
+  Eigen::VectorXf request(kModes);
+  for (int j = 0; j < kModes; ++j) request[j] = 0.05f * std::cos(0.37f * j);
+  Eigen::VectorXf applied(kModes);
+  ccs.apply(request, applied);
+  const Eigen::VectorXd f = k * shell.positions(request);
+  const double scale = f.cwiseAbs().maxCoeff();
+  ASSERT_GT(scale, 0);
+  EXPECT_LT((ccs.applied_forces().cast<double>() - f).cwiseAbs().maxCoeff(), rel_tol() * scale);
+  EXPECT_LT((ccs.applied_positions().cast<double>() - shell.positions(request)).cwiseAbs().maxCoeff(),
+            rel_tol() * shell.positions(request).cwiseAbs().maxCoeff());
+  // With cutting: the incremental updates of x and f equal a fresh evaluation of the result.
+  Ccs cutting;
+  cutting.prepare(shell.m2c, k, kPeriodS);
+  const Eigen::VectorXf big = 20.0f * request;
+  const CcsFrame frame = cutting.apply(big, applied);
+  ASSERT_GT(frame.modes_cut, 0);
+  const Eigen::VectorXd fa = k * shell.positions(applied);
+  EXPECT_LT((cutting.applied_forces().cast<double>() - fa).cwiseAbs().maxCoeff(), 20 * rel_tol() * scale);
+  EXPECT_LE(fa.cwiseAbs().maxCoeff(), 1.2 + 20 * rel_tol() * scale);  // [N]
+}
+
 TEST(Ccs, GapExceededInTheFirst50ModesIsScaled) {
   Shell shell;
   Ccs ccs;

@@ -62,6 +62,11 @@ void check_inputs(const KlInputs& in, const InfluenceCovariance& cov) {
 
 }  // namespace
 
+constexpr EnumName<Slaving> kSlavingNames[] = {{Slaving::kMinForce, "min_force"}, {Slaving::kZero, "zero"}};
+std::string_view to_string(Slaving s) { return enum_to_string(s, kSlavingNames); }
+bool parse(std::string_view text, Slaving& out) { return enum_parse(text, out, kSlavingNames); }
+std::vector<std::string_view> enum_names(Slaving) { return enum_names_of(kSlavingNames); }
+
 std::string_view to_string(ModeKind k) {
   switch (k) {
     case ModeKind::kPetal: return "petal";
@@ -77,8 +82,6 @@ void KlOptions::validate(Problems& problems, const std::string& path) const {
   check_min(problems, join_path(path, "force_penalty"), force_penalty, 0.0);
   check_greater(problems, join_path(path, "position_damping_m_per_n"), position_damping_m_per_n, 0.0);
   check_range(problems, join_path(path, "min_actuator_overlap"), min_actuator_overlap, 0.0, 1.0);
-  if (slaving != "min_force" && slaving != "zero")
-    problems.add(join_path(path, "slaving"), "'" + slaving + "'", "must be min_force or zero");
 }
 
 ModalBasis compute_kl_basis(const KlInputs& inputs, double r0_m, double L0_m, const KlOptions& options) {
@@ -142,7 +145,7 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
     for (Eigen::Index j = 0; j < n_act; ++j)
       if (!is_vis[std::size_t(j)]) slv.push_back(int(j));
   }
-  const bool min_force = options.slaving == "min_force" && !slv.empty();
+  const bool min_force = options.slaving == Slaving::kMinForce && !slv.empty();
   const Eigen::Index ns = Eigen::Index(slv.size());
   rep.n_slaved_actuators = min_force ? int(ns) : 0;
   const Eigen::SparseMatrix<double> h = sparse_columns(in.c2p, vis);  // H_v (visible columns)

@@ -32,6 +32,15 @@ namespace srtc::basis {
 enum class ModeKind { kPetal, kTip, kTilt, kKl };
 std::string_view to_string(ModeKind k);
 
+/// Commands of the actuators that do not take part in the modes (KlOptions::slaving).
+enum class Slaving {
+  kMinForce,  ///< Least-bending extension x_u = -K_uu^-1 K_uv x_v: no force on them.
+  kZero,      ///< Held at rest.
+};
+std::string_view to_string(Slaving s);
+bool parse(std::string_view text, Slaving& out);
+std::vector<std::string_view> enum_names(Slaving);
+
 struct KlOptions {
   /// Force-aware modes (seed basis ordered by OPD per unit force) or plain KL modes.
   bool force_aware = true;
@@ -56,7 +65,7 @@ struct KlOptions {
   /// every mode onto them with the shape of least bending, x_u = -K_uu^-1 K_uv x_v, so they carry
   /// no force and the visible edge actuators are not pulled against a clamped ring; "zero" holds
   /// them at rest.
-  std::string slaving = "min_force";
+  Slaving slaving = Slaving::kMinForce;
 
   template <class V>
   void visit_fields(V& v) {
