@@ -4,16 +4,22 @@
 // batch form one file per angle, "{angle}" in FILE replaced by the angle (else "_rot<angle>"
 // before the extension). A calibration whose configuration hash differs from CONFIG's is refused
 // (ConfigError, exit code 3); a missing or corrupt calibration is an IoError (exit code 5).
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
 
 #include "cli_common.hpp"
+#include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/cm/cm_updater.hpp"
+#include "srtc/cm/petal_correction.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/dm/m4.hpp"
 #include "srtc/geometry/pupil.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/m4_files.hpp"
@@ -71,6 +77,25 @@ std::string output_path(const std::string& pattern, double deg, bool batch) {
   return (p.parent_path() / (p.stem().string() + "_rot" + angle_tag(deg) + p.extension().string())).string();
 }
 
+/// The per-angle petal correction of an envelope calibration (cm/petal_correction.hpp): the PWFS
+/// of the actual pupil with the calibration's valid subapertures, its IM v2s, and the priors of
+/// its reconstructor (noise variance of the calibration PWFS, alpha, the petal modes' variance).
+void enable_petal_correction(const io::Config& config, const geometry::PupilOptions& pupil0,
+                             const cm::Calibration& cal, const io::CalibrationExtras& extras, cm::CmUpdater& updater) {
+  if (!extras.v2s || !extras.valid_subapertures)
+    throw IoError("fitting.petal_correction needs the calibration's v2s and valid_subapertures: rerun srtc calibrate "
+                  "(or set fitting.petal_correction: none)");
+  const geometry::WfsGrid wfs_grid(config.wfs.grid);
+  wfs::BoolMap valid = (extras.valid_subapertures->array() > 0.5);
+  wfs::PyramidWfs calib(calibration::calibration_pupil(config.pupil, wfs_grid, config.calibration), config.wfs);
+  calib.set_valid_subapertures(valid);
+  auto model = std::make_shared<cm::PetalModel>(pupil0, config.wfs, valid, config.vdm.push_amplitude_m,
+                                                config.fitting.petal_correction);
+  const Eigen::Index n_pet = std::min<Eigen::Index>(model->n_petals(), cal.lambda.size());
+  cm::PetalPrior prior{calib.noise_variance(), cal.alpha, cal.lambda.head(n_pet).mean()};
+  updater.set_petal_correction(std::move(model), *extras.v2s, std::move(prior));
+}
+
 int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
   const std::vector<double> angles = parse_angles(args.rotation);
@@ -92,7 +117,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   if (!args.fitting_mode.empty() && !fitting::parse(args.fitting_mode, fo.misregistration_mode))
     throw InvalidArgument("--fitting-mode: expected fast or exact, got '" + args.fitting_mode + "'");
 
-  const cm::Calibration cal = io::read_calibration(args.calibration_dir);
+  io::CalibrationExtras extras;
+  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras);
   cm::check_provenance("calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash);
 
   // The M4 frame is the pupil at rotation 0; the CM angle adds to the configured pupil rotation.
@@ -102,6 +128,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const geometry::ElPupil pupil0(pupil0_options);
   const dm::M4 m4 = io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string());
   cm::CmUpdater updater(cal, cm::make_angle_model(m4, pupil0, cal.pupil_grid), fo);
+  if (fo.petal_correction != fitting::PetalModes::kNone && cal.calibration_pupil == "envelope")
+    enable_petal_correction(config, pupil0_options, cal, extras, updater);
 
   std::string json = "[";
   for (double deg : angles) {
@@ -110,13 +138,17 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     const std::string path = output_path(args.out, deg, angles.size() > 1);
     // Written atomically into the folder of --out, created (only now, after every check) when missing.
     if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) fs::create_directories(parent);
-    io::write_cm(path, cm, cal.m2c, io::make_provenance(cal.config_hash, {{"alpha", std::to_string(cm.alpha)},
-                                                                           {"alpha_f", std::to_string(cm.alpha_f)}}));
+    io::write_cm(path, cm, cal.m2c,
+                 io::make_provenance(cal.config_hash, {{"alpha", std::to_string(cm.alpha)},
+                                                       {"alpha_f", std::to_string(cm.alpha_f)},
+                                                       {"petal_correction", updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}}));
     const auto& tm = updater.last_timing();
     if (global.json) {
       if (json.size() > 1) json += ", ";
       std::ostringstream os;
       os << "{\"file\": \"" << cli::json_escape(path) << "\", \"rotation_deg\": " << deg << ", \"rows\": " << cm.rows()
+         << ", \"petal_correction\": \"" << (updater.petal_correction() ? fitting::to_string(fo.petal_correction) : "none") << "\""
+         << ", \"time_petal_s\": " << tm.petal_s
          << ", \"n_signals\": " << cm.n_signals() << ", \"fitting_mode\": \"" << cm.fitting_mode
          << "\", \"time_projector_s\": " << tm.projector_s << ", \"time_sparse_s\": " << tm.sparse_s
          << ", \"time_gemm_s\": " << tm.gemm_s << ", \"time_total_s\": " << tm.total_s << "}";
@@ -124,7 +156,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     } else {
       std::cout << path << ": " << cm::to_string(cm.kind) << " CM " << cm.rows() << " x " << cm.n_signals()
                 << " at " << deg << " deg (" << cm.fitting_mode << " fit) in " << tm.total_s << " s (projector "
-                << tm.projector_s << ", P s2v " << tm.sparse_s << ", gemm " << tm.gemm_s << ")\n";
+                << tm.projector_s << ", P s2v " << tm.sparse_s << ", gemm " << tm.gemm_s
+                << (updater.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")\n";
     }
   }
   if (global.json) std::cout << json << "]\n";

@@ -34,6 +34,20 @@ CmUpdater::CmUpdater(const Calibration& calibration, AngleModel model, const fit
   x_t_.resize(cal_.n_signals(), cal_.n_act());
 }
 
+void CmUpdater::set_petal_correction(std::shared_ptr<const PetalModel> model, const Eigen::MatrixXd& v2s,
+                                     PetalPrior prior) {
+  if (!model) throw InvalidArgument("CmUpdater::set_petal_correction: no petal model");
+  if (v2s.rows() != cal_.n_signals() || v2s.cols() != cal_.n_vdm())
+    throw DimensionMismatch(expected_got("petal correction v2s", shape(cal_.n_signals(), cal_.n_vdm()) + " (as s2v^T)",
+                                         shape(v2s.rows(), v2s.cols()), "use the IM of this calibration"));
+  if (prior.noise_variance.size() != cal_.n_signals())
+    throw DimensionMismatch(expected_got("petal correction noise variance", std::to_string(cal_.n_signals()),
+                                         std::to_string(prior.noise_variance.size())));
+  petal_model_ = std::move(model);
+  v2s_f_ = v2s.cast<float>();
+  petal_prior_ = std::move(prior);
+}
+
 CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind) {
   Timer total;
   timing_ = {};
@@ -64,6 +78,21 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   CommandMatrix cm;
   Eigen::MatrixXf s2m(cal_.n_modes(), cal_.n_signals());
   linalg::gemm(1.0f, q, false, x_t_, true, 0.0f, s2m);  // s2m = Q X
+  timing_.gemm_s = t.elapsed_s();
+  if (petal_model_) {
+    // Petal pistons sensed on the actual pupil at this angle (petal_correction.hpp).
+    t.reset();
+    const PetalSensing ps = petal_model_->sense(rotation_deg);
+    if (ps.im.rows() != cal_.n_signals())
+      throw DimensionMismatch(expected_got("petal IM rows", std::to_string(cal_.n_signals()), std::to_string(ps.im.rows()),
+                                           "the petal model must use the calibration's valid subapertures"));
+    const fitting::Projector pp = fitting::make_projector(c2p, w, Eigen::SparseMatrix<double>(ps.maps.sparseView()));
+    const Eigen::MatrixXd p2m = linalg::multiply(q, pp.dense().cast<float>()).cast<double>();  // Q c2p^T W maps
+    const Eigen::MatrixXd s2p = petal_estimator(v2s_f_, s2v_t_, ps.im, petal_prior_);
+    apply_petal_correction(p2m, ps.im, s2p, s2m);
+    timing_.petal_s = t.elapsed_s();
+  }
+  t.reset();
   if (kind == CmKind::kZonal) {
     if (m2c_f_.size() == 0) m2c_f_ = cal_.m2c.cast<float>();
     cm.data.resize(cal_.n_act(), cal_.n_signals());
@@ -71,7 +100,7 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   } else {
     cm.data = std::move(s2m);
   }
-  timing_.gemm_s = t.elapsed_s();
+  timing_.gemm_s += t.elapsed_s();
 
   cm.kind = kind;
   cm.rotation_deg = rotation_deg;

@@ -143,6 +143,14 @@ std::string_view to_string(FittingMode mode) { return enum_to_string(mode, kMode
 bool parse(std::string_view text, FittingMode& mode) { return enum_parse(text, mode, kModeNames); }
 std::vector<std::string_view> enum_names(FittingMode) { return enum_names_of(kModeNames); }
 
+namespace {
+constexpr EnumName<PetalModes> kPetalModeNames[] = {
+    {PetalModes::kNone, "none"}, {PetalModes::kPiston, "piston"}, {PetalModes::kPistonTipTilt, "piston_tip_tilt"}};
+}  // namespace
+std::string_view to_string(PetalModes m) { return enum_to_string(m, kPetalModeNames); }
+bool parse(std::string_view text, PetalModes& out) { return enum_parse(text, out, kPetalModeNames); }
+std::vector<std::string_view> enum_names(PetalModes) { return enum_names_of(kPetalModeNames); }
+
 void FittingOptions::validate(Problems& problems, const std::string& path) const {
   check_greater(problems, join_path(path, "alpha_f"), alpha_f, 0.0);
   check_range(problems, join_path(path, "projector_drop_tolerance"), projector_drop_tolerance, 0.0, 1.0);

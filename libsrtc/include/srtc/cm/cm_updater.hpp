@@ -10,10 +10,12 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "srtc/cm/command_matrix.hpp"
+#include "srtc/cm/petal_correction.hpp"
 #include "srtc/fitting/fitting.hpp"
 #include "srtc/geometry/grid.hpp"
 #include "srtc/geometry/misregistration.hpp"
@@ -66,6 +68,7 @@ struct UpdateTiming {
   double sparse_s = 0.0;     ///< X = P s2v.
   double gemm_s = 0.0;       ///< s2m = Q X (and s2c = m2c s2m).
   double refit_s = 0.0;      ///< G recomputed (exact mis-registration mode only).
+  double petal_s = 0.0;      ///< Petal correction (PWFS of the actual pupil, s2p, rank update).
   double total_s = 0.0;
   Eigen::Index projector_nnz = 0;
 };
@@ -80,6 +83,12 @@ class CmUpdater {
   /// the identity. Not real-time (allocates the result).
   CommandMatrix update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind = CmKind::kModal);
 
+  /// Enables the per-angle petal correction (petal_correction.hpp) for an envelope calibration:
+  /// every update then adds s2m += (p2m - s2m P) s2p. v2s: the calibration's IM (n_signals x
+  /// n_vdm). Throws DimensionMismatch.
+  void set_petal_correction(std::shared_ptr<const PetalModel> model, const Eigen::MatrixXd& v2s, PetalPrior prior);
+  bool petal_correction() const { return petal_model_ != nullptr; }
+
   const UpdateTiming& last_timing() const { return timing_; }
   const Calibration& calibration() const { return cal_; }
 
@@ -90,6 +99,9 @@ class CmUpdater {
   Eigen::MatrixXf s2v_t_;  ///< n_signals x n_vdm.
   Eigen::MatrixXf m2c_f_;  ///< n_act x n_modes (zonal CMs).
   Eigen::MatrixXf x_t_;    ///< Workspace n_signals x n_act.
+  std::shared_ptr<const PetalModel> petal_model_;
+  Eigen::MatrixXf v2s_f_;  ///< n_signals x n_vdm (petal correction only).
+  PetalPrior petal_prior_;
   UpdateTiming timing_;
 };
 

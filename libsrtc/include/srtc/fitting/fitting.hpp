@@ -45,6 +45,17 @@ std::string_view to_string(FittingMode mode);
 bool parse(std::string_view text, FittingMode& mode);
 std::vector<std::string_view> enum_names(FittingMode);
 
+/// Petal modes that the per-angle petal correction of an envelope CM estimates
+/// (cm/petal_correction.hpp).
+enum class PetalModes {
+  kNone,           ///< No correction.
+  kPiston,         ///< The n_petals pistons.
+  kPistonTipTilt,  ///< Piston, tip and tilt of every petal (3 n_petals unknowns).
+};
+std::string_view to_string(PetalModes m);
+bool parse(std::string_view text, PetalModes& out);
+std::vector<std::string_view> enum_names(PetalModes);
+
 struct FittingOptions {
   /// Fitting regularisation factor alpha_f (dimensionless, see the normalisation above). The
   /// METIS baseline uses 0.1 (DESIGN.md section 2).
@@ -54,6 +65,12 @@ struct FittingOptions {
   /// Entries of the sparse projector S below this fraction of its largest |entry| are dropped
   /// (0 keeps every structural non-zero). Controls the sparsity of the per-angle product.
   double projector_drop_tolerance = 0.0;
+  /// Envelope (rotation-invariant) calibrations: sense these petal modes at each CM angle through
+  /// the PWFS model of the actual pupil and add them to the estimate (a low-rank update of the CM,
+  /// cm/petal_correction.hpp): "none", "piston" (default) or "piston_tip_tilt" (experimental: at
+  /// full METIS it locked the petals on a 2 pi-wrapped state at loop closure). Without it the
+  /// envelope CM is blind to petal pistons. Ignored for actual-pupil calibrations.
+  PetalModes petal_correction = PetalModes::kPiston;
 
   template <class V>
   void visit_fields(V& v) {
@@ -62,6 +79,8 @@ struct FittingOptions {
             "fast: reuse the cached G of the registered M4; exact: recompute G for a mis-registered M4.");
     v.field("projector_drop_tolerance", projector_drop_tolerance,
             "Drop projector entries below this fraction of the largest one (0 keeps all).");
+    v.field("petal_correction", petal_correction,
+            "Envelope calibrations: petal modes sensed per angle on the actual pupil: none, piston or piston_tip_tilt.");
   }
   void validate(Problems& problems, const std::string& path) const;
 };
