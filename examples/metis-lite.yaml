@@ -9,18 +9,15 @@ m4:                         # proportionally coarser: pitch x 90/40, actuators x
   pitch_m: 1.125            # 0.5 m * 90 / 40
   actuators_per_petal: 176  # round(892 * (40/90)^2) = 176 -> 1056 actuators
 
-# The coarse lite M4 is not a real shell: its thin-plate forces are far above the real M4's for the
-# same turbulence, so the CCS limits of ESO-311982 (1.2 N, 30 um) would cut every mode. The lite
-# run validates the pipeline end to end with the CCS off; examples/metis.yaml keeps the CCS on.
+# The coarse lite M4 has 5 x fewer actuators on the same shell, so each carries 5 x the area and
+# about 5 x the force of a real M4 actuator for the same low-order shape: the force limit of
+# ESO-311982 (1.2 N) is scaled by the area per actuator, (1.125 / 0.5)^2 = 5.06, to 6 N.
 ccs:
-  enabled: false
-
-controller:
-  leakage: 0.99             # bounds the drift of the modes the coarse PWFS barely senses
+  max_force_n: 6.0
 
 validation:
   n_frames: 1000
   warmup_frames: 200
-  thresholds:               # smoke-test gate for the lite system (1.125 m M4 pitch: ~210 nm fitting error)
-    min_strehl: 0.5
-    max_petal_piston_nm: 400
+  thresholds:               # the lite system (1.125 m M4 pitch: ~210 nm fitting error, 1 m
+    min_strehl: 0.6         # subapertures) reaches Strehl 0.77 at 3.7 um, petal pistons ~200 nm rms
+    max_petal_piston_nm: 300

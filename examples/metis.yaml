@@ -1,5 +1,5 @@
-# METIS SCAO at full scale: the baseline of DESIGN.md section 2. Every value below is also the
-# default, so this file documents the main choices; `srtc config examples/metis.yaml` prints the
+# METIS SCAO at full scale: the baseline of DESIGN.md section 2. Every value below except
+# fitting.petal_correction is also the default, so this file documents the main choices; `srtc config examples/metis.yaml` prints the
 # complete resolved configuration (every key with its default and description).
 name: metis
 
@@ -21,3 +21,6 @@ vdm:                        # virtual Fried DM, 91 x 91 before thresholding
 m4:                         # 6 petals x 892 = 5352 actuators at 0.5 m on M1
   actuators_per_petal: 892
   pitch_m: 0.5
+
+fitting:                    # the rotation-invariant (envelope) calibration cannot see petal pistons:
+  petal_correction: piston  # sense them per CM angle on the actual pupil (libsrtc/doc/fitting.md)

@@ -193,7 +193,13 @@ TEST(Config, ReferenceListsEveryField) {
 TEST(Config, ExamplesLoad) {
   const Config full = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis.yaml");
   const Config lite = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis-lite.yaml");
-  EXPECT_EQ(config_hash(full), config_hash(Config{})) << "examples/metis.yaml is the baseline (all defaults)";
+  // examples/metis.yaml is the baseline: all defaults except the per-angle petal correction of
+  // its envelope calibration, which it enables (off by default: it destabilised metis-lite).
+  EXPECT_EQ(full.fitting.petal_correction, fitting::PetalModes::kPiston);
+  Config baseline;
+  baseline.fitting.petal_correction = fitting::PetalModes::kPiston;
+  EXPECT_EQ(config_hash(full), config_hash(baseline)) << "examples/metis.yaml is the baseline (all other defaults)";
+  EXPECT_EQ(lite.fitting.petal_correction, fitting::PetalModes::kNone);
   EXPECT_EQ(lite.wfs.grid.n_subapertures, 40);
   EXPECT_EQ(lite.m4.pitch_m, 1.125);
   // M4 proportionally coarser: 892 (40/90)^2 actuators per petal, rounded.

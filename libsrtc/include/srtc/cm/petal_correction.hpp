@@ -18,6 +18,12 @@
 //     s2m' = v2m v + p2m p = s2m + (p2m - s2m P) s2p          (a rank-n_petals update).
 // Everything angle-independent (A, s2v, Q) is reused: the update adds 2 n_petals PWFS frames and
 // O(n_petals n_signals n_vdm) flop.
+// Closed-loop status (libsrtc/doc/simulation.md): at full METIS scale (spiders ~ one subaperture)
+// it raised the CCS-on Strehl from 0.87 to 0.94; on metis-lite (1 m subapertures) the petals ran
+// away, so it is off by default (fitting.petal_correction). A variant that estimates p only from
+// the signal outside range(V) (so that s2p V = 0) diverged at full METIS scale as well: the
+// dynamics of the petal channel, not the static estimate (tested), is what remains to be
+// understood.
 #include <Eigen/Core>
 #include <string_view>
 #include <vector>
