@@ -140,6 +140,42 @@ TEST(Ccs, BlockStiffnessMatchesTheSparseProduct) {
   EXPECT_LE(fa.cwiseAbs().maxCoeff(), 1.2 + 20 * rel_tol() * scale);  // [N]
 }
 
+// When the force comes from the lowest modes, the seed's scheme cuts the whole command (the mirror
+// goes flat); with min_modes_kept the cut stops there and the kept modes are scaled to the limit.
+TEST(Ccs, ForceOfTheLowestModesIsScaledNotCutToNothing) {
+  Shell shell;
+  // Gap and speed out of the way: only the force logic acts.
+  CcsOptions o;
+  o.max_gap_m = 1.0;
+  o.max_speed_m_per_s = 1e6;
+  Eigen::VectorXf request = Eigen::VectorXf::Zero(kModes);
+  request.segment(30, 20).setConstant(40.0f);  // modes 30-49: strong, above 1.2 N on their own
+  request.segment(60, 30).setConstant(0.01f);
+  Eigen::VectorXf low = Eigen::VectorXf::Zero(kModes);
+  low.head(50) = request.head(50);
+  ASSERT_GT(shell.max_force(low), 1.2);
+  Eigen::VectorXf applied(kModes);
+  CcsOptions seed = o;
+  seed.min_modes_kept = 0;
+  Ccs all(seed);
+  all.prepare(shell.m2c, shell.k, kPeriodS);
+  const CcsFrame f0 = all.apply(request, applied);
+  EXPECT_GT(f0.modes_cut, kModes - 50);  // the seed's scheme cuts into the lowest modes
+  EXPECT_EQ(f0.force_scale, 1.0f);
+  Ccs kept(o);  // default min_modes_kept = 50
+  kept.prepare(shell.m2c, shell.k, kPeriodS);
+  const CcsFrame f1 = kept.apply(request, applied);
+  EXPECT_EQ(f1.modes_cut, kModes - 50);
+  EXPECT_LT(f1.force_scale, 1.0f);
+  EXPECT_GT(f1.force_scale, 0.0f);
+  EXPECT_LE(shell.max_force(applied), 1.2 * (1 + rel_tol()));
+  EXPECT_NEAR(shell.max_force(applied), 1.2, 1.2 * 1e-3);  // met with equality (up to the margin)
+  // What is applied is the request's first 50 modes times the scale, nothing above.
+  EXPECT_LT((applied.head(50) - f1.force_scale * request.head(50)).cwiseAbs().maxCoeff(), 1e-5f * 40.0f);
+  EXPECT_TRUE(applied.tail(kModes - 50).isZero(0));
+  EXPECT_EQ(kept.counters().force_scaled_frames, 1);
+}
+
 TEST(Ccs, GapExceededInTheFirst50ModesIsScaled) {
   Shell shell;
   Ccs ccs;

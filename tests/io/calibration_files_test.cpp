@@ -1,6 +1,7 @@
 // Tests of srtc/io/calibration_files.hpp: calibration directory and CM files round trips, the
 // FITS CM read back by cfitsio itself with the documented axes and keywords, provenance refusal.
 #include "srtc/io/calibration_files.hpp"
+#include "srtc/io/config.hpp"
 
 #include <fitsio.h>
 #include <gtest/gtest.h>
@@ -86,6 +87,24 @@ TEST(CalibrationFiles, MismatchedCalibrationProvenanceIsRefused) {
   const cm::Calibration b = read_calibration(dir.path.string());
   EXPECT_NO_THROW(cm::check_provenance("calibration", c.config_hash, b.config_hash));
   EXPECT_THROW(cm::check_provenance("calibration", "ffffffffffffffff", b.config_hash), ConfigError);
+}
+
+// The calibration hash follows what calibration.h5 depends on: the per-CM fitting choices do not
+// change it, the fitting regularisation (which is in Q) and the basis do.
+TEST(CalibrationFiles, CalibrationHashIgnoresPerCmChoicesOnly) {
+  const Config base;
+  const std::string h = calibration_hash(base);
+  Config c = base;
+  c.fitting.petal_correction = fitting::PetalModes::kPiston;
+  c.fitting.misregistration_mode = fitting::FittingMode::kExact;
+  c.fitting.projector_drop_tolerance = 1e-3;
+  c.name = "other";
+  EXPECT_EQ(calibration_hash(c), h);
+  c.fitting.alpha_f = 0.2;
+  EXPECT_NE(calibration_hash(c), h);
+  Config b = base;
+  b.basis.min_actuator_overlap = 0.5;
+  EXPECT_NE(calibration_hash(b), h);
 }
 
 TEST(CalibrationFiles, Hdf5CmRoundTrip) {

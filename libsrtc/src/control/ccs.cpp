@@ -52,6 +52,7 @@ void CcsOptions::validate(Problems& p, const std::string& path) const {
   check_greater(p, join_path(path, "max_force_n"), max_force_n, 0.0);
   check_min(p, join_path(path, "modes_cut_per_iteration"), modes_cut_per_iteration, 1);
   check_min(p, join_path(path, "modes_in_gap_analysis"), modes_in_gap_analysis, 1);
+  check_min(p, join_path(path, "min_modes_kept"), min_modes_kept, 0);
 }
 
 Ccs::Ccs(CcsOptions options) : options_(options) {
@@ -165,8 +166,9 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
   frame.requested_force_n = max_abs(f_);
   if (options_.enabled && options_.cut_modes) {
     Eigen::Index n_active = n_modes;
-    while (n_active > 0 && max_abs(f_) > force) {
-      const Eigen::Index cut = std::min<Eigen::Index>(options_.modes_cut_per_iteration, n_active);
+    const Eigen::Index n_min = std::min<Eigen::Index>(options_.min_modes_kept, n_modes);
+    while (n_active > n_min && max_abs(f_) > force) {
+      const Eigen::Index cut = std::min<Eigen::Index>(options_.modes_cut_per_iteration, n_active - n_min);
       const Eigen::Index first = n_active - cut;
       f_.noalias() -= km_.middleCols(first, cut) * c_.segment(first, cut);
       x_.noalias() -= m2c_.middleCols(first, cut) * c_.segment(first, cut);
@@ -174,6 +176,14 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
       n_active = first;
     }
     frame.modes_cut = static_cast<int>(n_modes - n_active);
+    if (const float fmax = max_abs(f_); fmax > force && n_active > 0) {
+      // Only the kept modes are left and they still exceed the limit: scale them (linear).
+      frame.force_scale = force * (1 - kScaleMargin) / fmax;
+      c_.head(n_active) *= frame.force_scale;
+      x_ *= frame.force_scale;
+      f_ *= frame.force_scale;
+      ++counters_.force_scaled_frames;
+    }
     if (n_active == 0) {  // nothing left: exactly no shape and no force (no rounding residue)
       f_.setZero();
       x_.setZero();

@@ -51,8 +51,15 @@ FitsHeader cm_header(const cm::CommandMatrix& cm, const Provenance& provenance) 
 }  // namespace
 
 std::string calibration_hash(const Config& config) {
-  return section_hash(config,
-                      {"pupil", "wfs", "vdm", "m4", "reconstruction", "basis", "calibration", "fitting", "atmosphere"});
+  // The per-CM choices of the fitting section (how `srtc cm` treats mis-registration, the
+  // projector's sparsity, the petal correction) do not enter calibration.h5: hashed at their
+  // defaults so that changing them needs no new calibration.
+  Config c = config;
+  const fitting::FittingOptions defaults;
+  c.fitting.misregistration_mode = defaults.misregistration_mode;
+  c.fitting.projector_drop_tolerance = defaults.projector_drop_tolerance;
+  c.fitting.petal_correction = defaults.petal_correction;
+  return section_hash(c, {"pupil", "wfs", "vdm", "m4", "reconstruction", "basis", "calibration", "fitting", "atmosphere"});
 }
 
 std::string m2c_fits_path(const std::string& cm_fits_path) {

@@ -96,6 +96,7 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   Json ccs = Json::object();
   ccs.set("frames", r.ccs.frames).set("scaled_frames", r.ccs.scaled_frames).set("cut_frames", r.ccs.cut_frames);
   ccs.set("dropped_frames", r.ccs.dropped_frames).set("max_modes_cut", r.ccs.max_modes_cut);
+  ccs.set("force_scaled_frames", r.ccs.force_scaled_frames);
   ccs.set("max_force_n", r.ccs.max_force_n).set("max_requested_force_n", r.ccs.max_requested_force_n);
   ccs.set("max_gap_m", r.ccs.max_gap_m).set("max_speed_m_per_s", r.ccs.max_speed_m_per_s);
   j.set("ccs", ccs);
@@ -112,6 +113,7 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   Json pp = Json::array();
   for (const auto& p : r.petal_piston_nm_t) pp.push(vec(p));
   ts.set("petal_piston_nm", pp);
+  ts.set("ccs_modes_cut", vec(r.ccs_modes_cut_t)).set("ccs_requested_force_n", vec(r.ccs_requested_force_n_t));
   j.set("time_series", ts);
   return j;
 }
@@ -158,7 +160,8 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
   }
   os << "\nCCS\n"
      << line("frames", r.ccs.frames) << line("scaled_frames", r.ccs.scaled_frames) << line("cut_frames", r.ccs.cut_frames)
-     << line("dropped_frames", r.ccs.dropped_frames) << line("max_modes_cut", r.ccs.max_modes_cut)
+     << line("dropped_frames", r.ccs.dropped_frames) << line("force_scaled_frames", r.ccs.force_scaled_frames)
+     << line("max_modes_cut", r.ccs.max_modes_cut)
      << line("max_force_n", r.ccs.max_force_n) << line("max_requested_force_n", r.ccs.max_requested_force_n)
      << line("max_gap_um", r.ccs.max_gap_m * 1e6) << line("max_speed_m_per_s", r.ccs.max_speed_m_per_s) << "\n";
   if (r.actuator_force_rms_n.size() > 0) {

@@ -140,10 +140,14 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   Eigen::ArrayXd x2 = Eigen::ArrayXd::Zero(n_act), xmax = x2, f2 = x2, fmax = x2;
   Eigen::ArrayXd a2 = Eigen::ArrayXd::Zero(loop.n_modes());
   long actuator_frames = 0;
+  r.ccs_modes_cut_t.reserve(static_cast<std::size_t>(measured));
+  r.ccs_requested_force_n_t.reserve(static_cast<std::size_t>(measured));
 
   loop.add_observer([&](const FrameView& f) {
     if (f.frame < options.warmup_frames) return;
     series.add(f.science_residual_m, f.turbulence_m);
+    r.ccs_modes_cut_t.push_back(f.ccs.modes_cut);
+    r.ccs_requested_force_n_t.push_back(f.ccs.requested_force_n);
     metrics.add(f.science_residual_m);
     if (f.modal_residual.size() > 0) {
       modal_sum += f.modal_residual.cast<double>().array().square().matrix();

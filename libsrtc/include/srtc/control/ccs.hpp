@@ -13,6 +13,8 @@
 //  (2) x = m2c c, f = K x; while force(f) > max_force and cutting is enabled: zero the highest 40
 //      modes still non-zero (x and f are updated by subtracting their contribution, K m2c
 //      precomputed for that).
+//      Cutting stops at min_modes_kept modes; if the force is still too high, the kept command
+//      is scaled by limit / force (forces are linear in the command).
 //  (3) if gap(x) or speed(x vs x_prev) exceeds its limit, drop the frame: a = a_prev.
 // Cost per frame without cutting: one n_act x n_modes GEMV (x) and the block-diagonal stiffness
 // product (K is split into its connected blocks, the petals, held dense in float).
@@ -42,6 +44,13 @@ struct CcsOptions {
   int modes_in_gap_analysis = 50;
   /// Step 2 on/off; off measures the force the request would need (counters().max_requested_force_n).
   bool cut_modes = true;
+  /// Step 2 never cuts below this many modes: if the force is still above the limit with only the
+  /// first min_modes_kept modes left, what is left is scaled down to meet it (counted in
+  /// force_scaled_frames). 0 = the seed's scheme (cut down to nothing). With the analytic
+  /// thin-plate stiffness the force peaks of low-order modes sit at the petals' inner corners
+  /// (0.7 N rms there for the first 50 modes), so at full METIS scale the seed's scheme
+  /// occasionally cut every mode, the mirror went flat and the loop lost lock (simulation.md).
+  int min_modes_kept = 50;
 
   template <class V>
   void visit_fields(V& v) {
@@ -52,6 +61,8 @@ struct CcsOptions {
     v.field("modes_cut_per_iteration", modes_cut_per_iteration, "Highest modes removed per force iteration.");
     v.field("modes_in_gap_analysis", modes_in_gap_analysis, "Modes used in the first gap/speed check.");
     v.field("cut_modes", cut_modes, "Cut modes when the force limit is exceeded (false: measure only).");
+    v.field("min_modes_kept", min_modes_kept,
+            "Never cut below this many modes; scale what is left to meet the force limit (0 = cut down to nothing).");
   }
   void validate(Problems& problems, const std::string& path) const;
 };
@@ -59,6 +70,7 @@ struct CcsOptions {
 /// What the CCS did to one frame.
 struct CcsFrame {
   float scale = 1.0f;           ///< Step 1 factor (1: not scaled).
+  float force_scale = 1.0f;     ///< Step 2 factor on the min_modes_kept modes left (1: not scaled).
   int modes_cut = 0;            ///< Step 2: modes zeroed.
   bool dropped = false;         ///< Step 3: the previous command was re-applied.
   float requested_force_n = 0;  ///< max |f| after step 1, before cutting.
@@ -71,6 +83,7 @@ struct CcsCounters {
   long scaled_frames = 0;
   long cut_frames = 0;
   long dropped_frames = 0;
+  long force_scaled_frames = 0;        ///< Frames whose kept modes were scaled to meet the force limit.
   int max_modes_cut = 0;               ///< Most modes cut in one frame.
   double max_force_n = 0;              ///< Largest |f| of an applied command.
   double max_requested_force_n = 0;    ///< Largest |f| requested (after scaling, before cutting).

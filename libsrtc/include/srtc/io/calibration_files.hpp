@@ -48,8 +48,10 @@ struct Config;
 
 /// Hash of the configuration sections a calibration depends on (pupil, wfs, vdm, m4,
 /// reconstruction, basis, calibration, fitting, atmosphere): the provenance config_hash of a
-/// calibration directory and of its CMs. Changing the name, the M4 mis-registration or the
-/// validation options does not invalidate a calibration; changing anything else does.
+/// calibration directory and of its CMs. Changing the name, the M4 mis-registration, the
+/// validation options or the per-CM fitting choices (misregistration_mode,
+/// projector_drop_tolerance, petal_correction) does not invalidate a calibration; changing
+/// anything else does.
 std::string calibration_hash(const Config& config);
 
 /// Name of the HDF5 file inside a calibration directory.

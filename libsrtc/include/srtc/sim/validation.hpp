@@ -38,6 +38,8 @@ struct ValidationResult {
   // ---- Time series (after the warm-up)
   std::vector<double> strehl_t, tip_mas_t, tilt_mas_t;
   std::vector<std::vector<double>> petal_piston_nm_t;  ///< [petal][frame]
+  std::vector<double> ccs_modes_cut_t;                ///< Modes the CCS cut in each frame.
+  std::vector<double> ccs_requested_force_n_t;        ///< Largest requested force of each frame [N].
   Eigen::VectorXd modal_variance_nm2;                 ///< Residual variance per mode [nm^2].
   /// Mean open-loop (turbulence) rms over the measured frames [nm].
   double open_loop_rms_nm = 0;
