@@ -55,7 +55,9 @@ double rel_tol() { return 1e-5; }
 
 TEST(Ccs, ForceAboveTheLimitIsCutUntilItMeetsIt) {
   Shell shell;
-  Ccs ccs;
+  CcsOptions seed;
+  seed.min_modes_kept_fraction = 0;  // the seed's scheme: cut as deep as needed
+  Ccs ccs(seed);
   ccs.prepare(shell.m2c, shell.k, kPeriodS);
   Eigen::VectorXf request = Eigen::VectorXf::Constant(kModes, 0.08f);  // gap < 12 um, forces > 1.2 N
   ASSERT_GT(shell.max_force(request), 1.2);
@@ -130,7 +132,9 @@ TEST(Ccs, BlockStiffnessMatchesTheSparseProduct) {
   EXPECT_LT((ccs.applied_positions().cast<double>() - shell.positions(request)).cwiseAbs().maxCoeff(),
             rel_tol() * shell.positions(request).cwiseAbs().maxCoeff());
   // With cutting: the incremental updates of x and f equal a fresh evaluation of the result.
-  Ccs cutting;
+  CcsOptions seed;
+  seed.min_modes_kept_fraction = 0;  // the seed's cut-only scheme
+  Ccs cutting(seed);
   cutting.prepare(shell.m2c, k, kPeriodS);
   const Eigen::VectorXf big = 20.0f * request;
   const CcsFrame frame = cutting.apply(big, applied);
@@ -140,8 +144,9 @@ TEST(Ccs, BlockStiffnessMatchesTheSparseProduct) {
   EXPECT_LE(fa.cwiseAbs().maxCoeff(), 1.2 + 20 * rel_tol() * scale);  // [N]
 }
 
-// When the force comes from the lowest modes, the seed's scheme cuts the whole command (the mirror
-// goes flat); with min_modes_kept the cut stops there and the kept modes are scaled to the limit.
+// When the force comes from the lowest modes, the seed's scheme cuts into them (at full METIS scale
+// down to nothing: the mirror went flat); with min_modes_kept_fraction, when cutting down to them
+// would not meet the limit, nothing is cut and the whole request is scaled to the limit.
 TEST(Ccs, ForceOfTheLowestModesIsScaledNotCutToNothing) {
   Shell shell;
   // Gap and speed out of the way: only the force logic acts.
@@ -156,23 +161,21 @@ TEST(Ccs, ForceOfTheLowestModesIsScaledNotCutToNothing) {
   ASSERT_GT(shell.max_force(low), 1.2);
   Eigen::VectorXf applied(kModes);
   CcsOptions seed = o;
-  seed.min_modes_kept = 0;
+  seed.min_modes_kept_fraction = 0;
   Ccs all(seed);
   all.prepare(shell.m2c, shell.k, kPeriodS);
   const CcsFrame f0 = all.apply(request, applied);
   EXPECT_GT(f0.modes_cut, kModes - 50);  // the seed's scheme cuts into the lowest modes
   EXPECT_EQ(f0.force_scale, 1.0f);
-  Ccs kept(o);  // default min_modes_kept = 50
+  Ccs kept(o);  // default: keep at least half of the modes (75 of 150)
   kept.prepare(shell.m2c, shell.k, kPeriodS);
   const CcsFrame f1 = kept.apply(request, applied);
-  EXPECT_EQ(f1.modes_cut, kModes - 50);
+  EXPECT_EQ(f1.modes_cut, 0);  // nothing cut: the whole request is scaled
   EXPECT_LT(f1.force_scale, 1.0f);
   EXPECT_GT(f1.force_scale, 0.0f);
   EXPECT_LE(shell.max_force(applied), 1.2 * (1 + rel_tol()));
   EXPECT_NEAR(shell.max_force(applied), 1.2, 1.2 * 1e-3);  // met with equality (up to the margin)
-  // What is applied is the request's first 50 modes times the scale, nothing above.
-  EXPECT_LT((applied.head(50) - f1.force_scale * request.head(50)).cwiseAbs().maxCoeff(), 1e-5f * 40.0f);
-  EXPECT_TRUE(applied.tail(kModes - 50).isZero(0));
+  EXPECT_LT((applied - f1.force_scale * request).cwiseAbs().maxCoeff(), 1e-5f * 40.0f);
   EXPECT_EQ(kept.counters().force_scaled_frames, 1);
 }
 

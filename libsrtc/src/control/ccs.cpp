@@ -52,7 +52,7 @@ void CcsOptions::validate(Problems& p, const std::string& path) const {
   check_greater(p, join_path(path, "max_force_n"), max_force_n, 0.0);
   check_min(p, join_path(path, "modes_cut_per_iteration"), modes_cut_per_iteration, 1);
   check_min(p, join_path(path, "modes_in_gap_analysis"), modes_in_gap_analysis, 1);
-  check_min(p, join_path(path, "min_modes_kept"), min_modes_kept, 0);
+  check_range(p, join_path(path, "min_modes_kept_fraction"), min_modes_kept_fraction, 0.0, 1.0);
 }
 
 Ccs::Ccs(CcsOptions options) : options_(options) {
@@ -130,6 +130,9 @@ void Ccs::prepare(const Eigen::Ref<const Eigen::MatrixXf>& m2c, const Eigen::Spa
   f_.resize(n_act);
   x_prev_.resize(n_act);
   f_prev_.resize(n_act);
+  c_save_.resize(n_modes);
+  x_save_.resize(n_act);
+  f_save_.resize(n_act);
   reset();
 }
 
@@ -166,7 +169,13 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
   frame.requested_force_n = max_abs(f_);
   if (options_.enabled && options_.cut_modes) {
     Eigen::Index n_active = n_modes;
-    const Eigen::Index n_min = std::min<Eigen::Index>(options_.min_modes_kept, n_modes);
+    const Eigen::Index n_min = std::min<Eigen::Index>(
+        static_cast<Eigen::Index>(std::ceil(options_.min_modes_kept_fraction * static_cast<double>(n_modes))), n_modes);
+    if (n_min > 0) {  // kept to fall back on scaling the whole request
+      c_save_ = c_;
+      x_save_ = x_;
+      f_save_ = f_;
+    }
     while (n_active > n_min && max_abs(f_) > force) {
       const Eigen::Index cut = std::min<Eigen::Index>(options_.modes_cut_per_iteration, n_active - n_min);
       const Eigen::Index first = n_active - cut;
@@ -175,15 +184,19 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
       c_.segment(first, cut).setZero();
       n_active = first;
     }
-    frame.modes_cut = static_cast<int>(n_modes - n_active);
-    if (const float fmax = max_abs(f_); fmax > force && n_active > 0) {
-      // Only the kept modes are left and they still exceed the limit: scale them (linear).
+    if (n_min > 0 && max_abs(f_) > force) {
+      // Cutting down to the kept modes does not meet the limit: the force comes from the lowest
+      // modes. Instead of removing the correction, apply the WHOLE request scaled to the limit
+      // (forces are linear in the command).
+      const float fmax = max_abs(f_save_);
       frame.force_scale = force * (1 - kScaleMargin) / fmax;
-      c_.head(n_active) *= frame.force_scale;
-      x_ *= frame.force_scale;
-      f_ *= frame.force_scale;
+      c_ = frame.force_scale * c_save_;
+      x_ = frame.force_scale * x_save_;
+      f_ = frame.force_scale * f_save_;
+      n_active = n_modes;
       ++counters_.force_scaled_frames;
     }
+    frame.modes_cut = static_cast<int>(n_modes - n_active);
     if (n_active == 0) {  // nothing left: exactly no shape and no force (no rounding residue)
       f_.setZero();
       x_.setZero();

@@ -13,8 +13,8 @@
 //  (2) x = m2c c, f = K x; while force(f) > max_force and cutting is enabled: zero the highest 40
 //      modes still non-zero (x and f are updated by subtracting their contribution, K m2c
 //      precomputed for that).
-//      Cutting stops at min_modes_kept modes; if the force is still too high, the kept command
-//      is scaled by limit / force (forces are linear in the command).
+//      If cutting down to min_modes_kept_fraction of the modes would not meet the limit, nothing
+//      is cut and the whole request is scaled by limit / force instead (forces are linear).
 //  (3) if gap(x) or speed(x vs x_prev) exceeds its limit, drop the frame: a = a_prev.
 // Cost per frame without cutting: one n_act x n_modes GEMV (x) and the block-diagonal stiffness
 // product (K is split into its connected blocks, the petals, held dense in float).
@@ -44,13 +44,14 @@ struct CcsOptions {
   int modes_in_gap_analysis = 50;
   /// Step 2 on/off; off measures the force the request would need (counters().max_requested_force_n).
   bool cut_modes = true;
-  /// Step 2 never cuts below this many modes: if the force is still above the limit with only the
-  /// first min_modes_kept modes left, what is left is scaled down to meet it (counted in
+  /// Step 2 never cuts below this fraction of the modes: if the force is still above the limit
+  /// with only the lowest ceil(fraction x n_modes) modes left (the force comes from low modes),
+  /// nothing is cut and the WHOLE request is scaled to meet the limit instead (counted in
   /// force_scaled_frames). 0 = the seed's scheme (cut down to nothing). With the analytic
-  /// thin-plate stiffness the force peaks of low-order modes sit at the petals' inner corners
-  /// (0.7 N rms there for the first 50 modes), so at full METIS scale the seed's scheme
-  /// occasionally cut every mode, the mirror went flat and the loop lost lock (simulation.md).
-  int min_modes_kept = 50;
+  /// thin-plate stiffness the force of low-order modes peaks at the petals' inner corners (0.66 N
+  /// rms for the first 50 modes of the full METIS basis), and the seed's scheme then occasionally
+  /// cut 99 % of the modes in one frame and the loop lost lock (control.md, simulation.md).
+  double min_modes_kept_fraction = 0.5;
 
   template <class V>
   void visit_fields(V& v) {
@@ -61,8 +62,8 @@ struct CcsOptions {
     v.field("modes_cut_per_iteration", modes_cut_per_iteration, "Highest modes removed per force iteration.");
     v.field("modes_in_gap_analysis", modes_in_gap_analysis, "Modes used in the first gap/speed check.");
     v.field("cut_modes", cut_modes, "Cut modes when the force limit is exceeded (false: measure only).");
-    v.field("min_modes_kept", min_modes_kept,
-            "Never cut below this many modes; scale what is left to meet the force limit (0 = cut down to nothing).");
+    v.field("min_modes_kept_fraction", min_modes_kept_fraction,
+            "If cutting down to this fraction of the modes cannot meet the force limit, scale the whole request instead (0 = cut down to nothing).");
   }
   void validate(Problems& problems, const std::string& path) const;
 };
@@ -70,7 +71,7 @@ struct CcsOptions {
 /// What the CCS did to one frame.
 struct CcsFrame {
   float scale = 1.0f;           ///< Step 1 factor (1: not scaled).
-  float force_scale = 1.0f;     ///< Step 2 factor on the min_modes_kept modes left (1: not scaled).
+  float force_scale = 1.0f;     ///< Step 2 factor of the whole request when cutting cannot help (1: not scaled).
   int modes_cut = 0;            ///< Step 2: modes zeroed.
   bool dropped = false;         ///< Step 3: the previous command was re-applied.
   float requested_force_n = 0;  ///< max |f| after step 1, before cutting.
@@ -135,7 +136,7 @@ class Ccs {
   void stiffness_times(const Eigen::VectorXf& x, Eigen::VectorXf& f) noexcept;
   int n50_ = 0;          ///< min(modes_in_gap_analysis, n_modes).
   // Work space and state (sized in prepare()).
-  Eigen::VectorXf c_, x50_, x50_prev_, x_, f_, x_prev_, f_prev_, a_prev_;
+  Eigen::VectorXf c_, x50_, x50_prev_, x_, f_, x_prev_, f_prev_, a_prev_, c_save_, x_save_, f_save_;
   CcsCounters counters_;
 };
 
