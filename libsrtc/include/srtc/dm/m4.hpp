@@ -45,8 +45,11 @@ struct M4Options {
   double youngs_modulus_pa = 90.3e9;
   double poisson_ratio = 0.243;
   double shell_pitch_m = 0.0315;  ///< Actuator pitch on the M4 shell itself [m].
-  /// "thin_plate_spline" (default) or "local"; see StiffnessModel.
-  std::string stiffness_model = "thin_plate_spline";
+  /// "local" (default: Kirchhoff energy of each free petal; free edges, exact on quadratics) or
+  /// "thin_plate_spline" (unbounded plate: right at high spatial frequency, but it loads the
+  /// boundary actuators with tenths of a newton for low-order shapes); see StiffnessModel and
+  /// m4_model.md. With the spline the full-METIS CCS-on loop lost lock after ~1200 frames.
+  std::string stiffness_model = "local";
   /// Optional ESO data (FITS), empty = analytic model; see libsrtc/doc/m4_model.md for the layout.
   std::string positions_fits = "";
   std::string influence_fits = "";
@@ -65,7 +68,7 @@ struct M4Options {
     v.field("youngs_modulus_pa", youngs_modulus_pa, "Young's modulus of the shell [Pa].");
     v.field("poisson_ratio", poisson_ratio, "Poisson ratio of the shell.");
     v.field("shell_pitch_m", shell_pitch_m, "Actuator pitch on the shell [m] (for the stiffness model).");
-    v.field("stiffness_model", stiffness_model, "Analytic stiffness: thin_plate_spline (dense per petal, physical at all frequencies) or local (sparse).");
+    v.field("stiffness_model", stiffness_model, "Analytic stiffness: local (free petal edges, sparse; default) or thin_plate_spline (unbounded plate, dense, right at high frequency).");
     v.field("positions_fits", positions_fits, "FITS file of actuator positions (empty: generated layout).");
     v.field("influence_fits", influence_fits, "FITS influence-function cube (empty: analytic model).");
     v.field("stiffness_fits", stiffness_fits, "FITS stiffness matrix in N/m (empty: thin-plate model).");
