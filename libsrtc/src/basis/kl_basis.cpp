@@ -21,15 +21,11 @@ constexpr double kSeedRankTolerance = 1e-12;
 // Above this fill fraction a sparse-dense product (one thread) is slower than a dense BLAS GEMM.
 constexpr double kDenseStiffnessFraction = 0.01;
 
-Eigen::MatrixXd dense_columns(const Eigen::SparseMatrix<double>& s, const std::vector<int>& cols, bool rows_too) {
-  Eigen::MatrixXd full = Eigen::MatrixXd(s);
-  Eigen::MatrixXd out(rows_too ? Eigen::Index(cols.size()) : full.rows(), Eigen::Index(cols.size()));
-  for (std::size_t j = 0; j < cols.size(); ++j) {
-    if (rows_too)
-      for (std::size_t i = 0; i < cols.size(); ++i) out(Eigen::Index(i), Eigen::Index(j)) = full(cols[i], cols[j]);
-    else
-      out.col(Eigen::Index(j)) = full.col(cols[j]);
-  }
+/// full(rows, cols) as a dense block (index lists into full).
+Eigen::MatrixXd dense_block(const Eigen::MatrixXd& full, const std::vector<int>& rows, const std::vector<int>& cols) {
+  Eigen::MatrixXd out(Eigen::Index(rows.size()), Eigen::Index(cols.size()));
+  for (std::size_t j = 0; j < cols.size(); ++j)
+    for (std::size_t i = 0; i < rows.size(); ++i) out(Eigen::Index(i), Eigen::Index(j)) = full(rows[i], cols[j]);
   return out;
 }
 
@@ -152,18 +148,11 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   const Eigen::SparseMatrix<double> u = w.asDiagonal() * h;           // W H_v
   Eigen::MatrixXd slave;                                              // E (ns x nv), min_force only
   Eigen::SparseMatrix<double> h_u;                                    // H_u (slaved columns)
-  Eigen::MatrixXd delta, k_eff, hht(nv, nv);
-  for (Eigen::Index j = 0; j < nv; ++j)
-    for (Eigen::Index i = 0; i < nv; ++i) hht(i, j) = cov.hht_m2(vis[i], vis[j]);
+  Eigen::MatrixXd delta, k_eff, hht = dense_block(cov.hht_m2, vis, vis);
   if (min_force) {
     const Eigen::MatrixXd k_full = Eigen::MatrixXd(in.stiffness_n_per_m);
-    Eigen::MatrixXd k_uu(ns, ns), k_uv(ns, nv), k_vv(nv, nv);
-    for (Eigen::Index j = 0; j < ns; ++j)
-      for (Eigen::Index i = 0; i < ns; ++i) k_uu(i, j) = k_full(slv[i], slv[j]);
-    for (Eigen::Index j = 0; j < nv; ++j)
-      for (Eigen::Index i = 0; i < ns; ++i) k_uv(i, j) = k_full(slv[i], vis[j]);
-    for (Eigen::Index j = 0; j < nv; ++j)
-      for (Eigen::Index i = 0; i < nv; ++i) k_vv(i, j) = k_full(vis[i], vis[j]);
+    const Eigen::MatrixXd k_uu = dense_block(k_full, slv, slv), k_uv = dense_block(k_full, slv, vis);
+    const Eigen::MatrixXd k_vv = dense_block(k_full, vis, vis);
     // K_uu is positive definite unless the slaved set holds a whole petal's rigid motion; a
     // relative ridge of 1e-12 keeps that case finite (such actuators then stay near zero).
     Eigen::MatrixXd kr = k_uu;
@@ -185,16 +174,12 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
     const Eigen::MatrixXd d_vu_e = multiply(d_vu, slave);
     delta = Eigen::MatrixXd(Eigen::SparseMatrix<double>(h.transpose() * u)) + d_vu_e + d_vu_e.transpose() +
             multiply(slave, multiply(d_uu, slave), true, false);
-    Eigen::MatrixXd c_vu(nv, ns), c_uu(ns, ns);
-    for (Eigen::Index j = 0; j < ns; ++j) {
-      for (Eigen::Index i = 0; i < nv; ++i) c_vu(i, j) = cov.hht_m2(vis[i], slv[j]);
-      for (Eigen::Index i = 0; i < ns; ++i) c_uu(i, j) = cov.hht_m2(slv[i], slv[j]);
-    }
+    const Eigen::MatrixXd c_vu = dense_block(cov.hht_m2, vis, slv), c_uu = dense_block(cov.hht_m2, slv, slv);
     const Eigen::MatrixXd c_vu_e = multiply(c_vu, slave);
     hht += c_vu_e + c_vu_e.transpose() + multiply(slave, multiply(c_uu, slave), true, false);
   } else {
     delta = Eigen::MatrixXd(Eigen::SparseMatrix<double>(h.transpose() * u));
-    k_eff = dense_columns(in.stiffness_n_per_m, vis, true);
+    k_eff = dense_block(Eigen::MatrixXd(in.stiffness_n_per_m), vis, vis);
   }
   delta = 0.5 * (delta + delta.transpose()).eval();
   hht = 0.5 * (hht + hht.transpose()).eval();

@@ -171,7 +171,7 @@ CcsFrame Ccs::apply(const Eigen::Ref<const Eigen::VectorXf>& request, Eigen::Ref
     Eigen::Index n_active = n_modes;
     const Eigen::Index n_min = std::min<Eigen::Index>(
         static_cast<Eigen::Index>(std::ceil(options_.min_modes_kept_fraction * static_cast<double>(n_modes))), n_modes);
-    if (n_min > 0) {  // kept to fall back on scaling the whole request
+    if (n_min > 0 && max_abs(f_) > force) {  // kept to fall back on scaling the whole request
       c_save_ = c_;
       x_save_ = x_;
       f_save_ = f_;

@@ -35,19 +35,34 @@ double median(Eigen::VectorXd v) {
   return v[v.size() / 2];
 }
 
-Json actuator_json(const sim::ValidationResult& r) {
-  Json a = Json::object();
-  if (r.actuator_force_rms_n.size() == 0) return a;
+/// Statistics over the M4 actuators of the per-actuator rms and peaks (empty result: none).
+struct ActuatorSummary {
+  double position_rms_um_median = 0, position_rms_um_max = 0, position_max_um = 0;
+  double force_rms_n_median = 0, force_rms_n_max = 0, force_max_n = 0;
+  long force_max_actuator = 0;
+};
+ActuatorSummary summarise_actuators(const sim::ValidationResult& r) {
+  ActuatorSummary a;
   Eigen::Index imax = 0;
-  r.actuator_force_max_n.maxCoeff(&imax);
-  a.set("position_rms_um_median", 1e6 * median(r.actuator_position_rms_m))
-      .set("position_rms_um_max", 1e6 * r.actuator_position_rms_m.maxCoeff())
-      .set("position_max_um", 1e6 * r.actuator_position_max_m.maxCoeff());
-  a.set("force_rms_n_median", median(r.actuator_force_rms_n))
-      .set("force_rms_n_max", r.actuator_force_rms_n.maxCoeff())
-      .set("force_max_n", r.actuator_force_max_n.maxCoeff())
-      .set("force_max_actuator", static_cast<long>(imax));
+  a.force_max_n = r.actuator_force_max_n.maxCoeff(&imax);
+  a.force_max_actuator = static_cast<long>(imax);
+  a.position_rms_um_median = 1e6 * median(r.actuator_position_rms_m);
+  a.position_rms_um_max = 1e6 * r.actuator_position_rms_m.maxCoeff();
+  a.position_max_um = 1e6 * r.actuator_position_max_m.maxCoeff();
+  a.force_rms_n_median = median(r.actuator_force_rms_n);
+  a.force_rms_n_max = r.actuator_force_rms_n.maxCoeff();
   return a;
+}
+
+Json actuator_json(const sim::ValidationResult& r) {
+  Json j = Json::object();
+  if (r.actuator_force_rms_n.size() == 0) return j;
+  const ActuatorSummary a = summarise_actuators(r);
+  j.set("position_rms_um_median", a.position_rms_um_median).set("position_rms_um_max", a.position_rms_um_max);
+  j.set("position_max_um", a.position_max_um).set("force_rms_n_median", a.force_rms_n_median);
+  j.set("force_rms_n_max", a.force_rms_n_max).set("force_max_n", a.force_max_n);
+  j.set("force_max_actuator", a.force_max_actuator);
+  return j;
 }
 
 }  // namespace
@@ -165,14 +180,11 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
      << line("max_force_n", r.ccs.max_force_n) << line("max_requested_force_n", r.ccs.max_requested_force_n)
      << line("max_gap_um", r.ccs.max_gap_m * 1e6) << line("max_speed_m_per_s", r.ccs.max_speed_m_per_s) << "\n";
   if (r.actuator_force_rms_n.size() > 0) {
-    Eigen::Index imax = 0;
-    r.actuator_force_max_n.maxCoeff(&imax);
-    os << "M4 actuators (applied commands)\n"
-       << line("position_rms_um median", 1e6 * median(r.actuator_position_rms_m))
-       << line("position_rms_um max", 1e6 * r.actuator_position_rms_m.maxCoeff())
-       << line("force_rms_n median", median(r.actuator_force_rms_n))
-       << line("force_rms_n max", r.actuator_force_rms_n.maxCoeff())
-       << line("force_max_n (actuator " + std::to_string(imax) + ")", r.actuator_force_max_n.maxCoeff()) << "\n";
+    const ActuatorSummary a = summarise_actuators(r);
+    os << "M4 actuators (applied commands)\n" << line("position_rms_um median", a.position_rms_um_median)
+       << line("position_rms_um max", a.position_rms_um_max) << line("force_rms_n median", a.force_rms_n_median)
+       << line("force_rms_n max", a.force_rms_n_max)
+       << line("force_max_n (actuator " + std::to_string(a.force_max_actuator) + ")", a.force_max_n) << "\n";
   }
   os << "verdict: " << (r.passed ? "PASSED" : "FAILED") << "\n";
   for (const auto& f : r.failures) os << "  " << f << "\n";

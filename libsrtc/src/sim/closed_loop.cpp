@@ -128,10 +128,8 @@ ClosedLoop::ClosedLoop(LoopInputs inputs)
   wfs_res_ = turb_;
   sci_res_ = turb_;
   x_ = Eigen::VectorXf::Zero(in_.m2c.rows());
-  // Delay line of applied shapes, the same n + f split as the controller's (controller.hpp).
-  delay_whole_ = static_cast<int>(std::floor(in_.controller.delay_frames));
-  delay_fraction_ = static_cast<float>(in_.controller.delay_frames - delay_whole_);
-  shape_line_.assign(static_cast<std::size_t>(delay_whole_ + 2), Eigen::VectorXf::Zero(in_.m2c.rows()));
+  // Delay line of applied shapes, with the controller's n + f split (controller.hpp).
+  shape_line_.assign(static_cast<std::size_t>(controller_.delay_whole() + 2), Eigen::VectorXf::Zero(in_.m2c.rows()));
   shape_head_ = 0;
   opd_m4_ = Eigen::VectorXf::Zero(np);
   r_f_ = Eigen::VectorXf::Zero(np);
@@ -160,10 +158,11 @@ void ClosedLoop::step() {
   // M4 surface x = m2c y_{k-1} = (1 - f) m2c a_{k-1-n} + f m2c a_{k-2-n} from the applied shapes,
   // and its OPD c2p x (float).
   {
-    const int size = static_cast<int>(shape_line_.size());
-    const auto& s0 = shape_line_[static_cast<std::size_t>(((shape_head_ - delay_whole_) % size + size) % size)];
-    const auto& s1 = shape_line_[static_cast<std::size_t>(((shape_head_ - delay_whole_ - 1) % size + size) % size)];
-    x_ = (1.0f - delay_fraction_) * s0 + delay_fraction_ * s1;
+    const int size = static_cast<int>(shape_line_.size()), n = controller_.delay_whole();
+    const float f = controller_.delay_fraction();
+    const auto& s0 = shape_line_[static_cast<std::size_t>(((shape_head_ - n) % size + size) % size)];
+    const auto& s1 = shape_line_[static_cast<std::size_t>(((shape_head_ - n - 1) % size + size) % size)];
+    x_ = (1.0f - f) * s0 + f * s1;
   }
   opd_m4_.noalias() = c2p_ * x_;
   Eigen::Map<Eigen::ArrayXd> res(wfs_res_.data(), np);

@@ -138,7 +138,6 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   long modal_frames = 0;
   const Eigen::Index n_act = loop.n_actuators();
   Eigen::ArrayXd x2 = Eigen::ArrayXd::Zero(n_act), xmax = x2, f2 = x2, fmax = x2;
-  Eigen::ArrayXd a2 = Eigen::ArrayXd::Zero(loop.n_modes());
   long actuator_frames = 0;
   r.ccs_modes_cut_t.reserve(static_cast<std::size_t>(measured));
   r.ccs_requested_force_n_t.reserve(static_cast<std::size_t>(measured));
@@ -165,8 +164,6 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
       f2[i] += fi * fi;
       fmax[i] = std::max(fmax[i], std::abs(fi));
     }
-    const Eigen::VectorXf& a = ccs.last_applied();
-    for (Eigen::Index m = 0; m < a.size(); ++m) a2[m] += double(a[m]) * a[m];
     ++actuator_frames;
   });
 
@@ -194,7 +191,6 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
     r.actuator_position_max_m = xmax.matrix();
     r.actuator_force_rms_n = (f2 / nf).sqrt().matrix();
     r.actuator_force_max_n = fmax.matrix();
-    r.modal_command_rms = (a2 / nf).sqrt().matrix();
   }
   r.metrics = metrics.summary();
   apply_thresholds(options.thresholds, r);

@@ -92,6 +92,9 @@ class ModalController {
   /// The integrator state a_k (echo, or request without anti-windup).
   const Eigen::VectorXf& state() const noexcept { return state_; }
   long frame() const noexcept { return frame_; }
+  /// The delay split d = n + f of delay_frames (n whole frames, 0 <= f < 1).
+  int delay_whole() const noexcept { return delay_whole_; }
+  float delay_fraction() const noexcept { return delay_fraction_; }
 
  private:
   void update_mirror() noexcept;

@@ -237,8 +237,7 @@ class ClosedLoop {
   // Work buffers.
   geometry::Map turb_, wfs_res_, sci_res_;
   std::vector<Eigen::VectorXf> shape_line_;  // applied shapes m2c a_k ... a_{k-n-1} (ring)
-  int shape_head_ = 0, delay_whole_ = 1;
-  float delay_fraction_ = 0.1f;
+  int shape_head_ = 0;
   Eigen::VectorXf x_, opd_m4_, signals_, error_, applied_, zero_modes_, u_, modal_, r_f_;
   control::CcsFrame ccs_frame_;
   std::mt19937_64 rng_;

@@ -53,7 +53,6 @@ struct ValidationResult {
   Eigen::VectorXd actuator_position_max_m;  ///< max over frames of |x_i| [m] (n_act).
   Eigen::VectorXd actuator_force_rms_n;     ///< rms over frames of f_i = (K x)_i [N] (n_act).
   Eigen::VectorXd actuator_force_max_n;     ///< max over frames of |f_i| [N] (n_act).
-  Eigen::VectorXd modal_command_rms;        ///< rms over frames of each applied modal command (n_modes).
 
   // ---- Verdict
   bool passed = true;
