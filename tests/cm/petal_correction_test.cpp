@@ -187,7 +187,10 @@ TEST_P(PetalCorrectionModes, EnvelopeCmSeesPetalPistonsOnlyWithTheCorrection) {
 }
 
 INSTANTIATE_TEST_SUITE_P(PistonAndTipTilt, PetalCorrectionModes,
-                         ::testing::Values(PetalModes::kPiston, PetalModes::kPistonTipTilt));
+                         ::testing::Values(PetalModes::kPiston, PetalModes::kPistonTipTilt),
+                         [](const ::testing::TestParamInfo<PetalModes>& info) {
+                           return std::string(fitting::to_string(info.param));
+                         });
 
 TEST(PetalCorrection, ModelRefusesNone) {
   EXPECT_THROW(PetalModel(geometry::PupilOptions{}, wfs::PyramidOptions{}, wfs::BoolMap(), 50e-9, PetalModes::kNone),
