@@ -29,3 +29,15 @@ find_package(yaml-cpp REQUIRED)
 find_package(CLI11 CONFIG QUIET)
 find_path(CLI11_INCLUDE_DIR NAMES CLI/CLI.hpp REQUIRED)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot-c++)
+
+# Open MPI (optional, libopenmpi-dev): the distributed angle-table build and sweeps
+# (srtc/parallel/ranks.hpp). Without it srtc runs serially; SRTC_WITH_MPI=OFF forces that.
+option(SRTC_WITH_MPI "Build the MPI layer when Open MPI is found" ON)
+set(SRTC_HAVE_MPI OFF)
+if(SRTC_WITH_MPI)
+  find_package(MPI COMPONENTS C QUIET)
+  if(MPI_C_FOUND)
+    set(SRTC_HAVE_MPI ON)
+  endif()
+endif()
+message(STATUS "srtc: MPI layer ${SRTC_HAVE_MPI}")

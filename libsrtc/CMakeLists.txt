@@ -23,6 +23,13 @@ srtc_add_module(control DEPS metrics)
 srtc_add_module(sim DEPS control)
 srtc_add_module(io DEPS sim
   PRIVATE_LIBS HDF5::HDF5 PkgConfig::CFITSIO yaml-cpp PkgConfig::PLPLOT plplot)  # plplot: the C API (plplot-c++ links only the C++ wrapper)
+# The one MPI layer (ranks of a distributed run); serial when srtc is built without Open MPI.
+if(SRTC_HAVE_MPI)
+  srtc_add_module(parallel DEPS core PRIVATE_LIBS MPI::MPI_C)
+  target_compile_definitions(srtc_parallel PRIVATE SRTC_HAVE_MPI)
+else()
+  srtc_add_module(parallel DEPS core)
+endif()
 
 # Every module, for the tools and tests.
 add_library(srtc INTERFACE)

@@ -15,6 +15,8 @@
 #include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/cm/cm_updater.hpp"
 #include "srtc/cm/petal_correction.hpp"
+#include "srtc/cm/table_reconstructor.hpp"
+#include "srtc/core/timer.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/dm/m4.hpp"
 #include "srtc/geometry/pupil.hpp"
@@ -35,6 +37,7 @@ struct CmArgs {
   std::string config_path, calibration_dir, out, rotation = "0";
   std::optional<double> shift_x_m, shift_y_m, magnification, magnification_x, magnification_y, rotation_misreg_deg;
   bool zonal = false;
+  bool nearest_first = false;  ///< Angle tables: write the nearest entry's CM first (fallback).
   std::string fitting_mode;
 };
 
@@ -130,12 +133,49 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   cm::CmUpdater updater(cal, cm::make_angle_model(m4, pupil0, cal.pupil_grid), fo);
   if (fo.petal_correction != fitting::PetalModes::kNone && cal.calibration_pupil == "envelope")
     enable_petal_correction(config, pupil0_options, cal, extras, updater);
+  // Angle-table calibrations: the reconstructor is solved per angle from the interpolated IM.
+  std::unique_ptr<cm::TableReconstructor> table;
+  if (cal.calibration_pupil == "table") {
+    auto tb = std::make_shared<const cm::AngleTable>(io::angle_table(args.calibration_dir, cal, extras));
+    const std::string dir = args.calibration_dir;
+    table = std::make_unique<cm::TableReconstructor>(tb, [tb, dir](int i) {
+      return io::read_table_entry(dir, tb->angles_deg[i], tb->hash);
+    });
+  }
+  if (args.nearest_first && !table) throw InvalidArgument("--nearest-first: the calibration is not an angle table");
 
   std::string json = "[";
+  std::vector<std::pair<double, bool>> jobs;  // (angle, nearest-entry fallback)
   for (double deg : angles) {
+    if (args.nearest_first) jobs.emplace_back(deg, true);
+    jobs.emplace_back(deg, false);
+  }
+  for (const auto& [deg, nearest_only] : jobs) {
+    cm::TableUse use;
+    double t_table = 0.0;
+    if (table) {
+      Timer tt;
+      const cm::TableReconstruction tr = table->at(base_deg + deg, nearest_only);
+      if (!tr.report.ok()) throw NumericalError("angle-table reconstructor at " + std::to_string(deg) + " deg: " + tr.report.message);
+      updater.set_reconstructor(tr.s2v);
+      use = tr.use;
+      t_table = tt.elapsed_s();
+    }
     cm::CommandMatrix cm = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
     cm.rotation_deg = deg;
-    const std::string path = output_path(args.out, deg, angles.size() > 1);
+    if (table) {
+      cm.table_hash = table->table().hash;
+      cm.table_lo_deg = use.lo_deg;
+      cm.table_hi_deg = use.hi_deg;
+      cm.table_weight = use.weight;
+      cm.table_domain_deg = use.domain_angle_deg;
+      cm.table_mirrored = use.mirrored;
+    }
+    std::string path = output_path(args.out, deg, angles.size() > 1);
+    if (nearest_only) {
+      const fs::path p(path);
+      path = (p.parent_path() / (p.stem().string() + "_nearest" + p.extension().string())).string();
+    }
     // Written atomically into the folder of --out, created (only now, after every check) when missing.
     if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) fs::create_directories(parent);
     io::write_cm(path, cm, cal.m2c,
@@ -146,7 +186,12 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     if (global.json) {
       if (json.size() > 1) json += ", ";
       std::ostringstream os;
-      os << "{\"file\": \"" << cli::json_escape(path) << "\", \"rotation_deg\": " << deg << ", \"rows\": " << cm.rows()
+      os << "{\"file\": \"" << cli::json_escape(path) << "\", \"rotation_deg\": " << deg << ", \"rows\": " << cm.rows();
+      if (table)
+        os << ", \"table_lo_deg\": " << use.lo_deg << ", \"table_hi_deg\": " << use.hi_deg << ", \"table_weight\": "
+           << use.weight << ", \"table_mirrored\": " << (use.mirrored ? "true" : "false")
+           << ", \"nearest_entry_only\": " << (nearest_only ? "true" : "false") << ", \"time_table_s\": " << t_table;
+      os
          << ", \"petal_correction\": \"" << (updater.petal_correction() ? fitting::to_string(fo.petal_correction) : "none") << "\""
          << ", \"time_petal_s\": " << tm.petal_s
          << ", \"n_signals\": " << cm.n_signals() << ", \"fitting_mode\": \"" << cm.fitting_mode
@@ -157,7 +202,12 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       std::cout << path << ": " << cm::to_string(cm.kind) << " CM " << cm.rows() << " x " << cm.n_signals()
                 << " at " << deg << " deg (" << cm.fitting_mode << " fit) in " << tm.total_s << " s (projector "
                 << tm.projector_s << ", P s2v " << tm.sparse_s << ", gemm " << tm.gemm_s
-                << (updater.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")\n";
+                << (updater.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")";
+      if (table)
+        std::cout << "; table reconstructor " << t_table << " s from entries " << use.lo_deg << "/" << use.hi_deg
+                  << " deg, weight " << use.weight << (use.mirrored ? ", mirrored" : "")
+                  << (nearest_only ? " (nearest entry: fallback)" : "");
+      std::cout << "\n";
     }
   }
   if (global.json) std::cout << json << "]\n";
@@ -179,6 +229,8 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--magnification-y", args->magnification_y, "M4 magnification along y");
   cmd->add_option("--rotation-misreg-deg", args->rotation_misreg_deg, "M4 mis-registration rotation [deg]");
   cmd->add_flag("--zonal", args->zonal, "Write the zonal CM s2c = m2c s2m instead of s2m");
+  cmd->add_flag("--nearest-first", args->nearest_first,
+                "Angle tables: first write the CM of the nearest entry (FILE_nearest.EXT, no interpolation) as a fallback");
   cmd->add_option("--fitting-mode", args->fitting_mode, "fast (reuse G) or exact (recompute G for the mis-registration)");
   cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_cm(*args, global); }); });
 });

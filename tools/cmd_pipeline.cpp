@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "cli_common.hpp"
+#include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/json.hpp"
@@ -79,6 +80,8 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
   };
   std::vector<std::string> common;
   if (global.progress) common.push_back("--progress");
+  // An angle-table calibration computes its own IMs (one per entry, resumable): no imat stage.
+  const bool table = config.calibration.pupil == srtc::calibration::CalibrationPupil::kTable;
   std::vector<Stage> stages = {
       {"geometry", {"geometry", args.config_path, "--out", (root / "geometry").string()}},
       {"imat", {"imat", args.config_path, "--out", root.string()}},
@@ -97,6 +100,10 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
       v.argv.push_back(std::to_string(args.frames));
     }
     stages.push_back(v);
+  }
+  if (table) {
+    stages.erase(stages.begin() + 1);  // imat
+    stages[1].argv.resize(4);          // calibrate CONFIG --out DIR (no --imat-cache)
   }
   fs::create_directories(root / "cm");
 

@@ -4,6 +4,7 @@
 #include "cli_common.hpp"
 #include "srtc/core/version.hpp"
 #include "srtc/linalg/blas.hpp"
+#include "srtc/parallel/ranks.hpp"
 
 namespace {
 srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
@@ -16,9 +17,11 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
         std::cout << "{\"version\": \"" << srtc::version() << "\", \"git_revision\": \"" << srtc::git_revision()
                   << "\", \"blas_kernel\": \"" << info.kernel << "\", \"cpu\": \"" << info.cpu
                   << "\", \"blas_threads\": " << info.n_threads << ", \"kernel_verified\": " << (ok ? "true" : "false")
-                  << "}\n";
+                  << ", \"mpi\": " << (srtc::parallel::Ranks::built_with_mpi() ? "true" : "false") << "}\n";
       } else {
-        std::cout << srtc::cli::version_text() << "\n";
+        std::cout << srtc::cli::version_text() << "\n"
+                  << "MPI: " << (srtc::parallel::Ranks::built_with_mpi() ? "yes (Open MPI; mpirun -np N spreads angle-table builds)" : "no (serial only)")
+                  << "\n";
       }
       return ok ? 0 : srtc::cli::kExitNumerical;
     });

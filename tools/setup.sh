@@ -11,6 +11,7 @@ SRTC_PACKAGES=(
   libeigen3-dev libsuitesparse-dev liblapacke-dev libopenblas-dev libopenblas0-pthread
   libhdf5-dev libcli11-dev libfftw3-dev libcfitsio-dev libyaml-cpp-dev
   libgtest-dev libgmock-dev libbenchmark-dev libplplot-dev plplot-driver-cairo
+  libopenmpi-dev openmpi-bin
 )
 
 srtc_install_packages() {

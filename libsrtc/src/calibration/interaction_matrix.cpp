@@ -11,6 +11,7 @@
 #include <mutex>
 #include <thread>
 
+#include "srtc/calibration/angle_table.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/core/units.hpp"
@@ -21,7 +22,8 @@ namespace {
 
 constexpr EnumName<ImMethod> kMethodNames[] = {{ImMethod::kFast, "fast"}, {ImMethod::kBrute, "brute"}};
 constexpr EnumName<CalibrationPupil> kPupilNames[] = {{CalibrationPupil::kEnvelope, "envelope"},
-                                                      {CalibrationPupil::kActual, "actual"}};
+                                                      {CalibrationPupil::kActual, "actual"},
+                                                      {CalibrationPupil::kTable, "table"}};
 constexpr int kFaces = 4;
 /// Two influence functions share a template when their values agree to this (they are computed by
 /// the same bilinear formula, so they agree to rounding).
@@ -368,6 +370,12 @@ std::vector<std::string_view> enum_names(CalibrationPupil) { return enum_names_o
 
 geometry::Map calibration_pupil(const geometry::PupilOptions& pupil, const geometry::WfsGrid& grid,
                                 const ImOptions& options) {
+  if (options.pupil == CalibrationPupil::kTable) {
+    geometry::PupilOptions pupil0 = pupil;
+    pupil0.rotation_deg = 0.0;
+    const geometry::SquareGrid g = grid.pupil_grid();
+    return table_union_pupil(pupil0, g, detect_symmetry(pupil0, g, {}));
+  }
   const geometry::ElPupil el = geometry::ElPupil(pupil).rotated(options.rotation_deg);
   return options.pupil == CalibrationPupil::kEnvelope ? el.sample_envelope(grid.pupil_grid())
                                                        : el.sample(grid.pupil_grid());

@@ -1,9 +1,12 @@
 // Calibration directories and CM files (srtc/io/calibration_files.hpp).
 #include "srtc/io/calibration_files.hpp"
 
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/problems.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
@@ -27,6 +30,14 @@ void cm_attributes(Hdf5Writer& w, const cm::CommandMatrix& cm) {
   w.set_attribute("/", "n_modes", static_cast<std::int64_t>(cm.n_modes));
   w.set_attribute("/", "fitting_mode", cm.fitting_mode);
   w.set_attribute("/", "calibration_pupil", cm.calibration_pupil);
+  if (!cm.table_hash.empty()) {
+    w.set_attribute("/", "table_hash", cm.table_hash);
+    w.set_attribute("/", "table_lo_deg", cm.table_lo_deg);
+    w.set_attribute("/", "table_hi_deg", cm.table_hi_deg);
+    w.set_attribute("/", "table_weight", cm.table_weight);
+    w.set_attribute("/", "table_domain_deg", cm.table_domain_deg);
+    w.set_attribute("/", "table_mirrored", static_cast<std::int64_t>(cm.table_mirrored));
+  }
 }
 
 FitsHeader cm_header(const cm::CommandMatrix& cm, const Provenance& provenance) {
@@ -45,6 +56,14 @@ FitsHeader cm_header(const cm::CommandMatrix& cm, const Provenance& provenance) 
   h.set("SRTCVER", cm.srtc_version, "srtc version that computed the CM");
   h.set("FITMODE", cm.fitting_mode, "fast or exact mis-registration fitting");
   h.set("CALPUPIL", cm.calibration_pupil, "pupil of the interaction matrix");
+  if (!cm.table_hash.empty()) {
+    h.set("TBLHASH", cm.table_hash, "angle table the reconstructor was interpolated from");
+    h.set("TBLLO", cm.table_lo_deg, "[deg] lower bracketing table entry (domain angle)");
+    h.set("TBLHI", cm.table_hi_deg, "[deg] upper bracketing table entry (domain angle)");
+    h.set("TBLW", cm.table_weight, "IM = (1 - TBLW) E(TBLLO) + TBLW E(TBLHI)");
+    h.set("TBLDOM", cm.table_domain_deg, "[deg] CM angle mapped into the table domain");
+    h.set("TBLMIR", static_cast<int>(cm.table_mirrored), "1: mirrored entries (y -> -y) were used");
+  }
   return h;
 }
 
@@ -60,6 +79,96 @@ std::string calibration_hash(const Config& config) {
   c.fitting.projector_drop_tolerance = defaults.projector_drop_tolerance;
   c.fitting.petal_correction = defaults.petal_correction;
   return section_hash(c, {"pupil", "wfs", "vdm", "m4", "reconstruction", "basis", "calibration", "fitting", "atmosphere"});
+}
+
+cm::AngleTable angle_table(const std::string& dir, const cm::Calibration& cal, const CalibrationExtras& extras) {
+  const std::string path = (fs::path(dir) / kCalibrationFile).string();
+  if (!extras.table || !extras.valid_subapertures)
+    throw IoError(expected_got(path, "an angle-table calibration (srtc calibrate --angle-table)",
+                               "calibration pupil '" + cal.calibration_pupil + "' without a table"));
+  const auto& t = *extras.table;
+  cm::AngleTable out;
+  out.angles_deg = t.angles_deg;
+  out.symmetry.period_deg = t.period_deg;
+  out.symmetry.mirror = t.mirror;
+  out.symmetry.message = t.symmetry_message;
+  out.prior_inverse = t.prior_inverse;
+  out.alpha = cal.alpha;
+  out.hash = t.hash;
+  wfs::SignalType signal = wfs::SignalType::kSlopes;
+  if (!wfs::parse(t.signal, signal)) throw IoError(path + ": unknown table_signal '" + t.signal + "'");
+  if (t.mirror) {
+    try {
+      out.mirror = calibration::make_mirror_map(extras.valid_subapertures->array() > 0.5, signal, t.vdm_grid_indices,
+                                                t.vdm_n_side);
+    } catch (const Error& e) {
+      throw IoError(path + ": angle table marked mirror-symmetric but " + e.what());
+    }
+  }
+  return out;
+}
+
+std::string table_entry_path(const std::string& dir, double angle_deg) {
+  char name[64];
+  std::snprintf(name, sizeof name, "entry_%09.5f.h5", angle_deg);
+  return (fs::path(dir) / "table" / name).string();
+}
+
+void write_table_entry(const std::string& dir, const calibration::TableEntry& e, const std::string& table_hash,
+                       const Provenance& provenance) {
+  if (!e.v2s.allFinite() || !e.noise_variance.allFinite() || !e.reference.allFinite())
+    throw NumericalError("table entry at " + value_text(e.angle_deg) + " deg: a NaN or Inf in v2s, noise or reference");
+  const std::string path = table_entry_path(dir, e.angle_deg);
+  std::error_code ec;
+  fs::create_directories(fs::path(path).parent_path(), ec);
+  if (ec) throw IoError("cannot create table folder " + fs::path(path).parent_path().string() + ": " + ec.message());
+  Hdf5Writer w(path);
+  w.write("v2s", Eigen::MatrixXf(e.v2s.cast<float>()));
+  w.write("noise_variance", e.noise_variance);
+  w.write("reference", e.reference);
+  w.set_provenance(provenance);
+  w.set_attribute("/", "table_hash", table_hash);
+  w.set_attribute("/", "angle_deg", e.angle_deg);
+  w.set_attribute("/", "im_method", e.report.method);
+  w.set_attribute("/", "time_s", e.report.wall_time_s);
+  w.commit();
+}
+
+bool table_entry_done(const std::string& dir, double angle_deg, const std::string& table_hash) {
+  const std::string path = table_entry_path(dir, angle_deg);
+  if (!fs::exists(path)) return false;
+  try {
+    Hdf5Reader r(path);
+    return r.string_attribute("/", "table_hash") == table_hash &&
+           std::abs(r.double_attribute("/", "angle_deg") - angle_deg) < 1e-9 && r.has("v2s") &&
+           r.has("noise_variance") && r.has("reference");
+  } catch (const Error&) {
+    return false;  // unreadable (an interrupted write is never renamed into place, but be safe)
+  }
+}
+
+calibration::TableEntry read_table_entry(const std::string& dir, double angle_deg, const std::string& table_hash) {
+  const std::string path = table_entry_path(dir, angle_deg);
+  if (!fs::exists(path))
+    throw IoError(expected_got("angle table entry " + path, "a file", "none",
+                               "rerun srtc calibrate with the same --angle-table: it resumes and builds the missing entries"));
+  Hdf5Reader r(path);
+  const std::string h = r.string_attribute("/", "table_hash");
+  if (h != table_hash) throw IoError(expected_got(path + " table_hash", table_hash, h, "the entry belongs to another table"));
+  calibration::TableEntry e;
+  e.angle_deg = r.double_attribute("/", "angle_deg");
+  if (std::abs(e.angle_deg - angle_deg) > 1e-9)
+    throw IoError(expected_got(path + " angle_deg", value_text(angle_deg), value_text(e.angle_deg)));
+  e.v2s = r.read_matrix_f32("v2s").cast<double>();
+  e.noise_variance = r.read_vector("noise_variance");
+  e.reference = r.read_vector("reference");
+  if (e.noise_variance.size() != e.v2s.rows() || e.reference.size() != e.v2s.rows())
+    throw IoError(path + ": noise_variance / reference sizes differ from the v2s rows");
+  if (!e.v2s.allFinite() || !e.noise_variance.allFinite() || !e.reference.allFinite())
+    throw IoError(path + ": a NaN or Inf in v2s, noise_variance or reference");
+  if (!(e.noise_variance.array() > 0).all()) throw IoError(path + ": a noise variance <= 0");
+  e.report.method = r.string_attribute("/", "im_method");
+  return e;
 }
 
 std::string m2c_fits_path(const std::string& cm_fits_path) {
@@ -84,6 +193,21 @@ void write_calibration(const std::string& dir, const cm::Calibration& c, const P
   if (extras.vdm_kept) w.write("vdm_kept", *extras.vdm_kept);
   if (extras.valid_subapertures) w.write("valid_subapertures", *extras.valid_subapertures);
   if (extras.reference) w.write("reference", *extras.reference);
+  if (extras.table) {
+    const auto& t = *extras.table;
+    w.write("table_angles_deg", Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(t.angles_deg.data(), t.angles_deg.size())));
+    w.write("prior_inverse", t.prior_inverse);
+    w.write("vdm_grid_indices", t.vdm_grid_indices);
+    w.set_attribute("/", "table_vdm_n_side", static_cast<std::int64_t>(t.vdm_n_side));
+    w.set_attribute("/", "table_signal", t.signal);
+    w.set_attribute("/", "table_period_deg", t.period_deg);
+    w.set_attribute("/", "table_mirror", static_cast<std::int64_t>(t.mirror));
+    w.set_attribute("/", "table_step_deg", t.step_deg);
+    w.set_attribute("/", "table_hash", t.hash);
+    w.set_attribute("/", "table_symmetry", t.symmetry_message);
+    w.set_attribute("/", "table_im_periodic_relative", t.im_periodic_relative);
+    w.set_attribute("/", "table_im_mirror_relative", t.im_mirror_relative);
+  }
   w.set_provenance(provenance);
   w.set_attribute("/", "alpha", c.alpha);
   w.set_attribute("/", "alpha_f", c.fitting.alpha_f);
@@ -129,6 +253,31 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
     }
     if (r.has("valid_subapertures")) extras->valid_subapertures = r.read_matrix("valid_subapertures");
     if (r.has("reference")) extras->reference = r.read_vector("reference");
+    if (r.has("table_angles_deg")) {
+      CalibrationExtras::Table t;
+      const Eigen::VectorXd a = r.read_vector("table_angles_deg");
+      t.angles_deg.assign(a.data(), a.data() + a.size());
+      t.prior_inverse = r.read_matrix("prior_inverse");
+      const Eigen::VectorXi g = r.read_vector_int("vdm_grid_indices");
+      t.vdm_grid_indices.assign(g.data(), g.data() + g.size());
+      t.vdm_n_side = static_cast<int>(r.int_attribute("/", "table_vdm_n_side"));
+      t.signal = r.string_attribute("/", "table_signal");
+      t.period_deg = r.double_attribute("/", "table_period_deg");
+      t.mirror = r.int_attribute("/", "table_mirror") != 0;
+      t.step_deg = r.double_attribute("/", "table_step_deg");
+      t.hash = r.string_attribute("/", "table_hash");
+      t.symmetry_message = r.string_attribute("/", "table_symmetry");
+      t.im_periodic_relative = r.double_attribute("/", "table_im_periodic_relative");
+      t.im_mirror_relative = r.double_attribute("/", "table_im_mirror_relative");
+      if (t.prior_inverse.rows() != c.n_vdm() || t.prior_inverse.cols() != c.n_vdm() ||
+          static_cast<Eigen::Index>(t.vdm_grid_indices.size()) != c.n_vdm() || t.angles_deg.empty() ||
+          !t.prior_inverse.allFinite())
+        throw IoError(path + ": inconsistent angle table: prior_inverse " + std::to_string(t.prior_inverse.rows()) + " x " +
+                      std::to_string(t.prior_inverse.cols()) + ", vdm_grid_indices " +
+                      std::to_string(t.vdm_grid_indices.size()) + ", expected n_vdm " + std::to_string(c.n_vdm()) +
+                      " and finite values");
+      extras->table = std::move(t);
+    }
   }
   try {
     c.check();
@@ -180,6 +329,14 @@ cm::CommandMatrix read_cm(const std::string& path) {
     cm.n_modes = static_cast<int>(r.int_attribute("/", "n_modes"));
     cm.fitting_mode = r.string_attribute("/", "fitting_mode");
     cm.calibration_pupil = r.string_attribute("/", "calibration_pupil");
+    if (r.has_attribute("/", "table_hash")) {
+      cm.table_hash = r.string_attribute("/", "table_hash");
+      cm.table_lo_deg = r.double_attribute("/", "table_lo_deg");
+      cm.table_hi_deg = r.double_attribute("/", "table_hi_deg");
+      cm.table_weight = r.double_attribute("/", "table_weight");
+      cm.table_domain_deg = r.double_attribute("/", "table_domain_deg");
+      cm.table_mirrored = r.int_attribute("/", "table_mirrored") != 0;
+    }
     const Provenance p = r.provenance();
     cm.config_hash = p.config_hash;
     cm.srtc_version = p.srtc_version;
@@ -201,6 +358,14 @@ cm::CommandMatrix read_cm(const std::string& path) {
     cm.srtc_version = h.get_string("SRTCVER");
     cm.fitting_mode = h.get_string("FITMODE");
     cm.calibration_pupil = h.get_string("CALPUPIL");
+    if (h.has("TBLHASH")) {
+      cm.table_hash = h.get_string("TBLHASH");
+      cm.table_lo_deg = h.get_double("TBLLO");
+      cm.table_hi_deg = h.get_double("TBLHI");
+      cm.table_weight = h.get_double("TBLW");
+      cm.table_domain_deg = h.get_double("TBLDOM");
+      cm.table_mirrored = h.get_int("TBLMIR") != 0;
+    }
   } else {
     throw IoError(expected_got("CM file " + path, "a .fits or .h5 extension", "'" + ext + "'"));
   }

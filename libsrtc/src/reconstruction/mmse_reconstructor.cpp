@@ -180,6 +180,29 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::V
   return out;
 }
 
+PriorInverse prior_inverse(const Eigen::MatrixX2d& vdm_positions_m, double pitch_m, PriorModel model, double r0_m,
+                           double L0_m) {
+  Timer t;
+  PriorInverse out;
+  if (model == PriorModel::kVonKarman) {
+    const Eigen::MatrixXd cv = vdm_covariance(vdm_positions_m, r0_m, L0_m);
+    linalg::DenseCholesky chol;
+    const Status st = chol.compute(cv);
+    out.rcond = chol.rcond();
+    if (st != Status::kSuccess && st != Status::kIllConditioned) {
+      out.status = Status::kNumericalIssue;
+      out.message = "Cholesky of the von Karman covariance C_v failed (coincident VDM actuators?)";
+      out.wall_time_s = t.elapsed_s();
+      return out;
+    }
+    out.inverse = chol.inverse();
+  } else {
+    out.inverse = Eigen::MatrixXd(bilaplacian_prior(vdm_positions_m, pitch_m, r0_m, L0_m, &out.scale));
+  }
+  out.wall_time_s = t.elapsed_s();
+  return out;
+}
+
 Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
                            const Eigen::MatrixX2d& vdm_positions_m, double pitch_m, const MmseOptions& options,
                            double r0_m, double L0_m) {
@@ -190,32 +213,39 @@ Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& no
   if (vdm_positions_m.rows() != v2s.cols())
     throw DimensionMismatch(expected_got("vdm_positions_m rows", std::to_string(v2s.cols()) + " (v2s columns)",
                                          std::to_string(vdm_positions_m.rows())));
-  Timer t;
-  Eigen::MatrixXd prior_inverse;
-  double rcond_prior = 0.0, scale = 0.0;
-  if (options.prior == PriorModel::kVonKarman) {
-    const Eigen::MatrixXd cv = vdm_covariance(vdm_positions_m, r0_m, L0_m);
-    linalg::DenseCholesky chol;
-    const Status st = chol.compute(cv);
-    rcond_prior = chol.rcond();
-    if (st != Status::kSuccess && st != Status::kIllConditioned) {
-      Reconstructor out;
-      out.report.status = Status::kNumericalIssue;
-      out.report.message = "Cholesky of the von Karman covariance C_v failed (coincident VDM actuators?)";
-      out.report.n_signals = v2s.rows();
-      out.report.n_vdm = v2s.cols();
-      return out;
-    }
-    prior_inverse = chol.inverse();
-  } else {
-    prior_inverse = Eigen::MatrixXd(bilaplacian_prior(vdm_positions_m, pitch_m, r0_m, L0_m, &scale));
+  const PriorInverse prior = prior_inverse(vdm_positions_m, pitch_m, options.prior, r0_m, L0_m);
+  if (!prior.ok()) {
+    Reconstructor out;
+    out.report.status = prior.status;
+    out.report.message = prior.message;
+    out.report.n_signals = v2s.rows();
+    out.report.n_vdm = v2s.cols();
+    return out;
   }
-  const double time_prior = t.elapsed_s();
-  Reconstructor out = compute_mmse_with_prior(v2s, noise_variance, prior_inverse, options.alpha, options.min_rcond);
-  out.report.time_prior_s = time_prior;
-  out.report.rcond_prior = rcond_prior;
-  out.report.prior_scale = scale;
-  out.report.wall_time_s += time_prior;
+  Reconstructor out = compute_mmse_with_prior(v2s, noise_variance, prior.inverse, options.alpha, options.min_rcond);
+  out.report.time_prior_s = prior.wall_time_s;
+  out.report.rcond_prior = prior.rcond;
+  out.report.prior_scale = prior.scale;
+  out.report.wall_time_s += prior.wall_time_s;
+  return out;
+}
+
+StaticError static_error(const Eigen::MatrixXd& s2v, const Eigen::MatrixXd& v2s, const Eigen::MatrixXd& covariance,
+                         const Eigen::VectorXd& noise_variance) {
+  const Eigen::Index n = s2v.rows(), m = s2v.cols();
+  if (v2s.rows() != m || v2s.cols() != n || covariance.rows() != n || covariance.cols() != n || noise_variance.size() != m)
+    throw DimensionMismatch(expected_got("static_error operands", "s2v n x m, v2s m x n, C_v n x n, noise m",
+                                         "s2v " + std::to_string(n) + " x " + std::to_string(m) + ", v2s " +
+                                             std::to_string(v2s.rows()) + " x " + std::to_string(v2s.cols())));
+  Eigen::MatrixXd e = -linalg::multiply(s2v, v2s);
+  e.diagonal().array() += 1.0;
+  const Eigen::MatrixXd ec = linalg::multiply(e, covariance);
+  const double model = (ec.array() * e.array()).sum();  // tr(E C E^T)
+  const double noise = (s2v.array().square().rowwise() * noise_variance.transpose().array()).sum();
+  StaticError out;
+  out.model_rms_m = std::sqrt(std::max(0.0, model) / n);
+  out.noise_rms_m = std::sqrt(std::max(0.0, noise) / n);
+  out.total_rms_m = std::sqrt(std::max(0.0, model + noise) / n);
   return out;
 }
 

@@ -9,6 +9,7 @@
 // is in signal units per metre of OPD at the actuator. Columns whose norm is below
 // norm_threshold x (median column norm) are dropped; the kept list is returned.
 #include <Eigen/Core>
+#include <cmath>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -39,6 +40,8 @@ std::vector<std::string_view> enum_names(ImMethod);
 enum class CalibrationPupil {
   kEnvelope,  ///< ElPupil::sample_envelope: no spiders, gaps or missing segments (rotation-invariant).
   kActual,    ///< ElPupil::sample of the pupil rotated by calibration.rotation_deg.
+  kTable,     ///< A table of actual-pupil IMs over the fundamental angle domain (angle_table.hpp),
+              ///< on fixed index sets: the union of the pupil envelope over all angles.
 };
 std::string_view to_string(CalibrationPupil p);
 bool parse(std::string_view text, CalibrationPupil& out);
@@ -55,6 +58,12 @@ struct ImOptions {
   double rotation_deg = 0.0;
   /// Worker threads of the fast method (0 = all cores).
   int n_threads = 0;
+  /// Angle table (pupil: table): entries at start, start + step, ..., stop [deg] in the
+  /// fundamental domain ([0, 30] deg for the symmetric ELT pupil); a negative stop means the
+  /// end of the domain.
+  double table_start_deg = 0.0;
+  double table_stop_deg = -1.0;
+  double table_step_deg = 1.0;
 
   template <class V>
   void visit_fields(V& v) {
@@ -63,10 +72,17 @@ struct ImOptions {
     v.field("pupil", pupil, "Calibration pupil: envelope (rotation-invariant) or actual.");
     v.field("rotation_deg", rotation_deg, "Extra rotation of the calibration pupil [deg, counter-clockwise].");
     v.field("n_threads", n_threads, "Worker threads of the fast method (0 = all cores).");
+    v.field("table_start_deg", table_start_deg, "Angle table (pupil: table): first entry [deg, in the fundamental domain].");
+    v.field("table_stop_deg", table_stop_deg, "Angle table: last entry [deg]; negative: the end of the fundamental domain.");
+    v.field("table_step_deg", table_step_deg, "Angle table: step between entries [deg].");
   }
   void validate(Problems& problems, const std::string& path) const {
     check_min(problems, join_path(path, "norm_threshold"), norm_threshold, 0.0);
     check_min(problems, join_path(path, "n_threads"), n_threads, 0);
+    check_range(problems, join_path(path, "table_start_deg"), table_start_deg, 0.0, 360.0);
+    if (!std::isfinite(table_stop_deg) || table_stop_deg > 360.0)
+      problems.add(join_path(path, "table_stop_deg"), value_text(table_stop_deg), "must be finite and <= 360 (negative: end of the domain)");
+    check_range(problems, join_path(path, "table_step_deg"), table_step_deg, 1e-3, 60.0);
   }
 };
 

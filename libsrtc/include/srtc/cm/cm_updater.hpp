@@ -88,6 +88,10 @@ class CmUpdater {
   /// n_vdm). Throws DimensionMismatch.
   void set_petal_correction(std::shared_ptr<const PetalModel> model, const Eigen::MatrixXd& v2s, PetalPrior prior);
   bool petal_correction() const { return petal_model_ != nullptr; }
+  /// Replaces the reconstructor used by the next updates (an angle table's s2v at the CM's
+  /// angle, table_reconstructor.hpp): n_vdm x n_signals as the calibration's. Throws
+  /// DimensionMismatch or InvalidArgument (a non-finite entry).
+  void set_reconstructor(const Eigen::MatrixXd& s2v);
 
   const UpdateTiming& last_timing() const { return timing_; }
   const Calibration& calibration() const { return cal_; }

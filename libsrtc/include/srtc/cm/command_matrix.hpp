@@ -33,6 +33,13 @@ struct CommandMatrix {
   std::string calibration_pupil = "envelope";  ///< Pupil of the IM: "envelope" or "actual".
   std::string config_hash;                     ///< Hash of the configuration of the calibration.
   std::string srtc_version;                    ///< srtc version that computed it.
+  /// Angle-table CMs (calibration_pupil "table"): the table and the entries whose interpolated IM
+  /// made the reconstructor; table_hash is empty for other CMs.
+  std::string table_hash;
+  double table_lo_deg = 0.0, table_hi_deg = 0.0;  ///< Bracketing entries (domain angles) [deg].
+  double table_weight = 0.0;                      ///< IM = (1 - w) E(lo) + w E(hi).
+  double table_domain_deg = 0.0;                  ///< The CM angle mapped into the domain [deg].
+  bool table_mirrored = false;                    ///< The mirrored entries were used.
 
   Eigen::Index rows() const { return data.rows(); }
   Eigen::Index n_signals() const { return data.cols(); }

@@ -30,7 +30,9 @@
 #include <string>
 #include <vector>
 
+#include "srtc/calibration/angle_table.hpp"
 #include "srtc/cm/cm_updater.hpp"
+#include "srtc/cm/table_reconstructor.hpp"
 #include "srtc/cm/command_matrix.hpp"
 #include "srtc/io/provenance.hpp"
 
@@ -42,6 +44,23 @@ struct CalibrationExtras {
   std::optional<std::vector<int>> vdm_kept;           ///< Kept VDM actuators (indices into valid ones).
   std::optional<Eigen::MatrixXd> valid_subapertures;  ///< 0/1 map of valid subapertures.
   std::optional<Eigen::VectorXd> reference;           ///< Reference (flat-wavefront) signals.
+  /// Angle-table calibrations (calibration_pupil "table", libsrtc/doc/angle_table.md): the
+  /// entries' domain angles, the prior C_v^-1 of the table's VDM set, the grid indices of its
+  /// columns, and what the symmetry check found.
+  struct Table {
+    std::vector<double> angles_deg;
+    Eigen::MatrixXd prior_inverse;
+    std::vector<int> vdm_grid_indices;
+    int vdm_n_side = 0;
+    std::string signal = "slopes";  ///< wfs.signal of the table (mirror map).
+    double period_deg = 360.0;
+    bool mirror = false;
+    double step_deg = 0.0;
+    std::string hash;
+    std::string symmetry_message;
+    double im_periodic_relative = -1.0, im_mirror_relative = -1.0;  ///< check_im_symmetry (-1: not run).
+  };
+  std::optional<Table> table;
 };
 
 struct Config;
@@ -71,6 +90,22 @@ void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen:
               const Provenance& provenance);
 /// Reads a CM written by write_cm (data and every provenance field).
 cm::CommandMatrix read_cm(const std::string& path);
+/// The angle table of a table calibration from what read_calibration returned (the entries are
+/// read on demand by read_table_entry). Throws IoError naming DIR when it holds no table.
+cm::AngleTable angle_table(const std::string& dir, const cm::Calibration& calibration, const CalibrationExtras& extras);
+/// Folder of the entries of a table calibration, and the file of the entry at angle_deg.
+std::string table_entry_path(const std::string& dir, double angle_deg);
+/// Writes one entry atomically (v2s as float32, noise variance and reference as float64) with
+/// the table hash and its angle; provenance as for the calibration.
+void write_table_entry(const std::string& dir, const calibration::TableEntry& entry, const std::string& table_hash,
+                       const Provenance& provenance);
+/// True when the entry's file exists, is readable and carries table_hash and angle_deg (a
+/// resumed build skips it).
+bool table_entry_done(const std::string& dir, double angle_deg, const std::string& table_hash);
+/// Reads the entry at angle_deg; IoError naming the file when it is missing, of another table or
+/// another angle, or when a matrix is not finite.
+calibration::TableEntry read_table_entry(const std::string& dir, double angle_deg, const std::string& table_hash);
+
 /// "<dir>/<stem>_m2c.fits" for a FITS CM path.
 std::string m2c_fits_path(const std::string& cm_fits_path);
 

@@ -88,6 +88,16 @@ Eigen::MatrixXd vdm_covariance(const Eigen::MatrixX2d& positions_m, double r0_m,
 Eigen::SparseMatrix<double> bilaplacian_prior(const Eigen::MatrixX2d& positions_m, double pitch_m, double r0_m,
                                               double L0_m, double* scale_out = nullptr);
 
+/// The prior inverse C_v^-1 of the VDM coefficients (n x n, 1/m^2 of OPD): the inverse of
+/// vdm_covariance by Cholesky (von Karman; rcond of C_v reported) or the dense bi-Laplacian
+/// (scale reported). Computed once per VDM set; an angle table reuses it for every angle.
+struct PriorInverse : Report {
+  Eigen::MatrixXd inverse;
+  double rcond = 0.0;  ///< Reciprocal condition number of C_v (von Karman only).
+  double scale = 0.0;  ///< Bi-Laplacian scale s (bi-Laplacian only).
+};
+PriorInverse prior_inverse(const Eigen::MatrixX2d& vdm_positions_m, double pitch_m, PriorModel model, double r0_m,
+                           double L0_m);
 /// The MMSE reconstructor (formula at the top of this file).
 ///   v2s             n_signals x n_vdm
 ///   noise_variance  n_signals, diagonal of C_n (> 0)
@@ -104,6 +114,18 @@ Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& no
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
                                       const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12);
 
+/// The static error of a reconstructor R (n_vdm x n_signals) on a sensor G (n_signals x n_vdm)
+/// for coefficients of covariance C_v (m^2 of OPD) and noise of covariance diag(noise_variance):
+///   E|v - R (G v + n)|^2 = tr((I - R G) C_v (I - R G)^T) + tr(R C_n R^T)
+/// per coefficient, as an rms [m of OPD]. It is the quantity the MMSE R of G minimises (for
+/// alpha = 1); an angle table compares an interpolated R with the exact one on the exact G.
+struct StaticError {
+  double model_rms_m = 0.0;  ///< sqrt(tr((I - R G) C_v (I - R G)^T) / n_vdm).
+  double noise_rms_m = 0.0;  ///< sqrt(tr(R C_n R^T) / n_vdm).
+  double total_rms_m = 0.0;
+};
+StaticError static_error(const Eigen::MatrixXd& s2v, const Eigen::MatrixXd& v2s, const Eigen::MatrixXd& covariance,
+                         const Eigen::VectorXd& noise_variance);
 /// Weighted least squares, the reference for the tests: s2v = (v2s^T C_n^-1 v2s)^+ v2s^T C_n^-1,
 /// with the pseudo-inverse truncated at singular values below rcond_cut times the largest (SVD of
 /// C_n^-1/2 v2s). The report's rcond is s_min^2 / s_max^2 of the kept part.

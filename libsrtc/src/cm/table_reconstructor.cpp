@@ -1,0 +1,90 @@
+// Reconstructors from an angle table (srtc/cm/table_reconstructor.hpp).
+#include "srtc/cm/table_reconstructor.hpp"
+
+#include <algorithm>
+
+#include "srtc/core/error.hpp"
+#include "srtc/core/timer.hpp"
+
+namespace srtc::cm {
+namespace {
+constexpr std::size_t kCachedEntries = 2;
+}
+
+TableReconstructor::TableReconstructor(std::shared_ptr<const AngleTable> table, EntryLoader loader)
+    : table_(std::move(table)), loader_(std::move(loader)) {
+  if (!table_ || table_->angles_deg.empty()) throw InvalidArgument("angle table: no entries");
+  if (!loader_) throw InvalidArgument("angle table: no entry loader");
+  if (!std::is_sorted(table_->angles_deg.begin(), table_->angles_deg.end()))
+    throw InvalidArgument("angle table: the entry angles must increase");
+  if (table_->prior_inverse.rows() != table_->prior_inverse.cols())
+    throw InvalidArgument("angle table: the prior inverse must be square");
+}
+
+const calibration::TableEntry& TableReconstructor::load(int index, double* time_s) {
+  auto it = cache_.find(index);
+  if (it != cache_.end()) return it->second;
+  Timer t;
+  calibration::TableEntry e = loader_(index);
+  if (e.v2s.cols() != table_->prior_inverse.rows())
+    throw DimensionMismatch(expected_got("angle table entry " + std::to_string(index) + " v2s columns",
+                                         std::to_string(table_->prior_inverse.rows()) + " (the prior's VDM set)",
+                                         std::to_string(e.v2s.cols())));
+  if (e.noise_variance.size() != e.v2s.rows() || e.reference.size() != e.v2s.rows())
+    throw DimensionMismatch(expected_got("angle table entry " + std::to_string(index) + " noise/reference",
+                                         std::to_string(e.v2s.rows()) + " signals",
+                                         std::to_string(e.noise_variance.size()) + " / " + std::to_string(e.reference.size())));
+  if (time_s) *time_s += t.elapsed_s();
+  load_time_s_ += t.elapsed_s();
+  while (cache_.size() >= kCachedEntries) {
+    cache_.erase(order_.front());
+    order_.erase(order_.begin());
+  }
+  order_.push_back(index);
+  return cache_.emplace(index, std::move(e)).first->second;
+}
+
+calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse* use_out, bool nearest_only) {
+  const AngleTable& tb = *table_;
+  const calibration::DomainAngle d = calibration::to_domain(theta_deg, tb.symmetry);
+  calibration::Bracket b = calibration::bracket(tb.angles_deg, d.angle_deg);
+  if (nearest_only) {
+    const int k = b.weight <= 0.5 ? b.lo : b.hi;
+    b = {k, k, 0.0};
+  }
+  TableUse use{theta_deg, d.angle_deg, d.mirrored, b.lo, b.hi, tb.angles_deg[b.lo], tb.angles_deg[b.hi], b.weight,
+               nearest_only};
+  double t_load = 0.0;
+  calibration::TableEntry e;
+  if (b.lo == b.hi || b.weight == 0.0) {
+    e = load(b.lo, &t_load);
+  } else if (b.weight == 1.0) {
+    e = load(b.hi, &t_load);
+  } else {
+    const calibration::TableEntry& a = load(b.lo, &t_load);
+    const calibration::TableEntry& c = load(b.hi, &t_load);
+    e = calibration::interpolate(a, c, b.weight);
+  }
+  if (d.mirrored) e = calibration::mirrored(e, tb.mirror);
+  e.angle_deg = theta_deg;
+  if (use_out) *use_out = use;
+  return e;
+}
+
+TableReconstruction TableReconstructor::at(double theta_deg, bool nearest_only) {
+  TableReconstruction out;
+  Timer t;
+  const double load0 = load_time_s_;
+  calibration::TableEntry e = entry_at(theta_deg, &out.use, nearest_only);
+  out.time_load_s = load_time_s_ - load0;
+  out.time_interpolation_s = t.elapsed_s() - out.time_load_s;
+  reconstruction::Reconstructor rec = reconstruction::compute_mmse_with_prior(
+      e.v2s, e.noise_variance, table_->prior_inverse, table_->alpha, table_->min_rcond);
+  out.s2v = std::move(rec.s2v);
+  out.report = rec.report;
+  out.reference = std::move(e.reference);
+  out.noise_variance = std::move(e.noise_variance);
+  return out;
+}
+
+}  // namespace srtc::cm

@@ -1,0 +1,166 @@
+// `srtc calibrate --angle-table` + `srtc cm` on a table, end to end on the tiny system (16 x 16
+// subapertures): the entries and their provenance, resume, the per-angle CM (interpolated,
+// mirrored, nearest-entry fallback), refusals, and the 2-rank MPI build giving the same files.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/io/hdf5.hpp"
+
+namespace {
+namespace fs = std::filesystem;
+
+struct TinyTable {
+  fs::path dir, cfg, cal;
+  int calibrate_rc = -1;
+  std::string calibrate_output;
+  TinyTable() {
+    dir = fs::temp_directory_path() / ("srtc_cli_table_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    cfg = dir / "tiny.yaml";
+    std::ofstream(cfg) << "name: tiny\nwfs:\n  n_subapertures: 16\nm4:\n  pitch_m: 2.8125\n  actuators_per_petal: 28\n";
+    cal = dir / "table";
+    calibrate_rc = run("calibrate " + cfg.string() + " --angle-table 0:30:10 --out " + cal.string());
+    calibrate_output = output();
+  }
+  ~TinyTable() { fs::remove_all(dir); }
+  int run(const std::string& args, const std::string& prefix = "") const {
+    const std::string cmd =
+        prefix + std::string(SRTC_CLI) + " " + args + " > " + (dir / "out.txt").string() + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  }
+  std::string output() const {
+    std::ifstream f(dir / "out.txt");
+    std::stringstream s;
+    s << f.rdbuf();
+    return s.str();
+  }
+};
+const TinyTable& tiny() {
+  static TinyTable t;
+  return t;
+}
+
+TEST(CliTable, BuildsEveryEntryWithItsProvenance) {
+  const TinyTable& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.calibrate_output;
+  srtc::io::CalibrationExtras extras;
+  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
+  EXPECT_EQ(cal.calibration_pupil, "table");
+  ASSERT_TRUE(extras.table);
+  EXPECT_EQ(extras.table->angles_deg, (std::vector<double>{0, 10, 20, 30}));
+  EXPECT_EQ(extras.table->period_deg, 60.0);
+  EXPECT_TRUE(extras.table->mirror);
+  EXPECT_GE(extras.table->im_periodic_relative, 0.0);
+  EXPECT_LT(extras.table->im_periodic_relative, 1e-10);
+  EXPECT_LT(extras.table->im_mirror_relative, 1e-5);
+  for (double a : extras.table->angles_deg) {
+    EXPECT_TRUE(srtc::io::table_entry_done(t.cal.string(), a, extras.table->hash)) << a;
+    const srtc::calibration::TableEntry e = srtc::io::read_table_entry(t.cal.string(), a, extras.table->hash);
+    EXPECT_EQ(e.v2s.rows(), cal.n_signals());
+    EXPECT_EQ(e.v2s.cols(), cal.n_vdm());
+  }
+  EXPECT_THROW(srtc::io::read_table_entry(t.cal.string(), 10.0, "another"), srtc::IoError);
+  // No temporary file left behind.
+  for (const auto& f : fs::directory_iterator(t.cal / "table")) EXPECT_EQ(f.path().extension(), ".h5") << f.path();
+}
+
+TEST(CliTable, ResumesAndRebuildsOnlyMissingEntries) {
+  const TinyTable& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const fs::path copy = t.dir / "resume";
+  fs::copy(t.cal, copy, fs::copy_options::recursive);
+  fs::remove(srtc::io::table_entry_path(copy.string(), 20.0));
+  const auto before = fs::last_write_time(srtc::io::table_entry_path(copy.string(), 10.0));
+  ASSERT_EQ(t.run("--json calibrate " + t.cfg.string() + " --angle-table 0:30:10 --out " + copy.string()), 0) << t.output();
+  EXPECT_NE(t.output().find("\"entries_built_rank0\": 1"), std::string::npos) << t.output();
+  EXPECT_NE(t.output().find("\"entries_resumed_rank0\": 3"), std::string::npos) << t.output();
+  EXPECT_EQ(fs::last_write_time(srtc::io::table_entry_path(copy.string(), 10.0)), before);
+  EXPECT_TRUE(fs::exists(srtc::io::table_entry_path(copy.string(), 20.0)));
+}
+
+TEST(CliTable, CmAtAnyAngleRecordsItsEntries) {
+  const TinyTable& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const fs::path out = t.dir / "cm17.h5";
+  ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 17 --nearest-first --out " +
+                  out.string()),
+            0)
+      << t.output();
+  const srtc::cm::CommandMatrix cm = srtc::io::read_cm(out.string());
+  EXPECT_FALSE(cm.table_hash.empty());
+  EXPECT_DOUBLE_EQ(cm.table_lo_deg, 10.0);
+  EXPECT_DOUBLE_EQ(cm.table_hi_deg, 20.0);
+  EXPECT_NEAR(cm.table_weight, 0.7, 1e-12);
+  EXPECT_FALSE(cm.table_mirrored);
+  EXPECT_TRUE(cm.data.allFinite());
+  const srtc::cm::CommandMatrix near = srtc::io::read_cm((t.dir / "cm17_nearest.h5").string());
+  EXPECT_DOUBLE_EQ(near.table_weight, 0.0);
+  EXPECT_DOUBLE_EQ(near.table_lo_deg, 20.0);
+  EXPECT_GT((near.data - cm.data).norm(), 0.0);
+  // 43 deg is the mirror image of 17 deg; a FITS CM carries the same record.
+  const fs::path fits = t.dir / "cm43.fits";
+  ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 43 --out " + fits.string()), 0)
+      << t.output();
+  const srtc::cm::CommandMatrix m = srtc::io::read_cm(fits.string());
+  EXPECT_TRUE(m.table_mirrored);
+  EXPECT_NEAR(m.table_domain_deg, 17.0, 1e-9);
+  EXPECT_EQ(m.table_hash, cm.table_hash);
+  // --nearest-first needs a table; angles outside a sub-range table are refused by srtc cm.
+  const fs::path sub = t.dir / "sub";
+  ASSERT_EQ(t.run("calibrate " + t.cfg.string() + " --angle-table 0:10:10 --out " + sub.string()), 0) << t.output();
+  EXPECT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + sub.string() + " --rotation-deg 17 --out " +
+                  (t.dir / "x.h5").string()),
+            3)
+      << t.output();
+  EXPECT_NE(t.output().find("outside"), std::string::npos) << t.output();
+}
+
+TEST(CliTable, RefusesBadTablesWithTheRule) {
+  const TinyTable& t = tiny();
+  EXPECT_EQ(t.run("calibrate " + t.cfg.string() + " --angle-table 0:45:5 --out " + (t.dir / "bad").string()), 3);
+  EXPECT_NE(t.output().find("fundamental domain"), std::string::npos) << t.output();
+  EXPECT_EQ(t.run("calibrate " + t.cfg.string() + " --angle-table 0:30 --out " + (t.dir / "bad").string()), 3);
+  EXPECT_EQ(t.run("calibrate " + t.cfg.string() + " --angle-table 0:30:nan --out " + (t.dir / "bad").string()), 3);
+  EXPECT_FALSE(fs::exists(t.dir / "bad" / "calibration.h5"));
+  // A missing segment breaks the symmetry: the domain widens and 0:45:45 is accepted.
+  const fs::path asym = t.dir / "asym.yaml";
+  std::ofstream(asym) << "name: tiny\nwfs:\n  n_subapertures: 16\nm4:\n  pitch_m: 2.8125\n  actuators_per_petal: 28\n"
+                      << "pupil:\n  missing_segments: [3]\n";
+  ASSERT_EQ(t.run("calibrate " + asym.string() + " --angle-table 0:45:45 --out " + (t.dir / "asym").string()), 0)
+      << t.output();
+  EXPECT_NE(t.output().find("widens"), std::string::npos) << t.output();
+}
+
+TEST(CliTable, TwoMpiRanksWriteTheSameEntriesAsTheSerialBuild) {
+  const TinyTable& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  if (std::system("command -v mpirun > /dev/null 2>&1") != 0) GTEST_SKIP() << "mpirun not installed";
+  if (t.run("info") != 0 || t.output().find("MPI: yes") == std::string::npos) GTEST_SKIP() << "srtc built without MPI";
+  const fs::path mpi = t.dir / "mpi";
+  ASSERT_EQ(t.run("calibrate " + t.cfg.string() + " --angle-table 0:30:10 --out " + mpi.string(),
+                  "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np 2 "),
+            0)
+      << t.output();
+  EXPECT_NE(t.output().find("rank 0 of 2"), std::string::npos) << t.output();
+  srtc::io::CalibrationExtras serial_x, mpi_x;
+  const srtc::cm::Calibration serial = srtc::io::read_calibration(t.cal.string(), &serial_x);
+  const srtc::cm::Calibration par = srtc::io::read_calibration(mpi.string(), &mpi_x);
+  EXPECT_EQ(serial_x.table->hash, mpi_x.table->hash);
+  EXPECT_EQ((serial.s2v - par.s2v).cwiseAbs().maxCoeff(), 0.0);
+  for (double a : serial_x.table->angles_deg) {
+    srtc::io::Hdf5Reader rs(srtc::io::table_entry_path(t.cal.string(), a)), rm(srtc::io::table_entry_path(mpi.string(), a));
+    EXPECT_EQ((rs.read_matrix_f32("v2s") - rm.read_matrix_f32("v2s")).cwiseAbs().maxCoeff(), 0.0f) << a;
+    EXPECT_EQ((rs.read_vector("noise_variance") - rm.read_vector("noise_variance")).cwiseAbs().maxCoeff(), 0.0) << a;
+  }
+}
+
+}  // namespace

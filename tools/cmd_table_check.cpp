@@ -1,0 +1,121 @@
+// `srtc table-check CONFIG --calibration DIR --rotation-deg A[,B,...]`: how good an angle table is
+// at angles between its entries. At each angle it computes the exact IM on the table's index sets
+// (one actual-pupil IM), the interpolated IM of the table and the nearest entry's, and reports
+//   ||G_interp - G_exact||_F / ||G_exact||_F  (and the nearest entry's)
+//   the static error of the MMSE reconstructor of each on the EXACT sensor (reconstruction::static_error)
+// so that the step of a table can be chosen against a recalibration (libsrtc/doc/angle_table.md).
+#include <Eigen/Core>
+#include <cmath>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "cli_common.hpp"
+#include "srtc/calibration/angle_table.hpp"
+#include "srtc/cm/table_reconstructor.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/core/timer.hpp"
+#include "srtc/core/units.hpp"
+#include "srtc/dm/virtual_dm.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/io/json.hpp"
+#include "srtc/reconstruction/mmse_reconstructor.hpp"
+
+namespace {
+using namespace srtc;
+
+struct TableCheckArgs {
+  std::string config_path, calibration_dir;
+  std::vector<double> angles_deg;
+};
+
+/// Kolmogorov exponent of the zenith scaling r0(z) = r0 cos(z)^(3/5).
+constexpr double kR0ZenithExponent = 3.0 / 5.0;
+
+int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
+  const io::Config config = io::load_config(args.config_path);
+  io::CalibrationExtras extras;
+  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras);
+  cm::check_provenance("calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash);
+  auto table = std::make_shared<const cm::AngleTable>(io::angle_table(args.calibration_dir, cal, extras));
+  const std::string dir = args.calibration_dir;
+  cm::TableReconstructor rec(table, [table, dir](int i) { return io::read_table_entry(dir, table->angles_deg[i], table->hash); });
+
+  // The table's sets, rebuilt from the configuration and checked against the stored ones.
+  const geometry::WfsGrid wfs_grid(config.wfs.grid);
+  io::Config cfg = config;
+  cfg.calibration.pupil = calibration::CalibrationPupil::kTable;
+  const geometry::Map union_pupil = calibration::calibration_pupil(cfg.pupil, wfs_grid, cfg.calibration);
+  const dm::VirtualDm vdm(wfs_grid, union_pupil, config.vdm);
+  const std::vector<int>& grid_indices = extras.table->vdm_grid_indices;
+  if (std::vector<int>(vdm.valid_indices().begin(), vdm.valid_indices().end()) != grid_indices)
+    throw ConfigError("table-check: the VDM set of the configuration differs from the table's (another srtc version?)");
+  std::vector<int> columns(vdm.n_valid());
+  for (int j = 0; j < vdm.n_valid(); ++j) columns[j] = j;
+  const wfs::BoolMap valid = extras.valid_subapertures->array() > 0.5;
+  geometry::PupilOptions pupil0 = config.pupil;
+  pupil0.rotation_deg = 0.0;
+  Eigen::MatrixX2d positions(columns.size(), 2);
+  for (size_t j = 0; j < columns.size(); ++j) positions.row(j) = vdm.position_m(columns[j]).transpose();
+  const double r0_los_m = config.atmosphere.r0_zenith_m() *
+                          std::pow(std::cos(config.atmosphere.zenith_deg * units::kPi / 180.0), kR0ZenithExponent);
+  const Eigen::MatrixXd cv = reconstruction::vdm_covariance(positions, r0_los_m, config.atmosphere.L0_m);
+
+  io::Json rows = io::Json::array();
+  for (double deg : args.angles_deg) {
+    const double theta = config.pupil.rotation_deg + deg;
+    Timer t;
+    const calibration::TableEntry exact = calibration::compute_table_entry(pupil0, theta, wfs_grid, config.wfs, valid, vdm,
+                                                                           columns, config.calibration);
+    const double t_exact = t.elapsed_s();
+    cm::TableUse use, use_near;
+    const calibration::TableEntry interp = rec.entry_at(theta, &use);
+    const calibration::TableEntry near = rec.entry_at(theta, &use_near, true);
+    auto solve = [&](const calibration::TableEntry& e) {
+      const reconstruction::Reconstructor r = reconstruction::compute_mmse_with_prior(
+          e.v2s, e.noise_variance, table->prior_inverse, table->alpha, table->min_rcond);
+      if (!r.report.ok()) throw NumericalError("table-check: MMSE failed: " + r.report.message);
+      return r.s2v;
+    };
+    auto err = [&](const Eigen::MatrixXd& s2v) {
+      return reconstruction::static_error(s2v, exact.v2s, cv, exact.noise_variance);
+    };
+    const double g_norm = exact.v2s.norm();
+    const double im_interp = (interp.v2s - exact.v2s).norm() / g_norm;
+    const double im_near = (near.v2s - exact.v2s).norm() / g_norm;
+    const reconstruction::StaticError e_exact = err(solve(exact));
+    const reconstruction::StaticError e_interp = err(solve(interp));
+    const reconstruction::StaticError e_near = err(solve(near));
+    io::Json row = io::Json::object();
+    row.set("rotation_deg", deg).set("domain_deg", use.domain_angle_deg).set("mirrored", use.mirrored);
+    row.set("entry_lo_deg", use.lo_deg).set("entry_hi_deg", use.hi_deg).set("weight", use.weight);
+    row.set("nearest_deg", use_near.lo_deg).set("im_relative_interpolated", im_interp).set("im_relative_nearest", im_near);
+    row.set("static_error_exact_nm", e_exact.total_rms_m * 1e9).set("static_error_interpolated_nm", e_interp.total_rms_m * 1e9);
+    row.set("static_error_nearest_nm", e_near.total_rms_m * 1e9).set("noise_part_exact_nm", e_exact.noise_rms_m * 1e9);
+    row.set("interpolated_over_exact", e_interp.total_rms_m / e_exact.total_rms_m);
+    row.set("time_exact_im_s", t_exact);
+    rows.push(row);
+    if (!global.json)
+      std::cout << "angle " << deg << " deg (domain " << use.domain_angle_deg << (use.mirrored ? ", mirrored" : "")
+                << ", entries " << use.lo_deg << "/" << use.hi_deg << " w " << use.weight << "): IM error interpolated "
+                << im_interp << ", nearest " << im_near << "; static error exact " << e_exact.total_rms_m * 1e9
+                << " nm, interpolated " << e_interp.total_rms_m * 1e9 << " nm (x"
+                << e_interp.total_rms_m / e_exact.total_rms_m << "), nearest " << e_near.total_rms_m * 1e9 << " nm\n";
+  }
+  if (global.json) std::cout << io::Json::object().set("calibration", args.calibration_dir).set("angles", rows).dump() << "\n";
+  return cli::kExitOk;
+}
+
+cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
+  auto args = std::make_shared<TableCheckArgs>();
+  auto* cmd = app.add_subcommand("table-check",
+                                 "Accuracy of an angle table between its entries: exact IM vs interpolated and nearest");
+  cmd->add_option("config", args->config_path, "Configuration (YAML) the table was made from")->required();
+  cmd->add_option("--calibration", args->calibration_dir, "Angle-table calibration directory")->required();
+  cmd->add_option("--rotation-deg", args->angles_deg, "Pupil angles to check [deg] (space separated)")->required();
+  cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_table_check(*args, global); }); });
+});
+
+}  // namespace
