@@ -2,7 +2,8 @@
 // at angles between its entries. At each angle it computes the exact IM on the table's index sets
 // (one actual-pupil IM), the interpolated IM of the table and the nearest entry's, and reports
 //   ||G_interp - G_exact||_F / ||G_exact||_F  (and the nearest entry's)
-//   the static error of the MMSE reconstructor of each on the EXACT sensor (reconstruction::static_error)
+//   the static error of the MMSE reconstructor of each on the EXACT sensor: the rms OPD error over
+//   the actual pupil at the angle, piston removed (reconstruction::static_error)
 // so that the step of a table can be chosen against a recalibration (libsrtc/doc/angle_table.md).
 #include <Eigen/Core>
 #include <cmath>
@@ -17,6 +18,7 @@
 #include "srtc/core/timer.hpp"
 #include "srtc/core/units.hpp"
 #include "srtc/dm/virtual_dm.hpp"
+#include "srtc/geometry/pupil.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
@@ -79,8 +81,10 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
       if (!r.report.ok()) throw NumericalError("table-check: MMSE failed: " + r.report.message);
       return r.s2v;
     };
+    const geometry::Map pupil = geometry::ElPupil(pupil0).rotated(theta).sample(wfs_grid.pupil_grid());
+    const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(pupil.data(), pupil.size());
     auto err = [&](const Eigen::MatrixXd& s2v) {
-      return reconstruction::static_error(s2v, exact.v2s, cv, exact.noise_variance);
+      return reconstruction::static_error(s2v, exact.v2s, cv, exact.noise_variance, cal.v2p, w);
     };
     const double g_norm = exact.v2s.norm();
     const double im_interp = (interp.v2s - exact.v2s).norm() / g_norm;

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -212,6 +213,39 @@ TEST(MmseReconstructor, RejectsBadInputs) {
   Problems p;
   MmseOptions().validate(p, "reconstruction");
   EXPECT_TRUE(p.empty());
+}
+
+
+// The static error against a brute-force evaluation with dense matrices, and its two limits: a
+// perfect noise-free reconstructor has none; R = 0 leaves the whole piston-removed prior.
+TEST(StaticError, MatchesTheDenseDefinitionAndItsLimits) {
+  std::srand(5);
+  const int n = 12, m = 30, npix = 40;
+  const Eigen::MatrixXd g = Eigen::MatrixXd::Random(m, n);
+  const Eigen::MatrixXd a = Eigen::MatrixXd::Random(n, n);
+  const Eigen::MatrixXd cv = a * a.transpose() + Eigen::MatrixXd::Identity(n, n);
+  const Eigen::VectorXd noise = 0.1 + Eigen::ArrayXd::Random(m).abs();
+  Eigen::MatrixXd pd = (Eigen::MatrixXd::Random(npix, n).array() > 0.3).cast<double>();
+  const Eigen::SparseMatrix<double> v2p = pd.sparseView();
+  const Eigen::VectorXd w = Eigen::ArrayXd::Random(npix).abs();
+  const Eigen::MatrixXd r = Eigen::MatrixXd::Random(n, m) * 0.1;
+  // Dense: e = P (I - R G) v - P R n; sigma^2 = E[e^T W' e] / S with W' = W - w w^T / S.
+  const double s = w.sum();
+  const Eigen::MatrixXd wp = Eigen::MatrixXd(w.asDiagonal()) - w * w.transpose() / s;
+  const Eigen::MatrixXd e = Eigen::MatrixXd::Identity(n, n) - r * g;
+  const double model = (pd * e * cv * e.transpose() * pd.transpose() * wp).trace() / s;
+  const double nois = (pd * r * noise.asDiagonal() * r.transpose() * pd.transpose() * wp).trace() / s;
+  const StaticError se = static_error(r, g, cv, noise, v2p, w);
+  EXPECT_NEAR(se.model_rms_m, std::sqrt(model), 1e-10 * std::sqrt(model));
+  EXPECT_NEAR(se.noise_rms_m, std::sqrt(nois), 1e-10 * std::sqrt(nois));
+  EXPECT_NEAR(se.total_rms_m, std::sqrt(model + nois), 1e-10);
+  // Perfect reconstructor of a square invertible sensor, no noise.
+  const Eigen::MatrixXd gs = Eigen::MatrixXd::Random(n, n) + 3 * Eigen::MatrixXd::Identity(n, n);
+  const StaticError perfect = static_error(gs.inverse(), gs, cv, Eigen::VectorXd::Constant(n, 1e-300), v2p, w);
+  EXPECT_LT(perfect.total_rms_m, 1e-6);
+  const StaticError none = static_error(Eigen::MatrixXd::Zero(n, m), g, cv, noise, v2p, w);
+  EXPECT_NEAR(none.total_rms_m, std::sqrt((pd * cv * pd.transpose() * wp).trace() / s), 1e-9);
+  EXPECT_THROW(static_error(r, g.topRows(m - 1), cv, noise, v2p, w), DimensionMismatch);
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "srtc/core/error.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/hdf5.hpp"
@@ -155,7 +156,9 @@ TEST(CliTable, TwoMpiRanksWriteTheSameEntriesAsTheSerialBuild) {
   const srtc::cm::Calibration serial = srtc::io::read_calibration(t.cal.string(), &serial_x);
   const srtc::cm::Calibration par = srtc::io::read_calibration(mpi.string(), &mpi_x);
   EXPECT_EQ(serial_x.table->hash, mpi_x.table->hash);
-  EXPECT_EQ((serial.s2v - par.s2v).cwiseAbs().maxCoeff(), 0.0);
+  // The entries are bit for bit the same; the reconstructor of calibration.h5 agrees to the
+  // round-off of a BLAS running with another thread count under mpirun.
+  EXPECT_LT((serial.s2v - par.s2v).norm() / serial.s2v.norm(), 1e-12);
   for (double a : serial_x.table->angles_deg) {
     srtc::io::Hdf5Reader rs(srtc::io::table_entry_path(t.cal.string(), a)), rm(srtc::io::table_entry_path(mpi.string(), a));
     EXPECT_EQ((rs.read_matrix_f32("v2s") - rm.read_matrix_f32("v2s")).cwiseAbs().maxCoeff(), 0.0f) << a;

@@ -231,21 +231,38 @@ Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& no
 }
 
 StaticError static_error(const Eigen::MatrixXd& s2v, const Eigen::MatrixXd& v2s, const Eigen::MatrixXd& covariance,
-                         const Eigen::VectorXd& noise_variance) {
+                         const Eigen::VectorXd& noise_variance, const Eigen::SparseMatrix<double>& v2p,
+                         const Eigen::VectorXd& pupil_weight) {
   const Eigen::Index n = s2v.rows(), m = s2v.cols();
-  if (v2s.rows() != m || v2s.cols() != n || covariance.rows() != n || covariance.cols() != n || noise_variance.size() != m)
-    throw DimensionMismatch(expected_got("static_error operands", "s2v n x m, v2s m x n, C_v n x n, noise m",
+  if (v2s.rows() != m || v2s.cols() != n || covariance.rows() != n || covariance.cols() != n ||
+      noise_variance.size() != m || v2p.cols() != n || v2p.rows() != pupil_weight.size())
+    throw DimensionMismatch(expected_got("static_error operands",
+                                         "s2v n x m, v2s m x n, C_v n x n, noise m, v2p N_pix x n, weight N_pix",
                                          "s2v " + std::to_string(n) + " x " + std::to_string(m) + ", v2s " +
-                                             std::to_string(v2s.rows()) + " x " + std::to_string(v2s.cols())));
+                                             std::to_string(v2s.rows()) + " x " + std::to_string(v2s.cols()) + ", v2p " +
+                                             std::to_string(v2p.rows()) + " x " + std::to_string(v2p.cols())));
+  const double sw = pupil_weight.sum();
+  if (!(sw > 0)) throw InvalidArgument(expected_got("static_error pupil weight", "a positive sum", value_text(sw)));
+  const Eigen::SparseMatrix<double> wv = pupil_weight.asDiagonal() * v2p;
+  const Eigen::SparseMatrix<double> h = Eigen::SparseMatrix<double>(v2p.transpose()) * wv;  // v2p^T W v2p
+  const Eigen::VectorXd u = v2p.transpose() * pupil_weight;
+  auto weighted = [&](const Eigen::MatrixXd& x) {
+    double tr = 0.0;
+    for (int k = 0; k < h.outerSize(); ++k)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(h, k); it; ++it) tr += x(it.col(), it.row()) * it.value();
+    return std::max(0.0, (tr - u.dot(x * u) / sw) / sw);
+  };
   Eigen::MatrixXd e = -linalg::multiply(s2v, v2s);
   e.diagonal().array() += 1.0;
   const Eigen::MatrixXd ec = linalg::multiply(e, covariance);
-  const double model = (ec.array() * e.array()).sum();  // tr(E C E^T)
-  const double noise = (s2v.array().square().rowwise() * noise_variance.transpose().array()).sum();
+  const Eigen::MatrixXd xm = linalg::multiply(ec, e, false, true);
+  const Eigen::MatrixXd rn = s2v * noise_variance.cwiseSqrt().asDiagonal();
+  const Eigen::MatrixXd xn = linalg::multiply(rn, rn, false, true);
   StaticError out;
-  out.model_rms_m = std::sqrt(std::max(0.0, model) / n);
-  out.noise_rms_m = std::sqrt(std::max(0.0, noise) / n);
-  out.total_rms_m = std::sqrt(std::max(0.0, model + noise) / n);
+  const double vm = weighted(xm), vn = weighted(xn);
+  out.model_rms_m = std::sqrt(vm);
+  out.noise_rms_m = std::sqrt(vn);
+  out.total_rms_m = std::sqrt(vm + vn);
   return out;
 }
 

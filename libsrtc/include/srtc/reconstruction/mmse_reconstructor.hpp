@@ -114,18 +114,23 @@ Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& no
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
                                       const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12);
 
-/// The static error of a reconstructor R (n_vdm x n_signals) on a sensor G (n_signals x n_vdm)
-/// for coefficients of covariance C_v (m^2 of OPD) and noise of covariance diag(noise_variance):
-///   E|v - R (G v + n)|^2 = tr((I - R G) C_v (I - R G)^T) + tr(R C_n R^T)
-/// per coefficient, as an rms [m of OPD]. It is the quantity the MMSE R of G minimises (for
-/// alpha = 1); an angle table compares an interpolated R with the exact one on the exact G.
+/// The static error of a reconstructor R (n_vdm x n_signals) on a sensor G (n_signals x n_vdm),
+/// as the rms OPD of the reconstruction error over a pupil, piston removed: with the error
+/// covariance of the VDM coefficients for coefficients of covariance C_v (m^2 of OPD) and noise
+/// of covariance C_n = diag(noise_variance),
+///   X = (I - R G) C_v (I - R G)^T + R C_n R^T,
+/// H = v2p^T diag(w) v2p and u = v2p^T w (w the pupil transmission, flattened), S = sum(w):
+///   sigma^2 = [tr(X H) - u^T X u / S] / S          (pupil-weighted, piston-removed variance).
+/// It is what an angle table compares: the MMSE R of an interpolated IM against the exact R,
+/// both on the exact G.
 struct StaticError {
-  double model_rms_m = 0.0;  ///< sqrt(tr((I - R G) C_v (I - R G)^T) / n_vdm).
-  double noise_rms_m = 0.0;  ///< sqrt(tr(R C_n R^T) / n_vdm).
+  double model_rms_m = 0.0;  ///< The (I - R G) C_v (I - R G)^T part [m OPD rms].
+  double noise_rms_m = 0.0;  ///< The R C_n R^T part.
   double total_rms_m = 0.0;
 };
 StaticError static_error(const Eigen::MatrixXd& s2v, const Eigen::MatrixXd& v2s, const Eigen::MatrixXd& covariance,
-                         const Eigen::VectorXd& noise_variance);
+                         const Eigen::VectorXd& noise_variance, const Eigen::SparseMatrix<double>& v2p,
+                         const Eigen::VectorXd& pupil_weight);
 /// Weighted least squares, the reference for the tests: s2v = (v2s^T C_n^-1 v2s)^+ v2s^T C_n^-1,
 /// with the pseudo-inverse truncated at singular values below rcond_cut times the largest (SVD of
 /// C_n^-1/2 v2s). The report's rcond is s_min^2 / s_max^2 of the kept part.
