@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <string>
 
 #include "srtc/core/error.hpp"
 #include "testing/sample_systems.hpp"
@@ -192,6 +193,77 @@ TEST(InteractionMatrix, NormFilterKeepsColumnsAboveTheThreshold) {
   EXPECT_EQ(dropped + static_cast<int>(r.kept.size()), a.vdm->n_valid());
   EXPECT_EQ(r.reference.size(), a.wfs->n_signals());
   EXPECT_EQ(r.report.n_kept, static_cast<int>(r.kept.size()));
+}
+
+/// Relative Frobenius error |a - b|_F / |b|_F.
+double relative_frobenius_error(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) { return (a - b).norm() / b.norm(); }
+
+TEST(InteractionMatrix, RoundOffEdgeToleranceIsExact) {
+  // The envelope pupil's interior pixels come out of the area sampling within round-off of 1:
+  // skipping them (the default tolerance) must not change the IM beyond single precision.
+  auto sys = testing::small_elt_16();
+  ImOptions o;
+  const geometry::Map env = calibration_pupil(sys->options.pupil, sys->wfs, o);
+  wfs::PyramidOptions wo;
+  wo.grid = sys->options.wfs;
+  wo.n_threads = 1;
+  wfs::PyramidWfs w(env, wo);
+  const dm::VirtualDm vdm(sys->wfs, env, dm::VdmOptions{});
+  const auto acts = all_actuators(vdm);
+  ImReport exact_report, default_report;
+  o.edge_tolerance = 0.0;
+  const Eigen::MatrixXd exact = interaction_columns(w, vdm, acts, o, {}, &exact_report);
+  o.edge_tolerance = ImOptions{}.edge_tolerance;
+  const Eigen::MatrixXd fast = interaction_columns(w, vdm, acts, o, {}, &default_report);
+  EXPECT_LE(default_report.n_edge_entries, exact_report.n_edge_entries);
+  RecordProperty("edge_entries_exact", std::to_string(exact_report.n_edge_entries));
+  RecordProperty("edge_entries_default", std::to_string(default_report.n_edge_entries));
+  // Single-precision agreement: the dropped corrections are ~1e-12 relative, far below float rounding.
+  EXPECT_LT(max_relative_column_error(fast, exact), kFloatTol);
+}
+
+TEST(InteractionMatrix, GapToleranceErrorIsBoundedByTheDroppedTransmissionDeficit) {
+  // edge_tolerance = kGapTolerance treats the segment-gap pixels (A close to 1) as clear and keeps
+  // the spiders and edges exact. The IM is linear in the pushed field A tau to first order, so the
+  // relative error of a column is at most of the order of the largest dropped |A - 1|.
+  constexpr double kGapTolerance = 0.05;
+  auto sys = testing::small_elt_16();
+  wfs::PyramidOptions wo;
+  wo.grid = sys->options.wfs;
+  wo.n_threads = 1;
+  wfs::PyramidWfs w(sys->pupil_map, wo);
+  const auto acts = all_actuators(sys->vdm);
+  double max_dropped = 0.0;
+  for (Eigen::Index i = 0; i < sys->pupil_map.size(); ++i) {
+    const double d = std::abs(sys->pupil_map.data()[i] - 1.0);
+    if (d <= kGapTolerance) max_dropped = std::max(max_dropped, d);
+  }
+  ImOptions o;
+  ImReport exact_report, approx_report;
+  const Eigen::MatrixXd exact = interaction_columns(w, sys->vdm, acts, o, {}, &exact_report);
+  o.edge_tolerance = kGapTolerance;
+  const Eigen::MatrixXd approx = interaction_columns(w, sys->vdm, acts, o, {}, &approx_report);
+  EXPECT_LT(approx_report.n_edge_entries, exact_report.n_edge_entries);
+  const double err = max_relative_column_error(approx, exact);
+  RecordProperty("max_relative_column_error", std::to_string(err));
+  RecordProperty("relative_frobenius_error", std::to_string(relative_frobenius_error(approx, exact)));
+  RecordProperty("max_dropped_deficit", std::to_string(max_dropped));
+  EXPECT_GT(max_dropped, 0.0) << "the sample pupil must have gap pixels";
+  EXPECT_LT(err, max_dropped);
+}
+
+TEST(InteractionMatrix, EdgeToleranceOutOfRangeIsRefusedByName) {
+  Annular a;
+  for (double bad : {-1e-3, 0.9}) {
+    ImOptions o;
+    o.edge_tolerance = bad;
+    try {
+      interaction_columns(*a.wfs, *a.vdm, {0}, o);
+      ADD_FAILURE() << "edge_tolerance " << bad << " accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find("calibration.edge_tolerance"), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(InteractionMatrix, MismatchedGridsAreRefused) {

@@ -57,13 +57,15 @@ struct Pattern {
 struct Support {
   int corner_y = 0, corner_x = 0;  // pupil-grid pixel of the support corner
   int pattern = 0;
-  std::vector<int> edge_entries;   // pattern entries whose pupil amplitude is not 1
+  std::vector<int> edge_entries;   // pattern entries with |A - 1| > edge_tolerance
   std::vector<double> edge_amplitude;
 };
 
-/// The support of every requested actuator, grouped into patterns.
+/// The support of every requested actuator, grouped into patterns; entries whose pupil amplitude A
+/// has |A - 1| > edge_tolerance are the edge entries.
 void extract_supports(const dm::VirtualDm& vdm, const std::vector<int>& actuators, int n_pupil,
-                      const geometry::Map& pupil, std::vector<Pattern>& patterns, std::vector<Support>& supports) {
+                      const geometry::Map& pupil, double edge_tolerance, std::vector<Pattern>& patterns,
+                      std::vector<Support>& supports) {
   const auto& v2p = vdm.v2p();
   for (int j : actuators) {
     std::vector<std::tuple<int, int, double>> e;  // (ix, iy, h)
@@ -87,7 +89,7 @@ void extract_supports(const dm::VirtualDm& vdm, const std::vector<int>& actuator
     const Pattern& pat = patterns[s.pattern];
     for (std::size_t i = 0; i < pat.h.size(); ++i) {
       const double a = pupil(s.corner_y + pat.dy[i], s.corner_x + pat.dx[i]);
-      if (a != 1.0) {
+      if (std::abs(a - 1.0) > edge_tolerance) {
         s.edge_entries.push_back(static_cast<int>(i));
         s.edge_amplitude.push_back(a);
       }
@@ -96,14 +98,27 @@ void extract_supports(const dm::VirtualDm& vdm, const std::vector<int>& actuator
   }
 }
 
+/// A complex field stored as two planes (real, imaginary), column-major with stride `rows`, so
+/// that every kernel loop is a plain element-wise float loop (no shuffles to vectorise).
+struct Planes {
+  std::vector<float> re, im;
+  void resize(std::size_t n) {
+    re.assign(n, 0.0f);
+    im.assign(n, 0.0f);
+  }
+};
+
 /// A periodic N x N response unrolled on the window [lo, lo + w)^2 of offsets (no modulo in the kernel).
-std::vector<cfloat> unroll(const cfloat* r, int n, int lo, int w) {
-  std::vector<cfloat> ext(static_cast<std::size_t>(w) * w);
+Planes unroll(const cfloat* r, int n, int lo, int w) {
+  Planes ext;
+  ext.resize(static_cast<std::size_t>(w) * w);
   for (int x = 0; x < w; ++x) {
     const int sx = ((lo + x) % n + n) % n;
     for (int y = 0; y < w; ++y) {
       const int sy = ((lo + y) % n + n) % n;
-      ext[y + static_cast<std::size_t>(w) * x] = r[sy + static_cast<std::size_t>(n) * sx];
+      const cfloat v = r[sy + static_cast<std::size_t>(n) * sx];
+      ext.re[y + static_cast<std::size_t>(w) * x] = v.real();
+      ext.im[y + static_cast<std::size_t>(w) * x] = v.imag();
     }
   }
   return ext;
@@ -142,12 +157,59 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
   report_progress(progress, stage, 1.0);
 }
 
+/// D += c G over n pixels, for both signs at once (the edge pixels' G is shared by the two signs):
+/// dp += cp g, dm += cm g (complex, planes).
+inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi, const float* __restrict gr,
+                     const float* __restrict gi, float* __restrict dpr, float* __restrict dpi, float* __restrict dmr,
+                     float* __restrict dmi) {
+  for (int i = 0; i < n; ++i) {
+    const float a = gr[i], b = gi[i];
+    dpr[i] += cpr * a - cpi * b;
+    dpi[i] += cpr * b + cpi * a;
+    dmr[i] += cmr * a - cmi * b;
+    dmi[i] += cmr * b + cmi * a;
+  }
+}
+
+/// Two edge entries per pass (halves the read-modify-write of the scratch D).
+inline void add_edge2(int n, const float* c1, const float* c2, const float* __restrict g1r, const float* __restrict g1i,
+                      const float* __restrict g2r, const float* __restrict g2i, float* __restrict dpr,
+                      float* __restrict dpi, float* __restrict dmr, float* __restrict dmi) {
+  const float p1r = c1[0], p1i = c1[1], m1r = c1[2], m1i = c1[3];
+  const float p2r = c2[0], p2i = c2[1], m2r = c2[2], m2i = c2[3];
+  for (int i = 0; i < n; ++i) {
+    const float a1 = g1r[i], b1 = g1i[i], a2 = g2r[i], b2 = g2i[i];
+    dpr[i] += (p1r * a1 - p1i * b1) + (p2r * a2 - p2i * b2);
+    dpi[i] += (p1r * b1 + p1i * a1) + (p2r * b2 + p2i * a2);
+    dmr[i] += (m1r * a1 - m1i * b1) + (m2r * a2 - m2i * b2);
+    dmi[i] += (m1r * b1 + m1i * a1) + (m2r * b2 + m2i * a2);
+  }
+}
+
+/// The weighted intensity change of both signs accumulated over n pixels:
+///   col_s += w_k (2 Re(conj(E0) ph D_s) + |D_s|^2),   s = +, -
+/// with cr + i ci = 2 w_k ph (|ph| = 1, so |ph D|^2 = |D|^2).
+inline void add_intensity(int n, float cr, float ci, float wk, const float* __restrict er, const float* __restrict ei,
+                          const float* __restrict dpr, const float* __restrict dpi, const float* __restrict dmr,
+                          const float* __restrict dmi, float* __restrict colp, float* __restrict colm) {
+  for (int i = 0; i < n; ++i) {
+    const float e_r = er[i], e_i = ei[i];
+    const float pr = dpr[i], pi = dpi[i], mr = dmr[i], mi = dmi[i];
+    // Re(conj(E0) D) and Im(conj(E0) D)
+    const float pa = e_r * pr + e_i * pi, pb = e_r * pi - e_i * pr;
+    const float ma = e_r * mr + e_i * mi, mb = e_r * mi - e_i * mr;
+    colp[i] += (cr * pa - ci * pb) + wk * (pr * pr + pi * pi);
+    colm[i] += (cr * ma - ci * mb) + wk * (mr * mr + mi * mi);
+  }
+}
+
 /// Push-pull columns. Both methods write the pushed frame as E0_k + dF_jk and accumulate the exact
 /// intensity change dI = 2 Re(conj(E0_k) dF) + |dF|^2 (no cancellation of |E0|^2 in single precision);
 /// the frames are I0 + dI in double. fast: dF from the shifted template responses (no FFT per push);
 /// brute: dF = L[dE_jk] by a full FFT pair per push and modulation point.
 Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
-                                  bool brute, int n_threads, const ProgressFn& progress, ImReport* report) {
+                                  bool brute, int n_threads, double edge_tolerance, const ProgressFn& progress,
+                                  ImReport* report) {
   Timer setup_timer;
   const auto& l = wfs.layout();
   const int n = l.n_fft, np = l.n_pupil, ns = l.n_sub, p = l.p, o = l.pupil_offset;
@@ -160,7 +222,8 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
 
   std::vector<Pattern> patterns;
   std::vector<Support> supports;
-  extract_supports(vdm, actuators, np, wfs.pupil(), patterns, supports);
+  // The brute force is exact whatever the pupil: its support list only needs the patterns.
+  extract_supports(vdm, actuators, np, wfs.pupil(), brute ? 0.0 : edge_tolerance, patterns, supports);
 
   // Windows: detector pixels x in [xlo, xhi] (bounding box of the four images); offsets
   // z = x - Q - u with Q the array corner of a support, u its entry offset.
@@ -175,6 +238,7 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
   const int zlo = xlo - (o + qmax) - umax, zhi = xhi - (o + qmin);
   const int w = zhi - zlo + 1;
   const int box = xhi - xlo + 1;
+  const std::size_t boxx = static_cast<std::size_t>(box), ww = static_cast<std::size_t>(w);
 
   cfloat* buf = linalg::Fft2f::allocate(nn);
   struct BufferGuard {
@@ -184,7 +248,7 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
 
   // Reference fields E0_k = L[A exp(i alpha_k . (x - C))] on the image bounding box.
   const double c = 0.5 * (np - 1);
-  std::vector<std::vector<cfloat>> e0(n_mod, std::vector<cfloat>(static_cast<std::size_t>(box) * box));
+  std::vector<Planes> e0(n_mod);
   for (int k = 0; k < n_mod; ++k) {
     std::fill(buf, buf + nn, cfloat(0.0f, 0.0f));
     for (int ix = 0; ix < np; ++ix)
@@ -192,21 +256,25 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
         buf[(o + iy) + static_cast<std::size_t>(n) * (o + ix)] =
             cfloat(std::polar(wfs.pupil()(iy, ix), tilts[k].x() * (ix - c) + tilts[k].y() * (iy - c)));
     wfs.apply_optics(buf);
+    e0[k].resize(boxx * boxx);
     for (int x = 0; x < box; ++x)
-      for (int y = 0; y < box; ++y)
-        e0[k][y + static_cast<std::size_t>(box) * x] = buf[(xlo + y) + static_cast<std::size_t>(n) * (xlo + x)];
+      for (int y = 0; y < box; ++y) {
+        const cfloat v = buf[(xlo + y) + static_cast<std::size_t>(n) * (xlo + x)];
+        e0[k].re[y + boxx * x] = v.real();
+        e0[k].im[y + boxx * x] = v.imag();
+      }
     report_progress(progress, "imat (templates)", 0.5 * (k + 1) / n_mod);
   }
   // Impulse response g = L[delta_0].
   std::fill(buf, buf + nn, cfloat(0.0f, 0.0f));
   buf[0] = 1.0f;
   wfs.apply_optics(buf);
-  const std::vector<cfloat> g = unroll(buf, n, zlo, w);
+  const Planes g = unroll(buf, n, zlo, w);
 
   // Templates R_{P,sigma,k} = L[tau] with tau(u) = exp(i alpha_k . u) (exp(i sigma k0 a h(u)) - 1) at
   // array offset u; kappa_{P,sigma,k}(u) = tau(u) exp(i ramp(u)) for the edge corrections.
   struct Templates {
-    std::vector<std::vector<cfloat>> r[2];        // [sigma][k] unrolled window
+    std::vector<Planes> r[2];                     // [sigma][k] unrolled window
     std::vector<std::vector<cfloat>> kappa[2];    // [sigma][k][entry]
   };
   std::vector<Templates> tpl(patterns.size());
@@ -247,10 +315,15 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
   const double scale = wfs.photons_per_unit_intensity();
   const double centre = l.centre();
   int n_edge = 0;
-  for (const auto& s : supports) n_edge += s.edge_entries.empty() ? 0 : 1;
+  long n_entries = 0;
+  for (const auto& s : supports) {
+    n_edge += s.edge_entries.empty() ? 0 : 1;
+    n_entries += static_cast<long>(s.edge_entries.size());
+  }
   if (report) {
     report->n_patterns = static_cast<int>(patterns.size());
     report->n_edge_actuators = n_edge;
+    report->n_edge_entries = n_entries;
     report->time_setup_s = setup_timer.elapsed_s();
   }
 
@@ -258,31 +331,35 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
   Eigen::MatrixXd v2s(wfs.n_signals(), static_cast<Eigen::Index>(actuators.size()));
   const wfs::PyramidWfs& cwfs = wfs;
   const Eigen::ArrayXXd& i0 = wfs.reference_image();
-  // The brute force shares the WFS's FFT plans: one actuator at a time.
-  parallel_for(static_cast<int>(actuators.size()), brute ? 1 : resolve_threads(n_threads), progress,
-               brute ? "imat (brute force)" : "imat (fast)", [&](int col) {
-    const Support& s = supports[col];
-    const Pattern& pt = patterns[s.pattern];
-    const Templates& tp = tpl[s.pattern];
-    const int qx = o + s.corner_x, qy = o + s.corner_y;  // array corner Q
-    const int ne = static_cast<int>(s.edge_entries.size());
-    std::vector<float> acc[2] = {std::vector<float>(kFaces * ns * ns, 0.0f), std::vector<float>(kFaces * ns * ns, 0.0f)};
-    std::vector<float> t[2] = {std::vector<float>(np), std::vector<float>(np)};
-    std::vector<cfloat> d[2] = {std::vector<cfloat>(np), std::vector<cfloat>(np)};
-    std::vector<cfloat> ce[2] = {std::vector<cfloat>(ne), std::vector<cfloat>(ne)};
-    for (int k = 0; k < n_mod; ++k) {
-      // ph = exp(i (alpha_k . (Q - C) + ramp(Q)))
-      const double phase = tilts[k].x() * (qx - centre) + tilts[k].y() * (qy - centre) + cwfs.ramp_phase_rad(qy, qx);
-      const cfloat ph(std::polar(1.0, phase));
-      const float pr = ph.real(), pi = ph.imag();
-      if (!brute)
-        for (int sg = 0; sg < 2; ++sg)
-          for (int e = 0; e < ne; ++e)
-            ce[sg][e] = ph * static_cast<float>(s.edge_amplitude[e] - 1.0) * tp.kappa[sg][k][s.edge_entries[e]];
-      const float wk = static_cast<float>(weights[k]);
-      const cfloat* e0k = e0[k].data();
-      for (int sg = 0; sg < 2; ++sg) {
-        if (brute) {
+  const std::size_t face = static_cast<std::size_t>(ns) * ns;
+
+  // acc[sg] (4 faces x ns x ns, binned) -> v2s(:, col) = (s(I0 + acc+) - s(I0 + acc-)) / 2a.
+  auto finish = [&](int col, const std::vector<float> (&acc)[2]) {
+    Eigen::VectorXd sig[2];
+    for (int sg = 0; sg < 2; ++sg) {
+      Eigen::ArrayXXd image = i0;
+      for (int q = 0; q < kFaces; ++q) {
+        const int r0 = wfs::kQuadrantSignY[q] > 0 ? ns : 0, c0 = wfs::kQuadrantSignX[q] > 0 ? ns : 0;
+        for (int bx = 0; bx < ns; ++bx)
+          for (int by = 0; by < ns; ++by)
+            image(r0 + by, c0 + bx) += scale * acc[sg][q * face + static_cast<std::size_t>(ns) * bx + by];
+      }
+      sig[sg] = cwfs.signals(image);
+    }
+    v2s.col(col) = (sig[0] - sig[1]) / (2.0 * a);
+  };
+
+  if (brute) {
+    // One actuator at a time: the brute force shares the WFS's FFT plans.
+    parallel_for(static_cast<int>(actuators.size()), 1, progress, "imat (brute force)", [&](int col) {
+      const Support& s = supports[col];
+      const Pattern& pt = patterns[s.pattern];
+      std::vector<float> acc[2] = {std::vector<float>(kFaces * face, 0.0f), std::vector<float>(kFaces * face, 0.0f)};
+      std::vector<float> t(np);
+      for (int k = 0; k < n_mod; ++k) {
+        const float wk = static_cast<float>(weights[k]);
+        const Planes& e0k = e0[k];
+        for (int sg = 0; sg < 2; ++sg) {
           // dE_jk(q) = A(q) exp(i alpha_k . (q - C)) (exp(i sigma k0 a h(q)) - 1), full FFT pair.
           const double sigma = sg == 0 ? 1.0 : -1.0;
           std::fill(buf, buf + nn, cfloat(0.0f, 0.0f));
@@ -293,65 +370,128 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
                 expm1i(sigma * k0 * a * pt.h[e]));
           }
           wfs.apply_optics(buf);
-        }
-        for (int q = 0; q < kFaces; ++q) {
-          for (int bx = 0; bx < ns; ++bx) {
-            if (row_hi[bx] <= row_lo[bx]) continue;
-            const int len = (row_hi[bx] - row_lo[bx]) * p;
-            const int ya = l.image_y0[q] + row_lo[bx] * p;
-            for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
-              const int xa = l.image_x0[q] + cx;
-              const float* ev = reinterpret_cast<const float*>(e0k + (ya - xlo) + static_cast<std::size_t>(box) * (xa - xlo));
-              float* tv = t[sg].data();
-              const float* dsrc;
-              if (brute) {
-                dsrc = reinterpret_cast<const float*>(buf + ya + static_cast<std::size_t>(n) * xa);
-              } else {
-                const std::size_t roff = (ya - qy - zlo) + static_cast<std::size_t>(w) * (xa - qx - zlo);
-                const float* rv = reinterpret_cast<const float*>(tp.r[sg][k].data() + roff);
-                float* dv = reinterpret_cast<float*>(d[sg].data());
-                for (int i = 0; i < len; ++i) {
-                  const float rr = rv[2 * i], ri = rv[2 * i + 1];
-                  dv[2 * i] = pr * rr - pi * ri;
-                  dv[2 * i + 1] = pr * ri + pi * rr;
+          for (int q = 0; q < kFaces; ++q)
+            for (int bx = 0; bx < ns; ++bx) {
+              if (row_hi[bx] <= row_lo[bx]) continue;
+              const int rows = row_hi[bx] - row_lo[bx], len = rows * p;
+              const int ya = l.image_y0[q] + row_lo[bx] * p;
+              float* av = acc[sg].data() + q * face + static_cast<std::size_t>(ns) * bx + row_lo[bx];
+              for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
+                const int xa = l.image_x0[q] + cx;
+                const std::size_t eoff = (ya - xlo) + boxx * (xa - xlo);
+                const cfloat* dv = buf + ya + static_cast<std::size_t>(n) * xa;
+                // dI = 2 Re(conj(E0) dF) + |dF|^2
+                for (int i = 0; i < len; ++i)
+                  t[i] = 2.0f * (e0k.re[eoff + i] * dv[i].real() + e0k.im[eoff + i] * dv[i].imag()) + std::norm(dv[i]);
+                for (int r = 0; r < rows; ++r) {
+                  float sum = 0.0f;
+                  for (int j = 0; j < p; ++j) sum += t[r * p + j];
+                  av[r] += wk * sum;
                 }
-                for (int e = 0; e < ne; ++e) {
-                  const int ent = s.edge_entries[e];
-                  const float* gv = reinterpret_cast<const float*>(
-                      g.data() + (roff - pt.dy[ent] - static_cast<std::size_t>(w) * pt.dx[ent]));
-                  const float cr = ce[sg][e].real(), ci = ce[sg][e].imag();
-                  for (int i = 0; i < len; ++i) {
-                    const float gr = gv[2 * i], gi = gv[2 * i + 1];
-                    dv[2 * i] += cr * gr - ci * gi;
-                    dv[2 * i + 1] += cr * gi + ci * gr;
-                  }
-                }
-                dsrc = dv;
               }
-              // dI = 2 Re(conj(E0) dF) + |dF|^2
-              for (int i = 0; i < len; ++i) {
-                const float dr = dsrc[2 * i], di = dsrc[2 * i + 1];
-                tv[i] = 2.0f * (ev[2 * i] * dr + ev[2 * i + 1] * di) + dr * dr + di * di;
-              }
-              float* av = acc[sg].data() + static_cast<std::size_t>(q) * ns * ns + static_cast<std::size_t>(ns) * bx + row_lo[bx];
-              for (int i = 0; i < len; ++i) av[i / p] += wk * tv[i];
             }
+        }
+      }
+      finish(col, acc);
+    });
+    if (report) report->time_columns_s = column_timer.elapsed_s();
+    return v2s;
+  }
+
+  // Fast method. Loop order per actuator: face, subaperture column, pixel column, then modulation
+  // point innermost, so that the edge pixels' shifted impulse responses g(x - Q - u) of the current
+  // pixel column (a few kB) stay in L1 across the 2 n_mod (sign, modulation) pairs that reuse them,
+  // and both signs share every load of E0_k and g. The weighted intensity changes of the p pixel
+  // columns of a subaperture column are summed per pixel, then binned once.
+  parallel_for(static_cast<int>(actuators.size()), resolve_threads(n_threads), progress, "imat (fast)", [&](int col) {
+    const Support& s = supports[col];
+    const Pattern& pt = patterns[s.pattern];
+    const Templates& tp = tpl[s.pattern];
+    const int qx = o + s.corner_x, qy = o + s.corner_y;  // array corner Q
+    const int ne = static_cast<int>(s.edge_entries.size());
+    const int len_max = ns * p;
+    std::vector<float> acc[2] = {std::vector<float>(kFaces * face, 0.0f), std::vector<float>(kFaces * face, 0.0f)};
+    std::vector<float> colp(len_max), colm(len_max);
+    std::vector<float> dpr(len_max), dpi(len_max), dmr(len_max), dmi(len_max);
+    // Per modulation point: cr + i ci = 2 w_k ph_k, ph_k = exp(i (alpha_k . (Q - C) + ramp(Q))).
+    std::vector<float> cr(n_mod), ci(n_mod), wk(n_mod);
+    // Edge coefficients c'_{k,sigma,e} = (A_e - 1) kappa_{sigma,k}(u_e), 4 floats (+re, +im, -re, -im).
+    std::vector<float> ce(static_cast<std::size_t>(n_mod) * ne * 4);
+    std::vector<std::ptrdiff_t> gshift(ne);
+    for (int e = 0; e < ne; ++e)
+      gshift[e] = -static_cast<std::ptrdiff_t>(pt.dy[s.edge_entries[e]]) - static_cast<std::ptrdiff_t>(w) * pt.dx[s.edge_entries[e]];
+    for (int k = 0; k < n_mod; ++k) {
+      const double phase = tilts[k].x() * (qx - centre) + tilts[k].y() * (qy - centre) + cwfs.ramp_phase_rad(qy, qx);
+      wk[k] = static_cast<float>(weights[k]);
+      cr[k] = static_cast<float>(2.0 * weights[k] * std::cos(phase));
+      ci[k] = static_cast<float>(2.0 * weights[k] * std::sin(phase));
+      for (int e = 0; e < ne; ++e) {
+        const float da = static_cast<float>(s.edge_amplitude[e] - 1.0);
+        const cfloat kp = da * tp.kappa[0][k][s.edge_entries[e]], km = da * tp.kappa[1][k][s.edge_entries[e]];
+        float* cv = ce.data() + (static_cast<std::size_t>(k) * ne + e) * 4;
+        cv[0] = kp.real();
+        cv[1] = kp.imag();
+        cv[2] = km.real();
+        cv[3] = km.imag();
+      }
+    }
+    for (int q = 0; q < kFaces; ++q) {
+      for (int bx = 0; bx < ns; ++bx) {
+        if (row_hi[bx] <= row_lo[bx]) continue;
+        const int rows = row_hi[bx] - row_lo[bx], len = rows * p;
+        const int ya = l.image_y0[q] + row_lo[bx] * p;
+        std::fill(colp.begin(), colp.begin() + len, 0.0f);
+        std::fill(colm.begin(), colm.begin() + len, 0.0f);
+        for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
+          const int xa = l.image_x0[q] + cx;
+          const std::size_t eoff = (ya - xlo) + boxx * (xa - xlo);
+          const std::size_t roff = (ya - qy - zlo) + ww * (xa - qx - zlo);
+          for (int k = 0; k < n_mod; ++k) {
+            const float* er = e0[k].re.data() + eoff;
+            const float* ei = e0[k].im.data() + eoff;
+            const float* rpr = tp.r[0][k].re.data() + roff;
+            const float* rpi = tp.r[0][k].im.data() + roff;
+            const float* rmr = tp.r[1][k].re.data() + roff;
+            const float* rmi = tp.r[1][k].im.data() + roff;
+            if (ne == 0) {
+              add_intensity(len, cr[k], ci[k], wk[k], er, ei, rpr, rpi, rmr, rmi, colp.data(), colm.data());
+              continue;
+            }
+            // D_sigma = R_sigma + sum_e c'_e g(x - Q - u_e)
+            std::copy(rpr, rpr + len, dpr.begin());
+            std::copy(rpi, rpi + len, dpi.begin());
+            std::copy(rmr, rmr + len, dmr.begin());
+            std::copy(rmi, rmi + len, dmi.begin());
+            const float* ck = ce.data() + static_cast<std::size_t>(k) * ne * 4;
+            int e = 0;
+            for (; e + 1 < ne; e += 2) {
+              const std::size_t g1 = roff + gshift[e], g2 = roff + gshift[e + 1];
+              add_edge2(len, ck + 4 * e, ck + 4 * (e + 1), g.re.data() + g1, g.im.data() + g1, g.re.data() + g2,
+                        g.im.data() + g2, dpr.data(), dpi.data(), dmr.data(), dmi.data());
+            }
+            if (e < ne) {
+              const std::size_t g1 = roff + gshift[e];
+              add_edge(len, ck[4 * e], ck[4 * e + 1], ck[4 * e + 2], ck[4 * e + 3], g.re.data() + g1,
+                       g.im.data() + g1, dpr.data(), dpi.data(), dmr.data(), dmi.data());
+            }
+            add_intensity(len, cr[k], ci[k], wk[k], er, ei, dpr.data(), dpi.data(), dmr.data(), dmi.data(),
+                          colp.data(), colm.data());
           }
         }
+        float* ap = acc[0].data() + q * face + static_cast<std::size_t>(ns) * bx + row_lo[bx];
+        float* am = acc[1].data() + q * face + static_cast<std::size_t>(ns) * bx + row_lo[bx];
+        for (int r = 0; r < rows; ++r) {
+          float sp = 0.0f, sm = 0.0f;
+          for (int j = 0; j < p; ++j) {
+            sp += colp[r * p + j];
+            sm += colm[r * p + j];
+          }
+          ap[r] += sp;
+          am[r] += sm;
+        }
       }
     }
-    Eigen::VectorXd sig[2];
-    for (int sg = 0; sg < 2; ++sg) {
-      Eigen::ArrayXXd image = i0;
-      for (int q = 0; q < kFaces; ++q) {
-        const int r0 = wfs::kQuadrantSignY[q] > 0 ? ns : 0, c0 = wfs::kQuadrantSignX[q] > 0 ? ns : 0;
-        for (int bx = 0; bx < ns; ++bx)
-          for (int by = 0; by < ns; ++by)
-            image(r0 + by, c0 + bx) += scale * acc[sg][static_cast<std::size_t>(q) * ns * ns + static_cast<std::size_t>(ns) * bx + by];
-      }
-      sig[sg] = cwfs.signals(image);
-    }
-    v2s.col(col) = (sig[0] - sig[1]) / (2.0 * a);
+    finish(col, acc);
   });
   if (report) report->time_columns_s = column_timer.elapsed_s();
   return v2s;
@@ -375,6 +515,18 @@ geometry::Map calibration_pupil(const geometry::PupilOptions& pupil, const geome
 
 Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
                                     ImMethod method, int n_threads, const ProgressFn& progress, ImReport* report) {
+  ImOptions options;
+  options.method = method;
+  options.n_threads = std::max(n_threads, 0);  // as before: any n <= 0 means all cores
+  return interaction_columns(wfs, vdm, actuators, options, progress, report);
+}
+
+Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                                    const ImOptions& options, const ProgressFn& progress, ImReport* report) {
+  Problems problems;
+  options.validate(problems, "calibration");
+  problems.throw_if_any("calibration options");
+  const ImMethod method = options.method;
   if (vdm.pupil_grid().n != wfs.layout().n_pupil)
     throw DimensionMismatch(expected_got("VDM pupil grid", std::to_string(wfs.layout().n_pupil) + " pixels per side",
                                          std::to_string(vdm.pupil_grid().n),
@@ -386,7 +538,8 @@ Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& v
     throw InvalidArgument(expected_got("vdm.push_amplitude_m", "> 0", std::to_string(vdm.options().push_amplitude_m)));
   if (report) report->method = std::string(to_string(method));
   if (actuators.empty()) return Eigen::MatrixXd(wfs.n_signals(), 0);
-  return push_pull_columns(wfs, vdm, actuators, method == ImMethod::kBrute, n_threads, progress, report);
+  return push_pull_columns(wfs, vdm, actuators, method == ImMethod::kBrute, options.n_threads, options.edge_tolerance,
+                           progress, report);
 }
 
 ImResult compute_interaction_matrix(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const ImOptions& options,
@@ -398,7 +551,7 @@ ImResult compute_interaction_matrix(wfs::PyramidWfs& wfs, const dm::VirtualDm& v
   ImResult result;
   std::vector<int> all(vdm.n_valid());
   for (int j = 0; j < vdm.n_valid(); ++j) all[j] = j;
-  Eigen::MatrixXd full = interaction_columns(wfs, vdm, all, options.method, options.n_threads, progress, &result.report);
+  Eigen::MatrixXd full = interaction_columns(wfs, vdm, all, options, progress, &result.report);
   result.column_norms = full.colwise().norm().transpose();
   std::vector<double> sorted(result.column_norms.data(), result.column_norms.data() + result.column_norms.size());
   double median = 0.0;

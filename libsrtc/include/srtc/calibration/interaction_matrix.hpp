@@ -44,6 +44,10 @@ std::string_view to_string(CalibrationPupil p);
 bool parse(std::string_view text, CalibrationPupil& out);
 std::vector<std::string_view> enum_names(CalibrationPupil);
 
+/// Largest ImOptions::edge_tolerance accepted: beyond it pixels half outside the pupil (spiders,
+/// edges) would be taken as clear, which is no longer an approximation of the calibration pupil.
+inline constexpr double kMaxEdgeTolerance = 0.5;
+
 /// Options of the interaction-matrix calibration (section `calibration:`).
 struct ImOptions {
   ImMethod method = ImMethod::kFast;
@@ -55,6 +59,15 @@ struct ImOptions {
   double rotation_deg = 0.0;
   /// Worker threads of the fast method (0 = all cores).
   int n_threads = 0;
+  /// Fast method: a support pixel whose calibration-pupil transmission A satisfies
+  /// |A - 1| <= edge_tolerance is treated as fully transmitting (no edge correction). The default
+  /// only absorbs round-off: the envelope pupil's interior pixels come out of the area sampling at
+  /// 1 - 1e-12 or so, and correcting them costs a pass over the detector per pixel for a change of
+  /// order 1e-12 relative. 0 corrects every pixel with A != 1 exactly. Larger values are an
+  /// approximation: 0.05 drops the ELT's 4 mm segment gaps (they dim the pixels they cross by at
+  /// most 2 %) and keeps the spiders and the pupil edges exact; the error it makes is measured in
+  /// libsrtc/doc/interaction_matrix.md. Ignored by the brute force (always exact).
+  double edge_tolerance = 1e-9;
 
   template <class V>
   void visit_fields(V& v) {
@@ -63,10 +76,14 @@ struct ImOptions {
     v.field("pupil", pupil, "Calibration pupil: envelope (rotation-invariant) or actual.");
     v.field("rotation_deg", rotation_deg, "Extra rotation of the calibration pupil [deg, counter-clockwise].");
     v.field("n_threads", n_threads, "Worker threads of the fast method (0 = all cores).");
+    v.field("edge_tolerance", edge_tolerance,
+            "Fast method: support pixels with |transmission - 1| <= this are treated as fully transmitting "
+            "(default 1e-9: round-off only, exact; 0.05 skips the segment gaps, an approximation).");
   }
   void validate(Problems& problems, const std::string& path) const {
     check_min(problems, join_path(path, "norm_threshold"), norm_threshold, 0.0);
     check_min(problems, join_path(path, "n_threads"), n_threads, 0);
+    check_range(problems, join_path(path, "edge_tolerance"), edge_tolerance, 0.0, kMaxEdgeTolerance);
   }
 };
 
@@ -82,6 +99,7 @@ struct ImReport : Report {
   int n_valid_subapertures = 0;
   int n_patterns = 0;          ///< Distinct influence-function templates (fast method).
   int n_edge_actuators = 0;    ///< Actuators with partly illuminated support (fast method).
+  long n_edge_entries = 0;     ///< Support pixels corrected for |A - 1| > edge_tolerance, all actuators.
   double median_column_norm = 0.0;
   double time_setup_s = 0.0;   ///< Templates, reference fields.
   double time_columns_s = 0.0;
@@ -100,6 +118,13 @@ struct ImResult {
 /// overwritten by the brute-force method).
 Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
                                     ImMethod method, int n_threads = 0, const ProgressFn& progress = {},
+                                    ImReport* report = nullptr);
+
+/// The same with every option of the fast method (options.method, n_threads, edge_tolerance; the
+/// norm filter and pupil fields are not used here). The overload above uses ImOptions' defaults
+/// for the others.
+Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                                    const ImOptions& options, const ProgressFn& progress = {},
                                     ImReport* report = nullptr);
 
 /// The full IM of every valid actuator, then the norm filter. Throws DimensionMismatch when the
