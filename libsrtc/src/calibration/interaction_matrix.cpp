@@ -3,6 +3,7 @@
 #include "srtc/calibration/interaction_matrix.hpp"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -26,10 +27,21 @@ constexpr int kFaces = 4;
 /// Two influence functions share a template when their values agree to this (they are computed by
 /// the same bilinear formula, so they agree to rounding).
 constexpr double kPatternTolerance = 1e-12;
+/// Fast method: actuators processed together (neighbours share the memory reads of the reference
+/// fields and templates; 8 keeps a block's per-pixel-column working set, ~25 kB, in L1).
+constexpr int kBlock = 8;
 /// Progress is polled at this period while worker threads run.
 constexpr auto kProgressPeriod = std::chrono::milliseconds(200);
 
 using cfloat = std::complex<float>;
+
+// Run-time dispatched clones of the fast kernel (GCC ifunc on x86-64 Linux); elsewhere one version
+// compiled for the build's target.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define SRTC_IM_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#else
+#define SRTC_IM_CLONES
+#endif
 
 int resolve_threads(int n) {
   if (n > 0) return n;
@@ -157,9 +169,15 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
   report_progress(progress, stage, 1.0);
 }
 
+// The kernels below run at every detector pixel, modulation point and actuator (and edge entry):
+// they are compiled with floating-point contraction so that the FMA clones of the block kernel use
+// fused multiply-adds (-std=c++20 turns contraction off by default).
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=fast")
+
 /// D += c G over n pixels, for both signs at once (the edge pixels' G is shared by the two signs):
 /// dp += cp g, dm += cm g (complex, planes).
-inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi, const float* __restrict gr,
+[[gnu::always_inline]] inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi, const float* __restrict gr,
                      const float* __restrict gi, float* __restrict dpr, float* __restrict dpi, float* __restrict dmr,
                      float* __restrict dmi) {
   for (int i = 0; i < n; ++i) {
@@ -172,7 +190,7 @@ inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi, const fl
 }
 
 /// Two edge entries per pass (halves the read-modify-write of the scratch D).
-inline void add_edge2(int n, const float* c1, const float* c2, const float* __restrict g1r, const float* __restrict g1i,
+[[gnu::always_inline]] inline void add_edge2(int n, const float* c1, const float* c2, const float* __restrict g1r, const float* __restrict g1i,
                       const float* __restrict g2r, const float* __restrict g2i, float* __restrict dpr,
                       float* __restrict dpi, float* __restrict dmr, float* __restrict dmi) {
   const float p1r = c1[0], p1i = c1[1], m1r = c1[2], m1i = c1[3];
@@ -189,7 +207,7 @@ inline void add_edge2(int n, const float* c1, const float* c2, const float* __re
 /// The weighted intensity change of both signs accumulated over n pixels:
 ///   col_s += w_k (2 Re(conj(E0) ph D_s) + |D_s|^2),   s = +, -
 /// with cr + i ci = 2 w_k ph (|ph| = 1, so |ph D|^2 = |D|^2).
-inline void add_intensity(int n, float cr, float ci, float wk, const float* __restrict er, const float* __restrict ei,
+[[gnu::always_inline]] inline void add_intensity(int n, float cr, float ci, float wk, const float* __restrict er, const float* __restrict ei,
                           const float* __restrict dpr, const float* __restrict dpi, const float* __restrict dmr,
                           const float* __restrict dmi, float* __restrict colp, float* __restrict colm) {
   for (int i = 0; i < n; ++i) {
@@ -202,6 +220,118 @@ inline void add_intensity(int n, float cr, float ci, float wk, const float* __re
     colm[i] += (cr * ma - ci * mb) + wk * (mr * mr + mi * mi);
   }
 }
+
+/// Templates of one influence-function shape: R_{sigma,k} = L[tau_{sigma,k}] unrolled on the offset
+/// window, kappa_{sigma,k}(u) = tau_{sigma,k}(u) exp(i ramp(u)) for the edge corrections.
+struct Templates {
+  std::vector<Planes> r[2];                     // [sigma][k]
+  std::vector<std::vector<cfloat>> kappa[2];    // [sigma][k][entry]
+};
+
+/// Per-actuator state of a block of the fast method.
+struct Column {
+  int qx = 0, qy = 0, ne = 0;         // array corner Q of the support, edge entries
+  std::vector<float> acc[2];          // [sigma] 4 faces x ns x ns, binned
+  std::vector<float> colp, colm;      // per-pixel sums of the current subaperture column
+  std::vector<float> cr, ci;          // [k] 2 w_k ph_k
+  std::vector<float> ce;              // [k][e] c'_{k,+,e}, c'_{k,-,e} (4 floats)
+  std::vector<std::ptrdiff_t> gshift; // [e] offset of g(x - Q - u_e) from the template's offset
+};
+
+/// What the fast kernel reads (layout of the detector windows, reference fields, g, templates).
+struct FastInputs {
+  int n_mod = 0, ns = 0, p = 0, xlo = 0, zlo = 0;
+  std::size_t box = 0, w = 0;
+  std::array<int, kFaces> image_x0{}, image_y0{};
+  const int* row_lo = nullptr;
+  const int* row_hi = nullptr;
+  const float* wk = nullptr;               // [k]
+  const std::vector<Planes>* e0 = nullptr; // [k], box x box
+  const Planes* g = nullptr;               // w x w
+  const Templates* tp = nullptr;
+};
+
+/// The binned intensity changes of a block of actuators (cols[b].acc). Loop order: face,
+/// subaperture column, pixel column, modulation point, actuator: the pixel column of E0_k and
+/// R_{sigma,k} read from memory is reused from L1 by the whole block, the edge pixels' g(x - Q - u)
+/// by the 2 n_mod (sign, modulation) pairs, and both signs share every load. The weighted intensity
+/// changes of the p pixel columns of a subaperture column are summed per pixel, then binned once.
+/// Compiled for AVX-512, AVX2+FMA and baseline x86-64 where the compiler supports function clones
+/// (chosen at run time: the default build uses the machine's vector units).
+SRTC_IM_CLONES
+void accumulate_block(const FastInputs& in, Column* cols, int nb, float* __restrict dpr, float* __restrict dpi,
+                      float* __restrict dmr, float* __restrict dmi) {
+  const int ns = in.ns, p = in.p;
+  const std::size_t face = static_cast<std::size_t>(ns) * ns;
+  const Planes& g = *in.g;
+  for (int q = 0; q < kFaces; ++q) {
+    for (int bx = 0; bx < ns; ++bx) {
+      if (in.row_hi[bx] <= in.row_lo[bx]) continue;
+      const int rows = in.row_hi[bx] - in.row_lo[bx], len = rows * p;
+      const int ya = in.image_y0[q] + in.row_lo[bx] * p;
+      for (int b = 0; b < nb; ++b) {
+        std::fill(cols[b].colp.begin(), cols[b].colp.begin() + len, 0.0f);
+        std::fill(cols[b].colm.begin(), cols[b].colm.begin() + len, 0.0f);
+      }
+      for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
+        const int xa = in.image_x0[q] + cx;
+        const std::size_t eoff = (ya - in.xlo) + in.box * (xa - in.xlo);
+        for (int k = 0; k < in.n_mod; ++k) {
+          const float* er = (*in.e0)[k].re.data() + eoff;
+          const float* ei = (*in.e0)[k].im.data() + eoff;
+          const Planes& rp = in.tp->r[0][k];
+          const Planes& rm = in.tp->r[1][k];
+          const float wk = in.wk[k];
+          for (int b = 0; b < nb; ++b) {
+            Column& c = cols[b];
+            const std::size_t roff = (ya - c.qy - in.zlo) + in.w * (xa - c.qx - in.zlo);
+            const float *rpr = rp.re.data() + roff, *rpi = rp.im.data() + roff;
+            const float *rmr = rm.re.data() + roff, *rmi = rm.im.data() + roff;
+            if (c.ne == 0) {
+              add_intensity(len, c.cr[k], c.ci[k], wk, er, ei, rpr, rpi, rmr, rmi, c.colp.data(), c.colm.data());
+              continue;
+            }
+            // D_sigma = R_sigma + sum_e c'_e g(x - Q - u_e)
+            const float* ck = c.ce.data() + static_cast<std::size_t>(k) * c.ne * 4;
+            for (int i = 0; i < len; ++i) {
+              dpr[i] = rpr[i];
+              dpi[i] = rpi[i];
+              dmr[i] = rmr[i];
+              dmi[i] = rmi[i];
+            }
+            int e = 0;
+            for (; e + 1 < c.ne; e += 2) {
+              const std::size_t g1 = roff + c.gshift[e], g2 = roff + c.gshift[e + 1];
+              add_edge2(len, ck + 4 * e, ck + 4 * (e + 1), g.re.data() + g1, g.im.data() + g1, g.re.data() + g2,
+                        g.im.data() + g2, dpr, dpi, dmr, dmi);
+            }
+            if (e < c.ne) {
+              const std::size_t g1 = roff + c.gshift[e];
+              add_edge(len, ck[4 * e], ck[4 * e + 1], ck[4 * e + 2], ck[4 * e + 3], g.re.data() + g1,
+                       g.im.data() + g1, dpr, dpi, dmr, dmi);
+            }
+            add_intensity(len, c.cr[k], c.ci[k], wk, er, ei, dpr, dpi, dmr, dmi, c.colp.data(), c.colm.data());
+          }
+        }
+      }
+      for (int b = 0; b < nb; ++b) {
+        Column& c = cols[b];
+        float* ap = c.acc[0].data() + q * face + static_cast<std::size_t>(ns) * bx + in.row_lo[bx];
+        float* am = c.acc[1].data() + q * face + static_cast<std::size_t>(ns) * bx + in.row_lo[bx];
+        for (int r = 0; r < rows; ++r) {
+          float sp = 0.0f, sm = 0.0f;
+          for (int jj = 0; jj < p; ++jj) {
+            sp += c.colp[r * p + jj];
+            sm += c.colm[r * p + jj];
+          }
+          ap[r] += sp;
+          am[r] += sm;
+        }
+      }
+    }
+  }
+}
+#pragma GCC pop_options
 
 /// Push-pull columns. Both methods write the pushed frame as E0_k + dF_jk and accumulate the exact
 /// intensity change dI = 2 Re(conj(E0_k) dF) + |dF|^2 (no cancellation of |E0|^2 in single precision);
@@ -273,10 +403,6 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
 
   // Templates R_{P,sigma,k} = L[tau] with tau(u) = exp(i alpha_k . u) (exp(i sigma k0 a h(u)) - 1) at
   // array offset u; kappa_{P,sigma,k}(u) = tau(u) exp(i ramp(u)) for the edge corrections.
-  struct Templates {
-    std::vector<Planes> r[2];                     // [sigma][k] unrolled window
-    std::vector<std::vector<cfloat>> kappa[2];    // [sigma][k][entry]
-  };
   std::vector<Templates> tpl(patterns.size());
   for (std::size_t ip = 0; ip < (brute ? 0 : patterns.size()); ++ip) {
     const Pattern& pt = patterns[ip];
@@ -398,100 +524,86 @@ Eigen::MatrixXd push_pull_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm
     return v2s;
   }
 
-  // Fast method. Loop order per actuator: face, subaperture column, pixel column, then modulation
-  // point innermost, so that the edge pixels' shifted impulse responses g(x - Q - u) of the current
-  // pixel column (a few kB) stay in L1 across the 2 n_mod (sign, modulation) pairs that reuse them,
-  // and both signs share every load of E0_k and g. The weighted intensity changes of the p pixel
-  // columns of a subaperture column are summed per pixel, then binned once.
-  parallel_for(static_cast<int>(actuators.size()), resolve_threads(n_threads), progress, "imat (fast)", [&](int col) {
-    const Support& s = supports[col];
-    const Pattern& pt = patterns[s.pattern];
-    const Templates& tp = tpl[s.pattern];
-    const int qx = o + s.corner_x, qy = o + s.corner_y;  // array corner Q
-    const int ne = static_cast<int>(s.edge_entries.size());
-    const int len_max = ns * p;
-    std::vector<float> acc[2] = {std::vector<float>(kFaces * face, 0.0f), std::vector<float>(kFaces * face, 0.0f)};
-    std::vector<float> colp(len_max), colm(len_max);
+  // Fast method, on blocks of up to kBlock actuators of the same template that follow each other in
+  // the requested order (VDM order: neighbours along y, whose windows of E0_k, R_sk and g overlap).
+  // Loop order per block: face, subaperture column, pixel column, modulation point, actuator, so the
+  // pixel column of E0_k and R_sk read from memory is reused from L1 by the whole block, the edge
+  // pixels' g(x - Q - u) (a few kB) by the 2 n_mod (sign, modulation) pairs, and both signs share
+  // every load. The weighted intensity changes of the p pixel columns of a subaperture column are
+  // summed per pixel, then binned once.
+  std::vector<int> block_start;
+  for (int col = 0; col < static_cast<int>(actuators.size()); ++col) {
+    const bool joins = !block_start.empty() && col - block_start.back() < kBlock &&
+                       supports[col].pattern == supports[col - 1].pattern &&
+                       supports[col].corner_x == supports[col - 1].corner_x;
+    if (!joins) block_start.push_back(col);
+  }
+  block_start.push_back(static_cast<int>(actuators.size()));
+  const int n_blocks = static_cast<int>(block_start.size()) - 1;
+  if (report) report->n_blocks = n_blocks;
+  const int len_max = ns * p;
+
+  parallel_for(n_blocks, resolve_threads(n_threads), progress, "imat (fast)", [&](int blk) {
+    const int first = block_start[blk], nb = block_start[blk + 1] - first;
+    const Pattern& pt = patterns[supports[first].pattern];
+    const Templates& tp = tpl[supports[first].pattern];
+    std::vector<float> wk(n_mod);
+    for (int k = 0; k < n_mod; ++k) wk[k] = static_cast<float>(weights[k]);
+    std::vector<Column> cols(nb);
+    for (int b = 0; b < nb; ++b) {
+      const Support& s = supports[first + b];
+      Column& c = cols[b];
+      c.qx = o + s.corner_x;  // array corner Q
+      c.qy = o + s.corner_y;
+      c.ne = static_cast<int>(s.edge_entries.size());
+      c.acc[0].assign(kFaces * face, 0.0f);
+      c.acc[1].assign(kFaces * face, 0.0f);
+      c.colp.resize(len_max);
+      c.colm.resize(len_max);
+      c.cr.resize(n_mod);
+      c.ci.resize(n_mod);
+      c.ce.resize(static_cast<std::size_t>(n_mod) * c.ne * 4);
+      c.gshift.resize(c.ne);
+      for (int e = 0; e < c.ne; ++e)
+        c.gshift[e] = -static_cast<std::ptrdiff_t>(pt.dy[s.edge_entries[e]]) -
+                      static_cast<std::ptrdiff_t>(w) * pt.dx[s.edge_entries[e]];
+      for (int k = 0; k < n_mod; ++k) {
+        // ph_k = exp(i (alpha_k . (Q - C) + ramp(Q)))
+        const double phase =
+            tilts[k].x() * (c.qx - centre) + tilts[k].y() * (c.qy - centre) + cwfs.ramp_phase_rad(c.qy, c.qx);
+        c.cr[k] = static_cast<float>(2.0 * weights[k] * std::cos(phase));
+        c.ci[k] = static_cast<float>(2.0 * weights[k] * std::sin(phase));
+        // c'_{k,sigma,e} = (A_e - 1) kappa_{sigma,k}(u_e)
+        for (int e = 0; e < c.ne; ++e) {
+          const float da = static_cast<float>(s.edge_amplitude[e] - 1.0);
+          const cfloat kp = da * tp.kappa[0][k][s.edge_entries[e]], km = da * tp.kappa[1][k][s.edge_entries[e]];
+          float* cv = c.ce.data() + (static_cast<std::size_t>(k) * c.ne + e) * 4;
+          cv[0] = kp.real();
+          cv[1] = kp.imag();
+          cv[2] = km.real();
+          cv[3] = km.imag();
+        }
+      }
+    }
     std::vector<float> dpr(len_max), dpi(len_max), dmr(len_max), dmi(len_max);
-    // Per modulation point: cr + i ci = 2 w_k ph_k, ph_k = exp(i (alpha_k . (Q - C) + ramp(Q))).
-    std::vector<float> cr(n_mod), ci(n_mod), wk(n_mod);
-    // Edge coefficients c'_{k,sigma,e} = (A_e - 1) kappa_{sigma,k}(u_e), 4 floats (+re, +im, -re, -im).
-    std::vector<float> ce(static_cast<std::size_t>(n_mod) * ne * 4);
-    std::vector<std::ptrdiff_t> gshift(ne);
-    for (int e = 0; e < ne; ++e)
-      gshift[e] = -static_cast<std::ptrdiff_t>(pt.dy[s.edge_entries[e]]) - static_cast<std::ptrdiff_t>(w) * pt.dx[s.edge_entries[e]];
-    for (int k = 0; k < n_mod; ++k) {
-      const double phase = tilts[k].x() * (qx - centre) + tilts[k].y() * (qy - centre) + cwfs.ramp_phase_rad(qy, qx);
-      wk[k] = static_cast<float>(weights[k]);
-      cr[k] = static_cast<float>(2.0 * weights[k] * std::cos(phase));
-      ci[k] = static_cast<float>(2.0 * weights[k] * std::sin(phase));
-      for (int e = 0; e < ne; ++e) {
-        const float da = static_cast<float>(s.edge_amplitude[e] - 1.0);
-        const cfloat kp = da * tp.kappa[0][k][s.edge_entries[e]], km = da * tp.kappa[1][k][s.edge_entries[e]];
-        float* cv = ce.data() + (static_cast<std::size_t>(k) * ne + e) * 4;
-        cv[0] = kp.real();
-        cv[1] = kp.imag();
-        cv[2] = km.real();
-        cv[3] = km.imag();
-      }
-    }
-    for (int q = 0; q < kFaces; ++q) {
-      for (int bx = 0; bx < ns; ++bx) {
-        if (row_hi[bx] <= row_lo[bx]) continue;
-        const int rows = row_hi[bx] - row_lo[bx], len = rows * p;
-        const int ya = l.image_y0[q] + row_lo[bx] * p;
-        std::fill(colp.begin(), colp.begin() + len, 0.0f);
-        std::fill(colm.begin(), colm.begin() + len, 0.0f);
-        for (int cx = bx * p; cx < (bx + 1) * p; ++cx) {
-          const int xa = l.image_x0[q] + cx;
-          const std::size_t eoff = (ya - xlo) + boxx * (xa - xlo);
-          const std::size_t roff = (ya - qy - zlo) + ww * (xa - qx - zlo);
-          for (int k = 0; k < n_mod; ++k) {
-            const float* er = e0[k].re.data() + eoff;
-            const float* ei = e0[k].im.data() + eoff;
-            const float* rpr = tp.r[0][k].re.data() + roff;
-            const float* rpi = tp.r[0][k].im.data() + roff;
-            const float* rmr = tp.r[1][k].re.data() + roff;
-            const float* rmi = tp.r[1][k].im.data() + roff;
-            if (ne == 0) {
-              add_intensity(len, cr[k], ci[k], wk[k], er, ei, rpr, rpi, rmr, rmi, colp.data(), colm.data());
-              continue;
-            }
-            // D_sigma = R_sigma + sum_e c'_e g(x - Q - u_e)
-            std::copy(rpr, rpr + len, dpr.begin());
-            std::copy(rpi, rpi + len, dpi.begin());
-            std::copy(rmr, rmr + len, dmr.begin());
-            std::copy(rmi, rmi + len, dmi.begin());
-            const float* ck = ce.data() + static_cast<std::size_t>(k) * ne * 4;
-            int e = 0;
-            for (; e + 1 < ne; e += 2) {
-              const std::size_t g1 = roff + gshift[e], g2 = roff + gshift[e + 1];
-              add_edge2(len, ck + 4 * e, ck + 4 * (e + 1), g.re.data() + g1, g.im.data() + g1, g.re.data() + g2,
-                        g.im.data() + g2, dpr.data(), dpi.data(), dmr.data(), dmi.data());
-            }
-            if (e < ne) {
-              const std::size_t g1 = roff + gshift[e];
-              add_edge(len, ck[4 * e], ck[4 * e + 1], ck[4 * e + 2], ck[4 * e + 3], g.re.data() + g1,
-                       g.im.data() + g1, dpr.data(), dpi.data(), dmr.data(), dmi.data());
-            }
-            add_intensity(len, cr[k], ci[k], wk[k], er, ei, dpr.data(), dpi.data(), dmr.data(), dmi.data(),
-                          colp.data(), colm.data());
-          }
-        }
-        float* ap = acc[0].data() + q * face + static_cast<std::size_t>(ns) * bx + row_lo[bx];
-        float* am = acc[1].data() + q * face + static_cast<std::size_t>(ns) * bx + row_lo[bx];
-        for (int r = 0; r < rows; ++r) {
-          float sp = 0.0f, sm = 0.0f;
-          for (int j = 0; j < p; ++j) {
-            sp += colp[r * p + j];
-            sm += colm[r * p + j];
-          }
-          ap[r] += sp;
-          am[r] += sm;
-        }
-      }
-    }
-    finish(col, acc);
+    FastInputs in;
+    in.n_mod = n_mod;
+    in.ns = ns;
+    in.p = p;
+    in.xlo = xlo;
+    in.zlo = zlo;
+    in.box = boxx;
+    in.w = ww;
+    in.image_x0 = l.image_x0;
+    in.image_y0 = l.image_y0;
+    in.row_lo = row_lo.data();
+    in.row_hi = row_hi.data();
+    in.wk = wk.data();
+    in.e0 = &e0;
+    in.g = &g;
+    in.tp = &tp;
+    accumulate_block(in, cols.data(), nb, dpr.data(), dpi.data(), dmr.data(), dmi.data());
+    for (int b = 0; b < nb; ++b) finish(first + b, cols[b].acc);
   });
   if (report) report->time_columns_s = column_timer.elapsed_s();
   return v2s;

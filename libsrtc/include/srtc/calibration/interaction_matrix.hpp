@@ -100,6 +100,7 @@ struct ImReport : Report {
   int n_patterns = 0;          ///< Distinct influence-function templates (fast method).
   int n_edge_actuators = 0;    ///< Actuators with partly illuminated support (fast method).
   long n_edge_entries = 0;     ///< Support pixels corrected for |A - 1| > edge_tolerance, all actuators.
+  int n_blocks = 0;            ///< Blocks of neighbouring actuators computed together (fast method).
   double median_column_norm = 0.0;
   double time_setup_s = 0.0;   ///< Templates, reference fields.
   double time_columns_s = 0.0;
