@@ -5,6 +5,7 @@
 // before the extension). A calibration whose configuration hash differs from CONFIG's is refused
 // (ConfigError, exit code 3); a missing or corrupt calibration is an IoError (exit code 5).
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <filesystem>
@@ -153,6 +154,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   for (const auto& [deg, nearest_only] : jobs) {
     cm::TableUse use;
     double t_table = 0.0;
+    std::array<double, 5> t_split{};  // load, interpolation, normal matrix, Cholesky, solve
     if (table) {
       Timer tt;
       const cm::TableReconstruction tr = table->at(base_deg + deg, nearest_only);
@@ -160,6 +162,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       updater.set_reconstructor(tr.s2v);
       use = tr.use;
       t_table = tt.elapsed_s();
+      t_split = {tr.time_load_s, tr.time_interpolation_s, tr.report.time_normal_s, tr.report.time_factor_s,
+                 tr.report.time_solve_s};
     }
     cm::CommandMatrix cm = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
     cm.rotation_deg = deg;
@@ -190,7 +194,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       if (table)
         os << ", \"table_lo_deg\": " << use.lo_deg << ", \"table_hi_deg\": " << use.hi_deg << ", \"table_weight\": "
            << use.weight << ", \"table_mirrored\": " << (use.mirrored ? "true" : "false")
-           << ", \"nearest_entry_only\": " << (nearest_only ? "true" : "false") << ", \"time_table_s\": " << t_table;
+           << ", \"nearest_entry_only\": " << (nearest_only ? "true" : "false") << ", \"time_table_s\": " << t_table
+           << ", \"time_table_load_s\": " << t_split[0] << ", \"time_table_interpolation_s\": " << t_split[1]
+           << ", \"time_table_normal_s\": " << t_split[2] << ", \"time_table_cholesky_s\": " << t_split[3]
+           << ", \"time_table_solve_s\": " << t_split[4];
       os
          << ", \"petal_correction\": \"" << (updater.petal_correction() ? fitting::to_string(fo.petal_correction) : "none") << "\""
          << ", \"time_petal_s\": " << tm.petal_s

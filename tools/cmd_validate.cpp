@@ -65,10 +65,18 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
                                    "validate the modal CM: the controller works on modes"));
   cm.s2m = c.data;
   cm.rotation_deg = c.rotation_deg;
-  const bool found = find_dataset(cm_path, calibration_dir, "m2c",
-                                  [&](const io::Hdf5Reader& r) { cm.m2c = r.read_matrix_f32("m2c"); });
-  if (!found && fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path)))
+  // m2c: the CM's own (float32 in the CM's HDF5 file, or <stem>_m2c.fits beside a FITS CM), else
+  // the calibration's (float64 in calibration.h5).
+  if (fs::path(cm_path).extension() == ".h5") {
+    io::Hdf5Reader r(cm_path);
+    if (r.has("m2c")) cm.m2c = r.read_matrix_f32("m2c");
+  } else if (fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path))) {
     cm.m2c = io::read_fits_image(io::m2c_fits_path(cm_path)).data.cast<float>();
+  }
+  if (cm.m2c.size() == 0)
+    find_dataset(cm_path, calibration_dir, "m2c", [&](const io::Hdf5Reader& r) {
+      cm.m2c = r.read_matrix("m2c").cast<float>();
+    });
   if (cm.m2c.size() == 0)
     throw IoError(expected_got("m2c", "a dataset m2c in the CM's HDF5 file, <stem>_m2c.fits or the calibration directory",
                                "none found", "pass --calibration DIR (the directory of `srtc calibrate`)"));

@@ -125,6 +125,20 @@ TEST(CliTable, CmAtAnyAngleRecordsItsEntries) {
   EXPECT_NE(t.output().find("outside"), std::string::npos) << t.output();
 }
 
+// A FITS table CM validates with its calibration directory (m2c is then read from the CM's own
+// _m2c.fits, not from calibration.h5 where it is float64).
+TEST(CliTable, AFitsTableCmValidatesWithItsCalibration) {
+  const TinyTable& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const fs::path fits = t.dir / "cm23.fits";
+  ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 23 --out " + fits.string()), 0)
+      << t.output();
+  const int rc = t.run("validate " + t.cfg.string() + " --cm " + fits.string() + " --calibration " + t.cal.string() +
+                       " --frames 24 --out " + (t.dir / "val23").string());
+  EXPECT_TRUE(rc == 0 || rc == 6) << rc << t.output();
+  EXPECT_TRUE(fs::exists(t.dir / "val23" / "summary.json")) << t.output();
+}
+
 TEST(CliTable, RefusesBadTablesWithTheRule) {
   const TinyTable& t = tiny();
   EXPECT_EQ(t.run("calibrate " + t.cfg.string() + " --angle-table 0:45:5 --out " + (t.dir / "bad").string()), 3);

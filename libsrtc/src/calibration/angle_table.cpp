@@ -220,7 +220,7 @@ TableEntry compute_table_entry(const geometry::PupilOptions& pupil0, double angl
   w.set_valid_subapertures(valid);
   TableEntry e;
   e.angle_deg = angle_deg;
-  e.v2s = interaction_columns(w, vdm, columns, options.method, options.n_threads, progress, &e.report);
+  e.v2s = interaction_columns(w, vdm, columns, options, progress, &e.report);
   e.noise_variance = w.noise_variance();
   e.reference = w.reference_signals();
   e.report.n_valid_actuators = vdm.n_valid();

@@ -32,6 +32,7 @@ CmUpdater::CmUpdater(const Calibration& calibration, AngleModel model, const fit
     throw InvalidArgument("CmUpdater: the angle model needs both c2p and pupil functions");
   s2v_t_ = cal_.s2v.transpose().cast<float>();
   x_t_.resize(cal_.n_signals(), cal_.n_act());
+  linalg::prefer_huge_pages(x_t_.data(), sizeof(float) * static_cast<std::size_t>(x_t_.size()));
 }
 
 void CmUpdater::set_petal_correction(std::shared_ptr<const PetalModel> model, const Eigen::MatrixXd& v2s,
@@ -85,6 +86,7 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   t.reset();
   CommandMatrix cm;
   Eigen::MatrixXf s2m(cal_.n_modes(), cal_.n_signals());
+  linalg::prefer_huge_pages(s2m.data(), sizeof(float) * static_cast<std::size_t>(s2m.size()));
   linalg::gemm(1.0f, q, false, x_t_, true, 0.0f, s2m);  // s2m = Q X
   timing_.gemm_s = t.elapsed_s();
   if (petal_model_) {
@@ -104,6 +106,7 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   if (kind == CmKind::kZonal) {
     if (m2c_f_.size() == 0) m2c_f_ = cal_.m2c.cast<float>();
     cm.data.resize(cal_.n_act(), cal_.n_signals());
+    linalg::prefer_huge_pages(cm.data.data(), sizeof(float) * static_cast<std::size_t>(cm.data.size()));
     linalg::gemm(1.0f, m2c_f_, false, s2m, false, 0.0f, cm.data);  // s2c = m2c s2m
   } else {
     cm.data = std::move(s2m);

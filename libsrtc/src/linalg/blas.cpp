@@ -2,12 +2,14 @@
 #include "srtc/linalg/blas.hpp"
 
 #include <cblas.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <cstdlib>
+#include <cstdint>
 #include <cstring>
 #include <random>
 #include <string>
@@ -197,6 +199,18 @@ void gemv(const Eigen::Ref<const Eigen::MatrixXf>& a, const Eigen::Ref<const Eig
           Eigen::Ref<Eigen::VectorXf> y) noexcept {
   cblas_sgemv(CblasColMajor, CblasNoTrans, static_cast<int>(a.rows()), static_cast<int>(a.cols()), 1.0f, a.data(),
               static_cast<int>(std::max<Eigen::Index>(1, a.outerStride())), x.data(), 1, 0.0f, y.data(), 1);
+}
+
+void prefer_huge_pages(void* data, std::size_t bytes) noexcept {
+#ifdef MADV_HUGEPAGE
+  constexpr std::uintptr_t kHuge = std::uintptr_t(1) << 21;
+  const auto begin = reinterpret_cast<std::uintptr_t>(data);
+  const std::uintptr_t lo = (begin + kHuge - 1) & ~(kHuge - 1), hi = (begin + bytes) & ~(kHuge - 1);
+  if (hi > lo) (void)madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);
+#else
+  (void)data;
+  (void)bytes;
+#endif
 }
 
 }  // namespace srtc::linalg

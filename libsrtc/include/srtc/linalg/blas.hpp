@@ -7,6 +7,7 @@
 // deliberately: the kernel is fixed when libopenblas is loaded, so it re-executes the process with
 // OPENBLAS_CORETYPE set, then verify_kernel() checks products against a reference.
 #include <Eigen/Core>
+#include <cstddef>
 #include <string>
 
 namespace srtc::linalg {
@@ -50,6 +51,13 @@ Eigen::MatrixXf multiply(const Eigen::Ref<const Eigen::MatrixXf>& a, const Eigen
                          bool transpose_a = false, bool transpose_b = false);
 Eigen::MatrixXd multiply(const Eigen::Ref<const Eigen::MatrixXd>& a, const Eigen::Ref<const Eigen::MatrixXd>& b,
                          bool transpose_a = false, bool transpose_b = false);
+/// Asks the kernel to back [data, data + bytes) with transparent huge pages (madvise
+/// MADV_HUGEPAGE on the 2 MB-aligned part), before the memory is first touched: a freshly allocated
+/// CM of 200+ MB otherwise takes ~50,000 page faults inside the GEMM that first writes it (measured:
+/// that GEMM 11 % slower than the same GEMM into touched memory). A no-op where THP is off or the
+/// range holds no aligned 2 MB page; never fails.
+void prefer_huge_pages(void* data, std::size_t bytes) noexcept;
+
 /// y = A x (sgemv), for the real-time path: noexcept, no allocation.
 void gemv(const Eigen::Ref<const Eigen::MatrixXf>& a, const Eigen::Ref<const Eigen::VectorXf>& x,
           Eigen::Ref<Eigen::VectorXf> y) noexcept;
