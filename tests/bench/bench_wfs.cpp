@@ -1,6 +1,6 @@
 // PWFS and interaction-matrix benchmarks at full METIS scale (examples/metis.yaml): one noise-free
-// frame, the FFT at the model's size (the machine's limit for it), and the full fast IM with a
-// brute-force check of a random sample of columns. Figures: libsrtc/doc/performance.md.
+// frame, the FFT at the model's size (the machine's limit for it), and the full fast IM (envelope
+// and actual pupil) with a brute-force check of a random sample of columns. Figures: libsrtc/doc/performance.md.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -24,6 +24,10 @@ using namespace srtc;
 
 /// Columns of the full IM checked against the brute force.
 constexpr int kCheckedColumns = 20;
+/// calibration.edge_tolerance of the segment-gap approximation whose error is reported.
+constexpr double kGapTolerance = 0.05;
+/// Pupil angle of the actual-pupil IM benchmark (the issue-9 reference case) [deg].
+constexpr double kActualRotationDeg = 17.0;
 
 io::Config metis() { return io::load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis.yaml"); }
 
@@ -76,8 +80,10 @@ void BM_FftMetisSize(benchmark::State& state) {
 }
 BENCHMARK(BM_FftMetisSize)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-void BM_ImatMetisFull(benchmark::State& state) {
-  const io::Config c = metis();
+/// The full fast IM of `c` (its calibration section) with a brute-force check of a random sample
+/// of columns and, on the same sample, the error of the segment-gap approximation
+/// (calibration.edge_tolerance = kGapTolerance) against the exact IM.
+void run_full_im(benchmark::State& state, const io::Config& c) {
   const geometry::WfsGrid grid(c.wfs.grid);
   const geometry::Map pupil = calibration::calibration_pupil(c.pupil, grid, c.calibration);
   wfs::PyramidWfs w(pupil, c.wfs);
@@ -89,18 +95,38 @@ void BM_ImatMetisFull(benchmark::State& state) {
   std::vector<int> sample;
   for (int i = 0; i < kCheckedColumns; ++i) sample.push_back(std::uniform_int_distribution<int>(0, vdm.n_valid() - 1)(rng));
   const Eigen::MatrixXd brute = calibration::interaction_columns(w, vdm, sample, calibration::ImMethod::kBrute);
-  const Eigen::MatrixXd fast = calibration::interaction_columns(w, vdm, sample, calibration::ImMethod::kFast);
-  double err = 0.0;
-  for (int i = 0; i < kCheckedColumns; ++i) err = std::max(err, (fast.col(i) - brute.col(i)).norm() / brute.col(i).norm());
+  const Eigen::MatrixXd fast = calibration::interaction_columns(w, vdm, sample, c.calibration);
+  calibration::ImOptions gap = c.calibration;
+  gap.edge_tolerance = kGapTolerance;
+  const Eigen::MatrixXd approx = calibration::interaction_columns(w, vdm, sample, gap);
+  double err = 0.0, gap_err = 0.0;
+  for (int i = 0; i < kCheckedColumns; ++i) {
+    err = std::max(err, (fast.col(i) - brute.col(i)).norm() / brute.col(i).norm());
+    gap_err = std::max(gap_err, (approx.col(i) - fast.col(i)).norm() / fast.col(i).norm());
+  }
   state.counters["n_actuators"] = vdm.n_valid();
   state.counters["n_kept"] = static_cast<double>(im.kept.size());
   state.counters["n_signals"] = w.n_signals();
   state.counters["n_edge_act"] = im.report.n_edge_actuators;
+  state.counters["n_edge_entries"] = static_cast<double>(im.report.n_edge_entries);
   state.counters["setup_s"] = im.report.time_setup_s;
   state.counters["columns_s"] = im.report.time_columns_s;
   state.counters["max_rel_err"] = err;
+  state.counters["gap_tol_max_rel_err"] = gap_err;
   state.counters["peak_rss_GB"] = peak_rss_gb();
 }
+
+/// Envelope pupil (the default calibration).
+void BM_ImatMetisFull(benchmark::State& state) { run_full_im(state, metis()); }
 BENCHMARK(BM_ImatMetisFull)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+
+/// Actual pupil rotated by 17 deg (spiders, 4 mm segment gaps: every actuator has edge entries).
+void BM_ImatMetisActual(benchmark::State& state) {
+  io::Config c = metis();
+  c.calibration.pupil = calibration::CalibrationPupil::kActual;
+  c.calibration.rotation_deg = kActualRotationDeg;
+  run_full_im(state, c);
+}
+BENCHMARK(BM_ImatMetisActual)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 
 }  // namespace
