@@ -195,6 +195,13 @@ TEST(InteractionMatrix, NormFilterKeepsColumnsAboveTheThreshold) {
   EXPECT_EQ(r.report.n_kept, static_cast<int>(r.kept.size()));
 }
 
+/// A figure for RecordProperty, three significant digits.
+std::string figure(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", v);
+  return b;
+}
+
 /// Relative Frobenius error |a - b|_F / |b|_F.
 double relative_frobenius_error(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) { return (a - b).norm() / b.norm(); }
 
@@ -219,7 +226,9 @@ TEST(InteractionMatrix, RoundOffEdgeToleranceIsExact) {
   RecordProperty("edge_entries_exact", std::to_string(exact_report.n_edge_entries));
   RecordProperty("edge_entries_default", std::to_string(default_report.n_edge_entries));
   // Single-precision agreement: the dropped corrections are ~1e-12 relative, far below float rounding.
-  EXPECT_LT(max_relative_column_error(fast, exact), kFloatTol);
+  const double err = max_relative_column_error(fast, exact);
+  RecordProperty("max_relative_column_error", figure(err));
+  EXPECT_LT(err, kFloatTol);
 }
 
 TEST(InteractionMatrix, GapToleranceErrorIsBoundedByTheDroppedTransmissionDeficit) {
@@ -245,9 +254,9 @@ TEST(InteractionMatrix, GapToleranceErrorIsBoundedByTheDroppedTransmissionDefici
   const Eigen::MatrixXd approx = interaction_columns(w, sys->vdm, acts, o, {}, &approx_report);
   EXPECT_LT(approx_report.n_edge_entries, exact_report.n_edge_entries);
   const double err = max_relative_column_error(approx, exact);
-  RecordProperty("max_relative_column_error", std::to_string(err));
-  RecordProperty("relative_frobenius_error", std::to_string(relative_frobenius_error(approx, exact)));
-  RecordProperty("max_dropped_deficit", std::to_string(max_dropped));
+  RecordProperty("max_relative_column_error", figure(err));
+  RecordProperty("relative_frobenius_error", figure(relative_frobenius_error(approx, exact)));
+  RecordProperty("max_dropped_deficit", figure(max_dropped));
   EXPECT_GT(max_dropped, 0.0) << "the sample pupil must have gap pixels";
   EXPECT_LT(err, max_dropped);
 }

@@ -28,7 +28,8 @@ constexpr int kFaces = 4;
 /// the same bilinear formula, so they agree to rounding).
 constexpr double kPatternTolerance = 1e-12;
 /// Fast method: actuators processed together (neighbours share the memory reads of the reference
-/// fields and templates; 8 keeps a block's per-pixel-column working set, ~25 kB, in L1).
+/// fields and templates; with 8 a block's per-pixel-column working set, ~25 kB by count, stays in
+/// L1; 8 against 1 measured 1.7x less CPU on metis-lite, see libsrtc/doc/performance.md).
 constexpr int kBlock = 8;
 /// Progress is polled at this period while worker threads run.
 constexpr auto kProgressPeriod = std::chrono::milliseconds(200);
@@ -172,8 +173,10 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
 // The kernels below run at every detector pixel, modulation point and actuator (and edge entry):
 // they are compiled with floating-point contraction so that the FMA clones of the block kernel use
 // fused multiply-adds (-std=c++20 turns contraction off by default).
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC push_options
 #pragma GCC optimize("fp-contract=fast")
+#endif
 
 /// D += c G over n pixels, for both signs at once (the edge pixels' G is shared by the two signs):
 /// dp += cp g, dm += cm g (complex, planes).
@@ -331,7 +334,9 @@ void accumulate_block(const FastInputs& in, Column* cols, int nb, float* __restr
     }
   }
 }
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC pop_options
+#endif
 
 /// Push-pull columns. Both methods write the pushed frame as E0_k + dF_jk and accumulate the exact
 /// intensity change dI = 2 Re(conj(E0_k) dF) + |dF|^2 (no cancellation of |E0|^2 in single precision);

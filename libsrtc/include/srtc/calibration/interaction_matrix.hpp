@@ -62,11 +62,12 @@ struct ImOptions {
   /// Fast method: a support pixel whose calibration-pupil transmission A satisfies
   /// |A - 1| <= edge_tolerance is treated as fully transmitting (no edge correction). The default
   /// only absorbs round-off: the envelope pupil's interior pixels come out of the area sampling at
-  /// 1 - 1e-12 or so, and correcting them costs a pass over the detector per pixel for a change of
-  /// order 1e-12 relative. 0 corrects every pixel with A != 1 exactly. Larger values are an
-  /// approximation: 0.05 drops the ELT's 4 mm segment gaps (they dim the pixels they cross by at
-  /// most 2 %) and keeps the spiders and the pupil edges exact; the error it makes is measured in
-  /// libsrtc/doc/interaction_matrix.md. Ignored by the brute force (always exact).
+  /// 1 - 1e-12 or so, and correcting one costs 2 n_mod complex multiply-adds per detector pixel for
+  /// a change of order 1e-12 relative. 0 corrects every pixel with A != 1. Larger values are an
+  /// approximation: 0.05 drops the ELT's 4 mm segment gaps (they dim the pixels they cross by a few
+  /// percent) and keeps the spiders and the pupil edges exact; its error against the exact IM is
+  /// measured in libsrtc/doc/interaction_matrix.md (about 1 % at METIS scale, hence off by
+  /// default). In [0, kMaxEdgeTolerance]. Ignored by the brute force (always exact).
   double edge_tolerance = 1e-9;
 
   template <class V>
@@ -122,8 +123,8 @@ Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& v
                                     ImReport* report = nullptr);
 
 /// The same with every option of the fast method (options.method, n_threads, edge_tolerance; the
-/// norm filter and pupil fields are not used here). The overload above uses ImOptions' defaults
-/// for the others.
+/// norm filter and pupil fields are not used here). Throws ConfigError naming the field when an
+/// option is out of range. The overload above uses ImOptions' defaults for the others.
 Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
                                     const ImOptions& options, const ProgressFn& progress = {},
                                     ImReport* report = nullptr);
