@@ -180,9 +180,10 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
 
 /// D += c G over n pixels, for both signs at once (the edge pixels' G is shared by the two signs):
 /// dp += cp g, dm += cm g (complex, planes).
-[[gnu::always_inline]] inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi, const float* __restrict gr,
-                     const float* __restrict gi, float* __restrict dpr, float* __restrict dpi, float* __restrict dmr,
-                     float* __restrict dmi) {
+[[gnu::always_inline]] inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi,
+                                            const float* __restrict gr, const float* __restrict gi,
+                                            float* __restrict dpr, float* __restrict dpi, float* __restrict dmr,
+                                            float* __restrict dmi) {
   for (int i = 0; i < n; ++i) {
     const float a = gr[i], b = gi[i];
     dpr[i] += cpr * a - cpi * b;
@@ -193,9 +194,10 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
 }
 
 /// Two edge entries per pass (halves the read-modify-write of the scratch D).
-[[gnu::always_inline]] inline void add_edge2(int n, const float* c1, const float* c2, const float* __restrict g1r, const float* __restrict g1i,
-                      const float* __restrict g2r, const float* __restrict g2i, float* __restrict dpr,
-                      float* __restrict dpi, float* __restrict dmr, float* __restrict dmi) {
+[[gnu::always_inline]] inline void add_edge2(int n, const float* c1, const float* c2, const float* __restrict g1r,
+                                             const float* __restrict g1i, const float* __restrict g2r,
+                                             const float* __restrict g2i, float* __restrict dpr,
+                                             float* __restrict dpi, float* __restrict dmr, float* __restrict dmi) {
   const float p1r = c1[0], p1i = c1[1], m1r = c1[2], m1i = c1[3];
   const float p2r = c2[0], p2i = c2[1], m2r = c2[2], m2i = c2[3];
   for (int i = 0; i < n; ++i) {
@@ -210,9 +212,11 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
 /// The weighted intensity change of both signs accumulated over n pixels:
 ///   col_s += w_k (2 Re(conj(E0) ph D_s) + |D_s|^2),   s = +, -
 /// with cr + i ci = 2 w_k ph (|ph| = 1, so |ph D|^2 = |D|^2).
-[[gnu::always_inline]] inline void add_intensity(int n, float cr, float ci, float wk, const float* __restrict er, const float* __restrict ei,
-                          const float* __restrict dpr, const float* __restrict dpi, const float* __restrict dmr,
-                          const float* __restrict dmi, float* __restrict colp, float* __restrict colm) {
+[[gnu::always_inline]] inline void add_intensity(int n, float cr, float ci, float wk, const float* __restrict er,
+                                                 const float* __restrict ei, const float* __restrict dpr,
+                                                 const float* __restrict dpi, const float* __restrict dmr,
+                                                 const float* __restrict dmi, float* __restrict colp,
+                                                 float* __restrict colm) {
   for (int i = 0; i < n; ++i) {
     const float e_r = er[i], e_i = ei[i];
     const float pr = dpr[i], pi = dpi[i], mr = dmr[i], mi = dmi[i];
