@@ -102,7 +102,8 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
                {"norm_threshold", std::to_string(config.calibration.norm_threshold)},
                {"push_amplitude_m", std::to_string(config.vdm.push_amplitude_m)},
                {"calibration_pupil", std::string(calibration::to_string(config.calibration.pupil))},
-               {"rotation_deg", std::to_string(config.calibration.rotation_deg)}}));
+               {"rotation_deg", std::to_string(config.calibration.rotation_deg)},
+               {"edge_tolerance", value_text(config.calibration.edge_tolerance)}}));
     w.commit();
   }
   if (global.json) {
