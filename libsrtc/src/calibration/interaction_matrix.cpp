@@ -30,7 +30,8 @@ constexpr int kFaces = 4;
 /// the same bilinear formula, so they agree to rounding).
 constexpr double kPatternTolerance = 1e-12;
 /// Fast method: actuators processed together (neighbours share the memory reads of the reference
-/// fields and templates; 8 keeps a block's per-pixel-column working set, ~25 kB, in L1).
+/// fields and templates; with 8 a block's per-pixel-column working set, ~25 kB by count, stays in
+/// L1; 8 against 1 measured 1.7x less CPU on metis-lite, see libsrtc/doc/performance.md).
 constexpr int kBlock = 8;
 /// Progress is polled at this period while worker threads run.
 constexpr auto kProgressPeriod = std::chrono::milliseconds(200);
@@ -174,14 +175,17 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
 // The kernels below run at every detector pixel, modulation point and actuator (and edge entry):
 // they are compiled with floating-point contraction so that the FMA clones of the block kernel use
 // fused multiply-adds (-std=c++20 turns contraction off by default).
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC push_options
 #pragma GCC optimize("fp-contract=fast")
+#endif
 
 /// D += c G over n pixels, for both signs at once (the edge pixels' G is shared by the two signs):
 /// dp += cp g, dm += cm g (complex, planes).
-[[gnu::always_inline]] inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi, const float* __restrict gr,
-                     const float* __restrict gi, float* __restrict dpr, float* __restrict dpi, float* __restrict dmr,
-                     float* __restrict dmi) {
+[[gnu::always_inline]] inline void add_edge(int n, float cpr, float cpi, float cmr, float cmi,
+                                            const float* __restrict gr, const float* __restrict gi,
+                                            float* __restrict dpr, float* __restrict dpi, float* __restrict dmr,
+                                            float* __restrict dmi) {
   for (int i = 0; i < n; ++i) {
     const float a = gr[i], b = gi[i];
     dpr[i] += cpr * a - cpi * b;
@@ -192,9 +196,10 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
 }
 
 /// Two edge entries per pass (halves the read-modify-write of the scratch D).
-[[gnu::always_inline]] inline void add_edge2(int n, const float* c1, const float* c2, const float* __restrict g1r, const float* __restrict g1i,
-                      const float* __restrict g2r, const float* __restrict g2i, float* __restrict dpr,
-                      float* __restrict dpi, float* __restrict dmr, float* __restrict dmi) {
+[[gnu::always_inline]] inline void add_edge2(int n, const float* c1, const float* c2, const float* __restrict g1r,
+                                             const float* __restrict g1i, const float* __restrict g2r,
+                                             const float* __restrict g2i, float* __restrict dpr,
+                                             float* __restrict dpi, float* __restrict dmr, float* __restrict dmi) {
   const float p1r = c1[0], p1i = c1[1], m1r = c1[2], m1i = c1[3];
   const float p2r = c2[0], p2i = c2[1], m2r = c2[2], m2i = c2[3];
   for (int i = 0; i < n; ++i) {
@@ -209,9 +214,11 @@ void parallel_for(int count, int n_threads, const ProgressFn& progress, std::str
 /// The weighted intensity change of both signs accumulated over n pixels:
 ///   col_s += w_k (2 Re(conj(E0) ph D_s) + |D_s|^2),   s = +, -
 /// with cr + i ci = 2 w_k ph (|ph| = 1, so |ph D|^2 = |D|^2).
-[[gnu::always_inline]] inline void add_intensity(int n, float cr, float ci, float wk, const float* __restrict er, const float* __restrict ei,
-                          const float* __restrict dpr, const float* __restrict dpi, const float* __restrict dmr,
-                          const float* __restrict dmi, float* __restrict colp, float* __restrict colm) {
+[[gnu::always_inline]] inline void add_intensity(int n, float cr, float ci, float wk, const float* __restrict er,
+                                                 const float* __restrict ei, const float* __restrict dpr,
+                                                 const float* __restrict dpi, const float* __restrict dmr,
+                                                 const float* __restrict dmi, float* __restrict colp,
+                                                 float* __restrict colm) {
   for (int i = 0; i < n; ++i) {
     const float e_r = er[i], e_i = ei[i];
     const float pr = dpr[i], pi = dpi[i], mr = dmr[i], mi = dmi[i];
@@ -333,7 +340,9 @@ void accumulate_block(const FastInputs& in, Column* cols, int nb, float* __restr
     }
   }
 }
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC pop_options
+#endif
 
 /// Push-pull columns. Both methods write the pushed frame as E0_k + dF_jk and accumulate the exact
 /// intensity change dI = 2 Re(conj(E0_k) dF) + |dF|^2 (no cancellation of |E0|^2 in single precision);
