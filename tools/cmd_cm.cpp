@@ -122,7 +122,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     throw InvalidArgument("--fitting-mode: expected fast or exact, got '" + args.fitting_mode + "'");
 
   io::CalibrationExtras extras;
-  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras);
+  // The IM (0.6 GB at full scale) is read only for the petal correction of an envelope calibration.
+  const bool need_im = fo.petal_correction != fitting::PetalModes::kNone &&
+                       io::calibration_pupil_of(args.calibration_dir) == "envelope";
+  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras, nullptr, need_im);
   cm::check_provenance("calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash);
 
   // The M4 frame is the pupil at rotation 0; the CM angle adds to the configured pupil rotation.

@@ -201,6 +201,8 @@ TEST(Config, ExamplesLoad) {
   EXPECT_EQ(config_hash(full), config_hash(baseline)) << "examples/metis.yaml is the baseline (all other defaults)";
   EXPECT_EQ(lite.fitting.petal_correction, fitting::PetalModes::kNone);
   EXPECT_EQ(lite.wfs.grid.n_subapertures, 40);
+  EXPECT_EQ(lite.calibration.pupil, calibration::CalibrationPupil::kTable);  // the main job uses an angle table
+  EXPECT_EQ(lite.calibration.table_step_deg, 1.0);
   EXPECT_EQ(lite.m4.pitch_m, 1.125);
   // M4 proportionally coarser: 892 (40/90)^2 actuators per petal, rounded.
   EXPECT_EQ(lite.m4.actuators_per_petal, static_cast<int>(std::lround(892.0 * (40.0 / 90.0) * (40.0 / 90.0))));

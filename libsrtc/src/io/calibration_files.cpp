@@ -220,7 +220,16 @@ void write_calibration(const std::string& dir, const cm::Calibration& c, const P
   w.commit();
 }
 
-cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras, Provenance* provenance) {
+std::string calibration_pupil_of(const std::string& dir) {
+  const std::string path = (fs::path(dir) / kCalibrationFile).string();
+  if (!fs::exists(path))
+    throw IoError(expected_got("calibration directory " + dir, std::string("a file ") + kCalibrationFile, "no such file",
+                               "run `srtc calibrate CONFIG --out " + dir + "` first"));
+  return Hdf5Reader(path).string_attribute("/", "calibration_pupil");
+}
+
+cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras, Provenance* provenance,
+                                 bool read_im) {
   const std::string path = (fs::path(dir) / kCalibrationFile).string();
   if (!fs::exists(path))
     throw IoError(expected_got("calibration directory " + dir, std::string("a file ") + kCalibrationFile,
@@ -246,7 +255,7 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
   if (provenance) *provenance = p;
   if (extras) {
     *extras = {};
-    if (r.has("v2s")) extras->v2s = r.read_matrix("v2s");
+    if (read_im && r.has("v2s")) extras->v2s = r.read_matrix("v2s");
     if (r.has("vdm_kept")) {
       const Eigen::VectorXi k = r.read_vector_int("vdm_kept");
       extras->vdm_kept = std::vector<int>(k.data(), k.data() + k.size());

@@ -81,8 +81,13 @@ inline constexpr const char* kCalibrationFile = "calibration.h5";
 void write_calibration(const std::string& dir, const cm::Calibration& calibration, const Provenance& provenance,
                        const CalibrationExtras& extras = {});
 /// Reads DIR/calibration.h5 (IoError naming the file and dataset when anything is missing).
+/// read_im = false skips the largest optional dataset, the IM v2s (n_signals x n_vdm float64: 0.6 GB at
+/// full scale), which only the petal correction of envelope calibrations uses.
 cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras = nullptr,
-                                 Provenance* provenance = nullptr);
+                                 Provenance* provenance = nullptr, bool read_im = true);
+/// The calibration_pupil attribute of DIR/calibration.h5 ("envelope", "actual" or "table"), without
+/// reading the matrices.
+std::string calibration_pupil_of(const std::string& dir);
 
 /// Writes a CM by the extension of path (".fits" or ".h5"; IoError otherwise). m2c (n_act x
 /// n_modes) goes into the HDF5 file, or into "<stem>_m2c.fits" next to a FITS CM.
