@@ -15,6 +15,15 @@ m4:                         # proportionally coarser: pitch x 90/40, actuators x
 ccs:
   max_force_n: 6.0
 
+# METIS scaled, not METIS made harder: the PWFS and the M4 fit work in the regime set by
+# subaperture / r0 and M4 pitch / r0, so r0 is scaled by the same 90/40 = 2.25 as the pitches
+# (0.157 m -> 0.353 m at 500 nm at zenith; the median profile's shape and winds are kept). With
+# the median r0 on 1 m subapertures the residual was 0.9 rad rms at 2.2 um (METIS: ~0.4), the
+# PWFS read the petal steps with 30-60 % of its linear gain plus a bias from the rest of the
+# residual, and every CM lost the petals (libsrtc/doc/simulation.md, "The petal channel").
+atmosphere:
+  r0_m: 0.353
+
 validation:
   n_frames: 1000
   warmup_frames: 200

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "io/config_visitors.hpp"
+#include "srtc/atmos/profile.hpp"
 #include "srtc/core/error.hpp"
 
 namespace srtc::io {
@@ -194,7 +195,7 @@ TEST(Config, ExamplesLoad) {
   const Config full = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis.yaml");
   const Config lite = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis-lite.yaml");
   // examples/metis.yaml is the baseline: all defaults except the per-angle petal correction of
-  // its envelope calibration, which it enables (off by default: it destabilised metis-lite).
+  // its envelope calibration, which it enables (off by default: libsrtc/doc/simulation.md, "The petal channel").
   EXPECT_EQ(full.fitting.petal_correction, fitting::PetalModes::kPiston);
   Config baseline;
   baseline.fitting.petal_correction = fitting::PetalModes::kPiston;
@@ -205,6 +206,26 @@ TEST(Config, ExamplesLoad) {
   // M4 proportionally coarser: 892 (40/90)^2 actuators per petal, rounded.
   EXPECT_EQ(lite.m4.actuators_per_petal, static_cast<int>(std::lround(892.0 * (40.0 / 90.0) * (40.0 / 90.0))));
   EXPECT_EQ(section_hash(lite, {"pupil"}), section_hash(full, {"pupil"}));  // same ELT pupil
+}
+
+// metis-lite must be METIS scaled, not METIS made harder: the PWFS and the M4 fit work in the
+// regime set by subaperture / r0 and M4 pitch / r0 (at the WFS wavelength). With METIS's r0 on
+// 1 m subapertures and a 1.125 m M4 pitch, metis-lite had 2.25 x METIS's d / r0 (0.9 rad rms of
+// residual at 2.2 um instead of ~0.4): the PWFS then reads the petal steps with 30-60 % of its
+// flat-wavefront gain plus a bias from the rest of the residual, and the loop lost the petals at
+// every angle with every CM (libsrtc/doc/simulation.md, "The petal channel"). Scaling r0 by the
+// pitch ratio keeps both ratios (the sample systems of the tests do the same).
+TEST(Config, MetisLiteKeepsTheRegimeOfMetis) {
+  const Config full = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis.yaml");
+  const Config lite = load_config(std::string(SRTC_SOURCE_DIR) + "/examples/metis-lite.yaml");
+  const auto r0 = [](const Config& c) {
+    return c.atmosphere.r0_m > 0 ? c.atmosphere.r0_m : atmos::eso_r0_m(c.atmosphere.profile);
+  };
+  const auto sub = [](const Config& c) { return c.wfs.grid.grid_span_m / c.wfs.grid.n_subapertures; };
+  EXPECT_NEAR((sub(lite) / r0(lite)) / (sub(full) / r0(full)), 1.0, 0.02) << "subaperture / r0";
+  EXPECT_NEAR((lite.m4.pitch_m / r0(lite)) / (full.m4.pitch_m / r0(full)), 1.0, 0.02) << "M4 pitch / r0";
+  EXPECT_EQ(lite.wfs.wavelength_m, full.wfs.wavelength_m);
+  EXPECT_EQ(lite.atmosphere.zenith_deg, full.atmosphere.zenith_deg);
 }
 
 // The visitors are generic: a test-only struct with an enum, string lists and a nested section.

@@ -18,12 +18,14 @@
 //     s2m' = v2m v + p2m p = s2m + (p2m - s2m P) s2p          (a rank-n_petals update).
 // Everything angle-independent (A, s2v, Q) is reused: the update adds 2 n_petals PWFS frames and
 // O(n_petals n_signals n_vdm) flop.
-// Closed-loop status (libsrtc/doc/simulation.md): at full METIS scale (spiders ~ one subaperture)
-// it raised the CCS-on Strehl from 0.87 to 0.94; on metis-lite (1 m subapertures) the petals ran
-// away, so it is off by default (fitting.petal_correction). A variant that estimates p only from
-// the signal outside range(V) (so that s2p V = 0) diverged at full METIS scale as well: the
-// dynamics of the petal channel, not the static estimate (tested), is what remains to be
-// understood.
+// Closed-loop status (libsrtc/doc/simulation.md, "The petal channel"): at full METIS scale
+// (spiders ~ one subaperture) it raised the CCS-on Strehl from 0.87 to 0.94. On metis-lite with
+// METIS's r0 (2.25 x its d / r0: 0.9 rad rms of residual at 2.2 um) the PWFS reads petal steps
+// with 30-60 % of the gain of P and a bias from the rest of the residual, and every CM lost the
+// petals, with or without this correction; with r0 scaled as the pitches (examples/metis-lite.yaml)
+// the corrected CM holds, except when the loop closure leaves a petal step near lambda/4 (the top
+// of the PWFS's step response, beyond which its gain changes sign): close on the uncorrected CM
+// first (validation.initial_cm_frames). Off by default (fitting.petal_correction).
 #include <Eigen/Core>
 #include <string_view>
 #include <vector>

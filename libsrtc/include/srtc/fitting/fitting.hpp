@@ -68,7 +68,8 @@ struct FittingOptions {
   /// Envelope (rotation-invariant) calibrations: sense these petal modes at each CM angle through
   /// the PWFS model of the actual pupil and add them to the estimate (a low-rank update of the CM,
   /// cm/petal_correction.hpp): "none" (default), "piston" (examples/metis.yaml: at full METIS scale
-  /// it raised the CCS-on Strehl from 0.87 to 0.94, while on metis-lite it destabilised the petals)
+  /// it raised the CCS-on Strehl from 0.87 to 0.94; on metis-lite it needs the closure on the
+  /// uncorrected CM, libsrtc/doc/simulation.md "The petal channel")
   /// or "piston_tip_tilt" (experimental: at full METIS it locked the petals on a 2 pi-wrapped state
   /// at loop closure). Ignored for actual-pupil calibrations. Always validate the CM.
   PetalModes petal_correction = PetalModes::kNone;
