@@ -35,6 +35,7 @@ atmosphere:
 validation:
   n_frames: 1000
   warmup_frames: 200
-  thresholds:               # the lite system (1.125 m M4 pitch: ~210 nm fitting error, 1 m
-    min_strehl: 0.6         # subapertures) reaches Strehl 0.77 at 3.7 um, petal pistons ~200 nm rms
-    max_petal_piston_nm: 300
+  thresholds:               # with r0 scaled as the pitches and the angle table, metis-lite reaches
+    min_strehl: 0.85        # Strehl 0.93-0.95 at 3.7 um and petal pistons of 30-70 nm rms at 0, 10
+    max_petal_piston_nm: 150  # and 17 deg with three seeds (libsrtc/doc/angle_table.md); the gate
+                              # leaves room for seeds, not for a loop that is losing its petals

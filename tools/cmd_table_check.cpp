@@ -76,10 +76,11 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const calibration::TableEntry interp = rec.entry_at(theta, &use);
     const calibration::TableEntry near = rec.entry_at(theta, &use_near, true);
     auto solve = [&](const calibration::TableEntry& e) {
+      // The same solve as srtc cm (single-precision triangular solves by default).
       const reconstruction::Reconstructor r = reconstruction::compute_mmse_with_prior(
-          e.v2s, e.noise_variance, table->prior_inverse, table->alpha, table->min_rcond);
+          e.v2s, e.noise_variance, table->prior_inverse, table->alpha, table->min_rcond, table->single_precision_solve);
       if (!r.report.ok()) throw NumericalError("table-check: MMSE failed: " + r.report.message);
-      return r.s2v;
+      return table->single_precision_solve ? Eigen::MatrixXd(r.s2v_f.cast<double>()) : r.s2v;
     };
     const geometry::Map pupil = geometry::ElPupil(pupil0).rotated(theta).sample(wfs_grid.pupil_grid());
     const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(pupil.data(), pupil.size());

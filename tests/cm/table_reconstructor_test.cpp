@@ -64,12 +64,26 @@ TEST(TableReconstructor, EqualsTheMmseOfTheInterpolatedEntry) {
   EXPECT_NEAR(t.use.weight, 0.4, 1e-12);
   EXPECT_FALSE(t.use.mirrored);
   const calibration::TableEntry in = calibration::interpolate(s.entries[1], s.entries[2], 0.4);
-  EXPECT_LT((t.s2v - s.mmse(in)).norm() / t.s2v.norm(), 1e-12);
+  EXPECT_LT((t.s2v.cast<double>() - s.mmse(in)).norm() / s.mmse(in).norm(), 1e-5);
   EXPECT_LT((t.reference - in.reference).norm(), 1e-12);
   // Periodic images give the same reconstructor; the two entries were read once.
   const TableReconstruction t2 = r.at(74.0);
-  EXPECT_LT((t2.s2v - t.s2v).norm() / t.s2v.norm(), 1e-12);
+  EXPECT_LT((t2.s2v - t.s2v).norm() / t.s2v.norm(), 1e-6);
   EXPECT_EQ(s.loads, 2);
+}
+
+// The single-precision triangular solve (the default) agrees with the double one to float
+// precision; the double path is exact to the rounding of the float32 result.
+TEST(TableReconstructor, SinglePrecisionSolveAgreesWithTheDoubleSolve) {
+  Synthetic s;
+  TableReconstructor f = s.make();
+  const Eigen::MatrixXf sf = f.at(14.0).s2v;
+  s.table->single_precision_solve = false;
+  TableReconstructor d = s.make();
+  const Eigen::MatrixXf sd = d.at(14.0).s2v;
+  const Eigen::MatrixXd ref = s.mmse(calibration::interpolate(s.entries[1], s.entries[2], 0.4));
+  EXPECT_LT((sd.cast<double>() - ref).norm() / ref.norm(), 1e-7);
+  EXPECT_LT((sf.cast<double>() - ref).norm() / ref.norm(), 1e-5);
 }
 
 TEST(TableReconstructor, MirroredAnglesUseTheMirroredEntries) {
@@ -80,14 +94,14 @@ TEST(TableReconstructor, MirroredAnglesUseTheMirroredEntries) {
   EXPECT_NEAR(t.use.domain_angle_deg, 14.0, 1e-12);
   const calibration::TableEntry in =
       calibration::mirrored(calibration::interpolate(s.entries[1], s.entries[2], 0.4), s.table->mirror);
-  EXPECT_LT((t.s2v - s.mmse(in)).norm() / t.s2v.norm(), 1e-12);
+  EXPECT_LT((t.s2v.cast<double>() - s.mmse(in)).norm() / s.mmse(in).norm(), 1e-5);
   // The mirrored reconstructor is the permuted, signed one: s2v(-theta) = Pi_v s2v(theta) (D Pi_s)^T.
   const TableReconstruction u = r.at(14.0);
-  Eigen::MatrixXd expect(u.s2v.rows(), u.s2v.cols());
+  Eigen::MatrixXf expect(u.s2v.rows(), u.s2v.cols());
   const auto& m = s.table->mirror;
   for (Eigen::Index j = 0; j < expect.rows(); ++j)
     for (Eigen::Index c = 0; c < expect.cols(); ++c) expect(j, c) = m.sign[c] * u.s2v(m.vdm[j], m.signal[c]);
-  EXPECT_LT((t.s2v - expect).norm() / t.s2v.norm(), 1e-10);
+  EXPECT_LT((t.s2v - expect).norm() / t.s2v.norm(), 1e-5);
 }
 
 TEST(TableReconstructor, NearestEntryFallbackAndErrors) {
@@ -96,7 +110,7 @@ TEST(TableReconstructor, NearestEntryFallbackAndErrors) {
   const TableReconstruction t = r.at(14.0, true);
   EXPECT_TRUE(t.use.nearest_only);
   EXPECT_EQ(t.use.lo, 1);
-  EXPECT_LT((t.s2v - s.mmse(s.entries[1])).norm() / t.s2v.norm(), 1e-12);
+  EXPECT_LT((t.s2v.cast<double>() - s.mmse(s.entries[1])).norm() / s.mmse(s.entries[1]).norm(), 1e-5);
   EXPECT_THROW(r.at(std::nan("")), InvalidArgument);
   // A table over a sub-range refuses angles outside it.
   s.table->angles_deg = {0, 10, 20};

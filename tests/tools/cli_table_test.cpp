@@ -171,8 +171,9 @@ TEST(CliTable, TwoMpiRanksWriteTheSameEntriesAsTheSerialBuild) {
   const srtc::cm::Calibration par = srtc::io::read_calibration(mpi.string(), &mpi_x);
   EXPECT_EQ(serial_x.table->hash, mpi_x.table->hash);
   // The entries are bit for bit the same; the reconstructor of calibration.h5 agrees to the
-  // round-off of a BLAS running with another thread count under mpirun.
-  EXPECT_LT((serial.s2v - par.s2v).norm() / serial.s2v.norm(), 1e-12);
+  // round-off of a BLAS running with another thread count under mpirun (amplified by the
+  // conditioning of the normal matrix).
+  EXPECT_LT((serial.s2v - par.s2v).norm() / serial.s2v.norm(), 1e-9);  // measured 3e-11
   for (double a : serial_x.table->angles_deg) {
     srtc::io::Hdf5Reader rs(srtc::io::table_entry_path(t.cal.string(), a)), rm(srtc::io::table_entry_path(mpi.string(), a));
     EXPECT_EQ((rs.read_matrix_f32("v2s") - rm.read_matrix_f32("v2s")).cwiseAbs().maxCoeff(), 0.0f) << a;

@@ -79,8 +79,8 @@ TableReconstruction TableReconstructor::at(double theta_deg, bool nearest_only) 
   out.time_load_s = load_time_s_ - load0;
   out.time_interpolation_s = t.elapsed_s() - out.time_load_s;
   reconstruction::Reconstructor rec = reconstruction::compute_mmse_with_prior(
-      e.v2s, e.noise_variance, table_->prior_inverse, table_->alpha, table_->min_rcond);
-  out.s2v = std::move(rec.s2v);
+      e.v2s, e.noise_variance, table_->prior_inverse, table_->alpha, table_->min_rcond, table_->single_precision_solve);
+  out.s2v = table_->single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
   out.report = rec.report;
   out.reference = std::move(e.reference);
   out.noise_variance = std::move(e.noise_variance);

@@ -63,6 +63,20 @@ Eigen::MatrixXd DenseCholesky::solve(const Eigen::Ref<const Eigen::MatrixXd>& b)
   return x;
 }
 
+void DenseCholesky::solve_in_place(Eigen::Ref<Eigen::MatrixXf> b) const {
+  if (status_ != Status::kSuccess && status_ != Status::kIllConditioned)
+    throw NumericalError("DenseCholesky::solve: no valid factorisation (status " + std::string(to_string(status_)) +
+                         "); call compute() on a symmetric positive-definite matrix first");
+  if (b.rows() != factor_.rows())
+    throw DimensionMismatch(expected_got("DenseCholesky::solve right-hand side rows", std::to_string(factor_.rows()),
+                                         std::to_string(b.rows())));
+  if (b.rows() == 0 || b.cols() == 0) return;
+  Eigen::MatrixXf lf = factor_.triangularView<Eigen::Lower>().toDenseMatrix().cast<float>();
+  const lapack_int info = LAPACKE_spotrs(LAPACK_COL_MAJOR, 'L', to_lapack(lf.rows()), to_lapack(b.cols()), lf.data(),
+                                         ld(lf.rows()), b.data(), ld(b.outerStride()));
+  if (info != 0) throw NumericalError("LAPACKE_spotrs failed, info = " + std::to_string(info));
+}
+
 Eigen::MatrixXd DenseCholesky::inverse() const {
   if (status_ != Status::kSuccess && status_ != Status::kIllConditioned)
     throw NumericalError("DenseCholesky::inverse: no valid factorisation (status " +

@@ -83,7 +83,7 @@ struct ImOptions {
   void visit_fields(V& v) {
     v.field("method", method, "IM method: fast (exact template superposition) or brute (one propagation per push).");
     v.field("norm_threshold", norm_threshold, "Drop actuators whose IM column norm < this x median column norm.");
-    v.field("pupil", pupil, "Calibration pupil: envelope (rotation-invariant) or actual.");
+    v.field("pupil", pupil, "Calibration pupil: envelope (rotation-invariant), actual (at rotation_deg) or table (actual-pupil angle table).");
     v.field("rotation_deg", rotation_deg, "Extra rotation of the calibration pupil [deg, counter-clockwise].");
     v.field("n_threads", n_threads, "Worker threads of the fast method (0 = all cores).");
     v.field("table_start_deg", table_start_deg, "Angle table (pupil: table): first entry [deg, in the fundamental domain].");

@@ -92,6 +92,7 @@ class CmUpdater {
   /// angle, table_reconstructor.hpp): n_vdm x n_signals as the calibration's. Throws
   /// DimensionMismatch or InvalidArgument (a non-finite entry).
   void set_reconstructor(const Eigen::MatrixXd& s2v);
+  void set_reconstructor(const Eigen::MatrixXf& s2v);
 
   const UpdateTiming& last_timing() const { return timing_; }
   const Calibration& calibration() const { return cal_; }

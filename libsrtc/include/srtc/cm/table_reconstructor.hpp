@@ -31,6 +31,9 @@ struct AngleTable {
   double alpha = 0.1;                    ///< Reconstructor regularisation factor.
   double min_rcond = 1e-12;
   std::string hash;                      ///< Identifies the table (configuration + sets).
+  /// Solve the MMSE's triangular systems in float (the CM is float32; tested against the double
+  /// solve): about half the cost of a new angle at full scale.
+  bool single_precision_solve = true;
 };
 
 /// Which entries made a reconstructor.
@@ -44,7 +47,7 @@ struct TableUse {
 };
 
 struct TableReconstruction {
-  Eigen::MatrixXd s2v;             ///< n_vdm x n_signals.
+  Eigen::MatrixXf s2v;             ///< n_vdm x n_signals (float: what the CM update uses).
   Eigen::VectorXd reference;       ///< Reference signals at theta.
   Eigen::VectorXd noise_variance;  ///< C_n diagonal at theta.
   TableUse use;

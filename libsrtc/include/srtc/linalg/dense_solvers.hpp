@@ -18,6 +18,10 @@ class DenseCholesky {
   /// Solves A X = B in place (B: n x k).
   void solve_in_place(Eigen::Ref<Eigen::MatrixXd> b) const;
   Eigen::MatrixXd solve(const Eigen::Ref<const Eigen::MatrixXd>& b) const;
+  /// Solves A X = B in place in single precision (spotrs with the double factor rounded to
+  /// float): half the time and memory traffic of the double solve for many right-hand sides;
+  /// relative accuracy ~ cond(L) x 6e-8 (L the Cholesky factor), so for well-regularised A only.
+  void solve_in_place(Eigen::Ref<Eigen::MatrixXf> b) const;
   /// A^-1 (dpotri), symmetric.
   Eigen::MatrixXd inverse() const;
   Status info() const { return status_; }

@@ -70,7 +70,8 @@ struct ReconstructorReport : Report {
 };
 
 struct Reconstructor {
-  Eigen::MatrixXd s2v;  ///< n_vdm x n_signals [m OPD per signal unit].
+  Eigen::MatrixXd s2v;    ///< n_vdm x n_signals [m OPD per signal unit] (double solve).
+  Eigen::MatrixXf s2v_f;  ///< The same from the single-precision solve (then s2v is empty).
   ReconstructorReport report;
 };
 
@@ -111,8 +112,11 @@ Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& no
                            double r0_m, double L0_m);
 
 /// Same with a caller-supplied prior inverse C_v^-1 (n_vdm x n_vdm, 1/m^2 of OPD).
+/// single_precision_solve: the normal matrix and its Cholesky factor in double, the triangular
+/// solves for the n_signals right-hand sides in float (the CM is float32): the result is in s2v_f.
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
-                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12);
+                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12,
+                                      bool single_precision_solve = false);
 
 /// The static error of a reconstructor R (n_vdm x n_signals) on a sensor G (n_signals x n_vdm),
 /// as the rms OPD of the reconstruction error over a pupil, piston removed: with the error
