@@ -14,6 +14,7 @@
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
+#include "testing/cli_runner.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
@@ -45,17 +46,8 @@ struct Tiny {
     calibrate_rc = run("calibrate " + cfg.string() + " --out " + cal.string());
   }
   ~Tiny() { fs::remove_all(dir); }
-  int run(const std::string& args) const {
-    const std::string cmd = std::string(SRTC_CLI) + " " + args + " > " + (dir / "out.txt").string() + " 2>&1";
-    const int rc = std::system(cmd.c_str());
-    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-  }
-  std::string output() const {
-    std::ifstream f(dir / "out.txt");
-    std::stringstream s;
-    s << f.rdbuf();
-    return s.str();
-  }
+  int run(const std::string& args) const { return srtc::testing::run_cli(SRTC_CLI, args, dir / "out.txt"); }
+  std::string output() const { return srtc::testing::read_text(dir / "out.txt"); }
 };
 const Tiny& tiny() {
   static Tiny t;

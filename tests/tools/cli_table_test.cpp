@@ -12,6 +12,7 @@
 #include "srtc/core/error.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
+#include "testing/cli_runner.hpp"
 #include "srtc/io/hdf5.hpp"
 
 namespace {
@@ -33,17 +34,9 @@ struct TinyTable {
   }
   ~TinyTable() { fs::remove_all(dir); }
   int run(const std::string& args, const std::string& prefix = "") const {
-    const std::string cmd =
-        prefix + std::string(SRTC_CLI) + " " + args + " > " + (dir / "out.txt").string() + " 2>&1";
-    const int rc = std::system(cmd.c_str());
-    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+    return srtc::testing::run_cli(SRTC_CLI, args, dir / "out.txt", prefix);
   }
-  std::string output() const {
-    std::ifstream f(dir / "out.txt");
-    std::stringstream s;
-    s << f.rdbuf();
-    return s.str();
-  }
+  std::string output() const { return srtc::testing::read_text(dir / "out.txt"); }
 };
 const TinyTable& tiny() {
   static TinyTable t;

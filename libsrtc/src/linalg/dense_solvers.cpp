@@ -44,13 +44,20 @@ Status DenseCholesky::compute(const Eigen::Ref<const Eigen::MatrixXd>& a) {
   return status_;
 }
 
-void DenseCholesky::solve_in_place(Eigen::Ref<Eigen::MatrixXd> b) const {
-  if (status_ != Status::kSuccess && status_ != Status::kIllConditioned)
-    throw NumericalError("DenseCholesky::solve: no valid factorisation (status " + std::string(to_string(status_)) +
+namespace {
+/// Both solves: a valid factorisation and right-hand sides of its size.
+void check_solvable(Status status, Eigen::Index factor_rows, Eigen::Index rhs_rows) {
+  if (status != Status::kSuccess && status != Status::kIllConditioned)
+    throw NumericalError("DenseCholesky::solve: no valid factorisation (status " + std::string(to_string(status)) +
                          "); call compute() on a symmetric positive-definite matrix first");
-  if (b.rows() != factor_.rows())
-    throw DimensionMismatch(expected_got("DenseCholesky::solve right-hand side rows", std::to_string(factor_.rows()),
-                                         std::to_string(b.rows())));
+  if (rhs_rows != factor_rows)
+    throw DimensionMismatch(expected_got("DenseCholesky::solve right-hand side rows", std::to_string(factor_rows),
+                                         std::to_string(rhs_rows)));
+}
+}  // namespace
+
+void DenseCholesky::solve_in_place(Eigen::Ref<Eigen::MatrixXd> b) const {
+  check_solvable(status_, factor_.rows(), b.rows());
   if (b.rows() == 0 || b.cols() == 0) return;
   const lapack_int info = LAPACKE_dpotrs(LAPACK_COL_MAJOR, 'L', to_lapack(factor_.rows()), to_lapack(b.cols()),
                                          factor_.data(), ld(factor_.rows()), b.data(), ld(b.outerStride()));
@@ -64,12 +71,7 @@ Eigen::MatrixXd DenseCholesky::solve(const Eigen::Ref<const Eigen::MatrixXd>& b)
 }
 
 void DenseCholesky::solve_in_place(Eigen::Ref<Eigen::MatrixXf> b) const {
-  if (status_ != Status::kSuccess && status_ != Status::kIllConditioned)
-    throw NumericalError("DenseCholesky::solve: no valid factorisation (status " + std::string(to_string(status_)) +
-                         "); call compute() on a symmetric positive-definite matrix first");
-  if (b.rows() != factor_.rows())
-    throw DimensionMismatch(expected_got("DenseCholesky::solve right-hand side rows", std::to_string(factor_.rows()),
-                                         std::to_string(b.rows())));
+  check_solvable(status_, factor_.rows(), b.rows());
   if (b.rows() == 0 || b.cols() == 0) return;
   Eigen::MatrixXf lf = factor_.triangularView<Eigen::Lower>().toDenseMatrix().cast<float>();
   const lapack_int info = LAPACKE_spotrs(LAPACK_COL_MAJOR, 'L', to_lapack(lf.rows()), to_lapack(b.cols()), lf.data(),
