@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "cli_common.hpp"
+#include "srtc/atmos/von_karman.hpp"
 #include "srtc/basis/kl_basis.hpp"
 #include "srtc/calibration/angle_table.hpp"
 #include "srtc/calibration/interaction_matrix.hpp"
@@ -37,8 +38,6 @@
 namespace {
 using namespace srtc;
 
-/// Kolmogorov exponent of the zenith scaling r0(z) = r0 cos(z)^(3/5).
-constexpr double kR0ZenithExponent = 3.0 / 5.0;
 /// Two pupil maps are the same (6-fold symmetry check) when they differ by less than this
 /// transmission anywhere (sampling round-off of the analytic coverage).
 constexpr double kSymmetryTolerance = 1e-9;
@@ -124,8 +123,7 @@ Eigen::SparseMatrix<double> kept_v2p(const dm::VirtualDm& vdm, const std::vector
 }
 
 double r0_line_of_sight_m(const io::Config& config) {
-  return config.atmosphere.r0_zenith_m() *
-         std::pow(std::cos(config.atmosphere.zenith_deg * M_PI / 180.0), kR0ZenithExponent);
+  return atmos::r0_at_zenith(config.atmosphere.r0_zenith_m(), config.atmosphere.zenith_deg);
 }
 
 std::array<double, 3> parse_table_spec(const std::string& text) {

@@ -12,11 +12,11 @@
 #include <sstream>
 
 #include "cli_common.hpp"
+#include "srtc/atmos/von_karman.hpp"
 #include "srtc/calibration/angle_table.hpp"
 #include "srtc/cm/table_reconstructor.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
-#include "srtc/core/units.hpp"
 #include "srtc/dm/virtual_dm.hpp"
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
@@ -32,9 +32,6 @@ struct TableCheckArgs {
   std::string config_path, calibration_dir;
   std::vector<double> angles_deg;
 };
-
-/// Kolmogorov exponent of the zenith scaling r0(z) = r0 cos(z)^(3/5).
-constexpr double kR0ZenithExponent = 3.0 / 5.0;
 
 int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
@@ -61,8 +58,7 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
   pupil0.rotation_deg = 0.0;
   Eigen::MatrixX2d positions(columns.size(), 2);
   for (size_t j = 0; j < columns.size(); ++j) positions.row(j) = vdm.position_m(columns[j]).transpose();
-  const double r0_los_m = config.atmosphere.r0_zenith_m() *
-                          std::pow(std::cos(config.atmosphere.zenith_deg * units::kPi / 180.0), kR0ZenithExponent);
+  const double r0_los_m = atmos::r0_at_zenith(config.atmosphere.r0_zenith_m(), config.atmosphere.zenith_deg);
   const Eigen::MatrixXd cv = reconstruction::vdm_covariance(positions, r0_los_m, config.atmosphere.L0_m);
 
   io::Json rows = io::Json::array();

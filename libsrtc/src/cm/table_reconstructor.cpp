@@ -49,7 +49,7 @@ calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse*
   const calibration::DomainAngle d = calibration::to_domain(theta_deg, tb.symmetry);
   calibration::Bracket b = calibration::bracket(tb.angles_deg, d.angle_deg);
   if (nearest_only) {
-    const int k = b.weight <= 0.5 ? b.lo : b.hi;
+    const int k = calibration::nearest(tb.angles_deg, d.angle_deg);
     b = {k, k, 0.0};
   }
   TableUse use{theta_deg, d.angle_deg, d.mirrored, b.lo, b.hi, tb.angles_deg[b.lo], tb.angles_deg[b.hi], b.weight,

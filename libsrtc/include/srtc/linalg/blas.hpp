@@ -53,9 +53,10 @@ Eigen::MatrixXd multiply(const Eigen::Ref<const Eigen::MatrixXd>& a, const Eigen
                          bool transpose_a = false, bool transpose_b = false);
 /// Asks the kernel to back [data, data + bytes) with transparent huge pages (madvise
 /// MADV_HUGEPAGE on the 2 MB-aligned part), before the memory is first touched: a freshly allocated
-/// CM of 200+ MB otherwise takes ~50,000 page faults inside the GEMM that first writes it (measured:
-/// that GEMM 11 % slower than the same GEMM into touched memory). A no-op where THP is off or the
-/// range holds no aligned 2 MB page; never fails.
+/// CM of 200+ MB otherwise takes ~50,000 page faults inside the GEMM that first writes it (the
+/// likely cause of the update's GEMM being 11 % slower than a bare one in issue 9's EPYC figures;
+/// not measured here without this call). A no-op where THP is off or the range holds no aligned
+/// 2 MB page; never fails.
 void prefer_huge_pages(void* data, std::size_t bytes) noexcept;
 
 /// y = A x (sgemv), for the real-time path: noexcept, no allocation.
