@@ -5,6 +5,14 @@ name: metis-lite
 wfs:
   n_subapertures: 40        # 40 x 40 across the 40 m square (1 m subapertures)
 
+# The spiders scaled with the subapertures (0.54 m x 90 / 40 = 1.215 m), so that a spider is 1.2
+# subapertures wide as in METIS: with the real 0.54 m arms on 1 m subapertures, an arm 3 deg off
+# the pixel rows (pupil at 27 or 33 deg) lay inside one row of half-lit subapertures, a petal
+# geometry METIS never has, and every CM lost the petals there (libsrtc/doc/simulation.md,
+# "The petal channel"). The segments and the obstruction are the ELT's.
+pupil:
+  spider_widths_m: [1.215]
+
 m4:                         # proportionally coarser: pitch x 90/40, actuators x (40/90)^2
   pitch_m: 1.125            # 0.5 m * 90 / 40
   actuators_per_petal: 176  # round(892 * (40/90)^2) = 176 -> 1056 actuators

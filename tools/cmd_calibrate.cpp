@@ -254,8 +254,9 @@ int run_calibrate_table(const CalibrateArgs& args, cli::GlobalOptions& global, i
       positions, wfs_grid.subaperture_m(), config.reconstruction.prior, r0_los_m, config.atmosphere.L0_m);
   if (!prior.ok()) throw NumericalError("angle table prior: " + prior.message);
   const calibration::TableEntry first = io::read_table_entry(args.out_dir, angles.front(), table_hash);
+  const Eigen::MatrixXd first_v2s = first.v2s.cast<double>();
   const reconstruction::Reconstructor rec = reconstruction::compute_mmse_with_prior(
-      first.v2s, first.noise_variance, prior.inverse, config.reconstruction.alpha, config.reconstruction.min_rcond);
+      first_v2s, first.noise_variance, prior.inverse, config.reconstruction.alpha, config.reconstruction.min_rcond);
   if (!rec.report.ok()) throw NumericalError("reconstructor of the first table entry: " + rec.report.message);
   const double t_rec = t.elapsed_s();
   const AngleFree af = angle_free_part(config, args.config_path, grid, r0_los_m);
@@ -272,7 +273,7 @@ int run_calibrate_table(const CalibrateArgs& args, cli::GlobalOptions& global, i
   cal.config_hash = hash;
   cal.fitting = af.fitting;
   io::CalibrationExtras extras;
-  extras.v2s = first.v2s;
+  extras.v2s = first_v2s;
   extras.vdm_kept = columns;
   extras.valid_subapertures = valid.cast<double>();
   extras.reference = first.reference;

@@ -73,15 +73,16 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const calibration::TableEntry near = rec.entry_at(theta, &use_near, true);
     auto solve = [&](const calibration::TableEntry& e) {
       // The same solve as srtc cm (single-precision triangular solves by default).
-      const reconstruction::Reconstructor r = reconstruction::compute_mmse_with_prior(
-          e.v2s, e.noise_variance, table->prior_inverse, table->alpha, table->min_rcond, table->single_precision_solve);
-      if (!r.report.ok()) throw NumericalError("table-check: MMSE failed: " + r.report.message);
-      return table->single_precision_solve ? Eigen::MatrixXd(r.s2v_f.cast<double>()) : r.s2v;
+      reconstruction::ReconstructorReport report;
+      const Eigen::MatrixXf s2v = rec.solve(e, &report);
+      if (!report.ok()) throw NumericalError("table-check: MMSE failed: " + report.message);
+      return Eigen::MatrixXd(s2v.cast<double>());
     };
     const geometry::Map pupil = geometry::ElPupil(pupil0).rotated(theta).sample(wfs_grid.pupil_grid());
     const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(pupil.data(), pupil.size());
+    const Eigen::MatrixXd exact_v2s = exact.v2s.cast<double>();
     auto err = [&](const Eigen::MatrixXd& s2v) {
-      return reconstruction::static_error(s2v, exact.v2s, cv, exact.noise_variance, cal.v2p, w);
+      return reconstruction::static_error(s2v, exact_v2s, cv, exact.noise_variance, cal.v2p, w);
     };
     const double g_norm = exact.v2s.norm();
     const double im_interp = (interp.v2s - exact.v2s).norm() / g_norm;
@@ -89,6 +90,21 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const reconstruction::StaticError e_exact = err(solve(exact));
     const reconstruction::StaticError e_interp = err(solve(interp));
     const reconstruction::StaticError e_near = err(solve(near));
+    // Float against double triangular solves on the exact entry (the table solves in float when
+    // the factor's rcond >= 1e-6, reconstruction::compute_mmse_with_prior).
+    t.reset();
+    const reconstruction::Reconstructor rd = reconstruction::compute_mmse_with_prior(
+        exact_v2s, exact.noise_variance, table->prior_inverse, table->alpha, table->min_rcond, false);
+    const double t_double = t.elapsed_s();
+    t.reset();
+    const reconstruction::Reconstructor rf = reconstruction::compute_mmse_with_prior(
+        exact.v2s, exact.noise_variance, table->prior_inverse, table->alpha, table->min_rcond, 0.0);
+    const double t_mixed = t.elapsed_s();
+    if (!rd.report.ok() || !rf.report.ok()) throw NumericalError("table-check: MMSE failed: " + rf.report.message);
+    const Eigen::MatrixXd s2v_mixed = rf.s2v_f.cast<double>();
+    const reconstruction::StaticError e_double = err(rd.s2v);
+    const reconstruction::StaticError e_mixed = err(s2v_mixed);
+    const bool float_used = rd.report.rcond >= 1e-6;
     io::Json row = io::Json::object();
     row.set("rotation_deg", deg).set("domain_deg", use.domain_angle_deg).set("mirrored", use.mirrored);
     row.set("entry_lo_deg", use.lo_deg).set("entry_hi_deg", use.hi_deg).set("weight", use.weight);
@@ -97,13 +113,21 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     row.set("static_error_nearest_nm", e_near.total_rms_m * 1e9).set("noise_part_exact_nm", e_exact.noise_rms_m * 1e9);
     row.set("interpolated_over_exact", e_interp.total_rms_m / e_exact.total_rms_m);
     row.set("time_exact_im_s", t_exact);
+    row.set("rcond", rd.report.rcond).set("float_solves_used", float_used);
+    row.set("s2v_relative_float_vs_double_solves", (s2v_mixed - rd.s2v).norm() / rd.s2v.norm());
+    row.set("static_error_double_solves_nm", e_double.total_rms_m * 1e9);
+    row.set("static_error_float_solves_nm", e_mixed.total_rms_m * 1e9);
+    row.set("time_mmse_double_solves_s", t_double).set("time_mmse_float_solves_s", t_mixed);
     rows.push(row);
     if (!global.json)
       std::cout << "angle " << deg << " deg (domain " << use.domain_angle_deg << (use.mirrored ? ", mirrored" : "")
                 << ", entries " << use.lo_deg << "/" << use.hi_deg << " w " << use.weight << "): IM error interpolated "
                 << im_interp << ", nearest " << im_near << "; static error exact " << e_exact.total_rms_m * 1e9
                 << " nm, interpolated " << e_interp.total_rms_m * 1e9 << " nm (x"
-                << e_interp.total_rms_m / e_exact.total_rms_m << "), nearest " << e_near.total_rms_m * 1e9 << " nm\n";
+                << e_interp.total_rms_m / e_exact.total_rms_m << "), nearest " << e_near.total_rms_m * 1e9 << " nm; "
+                << "float solves " << e_mixed.total_rms_m * 1e9 << " nm vs double " << e_double.total_rms_m * 1e9
+                << " nm (rcond " << rd.report.rcond << (float_used ? ": the table solves in float" : ": the table solves in double")
+                << ")\n";
   }
   if (global.json) std::cout << io::Json::object().set("calibration", args.calibration_dir).set("angles", rows).dump() << "\n";
   return cli::kExitOk;

@@ -158,7 +158,7 @@ TEST(AngleTable, ImIsPeriodicAndMirrorSymmetricOnTheRealPupil) {
   const TableEntry a = t.entry(theta);
   // 6-fold: the sampled pupils agree to round-off, so do the IMs.
   const TableEntry p = t.entry(theta + 60.0);
-  EXPECT_LT((p.v2s - a.v2s).norm() / a.v2s.norm(), 1e-10);
+  EXPECT_LT((p.v2s - a.v2s).norm() / a.v2s.norm(), 1e-7);  // entries are float32; the 1e-10 check is below
   EXPECT_LT((p.noise_variance - a.noise_variance).norm() / a.noise_variance.norm(), 1e-10);
   // Mirror: G(-theta) = M[G(theta)] to the float precision of the optical model.
   const MirrorMap map = make_mirror_map(t.valid, wfs::SignalType::kSlopes, t.grid_indices(), t.vdm->n_side());
@@ -173,7 +173,7 @@ TEST(AngleTable, ImIsPeriodicAndMirrorSymmetricOnTheRealPupil) {
   // And a wrong sign convention would be caught: Sy without the sign flip differs at O(1).
   TableEntry wrong = ma;
   const Eigen::Index nv = t.valid.count();
-  wrong.v2s.bottomRows(nv) *= -1.0;
+  wrong.v2s.bottomRows(nv) *= -1.0f;
   EXPECT_GT((m.v2s - wrong.v2s).norm() / a.v2s.norm(), 0.1);
   // The library's own check agrees.
   const SymmetryCheck c = check_im_symmetry(t.sys->options.pupil, theta, t.sys->wfs, t.wfs_options, t.valid, *t.vdm,

@@ -37,7 +37,7 @@ struct Synthetic {
     for (double d : table->angles_deg) {
       calibration::TableEntry e;
       e.angle_deg = d;
-      e.v2s = Eigen::MatrixXd::Random(32, 25);
+      e.v2s = Eigen::MatrixXf::Random(32, 25);
       e.noise_variance = 0.5 + Eigen::ArrayXd::Random(32).abs();
       e.reference = Eigen::VectorXd::Random(32);
       entries.push_back(e);
@@ -50,7 +50,9 @@ struct Synthetic {
     });
   }
   Eigen::MatrixXd mmse(const calibration::TableEntry& e) const {
-    return reconstruction::compute_mmse_with_prior(e.v2s, e.noise_variance, table->prior_inverse, table->alpha).s2v;
+    return reconstruction::compute_mmse_with_prior(Eigen::MatrixXd(e.v2s.cast<double>()), e.noise_variance,
+                                                   table->prior_inverse, table->alpha)
+        .s2v;
   }
 };
 

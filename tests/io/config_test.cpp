@@ -207,7 +207,10 @@ TEST(Config, ExamplesLoad) {
   EXPECT_EQ(lite.m4.pitch_m, 1.125);
   // M4 proportionally coarser: 892 (40/90)^2 actuators per petal, rounded.
   EXPECT_EQ(lite.m4.actuators_per_petal, static_cast<int>(std::lround(892.0 * (40.0 / 90.0) * (40.0 / 90.0))));
-  EXPECT_EQ(section_hash(lite, {"pupil"}), section_hash(full, {"pupil"}));  // same ELT pupil
+  // The same ELT pupil but for the spiders' width, scaled with the subapertures (below).
+  Config lite_pupil = lite;
+  lite_pupil.pupil.spider_widths_m = full.pupil.spider_widths_m;
+  EXPECT_EQ(section_hash(lite_pupil, {"pupil"}), section_hash(full, {"pupil"}));
 }
 
 // metis-lite must be METIS scaled, not METIS made harder: the PWFS and the M4 fit work in the
@@ -226,6 +229,13 @@ TEST(Config, MetisLiteKeepsTheRegimeOfMetis) {
   const auto sub = [](const Config& c) { return c.wfs.grid.grid_span_m / c.wfs.grid.n_subapertures; };
   EXPECT_NEAR((sub(lite) / r0(lite)) / (sub(full) / r0(full)), 1.0, 0.02) << "subaperture / r0";
   EXPECT_NEAR((lite.m4.pitch_m / r0(lite)) / (full.m4.pitch_m / r0(full)), 1.0, 0.02) << "M4 pitch / r0";
+  // A spider wider than a subaperture, as in METIS (0.54 m over 0.444 m): with 1 m subapertures
+  // and the real 0.54 m spiders a spider 3 deg off the pixel rows lay inside one row of
+  // subapertures, a petal-sensing geometry METIS never has, and the loop lost the petals at 27
+  // and 33 deg (libsrtc/doc/simulation.md, "The petal channel").
+  const auto spider = [](const Config& c) { return c.pupil.spider_widths_m.front(); };
+  EXPECT_NEAR((spider(lite) / sub(lite)) / (spider(full) / sub(full)), 1.0, 0.02) << "spider width / subaperture";
+  EXPECT_GT(spider(lite), sub(lite));
   EXPECT_EQ(lite.wfs.wavelength_m, full.wfs.wavelength_m);
   EXPECT_EQ(lite.atmosphere.zenith_deg, full.atmosphere.zenith_deg);
 }

@@ -202,6 +202,52 @@ TEST(MmseReconstructor, DenseMmseIsOptimalAndBiLaplacianIsClose) {
   EXPECT_LE(m_dense, mse(a01.s2v, s.v2s, cv, noise) + tol);
 }
 
+// The float32-IM path (angle tables: double normal matrix and Cholesky, float solves when the
+// factor is well conditioned) against the double path on the same float32 IM: where rcond is
+// large the reconstructors agree and the expected error does not move; in the bright-star regime
+// (noise far below the prior, rcond ~1e-11 from the Fried waffle) float solves would cost 8 % of
+// the expected error, and the solves run in double.
+TEST(MmseReconstructor, FloatImPathMatchesTheDoublePathOrFallsBack) {
+  const FriedSystem s = fried(16, 0.5);
+  const Eigen::MatrixXf g_f = s.v2s.cast<float>();
+  const Eigen::MatrixXd g = g_f.cast<double>();
+  const Eigen::MatrixXd cv = vdm_covariance(s.positions, kR0, kL0);
+  const Eigen::MatrixXd cvi = cv.inverse();
+  int n_float = 0, n_fallback = 0;
+  for (double sigma : {2000e-9, 200e-9, 0.2e-9}) {
+    const Eigen::VectorXd noise = Eigen::VectorXd::Constant(g.rows(), sigma * sigma);
+    const Reconstructor d = compute_mmse_with_prior(g, noise, cvi, 1.0);
+    const Reconstructor f = compute_mmse_with_prior(g_f, noise, cvi, 1.0);
+    ASSERT_TRUE(d.report.ok() && f.report.ok()) << f.report.message;
+    ASSERT_EQ(f.s2v_f.rows(), d.s2v.rows());
+    ASSERT_EQ(f.s2v_f.cols(), d.s2v.cols());
+    EXPECT_EQ(f.s2v.size(), 0);
+    const double rel = (f.s2v_f.cast<double>() - d.s2v).norm() / d.s2v.norm();
+    const double md = mse(d.s2v, g, cv, noise), mf = mse(f.s2v_f.cast<double>(), g, cv, noise);
+    std::printf("[ measured ] float-IM path, noise %.1f nm: rcond %.1e, %s, ||R_f - R_d|| / ||R_d|| = %.2e, "
+                "mse ratio - 1 = %.2e\n",
+                sigma * 1e9, d.report.rcond, f.report.double_fallback ? "double fallback" : "float", rel, mf / md - 1.0);
+    EXPECT_EQ(f.report.double_fallback, d.report.rcond < 1e-6);
+    if (f.report.double_fallback) {
+      ++n_fallback;
+      EXPECT_LT(rel, 1e-6);  // the double result rounded to float
+    } else {
+      ++n_float;
+      EXPECT_LT(rel, 1e-3);
+      EXPECT_LT(std::abs(mf / md - 1.0), 1e-6);
+    }
+  }
+  EXPECT_GE(n_float, 1);
+  EXPECT_GE(n_fallback, 1);
+  // Bad input is refused as on the double path.
+  Eigen::MatrixXf bad = g_f;
+  bad(3, 4) = std::nanf("");
+  const Eigen::VectorXd noise = Eigen::VectorXd::Constant(g.rows(), 1e-18);
+  EXPECT_THROW(compute_mmse_with_prior(bad, noise, Eigen::MatrixXd::Identity(g.cols(), g.cols()), 1.0), InvalidArgument);
+  EXPECT_THROW(compute_mmse_with_prior(g_f, noise.head(3), Eigen::MatrixXd::Identity(g.cols(), g.cols()), 1.0),
+               DimensionMismatch);
+}
+
 TEST(MmseReconstructor, RejectsBadInputs) {
   const FriedSystem s = fried(3, 0.5);
   MmseOptions o;

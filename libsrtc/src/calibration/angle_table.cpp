@@ -8,6 +8,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/problems.hpp"
+#include "srtc/linalg/blas.hpp"
 
 namespace srtc::calibration {
 namespace {
@@ -180,6 +181,7 @@ TableEntry mirrored(const TableEntry& e, const MirrorMap& map) {
   out.angle_deg = -e.angle_deg;
   out.report = e.report;
   out.v2s.resize(m, n);
+  linalg::prefer_huge_pages(out.v2s.data(), sizeof(float) * static_cast<std::size_t>(out.v2s.size()));
   for (Eigen::Index j = 0; j < n; ++j) {
     const auto src = e.v2s.col(map.vdm[j]);
     auto dst = out.v2s.col(j);
@@ -204,11 +206,28 @@ TableEntry interpolate(const TableEntry& a, const TableEntry& b, double weight) 
     throw InvalidArgument(expected_got("interpolation weight", "in [0, 1]", value_text(weight)));
   TableEntry out;
   out.angle_deg = (1.0 - weight) * a.angle_deg + weight * b.angle_deg;
-  out.v2s = (1.0 - weight) * a.v2s + weight * b.v2s;
+  const float wa = static_cast<float>(1.0 - weight), wb = static_cast<float>(weight);
+  out.v2s.resize(a.v2s.rows(), a.v2s.cols());
+  linalg::prefer_huge_pages(out.v2s.data(), sizeof(float) * static_cast<std::size_t>(out.v2s.size()));
+  out.v2s = wa * a.v2s + wb * b.v2s;
   out.noise_variance = (1.0 - weight) * a.noise_variance + weight * b.noise_variance;
   out.reference = (1.0 - weight) * a.reference + weight * b.reference;
   return out;
 }
+
+namespace {
+/// The double-precision IM columns of an entry (what compute_table_entry stores as float32; the
+/// symmetry check compares these, so that its figures are not floored by the storage precision).
+Eigen::MatrixXd entry_columns(const geometry::PupilOptions& pupil0, double angle_deg, const geometry::WfsGrid& grid,
+                              const wfs::PyramidOptions& wfs_options, const wfs::BoolMap& valid,
+                              const dm::VirtualDm& vdm, const std::vector<int>& columns, const ImOptions& options) {
+  if (!std::isfinite(angle_deg)) throw InvalidArgument(expected_got("table entry angle", "finite", value_text(angle_deg)));
+  const geometry::Map pupil = geometry::ElPupil(pupil0).rotated(angle_deg).sample(grid.pupil_grid());
+  wfs::PyramidWfs w(pupil, wfs_options);
+  w.set_valid_subapertures(valid);
+  return interaction_columns(w, vdm, columns, options, {}, nullptr);
+}
+}  // namespace
 
 TableEntry compute_table_entry(const geometry::PupilOptions& pupil0, double angle_deg, const geometry::WfsGrid& grid,
                                const wfs::PyramidOptions& wfs_options, const wfs::BoolMap& valid,
@@ -220,7 +239,7 @@ TableEntry compute_table_entry(const geometry::PupilOptions& pupil0, double angl
   w.set_valid_subapertures(valid);
   TableEntry e;
   e.angle_deg = angle_deg;
-  e.v2s = interaction_columns(w, vdm, columns, options, progress, &e.report);
+  e.v2s = interaction_columns(w, vdm, columns, options, progress, &e.report).cast<float>();
   e.noise_variance = w.noise_variance();
   e.reference = w.reference_signals();
   e.report.n_valid_actuators = vdm.n_valid();
@@ -243,11 +262,11 @@ SymmetryCheck check_im_symmetry(const geometry::PupilOptions& pupil0, double the
   std::vector<int> sel;
   for (int p : pick) sel.push_back(columns[p]);
   out.n_columns = static_cast<int>(sel.size());
-  const TableEntry a = compute_table_entry(pupil0, theta_deg, grid, wfs_options, valid, vdm, sel, options);
+  const Eigen::MatrixXd a = entry_columns(pupil0, theta_deg, grid, wfs_options, valid, vdm, sel, options);
   auto rel = [](const Eigen::MatrixXd& x, const Eigen::MatrixXd& ref) { return (x - ref).norm() / ref.norm(); };
   if (symmetry.period_deg < 360.0) {
-    const TableEntry b = compute_table_entry(pupil0, theta_deg + symmetry.period_deg, grid, wfs_options, valid, vdm, sel, options);
-    out.periodic_relative = rel(b.v2s, a.v2s);
+    const Eigen::MatrixXd b = entry_columns(pupil0, theta_deg + symmetry.period_deg, grid, wfs_options, valid, vdm, sel, options);
+    out.periodic_relative = rel(b, a);
   }
   if (symmetry.mirror) {
     std::vector<int> grid_idx(columns.size());
@@ -255,11 +274,11 @@ SymmetryCheck check_im_symmetry(const geometry::PupilOptions& pupil0, double the
     const MirrorMap map = make_mirror_map(valid, wfs_options.signal, grid_idx, vdm.n_side());
     std::vector<int> partners;
     for (int p : pick) partners.push_back(columns[map.vdm[p]]);
-    const TableEntry m = compute_table_entry(pupil0, -theta_deg, grid, wfs_options, valid, vdm, partners, options);
+    const Eigen::MatrixXd m = entry_columns(pupil0, -theta_deg, grid, wfs_options, valid, vdm, partners, options);
     // Column i of G(-theta) for actuator partner(p_i) = M applied to column i of G(theta).
-    Eigen::MatrixXd expect(a.v2s.rows(), a.v2s.cols());
-    for (Eigen::Index r = 0; r < a.v2s.rows(); ++r) expect.row(r) = map.sign[r] * a.v2s.row(map.signal[r]);
-    out.mirror_relative = rel(m.v2s, expect);
+    Eigen::MatrixXd expect(a.rows(), a.cols());
+    for (Eigen::Index r = 0; r < a.rows(); ++r) expect.row(r) = map.sign[r] * a.row(map.signal[r]);
+    out.mirror_relative = rel(m, expect);
   }
   return out;
 }

@@ -71,6 +71,18 @@ calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse*
   return e;
 }
 
+Eigen::MatrixXf TableReconstructor::solve(const calibration::TableEntry& e,
+                                          reconstruction::ReconstructorReport* report) const {
+  const AngleTable& tb = *table_;
+  reconstruction::Reconstructor rec =
+      tb.single_precision_solve
+          ? reconstruction::compute_mmse_with_prior(e.v2s, e.noise_variance, tb.prior_inverse, tb.alpha, tb.min_rcond)
+          : reconstruction::compute_mmse_with_prior(Eigen::MatrixXd(e.v2s.cast<double>()), e.noise_variance,
+                                                    tb.prior_inverse, tb.alpha, tb.min_rcond, false);
+  if (report) *report = rec.report;
+  return tb.single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
+}
+
 TableReconstruction TableReconstructor::at(double theta_deg, bool nearest_only) {
   TableReconstruction out;
   Timer t;
@@ -78,10 +90,7 @@ TableReconstruction TableReconstructor::at(double theta_deg, bool nearest_only) 
   calibration::TableEntry e = entry_at(theta_deg, &out.use, nearest_only);
   out.time_load_s = load_time_s_ - load0;
   out.time_interpolation_s = t.elapsed_s() - out.time_load_s;
-  reconstruction::Reconstructor rec = reconstruction::compute_mmse_with_prior(
-      e.v2s, e.noise_variance, table_->prior_inverse, table_->alpha, table_->min_rcond, table_->single_precision_solve);
-  out.s2v = table_->single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
-  out.report = rec.report;
+  out.s2v = solve(e, &out.report);
   out.reference = std::move(e.reference);
   out.noise_variance = std::move(e.noise_variance);
   return out;

@@ -123,7 +123,7 @@ void write_table_entry(const std::string& dir, const calibration::TableEntry& e,
   fs::create_directories(fs::path(path).parent_path(), ec);
   if (ec) throw IoError("cannot create table folder " + fs::path(path).parent_path().string() + ": " + ec.message());
   Hdf5Writer w(path);
-  w.write("v2s", Eigen::MatrixXf(e.v2s.cast<float>()));
+  w.write("v2s", e.v2s);
   w.write("noise_variance", e.noise_variance);
   w.write("reference", e.reference);
   w.set_provenance(provenance);
@@ -159,7 +159,7 @@ calibration::TableEntry read_table_entry(const std::string& dir, double angle_de
   e.angle_deg = r.double_attribute("/", "angle_deg");
   if (std::abs(e.angle_deg - angle_deg) > 1e-9)
     throw IoError(expected_got(path + " angle_deg", value_text(angle_deg), value_text(e.angle_deg)));
-  e.v2s = r.read_matrix_f32("v2s").cast<double>();
+  e.v2s = r.read_matrix_f32("v2s");
   e.noise_variance = r.read_vector("noise_variance");
   e.reference = r.read_vector("reference");
   if (e.noise_variance.size() != e.v2s.rows() || e.reference.size() != e.v2s.rows())

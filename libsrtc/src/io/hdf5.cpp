@@ -11,6 +11,7 @@
 #include "srtc/core/error.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/json.hpp"
+#include "srtc/linalg/blas.hpp"
 
 namespace srtc::io {
 namespace {
@@ -431,9 +432,33 @@ struct Hdf5Reader::Impl {
     check_type(name, ds.get(), expected);
     const auto d = dims(ds.get());
     if (d.size() != 2) throw IoError(expected_got("dataset " + name + " in " + path, "a 2-D dataset", shape_text(d)));
-    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> buf(d[0], d[1]);
-    if (buf.size() > 0) read_all(name, ds.get(), native_type<Scalar>(), buf.data());
-    return buf;
+    const Eigen::Index rows = d[0], cols = d[1];
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> out(rows, cols);
+    if (out.size() == 0) return out;
+    linalg::prefer_huge_pages(out.data(), sizeof(Scalar) * static_cast<std::size_t>(out.size()));
+    // The file is row-major (C order): read blocks of whole rows (the writer's chunks) into a small
+    // buffer and transpose each into the column-major result in cache-sized tiles, so that a
+    // 300 MB IM is neither held twice nor transposed element by element across the whole matrix.
+    const hsize_t block = std::clamp<hsize_t>(kChunkElements / static_cast<hsize_t>(cols), 1, static_cast<hsize_t>(rows));
+    Hid fspace(H5Dget_space(ds.get()), H5Sclose);
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> buf;
+    constexpr Eigen::Index kTile = 64;
+    for (hsize_t r0 = 0; r0 < static_cast<hsize_t>(rows); r0 += block) {
+      const hsize_t nr = std::min<hsize_t>(block, static_cast<hsize_t>(rows) - r0);
+      buf.resize(static_cast<Eigen::Index>(nr), cols);
+      const hsize_t start[2] = {r0, 0}, count[2] = {nr, static_cast<hsize_t>(cols)};
+      if (H5Sselect_hyperslab(fspace.get(), H5S_SELECT_SET, start, nullptr, count, nullptr) < 0)
+        throw IoError(where(name) + ": cannot select rows " + std::to_string(r0) + " (" + hdf5_error_text() + ")");
+      Hid mspace(H5Screate_simple(2, count, nullptr), H5Sclose);
+      if (H5Dread(ds.get(), native_type<Scalar>(), mspace.get(), fspace.get(), H5P_DEFAULT, buf.data()) < 0)
+        throw IoError(where(name) + ": cannot read, the file is truncated or corrupt (" + hdf5_error_text() + ")");
+      const Eigen::Index br = static_cast<Eigen::Index>(nr), row0 = static_cast<Eigen::Index>(r0);
+      for (Eigen::Index c0 = 0; c0 < cols; c0 += kTile) {
+        const Eigen::Index nc = std::min(kTile, cols - c0);
+        out.block(row0, c0, br, nc) = buf.middleCols(c0, nc);
+      }
+    }
+    return out;
   }
 
   template <class Vec>

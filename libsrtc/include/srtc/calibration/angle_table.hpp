@@ -96,7 +96,7 @@ MirrorMap make_mirror_map(const wfs::BoolMap& valid, wfs::SignalType signal, con
 /// One table entry: what the PWFS of the actual pupil at angle_deg gives, on the fixed sets.
 struct TableEntry {
   double angle_deg = 0.0;
-  Eigen::MatrixXd v2s;             ///< n_signals x n_vdm [signal units per m OPD].
+  Eigen::MatrixXf v2s;             ///< n_signals x n_vdm [signal units per m OPD], float32 as stored.
   Eigen::VectorXd noise_variance;  ///< n_signals, diagonal of C_n at the configured flux.
   Eigen::VectorXd reference;       ///< n_signals, flat-wavefront signals.
   ImReport report;

@@ -69,6 +69,9 @@ class TableReconstructor {
   TableReconstruction at(double theta_deg, bool nearest_only = false);
   /// The interpolated (and mirrored) entry at theta_deg, without the MMSE solve.
   calibration::TableEntry entry_at(double theta_deg, TableUse* use = nullptr, bool nearest_only = false);
+  /// The MMSE reconstructor (float32, n_vdm x n_signals) of an entry with the table's prior,
+  /// alpha and precision: what at() solves (srtc table-check compares entries with it).
+  Eigen::MatrixXf solve(const calibration::TableEntry& entry, reconstruction::ReconstructorReport* report = nullptr) const;
   const AngleTable& table() const { return *table_; }
 
  private:

@@ -67,6 +67,7 @@ struct ReconstructorReport : Report {
   double time_normal_s = 0.0;    ///< v2s^T C_n^-1 v2s (syrk).
   double time_factor_s = 0.0;    ///< Cholesky of the normal matrix.
   double time_solve_s = 0.0;     ///< Triangular solves for s2v.
+  bool double_fallback = false;  ///< Float-IM path: the solves ran in double (rcond below its threshold).
 };
 
 struct Reconstructor {
@@ -117,6 +118,16 @@ Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& no
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
                                       const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12,
                                       bool single_precision_solve = false);
+
+/// The same from a float32 IM (an angle table's entries, stored as float32): the normal matrix
+/// and its Cholesky factor in double (float32 values are exact in double), then the solves for
+/// the n_signals right-hand sides in float when the factor's rcond >= min_rcond_single (float
+/// solves perturb the result by ~ eps_f / rcond, eps_f = 6e-8), else in double (rounded once to
+/// float; report.double_fallback). The result is in s2v_f. min_rcond_single = 0 forces the float
+/// solves, infinity the double ones (srtc table-check measures both).
+Reconstructor compute_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
+                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12,
+                                      double min_rcond_single = 1e-6);
 
 /// The static error of a reconstructor R (n_vdm x n_signals) on a sensor G (n_signals x n_vdm),
 /// as the rms OPD of the reconstruction error over a pupil, piston removed: with the error
