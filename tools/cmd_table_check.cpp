@@ -91,7 +91,7 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const reconstruction::StaticError e_interp = err(solve(interp));
     const reconstruction::StaticError e_near = err(solve(near));
     // Float against double triangular solves on the exact entry (the table solves in float when
-    // the factor's rcond >= 1e-6, reconstruction::compute_mmse_with_prior).
+    // the factor's rcond >= reconstruction::kMinRcondSingleSolve).
     t.reset();
     const reconstruction::Reconstructor rd = reconstruction::compute_mmse_with_prior(
         exact_v2s, exact.noise_variance, table->prior_inverse, table->alpha, table->min_rcond, false);
@@ -104,7 +104,7 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const Eigen::MatrixXd s2v_mixed = rf.s2v_f.cast<double>();
     const reconstruction::StaticError e_double = err(rd.s2v);
     const reconstruction::StaticError e_mixed = err(s2v_mixed);
-    const bool float_used = rd.report.rcond >= 1e-6;
+    const bool float_used = rd.report.rcond >= reconstruction::kMinRcondSingleSolve;
     io::Json row = io::Json::object();
     row.set("rotation_deg", deg).set("domain_deg", use.domain_angle_deg).set("mirrored", use.mirrored);
     row.set("entry_lo_deg", use.lo_deg).set("entry_hi_deg", use.hi_deg).set("weight", use.weight);

@@ -118,13 +118,33 @@ srtc::metrics::MetricsOptions metrics_options(const srtc::io::Config& config) {
 struct ValidateArgs {
   std::string config_path, cm_path, calibration_dir, initial_cm_path, out_dir = "validation", dump_path;
   int frames = 0;
+  int seeds = 0;  ///< 0: validation.n_seeds.
   std::optional<double> rotation_deg;
 };
+
+/// The KPIs of one run, for the seeds table of a multi-seed sheet.
+srtc::io::Json seed_row(const srtc::sim::SeedRun& run, const std::string& dir) {
+  const srtc::sim::ValidationResult& r = run.result;
+  srtc::io::Json o = srtc::io::Json::object();
+  o.set("atmosphere_seed", run.atmosphere_seed).set("noise_seed", run.noise_seed);
+  o.set("strehl_peak", r.metrics.strehl_peak).set("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm());
+  o.set("tt_jitter_wf_mas", r.metrics.tt_jitter_wf_mas).set("wavefront_rms_nm", r.metrics.wavefront_rms_nm);
+  o.set("warmup_max_residual_ratio", r.warmup_max_residual_ratio).set("passed", r.passed).set("summary_dir", dir);
+  return o;
+}
+
+srtc::io::Json spread_json(const srtc::sim::Spread& s) {
+  return srtc::io::Json::object().set("min", s.min).set("max", s.max).set("mean", s.mean).set("std", s.std);
+}
 
 int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& global) {
   using namespace srtc;
   io::Config config = io::load_config(args.config_path);
   sim::SimOptions& opts = config.validation;
+  if (args.seeds > 0) opts.n_seeds = args.seeds;
+  if (opts.n_seeds > 1 && !args.dump_path.empty())
+    throw ConfigError(expected_got("--dump-residuals", "a single-seed validation", std::to_string(opts.n_seeds) + " seeds",
+                                   "dump the residuals of one seed (--seeds 1)"));
   if (args.frames > 0) {
     opts.n_frames = args.frames;
     // Keep the configured warm-up unless it would leave fewer than 3/4 of the frames to measure.
@@ -177,6 +197,61 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   if (!opts.ncpa_zernike_nm.empty()) {
     const geometry::Map z = zernike_opd_m(opts.ncpa_zernike_nm, grid, config.pupil.nominal_diameter_m);
     in.ncpa_opd_m = in.ncpa_opd_m.size() > 0 ? geometry::Map(in.ncpa_opd_m + z) : z;
+  }
+
+  if (opts.n_seeds > 1) {
+    // Several atmosphere/noise seeds: each run's sheet in DIR/seed_<atmosphere>_<noise>/, the
+    // worst run's (lowest Strehl) in DIR with the verdict over all runs and every run's figures.
+    const ProgressFn progress = cli::make_progress(global);
+    const sim::FrameProgress fp = progress ? sim::FrameProgress([&](long done, long total) {
+      progress("validate (" + std::to_string(opts.n_seeds) + " seeds)", static_cast<double>(done) / total);
+    })
+                                           : sim::FrameProgress();
+    io::Json base = io::Json::object();
+    base.set("config", args.config_path).set("config_hash", io::config_hash(config)).set("cm", args.cm_path);
+    base.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
+    base.set("frame_rate_hz", config.wfs.frame_rate_hz);
+    auto dir_of = [&](const sim::SeedRun& run) {
+      return (fs::path(args.out_dir) / ("seed_" + std::to_string(run.atmosphere_seed) + "_" +
+                                        std::to_string(run.noise_seed)))
+          .string();
+    };
+    const sim::MultiSeedValidation mv = sim::run_validation_seeds(
+        in, opts, metrics_options(config),
+        [&](const sim::SeedRun& run) {
+          io::Json r = base;
+          r.set("atmosphere_seed", run.atmosphere_seed).set("noise_seed", run.noise_seed);
+          io::write_summary(dir_of(run), run.result, r);
+        },
+        fp);
+    io::Json rows = io::Json::array();
+    for (const auto& run : mv.runs) rows.push(seed_row(run, dir_of(run)));
+    io::Json sp = io::Json::object();
+    sp.set("strehl_peak", spread_json(mv.strehl_peak)).set("max_petal_piston_rms_nm", spread_json(mv.max_petal_piston_rms_nm));
+    sp.set("tt_jitter_wf_mas", spread_json(mv.tt_jitter_wf_mas)).set("wavefront_rms_nm", spread_json(mv.wavefront_rms_nm));
+    io::Json run = base;
+    const sim::SeedRun& worst = mv.runs[static_cast<std::size_t>(mv.worst)];
+    run.set("n_seeds", opts.n_seeds).set("seeds", rows).set("spread", sp);
+    run.set("worst_atmosphere_seed", worst.atmosphere_seed).set("worst_noise_seed", worst.noise_seed);
+    sim::ValidationResult sheet = worst.result;  // the worst run's figures, the verdict of all runs
+    sheet.passed = mv.passed;
+    sheet.failures = mv.failures;
+    io::write_summary(args.out_dir, sheet, run);
+    if (global.json) {
+      std::cout << io::summary_json(sheet, run).dump(0) << "\n";
+    } else {
+      for (const auto& r : mv.runs)
+        std::cout << "seeds " << r.atmosphere_seed << "/" << r.noise_seed << ": strehl_peak " << r.result.metrics.strehl_peak
+                  << ", max petal piston rms " << r.result.max_petal_piston_rms_nm() << " nm, tt jitter "
+                  << r.result.metrics.tt_jitter_wf_mas << " mas" << (r.result.passed ? "" : "  FAILED") << "\n";
+      std::cout << "strehl_peak min/mean/max " << mv.strehl_peak.min << " / " << mv.strehl_peak.mean << " / "
+                << mv.strehl_peak.max << ", petal rms max " << mv.max_petal_piston_rms_nm.max << " nm over "
+                << opts.n_seeds << " seeds\n";
+      std::cout << (mv.passed ? "PASSED" : "FAILED") << " (every seed must pass): summary of the worst seed ("
+                << worst.atmosphere_seed << "/" << worst.noise_seed << ") in " << args.out_dir << "\n";
+      for (const auto& f : mv.failures) std::cout << "  " << f << "\n";
+    }
+    return mv.passed ? cli::kExitOk : cli::kExitValidationFailed;
   }
 
   sim::ClosedLoop loop(in);
@@ -232,6 +307,10 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   cmd->add_option("--frames", args->frames, "Frames to simulate (default validation.n_frames)")->check(CLI::PositiveNumber);
   cmd->add_option("--rotation-deg", args->rotation_deg,
                   "Simulated pupil angle added to pupil.rotation_deg (default: the CM's angle) [deg]");
+  cmd->add_option("--seeds", args->seeds,
+                  "Atmosphere/noise seeds to run (run k: atmosphere.seed + k, validation.noise_seed + k); every run "
+                  "must pass; the sheet is the worst run's (default validation.n_seeds)")
+      ->check(CLI::Range(1, 1000));
   cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet");
   cmd->add_option("--dump-residuals", args->dump_path,
                   "Write the science residual cube (nm, after the warm-up) to this FITS file, and its pupil");

@@ -205,8 +205,8 @@ TEST(MmseReconstructor, DenseMmseIsOptimalAndBiLaplacianIsClose) {
 // The float32-IM path (angle tables: double normal matrix and Cholesky, float solves when the
 // factor is well conditioned) against the double path on the same float32 IM: where rcond is
 // large the reconstructors agree and the expected error does not move; in the bright-star regime
-// (noise far below the prior, rcond ~1e-11 from the Fried waffle) float solves would cost 8 % of
-// the expected error, and the solves run in double.
+// (noise far below the prior, rcond ~1e-11 from the Fried waffle) float solves cost 9.5 % of the
+// expected error, and the solves run in double.
 TEST(MmseReconstructor, FloatImPathMatchesTheDoublePathOrFallsBack) {
   const FriedSystem s = fried(16, 0.5);
   const Eigen::MatrixXf g_f = s.v2s.cast<float>();
@@ -227,7 +227,11 @@ TEST(MmseReconstructor, FloatImPathMatchesTheDoublePathOrFallsBack) {
     std::printf("[ measured ] float-IM path, noise %.1f nm: rcond %.1e, %s, ||R_f - R_d|| / ||R_d|| = %.2e, "
                 "mse ratio - 1 = %.2e\n",
                 sigma * 1e9, d.report.rcond, f.report.double_fallback ? "double fallback" : "float", rel, mf / md - 1.0);
-    EXPECT_EQ(f.report.double_fallback, d.report.rcond < 1e-6);
+    // Float solves forced (min_rcond_single 0), whatever the conditioning.
+    const Reconstructor ff = compute_mmse_with_prior(g_f, noise, cvi, 1.0, 1e-12, 0.0);
+    std::printf("[ measured ]   float solves forced: ||R - R_d|| / ||R_d|| = %.2e, mse ratio - 1 = %.2e\n",
+                (ff.s2v_f.cast<double>() - d.s2v).norm() / d.s2v.norm(), mse(ff.s2v_f.cast<double>(), g, cv, noise) / md - 1.0);
+    EXPECT_EQ(f.report.double_fallback, d.report.rcond < kMinRcondSingleSolve);
     if (f.report.double_fallback) {
       ++n_fallback;
       EXPECT_LT(rel, 1e-6);  // the double result rounded to float

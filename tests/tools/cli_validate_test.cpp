@@ -5,12 +5,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "srtc/io/fits.hpp"
 #include "srtc/io/calibration_files.hpp"
@@ -124,6 +126,47 @@ TEST(CliValidate, WritesTheSummarySheetAndGatesOnThresholds) {
   EXPECT_EQ(run("validate " + cfg2.string() + " --cm " + t.cm + " --out " + out2.string() + " --frames 20"),
             kExitValidationFailed);
   EXPECT_NE(read(out2 / "summary.txt").find("min_strehl"), std::string::npos);
+}
+
+// --seeds N: N atmosphere/noise seeds (base + k), a sheet per run in DIR/seed_<atm>_<noise>/,
+// the worst run's sheet in DIR with every run's figures, their spread and the thresholds applied.
+TEST(CliValidate, SeveralSeedsWriteEveryRunAndGateOnAll) {
+  const Tiny& t = tiny();
+  const fs::path cfg = t.dir / "seeds.yaml";
+  std::ofstream(cfg) << config_text(0.01) << "atmosphere:\n  seed: 300\n";
+  const fs::path out = t.dir / "seeds";
+  ASSERT_EQ(run("--json validate " + cfg.string() + " --cm " + t.cm + " --out " + out.string() + " --frames 30 --seeds 3"), 0)
+      << read(t.dir / "out.txt");
+  const std::string stdout_json = read(t.dir / "out.txt");
+  const std::string json = read(out / "summary.json");
+  EXPECT_EQ(number(json, "n_seeds"), 3.0);
+  EXPECT_EQ(number(stdout_json, "n_seeds"), 3.0) << stdout_json.substr(0, 400);
+  std::vector<double> strehl;
+  for (int k = 0; k < 3; ++k) {
+    const fs::path d = out / ("seed_" + std::to_string(300 + k) + "_" + std::to_string(4321 + k));
+    ASSERT_TRUE(fs::exists(d / "summary.json")) << d;
+    strehl.push_back(number(read(d / "summary.json"), "strehl_peak"));
+  }
+  // The top sheet is the worst run's (its own figures follow the "run" object with the seeds
+  // table); its thresholds are stated in the text.
+  const std::string top = json.substr(json.find("\"warmup_worst_frame\""));
+  EXPECT_DOUBLE_EQ(number(top, "strehl_peak"), *std::min_element(strehl.begin(), strehl.end()));
+  const std::string text = read(out / "summary.txt");
+  EXPECT_NE(text.find("thresholds applied"), std::string::npos);
+  EXPECT_NE(text.find("min_strehl 0.01"), std::string::npos) << text.substr(0, 600);
+  // A gate between the worst and the best run fails the whole set (exit 6).
+  const double mid = 0.5 * (*std::min_element(strehl.begin(), strehl.end()) + *std::max_element(strehl.begin(), strehl.end()));
+  ASSERT_LT(*std::min_element(strehl.begin(), strehl.end()), mid);
+  const fs::path cfg2 = t.dir / "seeds_strict.yaml";
+  std::ofstream(cfg2) << config_text(mid) << "atmosphere:\n  seed: 300\n";
+  EXPECT_EQ(run("validate " + cfg2.string() + " --cm " + t.cm + " --out " + (t.dir / "seeds2").string() +
+                " --frames 30 --seeds 3"),
+            kExitValidationFailed);
+  EXPECT_NE(read(t.dir / "out.txt").find("seeds 30"), std::string::npos) << read(t.dir / "out.txt");
+  // A residual cube is one seed's.
+  EXPECT_NE(run("validate " + cfg.string() + " --cm " + t.cm + " --out " + (t.dir / "seeds3").string() +
+                " --seeds 2 --dump-residuals " + (t.dir / "r.fits").string()),
+            0);
 }
 
 TEST(CliValidate, ACmOfAnotherSystemIsRejected) {

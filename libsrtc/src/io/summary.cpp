@@ -74,6 +74,13 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   for (const auto& f : r.failures) failures.push(Json(f));
   j.set("failures", failures);
   j.set("run", run);
+  Json th = Json::object();
+  th.set("min_strehl", r.thresholds.min_strehl).set("max_petal_piston_nm", r.thresholds.max_petal_piston_nm);
+  th.set("max_wavefront_rms_nm", r.thresholds.max_wavefront_rms_nm).set("max_tt_jitter_mas", r.thresholds.max_tt_jitter_mas);
+  th.set("max_dropped_fraction", r.thresholds.max_dropped_fraction);
+  th.set("max_warmup_residual_ratio", r.thresholds.max_warmup_residual_ratio);
+  j.set("thresholds", th);
+  j.set("warmup_max_residual_ratio", r.warmup_max_residual_ratio).set("warmup_worst_frame", r.warmup_worst_frame);
   j.set("n_frames", r.n_frames);
   j.set("warmup_frames", r.warmup_frames);
   j.set("science_wavelength_m", r.science_wavelength_m);
@@ -137,6 +144,21 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
   std::ostringstream os;
   os << "srtc validation summary\n";
   if (run.kind() == Json::Kind::kObject && run.size() > 0) os << "run: " << run.dump(0) << "\n";
+  // The gate this sheet applied (0 = that check disabled), so a PASSED sheet says against what.
+  const sim::ThresholdOptions& t = r.thresholds;
+  auto off = [](double v, double disabled_below) {
+    std::ostringstream o;
+    if (v <= disabled_below) o << "off";
+    else o << v;
+    return o.str();
+  };
+  os << "thresholds applied (validation.thresholds): min_strehl " << off(t.min_strehl, 0) << ", max_petal_piston_nm "
+     << off(t.max_petal_piston_nm, 0) << ", max_wavefront_rms_nm " << off(t.max_wavefront_rms_nm, 0)
+     << ", max_tt_jitter_mas " << off(t.max_tt_jitter_mas, 0) << ", max_dropped_fraction "
+     << (t.max_dropped_fraction < 0 ? std::string("off") : off(t.max_dropped_fraction, -1)) << ", max_warmup_residual_ratio "
+     << off(t.max_warmup_residual_ratio, 0) << "\n";
+  os << line("warmup_max_residual_ratio", r.warmup_max_residual_ratio)
+     << line("warmup_worst_frame", r.warmup_worst_frame);
   os << line("frames (warm-up excluded)", r.n_frames - r.warmup_frames) << line("warmup_frames", r.warmup_frames)
      << line("science_wavelength_um", r.science_wavelength_m * 1e6) << line("pupil_rotation_deg", r.rotation_deg)
      << line("frames_per_second", r.frames_per_second, 4) << "\n"

@@ -27,6 +27,7 @@ void ThresholdOptions::validate(Problems& problems, const std::string& path) con
   check_min(problems, join_path(path, "max_petal_piston_nm"), max_petal_piston_nm, 0.0);
   check_min(problems, join_path(path, "max_wavefront_rms_nm"), max_wavefront_rms_nm, 0.0);
   check_min(problems, join_path(path, "max_tt_jitter_mas"), max_tt_jitter_mas, 0.0);
+  check_min(problems, join_path(path, "max_warmup_residual_ratio"), max_warmup_residual_ratio, 0.0);
 }
 
 void SimOptions::validate(Problems& problems, const std::string& path) const {
@@ -40,6 +41,7 @@ void SimOptions::validate(Problems& problems, const std::string& path) const {
   check_range(problems, join_path(path, "true_m4_coupling"), true_m4_coupling, 0.0, 0.99);
   check_min(problems, join_path(path, "open_loop_frames"), open_loop_frames, 0);
   check_min(problems, join_path(path, "initial_cm_frames"), initial_cm_frames, 0);
+  check_range(problems, join_path(path, "n_seeds"), n_seeds, 1, 1000);
   thresholds.validate(problems, join_path(path, "thresholds"));
 }
 

@@ -96,6 +96,7 @@ double ValidationResult::max_petal_piston_rms_nm() const {
 
 void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
   r.failures.clear();
+  r.thresholds = t;
   if (t.min_strehl > 0 && !(r.metrics.strehl_peak >= t.min_strehl))
     r.failures.push_back("strehl_peak " + fmt(r.metrics.strehl_peak) + " < validation.thresholds.min_strehl " + fmt(t.min_strehl));
   if (t.max_petal_piston_nm > 0 && !(r.max_petal_piston_rms_nm() <= t.max_petal_piston_nm))
@@ -111,6 +112,11 @@ void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
   if (t.max_dropped_fraction >= 0 && dropped > t.max_dropped_fraction)
     r.failures.push_back("CCS dropped fraction " + fmt(dropped) + " > validation.thresholds.max_dropped_fraction " +
                          fmt(t.max_dropped_fraction));
+  if (t.max_warmup_residual_ratio > 0 && r.warmup_worst_frame >= 0 &&
+      !(r.warmup_max_residual_ratio <= t.max_warmup_residual_ratio))
+    r.failures.push_back("the loop diverged in the warm-up: residual / turbulence rms " +
+                         fmt(r.warmup_max_residual_ratio) + " at frame " + std::to_string(r.warmup_worst_frame) +
+                         " > validation.thresholds.max_warmup_residual_ratio " + fmt(t.max_warmup_residual_ratio));
   r.passed = r.failures.empty();
 }
 
@@ -142,8 +148,31 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.ccs_modes_cut_t.reserve(static_cast<std::size_t>(measured));
   r.ccs_requested_force_n_t.reserve(static_cast<std::size_t>(measured));
 
+  // Piston-removed rms over the pupil, element loops (no temporaries in the per-frame path).
+  const geometry::Map& tr = loop.pupil();
+  const double tr_sum = tr.sum();
+  auto pupil_rms = [&](const geometry::Map& q) {
+    double s1 = 0.0, s2 = 0.0;
+    for (Eigen::Index i = 0; i < q.size(); ++i) {
+      const double w = tr.data()[i], v = q.data()[i];
+      if (w == 0.0) continue;
+      s1 += w * v;
+      s2 += w * v * v;
+    }
+    const double m = s1 / tr_sum;
+    return std::sqrt(std::max(0.0, s2 / tr_sum - m * m));
+  };
   loop.add_observer([&](const FrameView& f) {
-    if (f.frame < options.warmup_frames) return;
+    if (f.frame < options.warmup_frames) {
+      if (f.frame < options.open_loop_frames + kWarmupGraceFrames) return;  // grace counted from the closure
+      const double res = pupil_rms(f.science_residual_m), turb = pupil_rms(f.turbulence_m);
+      const double ratio = std::isfinite(res) ? (turb > 0 ? res / turb : 0.0) : INFINITY;
+      if (r.warmup_worst_frame < 0 || ratio > r.warmup_max_residual_ratio) {
+        r.warmup_max_residual_ratio = ratio;
+        r.warmup_worst_frame = static_cast<int>(f.frame);
+      }
+      return;
+    }
     series.add(f.science_residual_m, f.turbulence_m);
     r.ccs_modes_cut_t.push_back(f.ccs.modes_cut);
     r.ccs_requested_force_n_t.push_back(f.ccs.requested_force_n);
@@ -195,6 +224,65 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.metrics = metrics.summary();
   apply_thresholds(options.thresholds, r);
   return r;
+}
+
+Spread spread_of(const std::vector<double>& v) {
+  Spread s;
+  if (v.empty()) return s;
+  s.min = *std::min_element(v.begin(), v.end());
+  s.max = *std::max_element(v.begin(), v.end());
+  double sum = 0.0, sum2 = 0.0;
+  for (double x : v) sum += x;
+  s.mean = sum / static_cast<double>(v.size());
+  for (double x : v) sum2 += (x - s.mean) * (x - s.mean);
+  s.std = std::sqrt(sum2 / static_cast<double>(v.size()));
+  return s;
+}
+
+MultiSeedValidation run_validation_seeds(const LoopInputs& inputs, const SimOptions& options,
+                                         const metrics::MetricsOptions& metrics_options,
+                                         const std::function<void(const SeedRun&)>& on_run,
+                                         const FrameProgress& progress) {
+  Problems problems;
+  options.validate(problems, "validation");
+  problems.throw_if_any("validation options");
+  MultiSeedValidation out;
+  const int n = options.n_seeds;
+  std::vector<double> strehl, petal, tt, wf;
+  for (int k = 0; k < n; ++k) {
+    LoopInputs in = inputs;
+    in.atmosphere.seed = inputs.atmosphere.seed + k;
+    in.noise_seed = options.noise_seed + k;
+    SimOptions o = options;
+    o.noise_seed = in.noise_seed;
+    ClosedLoop loop(in);
+    const FrameProgress p = progress ? FrameProgress([&, k](long done, long total) {
+      progress(static_cast<long>(k) * total + done, static_cast<long>(n) * total);
+    })
+                                     : FrameProgress();
+    SeedRun run{in.atmosphere.seed, in.noise_seed, run_validation(loop, o, metrics_options, {}, p)};
+    for (const std::string& f : run.result.failures)
+      out.failures.push_back("seeds " + std::to_string(run.atmosphere_seed) + "/" + std::to_string(run.noise_seed) +
+                             ": " + f);
+    out.passed = out.passed && run.result.passed;
+    strehl.push_back(run.result.metrics.strehl_peak);
+    petal.push_back(run.result.max_petal_piston_rms_nm());
+    tt.push_back(run.result.metrics.tt_jitter_wf_mas);
+    wf.push_back(run.result.metrics.wavefront_rms_nm);
+    if (on_run) on_run(run);
+    out.runs.push_back(std::move(run));
+  }
+  // The worst run: the lowest Strehl (a NaN Strehl is the worst of all).
+  for (int k = 1; k < n; ++k) {
+    const double a = out.runs[k].result.metrics.strehl_peak, b = out.runs[out.worst].result.metrics.strehl_peak;
+    if (std::isnan(b)) continue;
+    if (std::isnan(a) || a < b) out.worst = k;
+  }
+  out.strehl_peak = spread_of(strehl);
+  out.max_petal_piston_rms_nm = spread_of(petal);
+  out.tt_jitter_wf_mas = spread_of(tt);
+  out.wavefront_rms_nm = spread_of(wf);
+  return out;
 }
 
 }  // namespace srtc::sim

@@ -119,15 +119,21 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::V
                                       const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12,
                                       bool single_precision_solve = false);
 
+/// Below this rcond of the normal matrix the float-IM path solves in double (see below).
+/// Measured: at full METIS scale (rcond 7.4e-9) float solves change the reconstructor by 2e-3
+/// relative and its static error by 2e-8 relative; on a Fried system with rcond 3.4e-11 they
+/// change it by a factor 28 and the expected error by +9.5 % (tests/reconstruction).
+inline constexpr double kMinRcondSingleSolve = 1e-9;
+
 /// The same from a float32 IM (an angle table's entries, stored as float32): the normal matrix
-/// and its Cholesky factor in double (float32 values are exact in double), then the solves for
-/// the n_signals right-hand sides in float when the factor's rcond >= min_rcond_single (float
-/// solves perturb the result by ~ eps_f / rcond, eps_f = 6e-8), else in double (rounded once to
-/// float; report.double_fallback). The result is in s2v_f. min_rcond_single = 0 forces the float
-/// solves, infinity the double ones (srtc table-check measures both).
+/// and its Cholesky factor in double (float32 values are exact in double; a float normal matrix
+/// is indefinite at full METIS scale), then the solves for the n_signals right-hand sides in
+/// float when the factor's rcond >= min_rcond_single, else in double (rounded once to float;
+/// report.double_fallback). The result is in s2v_f. min_rcond_single = 0 forces the float solves,
+/// infinity the double ones (srtc table-check measures both).
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
                                       const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12,
-                                      double min_rcond_single = 1e-6);
+                                      double min_rcond_single = kMinRcondSingleSolve);
 
 /// The static error of a reconstructor R (n_vdm x n_signals) on a sensor G (n_signals x n_vdm),
 /// as the rms OPD of the reconstruction error over a pupil, piston removed: with the error

@@ -53,6 +53,11 @@ struct ThresholdOptions {
   double max_tt_jitter_mas = 0.0;
   /// Maximum fraction of frames the CCS dropped (0.05 = 5 %; negative = not checked).
   double max_dropped_fraction = 0.05;
+  /// Maximum ratio of the residual rms to the turbulence rms in any warm-up frame after the
+  /// first kWarmupGraceFrames (a loop that diverges during the warm-up makes the residual larger
+  /// than the turbulence it should correct, and fails even if the metrics after the warm-up
+  /// would not see it; 0 = not checked).
+  double max_warmup_residual_ratio = 1.0;
 
   template <class V>
   void visit_fields(V& v) {
@@ -61,6 +66,8 @@ struct ThresholdOptions {
     v.field("max_wavefront_rms_nm", max_wavefront_rms_nm, "Maximum mean residual wavefront rms [nm] (0 = no check).");
     v.field("max_tt_jitter_mas", max_tt_jitter_mas, "Maximum tip-tilt jitter from the wavefront [mas] (0 = no check).");
     v.field("max_dropped_fraction", max_dropped_fraction, "Maximum fraction of CCS-dropped frames (< 0 = no check).");
+    v.field("max_warmup_residual_ratio", max_warmup_residual_ratio,
+            "Maximum residual / turbulence rms in any warm-up frame after the first 10 (divergence; 0 = no check).");
   }
   void validate(Problems& problems, const std::string& path) const;
 };
@@ -99,6 +106,10 @@ struct SimOptions {
   bool modal_residuals = true;
   /// Random seed of the WFS noise of the loop (the atmosphere has its own seed).
   int noise_seed = 4321;
+  /// Atmosphere and noise seeds a validation runs: run k (0..n_seeds-1) uses atmosphere.seed + k
+  /// and noise_seed + k, each from a fresh loop; the CM passes only if every run passes, and the
+  /// sheet is that of the worst run (lowest Strehl) with every run's figures and their spread.
+  int n_seeds = 1;
   ThresholdOptions thresholds;
 
   template <class V>
@@ -117,6 +128,8 @@ struct SimOptions {
     v.field("ncpa_fits", ncpa_fits, "Static NCPA OPD map (FITS, nm, PWFS pupil grid; empty = none).");
     v.field("modal_residuals", modal_residuals, "Project the residual on the modes every frame.");
     v.field("noise_seed", noise_seed, "Seed of the loop's WFS noise.");
+    v.field("n_seeds", n_seeds,
+            "Atmosphere/noise seeds to validate with (run k: atmosphere.seed + k, noise_seed + k); all must pass.");
     v.section("thresholds", thresholds, "Pass/fail thresholds.");
   }
   void validate(Problems& problems, const std::string& path) const;

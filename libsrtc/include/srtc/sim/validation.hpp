@@ -54,13 +54,24 @@ struct ValidationResult {
   Eigen::VectorXd actuator_force_rms_n;     ///< rms over frames of f_i = (K x)_i [N] (n_act).
   Eigen::VectorXd actuator_force_max_n;     ///< max over frames of |f_i| [N] (n_act).
 
+  // ---- Warm-up (divergence check: residual rms / turbulence rms per frame, frames
+  //      open_loop_frames + kWarmupGraceFrames .. warmup_frames-1; a non-finite residual counts
+  //      as infinite; warmup_worst_frame -1 when no frame was checked)
+  double warmup_max_residual_ratio = 0.0;
+  int warmup_worst_frame = -1;
+
   // ---- Verdict
+  ThresholdOptions thresholds;        ///< The thresholds applied (0 = that check disabled).
   bool passed = true;
   std::vector<std::string> failures;  ///< One line per failed threshold.
 
   /// Largest piston rms over the fragments [nm].
   double max_petal_piston_rms_nm() const;
 };
+
+/// Warm-up frames after the closure (validation.open_loop_frames) not checked for divergence:
+/// the loop has not acted yet (delay) or is closing.
+inline constexpr int kWarmupGraceFrames = 10;
 
 /// Applies the thresholds (0 = disabled) to a result: sets passed and failures.
 void apply_thresholds(const ThresholdOptions& thresholds, ValidationResult& result);
@@ -76,5 +87,36 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
                                 const metrics::MetricsOptions& metrics_options,
                                 const std::function<void(const geometry::Map&)>& dump = {},
                                 const FrameProgress& progress = {});
+
+/// One run of a multi-seed validation.
+struct SeedRun {
+  int atmosphere_seed = 0;
+  int noise_seed = 0;
+  ValidationResult result;
+};
+
+/// Min, max, mean and standard deviation (population) of one figure over the runs.
+struct Spread {
+  double min = 0, max = 0, mean = 0, std = 0;
+};
+Spread spread_of(const std::vector<double>& values);
+
+/// A validation under options.n_seeds atmosphere and noise seeds (SimOptions::n_seeds).
+struct MultiSeedValidation {
+  std::vector<SeedRun> runs;
+  int worst = 0;                      ///< Index of the run with the lowest strehl_peak.
+  bool passed = true;                 ///< Every run passed.
+  std::vector<std::string> failures;  ///< Each run's failures, prefixed with its seeds.
+  Spread strehl_peak, max_petal_piston_rms_nm, tt_jitter_wf_mas, wavefront_rms_nm;
+};
+
+/// Runs run_validation on a fresh ClosedLoop for each seed pair k = 0..options.n_seeds-1:
+/// inputs.atmosphere.seed + k and options.noise_seed + k (inputs.noise_seed is replaced).
+/// on_run (optional) is called after each run (to write its sheet); progress counts the frames
+/// of all runs.
+MultiSeedValidation run_validation_seeds(const LoopInputs& inputs, const SimOptions& options,
+                                         const metrics::MetricsOptions& metrics_options,
+                                         const std::function<void(const SeedRun&)>& on_run = {},
+                                         const FrameProgress& progress = {});
 
 }  // namespace srtc::sim

@@ -1,0 +1,111 @@
+// Validation runs on the 16 x 16 sample loop (srtc/sim/validation.hpp): the warm-up divergence
+// check (a sign-flipped CM drives the residual above the turbulence inside the warm-up and fails
+// even with every other check disabled; the right CM does not), and the multi-seed validation
+// (seeds base + k, each run identical to a single run with those seeds, the worst run and the
+// spread over the runs, the verdict over all of them).
+#include "srtc/sim/validation.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "srtc/core/error.hpp"
+#include "testing/small_loop.hpp"
+
+namespace srtc::sim {
+namespace {
+
+const testing::SmallLoop& small() {
+  static const std::unique_ptr<testing::SmallLoop> s = testing::make_small_loop();
+  return *s;
+}
+
+SimOptions short_run() {
+  SimOptions o;
+  o.n_frames = 120;
+  o.warmup_frames = 60;
+  o.modal_residuals = false;
+  o.thresholds.min_strehl = 0.0;  // only the checks under test
+  o.thresholds.max_petal_piston_nm = 0.0;
+  return o;
+}
+
+TEST(Validation, ALoopThatDivergesInTheWarmUpFails) {
+  const SimOptions o = short_run();
+  LoopInputs good = small().loop_inputs();
+  ClosedLoop loop(good);
+  const ValidationResult ok = run_validation(loop, o, {});
+  EXPECT_GE(ok.warmup_worst_frame, kWarmupGraceFrames);
+  EXPECT_LT(ok.warmup_max_residual_ratio, 1.0);
+  EXPECT_TRUE(ok.passed) << (ok.failures.empty() ? "" : ok.failures.front());
+  // Positive feedback: the residual grows past the turbulence within the warm-up.
+  LoopInputs bad = good;
+  bad.s2m = -good.s2m;
+  ClosedLoop runaway(bad);
+  const ValidationResult r = run_validation(runaway, o, {});
+  std::printf("[ measured ] warm-up residual / turbulence rms: right CM %.3f (frame %d), sign-flipped CM %.3g (frame %d)\n",
+              ok.warmup_max_residual_ratio, ok.warmup_worst_frame, r.warmup_max_residual_ratio, r.warmup_worst_frame);
+  EXPECT_GT(r.warmup_max_residual_ratio, 1.0);
+  EXPECT_FALSE(r.passed);
+  ASSERT_FALSE(r.failures.empty());
+  EXPECT_NE(r.failures.back().find("diverged in the warm-up"), std::string::npos) << r.failures.back();
+  // The check can be disabled, and the thresholds applied are recorded in the result.
+  SimOptions off = o;
+  off.thresholds.max_warmup_residual_ratio = 0.0;
+  ClosedLoop runaway2(bad);
+  const ValidationResult r2 = run_validation(runaway2, off, {});
+  EXPECT_EQ(r2.thresholds.max_warmup_residual_ratio, 0.0);
+  EXPECT_TRUE(std::none_of(r2.failures.begin(), r2.failures.end(),
+                           [](const std::string& f) { return f.find("warm-up") != std::string::npos; }));
+}
+
+TEST(Validation, SeveralSeedsGateOnEveryRunAndReportTheWorst) {
+  SimOptions o = short_run();
+  o.n_seeds = 3;
+  o.noise_seed = 50;
+  LoopInputs in = small().loop_inputs();
+  in.atmosphere.seed = 700;
+  int calls = 0;
+  const MultiSeedValidation mv = run_validation_seeds(in, o, {}, [&](const SeedRun&) { ++calls; });
+  ASSERT_EQ(mv.runs.size(), 3u);
+  EXPECT_EQ(calls, 3);
+  std::vector<double> s;
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(mv.runs[k].atmosphere_seed, 700 + k);
+    EXPECT_EQ(mv.runs[k].noise_seed, 50 + k);
+    s.push_back(mv.runs[k].result.metrics.strehl_peak);
+  }
+  // Different atmospheres give different figures; the worst is the lowest Strehl.
+  EXPECT_NE(s[0], s[1]);
+  EXPECT_NE(s[1], s[2]);
+  EXPECT_EQ(s[mv.worst], *std::min_element(s.begin(), s.end()));
+  EXPECT_DOUBLE_EQ(mv.strehl_peak.min, *std::min_element(s.begin(), s.end()));
+  EXPECT_DOUBLE_EQ(mv.strehl_peak.max, *std::max_element(s.begin(), s.end()));
+  EXPECT_NEAR(mv.strehl_peak.mean, (s[0] + s[1] + s[2]) / 3.0, 1e-12);
+  EXPECT_GT(mv.strehl_peak.std, 0.0);
+  std::printf("[ measured ] 3 seeds: strehl_peak %.4f %.4f %.4f (worst run %d)\n", s[0], s[1], s[2], mv.worst);
+  // Run k is exactly the single validation with its seeds.
+  LoopInputs one = in;
+  one.atmosphere.seed = 702;
+  one.noise_seed = 52;
+  SimOptions o1 = o;
+  o1.noise_seed = 52;
+  ClosedLoop loop(one);
+  EXPECT_DOUBLE_EQ(run_validation(loop, o1, {}).metrics.strehl_peak, s[2]);
+  // The verdict is over every run: a threshold between the worst and the best fails the set,
+  // naming the seeds of each failed run.
+  SimOptions gate = o;
+  gate.thresholds.min_strehl = 0.5 * (mv.strehl_peak.min + mv.strehl_peak.max);
+  const MultiSeedValidation g = run_validation_seeds(in, gate, {});
+  EXPECT_FALSE(g.passed);
+  ASSERT_FALSE(g.failures.empty());
+  EXPECT_EQ(g.failures.front().rfind("seeds ", 0), 0u) << g.failures.front();
+  EXPECT_TRUE(mv.passed);
+  SimOptions bad = o;
+  bad.n_seeds = 0;
+  EXPECT_THROW(run_validation_seeds(in, bad, {}), ConfigError);
+}
+
+}  // namespace
+}  // namespace srtc::sim
