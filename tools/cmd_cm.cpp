@@ -157,16 +157,17 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   for (const auto& [deg, nearest_only] : jobs) {
     cm::TableUse use;
     double t_table = 0.0;
-    std::array<double, 5> t_split{};  // load, interpolation, normal matrix, Cholesky, solve
+    std::array<double, 4> t_split{};  // load, interpolation, normal matrix, Cholesky
     if (table) {
+      // The MMSE factored at this angle; the update solves it for the CM's modes only.
       Timer tt;
-      const cm::TableReconstruction tr = table->at(base_deg + deg, nearest_only);
-      if (!tr.report.ok()) throw NumericalError("angle-table reconstructor at " + std::to_string(deg) + " deg: " + tr.report.message);
-      updater.set_reconstructor(tr.s2v);
-      use = tr.use;
+      cm::TableFactorization tf = table->factor_at(base_deg + deg, nearest_only);
+      const auto& rep = tf.mmse->report;
+      if (!rep.ok()) throw NumericalError("angle-table reconstructor at " + std::to_string(deg) + " deg: " + rep.message);
+      updater.set_reconstructor(tf.mmse);
+      use = tf.use;
       t_table = tt.elapsed_s();
-      t_split = {tr.time_load_s, tr.time_interpolation_s, tr.report.time_normal_s, tr.report.time_factor_s,
-                 tr.report.time_solve_s};
+      t_split = {tf.time_load_s, tf.time_interpolation_s, rep.time_normal_s, rep.time_factor_s};
     }
     cm::CommandMatrix cm = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
     cm.rotation_deg = deg;
@@ -200,7 +201,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
            << ", \"nearest_entry_only\": " << (nearest_only ? "true" : "false") << ", \"time_table_s\": " << t_table
            << ", \"time_table_load_s\": " << t_split[0] << ", \"time_table_interpolation_s\": " << t_split[1]
            << ", \"time_table_normal_s\": " << t_split[2] << ", \"time_table_cholesky_s\": " << t_split[3]
-           << ", \"time_table_solve_s\": " << t_split[4];
+           << ", \"time_solve_s\": " << tm.solve_s;
       os
          << ", \"petal_correction\": \"" << (updater.petal_correction() ? fitting::to_string(fo.petal_correction) : "none") << "\""
          << ", \"time_petal_s\": " << tm.petal_s

@@ -66,6 +66,43 @@ TEST(CmUpdater, FastUpdateEqualsTheDirectFormula) {
   EXPECT_GT(up.last_timing().projector_nnz, 0);
 }
 
+// A factored reconstructor R = A^-1 B (angle tables) gives the CM of R itself, F A^-1 B with
+// F = Q P, without forming R: modal and zonal, fast and exact fitting.
+TEST(CmUpdater, FactoredReconstructorGivesTheCmOfItsS2v) {
+  System s;
+  std::srand(11);
+  const Eigen::MatrixXf v2s = Eigen::MatrixXf::Random(s.cal.n_signals(), s.cal.n_vdm());
+  const Eigen::VectorXd noise = 0.5 + Eigen::ArrayXd::Random(s.cal.n_signals()).abs();
+  const Eigen::MatrixXd a = Eigen::MatrixXd::Random(s.cal.n_vdm(), s.cal.n_vdm());
+  const Eigen::MatrixXd prior = a * a.transpose() + s.cal.n_vdm() * Eigen::MatrixXd::Identity(s.cal.n_vdm(), s.cal.n_vdm());
+  auto f = std::make_shared<const reconstruction::FactoredMmse>(reconstruction::factor_mmse_with_prior(v2s, noise, prior, 0.3));
+  ASSERT_TRUE(f->report.ok());
+  const reconstruction::Reconstructor r = reconstruction::compute_mmse_with_prior(v2s, noise, prior, 0.3);
+  ASSERT_TRUE(r.report.ok());
+  const geometry::Misregistration m{0.02, -0.01, 0.3, 1.01, 0.99};
+  for (auto mode : {fitting::FittingMode::kFast, fitting::FittingMode::kExact}) {
+    s.options.misregistration_mode = mode;
+    CmUpdater dense(s.cal, s.model, s.options), factored(s.cal, s.model, s.options);
+    dense.set_reconstructor(r.s2v_f);
+    factored.set_reconstructor(f);
+    for (CmKind kind : {CmKind::kModal, CmKind::kZonal}) {
+      const CommandMatrix cd = dense.update(12.5, m, kind), cf = factored.update(12.5, m, kind);
+      ASSERT_EQ(cf.data.rows(), cd.data.rows());
+      ASSERT_EQ(cf.data.cols(), cd.data.cols());
+      EXPECT_LT(rel_diff(cf.data.cast<double>(), cd.data.cast<double>()), 1e3 * kEpsF) << to_string(kind);  // float rounding of two orders
+      EXPECT_GE(factored.last_timing().solve_s, 0.0);
+    }
+  }
+  // Switching back to a dense s2v works; a failed factorisation and the petal correction are refused.
+  CmUpdater up(s.cal, s.model, s.options);
+  up.set_reconstructor(f);
+  up.set_reconstructor(r.s2v_f);
+  EXPECT_EQ(up.update(3.0, {}).data.rows(), s.cal.n_modes());
+  reconstruction::FactoredMmse bad;
+  bad.report.status = Status::kNumericalIssue;
+  EXPECT_THROW(up.set_reconstructor(std::make_shared<const reconstruction::FactoredMmse>(bad)), InvalidArgument);
+}
+
 TEST(CmUpdater, ExactModeEqualsTheDirectFormulaForAnyAngleAndMisregistration) {
   System s;
   s.options.misregistration_mode = fitting::FittingMode::kExact;

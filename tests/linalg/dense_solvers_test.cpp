@@ -51,6 +51,16 @@ TEST_P(DenseSizeTest, CholeskyMatchesEigenLlt) {
   const Eigen::MatrixXd x_eigen = a.llt().solve(b);
   EXPECT_LE((x - x_eigen).cwiseAbs().maxCoeff(), 40 * n * kEps * x_eigen.cwiseAbs().maxCoeff());
 
+  // From the right: X A^-1 = (A^-1 X^T)^T (A symmetric), double and float.
+  const Eigen::MatrixXd xr = random_matrix(4, n, 3);
+  Eigen::MatrixXd yr = xr;
+  chol.solve_right_in_place(yr);
+  const Eigen::MatrixXd yr_ref = a.llt().solve(xr.transpose()).transpose();
+  EXPECT_LE((yr - yr_ref).cwiseAbs().maxCoeff(), 40 * n * kEps * yr_ref.cwiseAbs().maxCoeff());
+  Eigen::MatrixXf yf = xr.cast<float>();
+  chol.solve_right_in_place(yf);
+  EXPECT_LE((yf.cast<double>() - yr_ref).cwiseAbs().maxCoeff(), 40 * n * 6e-8 * yr_ref.cwiseAbs().maxCoeff());
+
   const Eigen::MatrixXd inv = chol.inverse();
   EXPECT_LE((inv * a - Eigen::MatrixXd::Identity(n, n)).cwiseAbs().maxCoeff(), 40 * n * kEps);
   EXPECT_EQ((inv - inv.transpose()).cwiseAbs().maxCoeff(), 0.0);

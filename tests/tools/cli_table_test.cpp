@@ -163,14 +163,19 @@ TEST(CliTable, TwoMpiRanksWriteTheSameEntriesAsTheSerialBuild) {
   const srtc::cm::Calibration serial = srtc::io::read_calibration(t.cal.string(), &serial_x);
   const srtc::cm::Calibration par = srtc::io::read_calibration(mpi.string(), &mpi_x);
   EXPECT_EQ(serial_x.table->hash, mpi_x.table->hash);
-  // The entries are bit for bit the same; the reconstructor of calibration.h5 agrees to the
-  // round-off of a BLAS running with another thread count under mpirun (amplified by the
-  // conditioning of the normal matrix).
-  EXPECT_LT((serial.s2v - par.s2v).norm() / serial.s2v.norm(), 1e-9);  // measured 3e-11
+  // The entries are the same to the float32 rounding of the optical model: bit for bit on an
+  // idle machine, but FFTW_MEASURE picks its plans by timing, so on a loaded one the ranks and
+  // the serial build may run other (equally exact) FFT algorithms (measured: noise variance
+  // 1e-11 relative, single float32 rounding flips in v2s). The reconstructor of calibration.h5
+  // agrees to the round-off of a BLAS with another thread count under mpirun, amplified by the
+  // conditioning of the normal matrix.
+  EXPECT_LT((serial.s2v - par.s2v).norm() / serial.s2v.norm(), 1e-6);  // measured 3e-11 idle
   for (double a : serial_x.table->angles_deg) {
     srtc::io::Hdf5Reader rs(srtc::io::table_entry_path(t.cal.string(), a)), rm(srtc::io::table_entry_path(mpi.string(), a));
-    EXPECT_EQ((rs.read_matrix_f32("v2s") - rm.read_matrix_f32("v2s")).cwiseAbs().maxCoeff(), 0.0f) << a;
-    EXPECT_EQ((rs.read_vector("noise_variance") - rm.read_vector("noise_variance")).cwiseAbs().maxCoeff(), 0.0) << a;
+    const Eigen::MatrixXf gs = rs.read_matrix_f32("v2s"), gm = rm.read_matrix_f32("v2s");
+    EXPECT_LT((gs - gm).norm() / gs.norm(), 1e-6) << a;
+    const Eigen::VectorXd ns = rs.read_vector("noise_variance"), nm = rm.read_vector("noise_variance");
+    EXPECT_LT((ns - nm).norm() / ns.norm(), 1e-9) << a;
   }
 }
 

@@ -38,6 +38,7 @@ CmUpdater::CmUpdater(const Calibration& calibration, AngleModel model, const fit
 void CmUpdater::set_petal_correction(std::shared_ptr<const PetalModel> model, const Eigen::MatrixXd& v2s,
                                      PetalPrior prior) {
   if (!model) throw InvalidArgument("CmUpdater::set_petal_correction: no petal model");
+  if (factored_) throw InvalidArgument("CmUpdater: the petal correction cannot be combined with a factored reconstructor");
   if (v2s.rows() != cal_.n_signals() || v2s.cols() != cal_.n_vdm())
     throw DimensionMismatch(expected_got("petal correction v2s", shape(cal_.n_signals(), cal_.n_vdm()) + " (as s2v^T)",
                                          shape(v2s.rows(), v2s.cols()), "use the IM of this calibration"));
@@ -49,12 +50,25 @@ void CmUpdater::set_petal_correction(std::shared_ptr<const PetalModel> model, co
   petal_prior_ = std::move(prior);
 }
 
+void CmUpdater::set_reconstructor(std::shared_ptr<const reconstruction::FactoredMmse> f) {
+  if (!f) throw InvalidArgument("CmUpdater::set_reconstructor: no factored reconstructor");
+  if (!f->report.ok()) throw InvalidArgument("CmUpdater::set_reconstructor: the MMSE factorisation failed: " + f->report.message);
+  if (f->b.rows() != cal_.n_vdm() || f->b.cols() != cal_.n_signals() || f->cholesky.rows() != cal_.n_vdm())
+    throw DimensionMismatch(expected_got("factored reconstructor B", shape(cal_.n_vdm(), cal_.n_signals()) + " (n_vdm x n_signals)",
+                                         shape(f->b.rows(), f->b.cols())));
+  if (petal_model_) throw InvalidArgument("CmUpdater: a factored reconstructor cannot be combined with the petal correction");
+  factored_ = std::move(f);
+  s2v_t_.resize(0, 0);
+  x_t_.resize(0, 0);
+}
+
 void CmUpdater::set_reconstructor(const Eigen::MatrixXd& s2v) {
   if (s2v.rows() != cal_.n_vdm() || s2v.cols() != cal_.n_signals())
     throw DimensionMismatch(expected_got("reconstructor s2v", shape(cal_.n_vdm(), cal_.n_signals()) + " (n_vdm x n_signals)",
                                          shape(s2v.rows(), s2v.cols())));
   if (!s2v.allFinite()) throw InvalidArgument("reconstructor s2v: expected finite entries, got a NaN or Inf");
   s2v_t_ = s2v.transpose().cast<float>();
+  factored_.reset();
 }
 
 void CmUpdater::set_reconstructor(const Eigen::MatrixXf& s2v) {
@@ -63,6 +77,7 @@ void CmUpdater::set_reconstructor(const Eigen::MatrixXf& s2v) {
                                          shape(s2v.rows(), s2v.cols())));
   if (!s2v.allFinite()) throw InvalidArgument("reconstructor s2v: expected finite entries, got a NaN or Inf");
   s2v_t_ = s2v.transpose();
+  factored_.reset();
 }
 
 CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind) {
@@ -87,16 +102,31 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   }
   const Eigen::MatrixXf& q = exact ? refit.q : cal_.fitting.q;
 
-  t.reset();
-  fitting::apply_projector_transposed(p, s2v_t_, x_t_);  // X^T = (P s2v)^T
-  timing_.sparse_s = t.elapsed_s();
-
-  t.reset();
   CommandMatrix cm;
   Eigen::MatrixXf s2m(cal_.n_modes(), cal_.n_signals());
   linalg::prefer_huge_pages(s2m.data(), sizeof(float) * static_cast<std::size_t>(s2m.size()));
-  linalg::gemm(1.0f, q, false, x_t_, true, 0.0f, s2m);  // s2m = Q X
-  timing_.gemm_s = t.elapsed_s();
+  if (factored_) {
+    t.reset();
+    Eigen::MatrixXf z = fitting::left_apply_projector(p, q);  // F = Q P
+    timing_.sparse_s = t.elapsed_s();
+    t.reset();
+    factored_->solve_right_in_place(z);  // Z = F A^-1
+    timing_.solve_s = t.elapsed_s();
+    t.reset();
+    linalg::gemm(1.0f, z, false, factored_->b, false, 0.0f, s2m);  // s2m = Z B
+    timing_.gemm_s = t.elapsed_s();
+  } else {
+    if (x_t_.rows() != cal_.n_signals() || x_t_.cols() != cal_.n_act()) {
+      x_t_.resize(cal_.n_signals(), cal_.n_act());
+      linalg::prefer_huge_pages(x_t_.data(), sizeof(float) * static_cast<std::size_t>(x_t_.size()));
+    }
+    t.reset();
+    fitting::apply_projector_transposed(p, s2v_t_, x_t_);  // X^T = (P s2v)^T
+    timing_.sparse_s = t.elapsed_s();
+    t.reset();
+    linalg::gemm(1.0f, q, false, x_t_, true, 0.0f, s2m);  // s2m = Q X
+    timing_.gemm_s = t.elapsed_s();
+  }
   if (petal_model_) {
     // Petal pistons sensed on the actual pupil at this angle (petal_correction.hpp).
     t.reset();

@@ -2,6 +2,7 @@
 #include "srtc/cm/table_reconstructor.hpp"
 
 #include <algorithm>
+#include <cmath>
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
@@ -81,6 +82,23 @@ Eigen::MatrixXf TableReconstructor::solve(const calibration::TableEntry& e,
                                                     tb.prior_inverse, tb.alpha, tb.min_rcond, false);
   if (report) *report = rec.report;
   return tb.single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
+}
+
+TableFactorization TableReconstructor::factor_at(double theta_deg, bool nearest_only) {
+  TableFactorization out;
+  Timer t;
+  const double load0 = load_time_s_;
+  calibration::TableEntry e = entry_at(theta_deg, &out.use, nearest_only);
+  out.time_load_s = load_time_s_ - load0;
+  out.time_interpolation_s = t.elapsed_s() - out.time_load_s;
+  const AngleTable& tb = *table_;
+  auto f = std::make_shared<reconstruction::FactoredMmse>(
+      reconstruction::factor_mmse_with_prior(e.v2s, e.noise_variance, tb.prior_inverse, tb.alpha, tb.min_rcond));
+  f->min_rcond_single = tb.single_precision_solve ? reconstruction::kMinRcondSingleSolve : INFINITY;
+  out.mmse = std::move(f);
+  out.reference = std::move(e.reference);
+  out.noise_variance = std::move(e.noise_variance);
+  return out;
 }
 
 TableReconstruction TableReconstructor::at(double theta_deg, bool nearest_only) {

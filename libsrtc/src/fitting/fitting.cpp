@@ -223,6 +223,34 @@ void apply_projector_transposed(const Projector& p, const Eigen::Ref<const Eigen
   for (auto& th : pool) th.join();
 }
 
+Eigen::MatrixXf left_apply_projector(const Projector& p, const Eigen::Ref<const Eigen::MatrixXf>& q) {
+  if (q.cols() != p.n_act())
+    throw DimensionMismatch(expected_got("left_apply_projector Q columns", std::to_string(p.n_act()) + " (M4 actuators)",
+                                         std::to_string(q.cols())));
+  const Eigen::Index k = q.rows(), n_vdm = p.n_vdm();
+  const Eigen::SparseMatrix<float, Eigen::ColMajor> s = p.s;  // one column per VDM actuator
+  const Eigen::VectorXf qa = q * p.a;
+  Eigen::MatrixXf f(k, n_vdm);
+  linalg::prefer_huge_pages(f.data(), sizeof(float) * static_cast<std::size_t>(f.size()));
+  auto work = [&](Eigen::Index j_begin, Eigen::Index j_end) {
+    for (Eigen::Index j = j_begin; j < j_end; ++j) {
+      auto col = f.col(j);
+      col = -p.b[j] * qa;
+      for (Eigen::SparseMatrix<float, Eigen::ColMajor>::InnerIterator it(s, j); it; ++it) col += it.value() * q.col(it.index());
+    }
+  };
+  const int n_threads_cfg = linalg::threads();
+  const int n_threads = std::max(1, n_threads_cfg > 0 ? n_threads_cfg : static_cast<int>(std::thread::hardware_concurrency()));
+  if (n_threads == 1 || n_vdm < 2 * n_threads) {
+    work(0, n_vdm);
+    return f;
+  }
+  std::vector<std::thread> pool;
+  for (int t = 0; t < n_threads; ++t) pool.emplace_back(work, n_vdm * t / n_threads, n_vdm * (t + 1) / n_threads);
+  for (auto& th : pool) th.join();
+  return f;
+}
+
 Eigen::MatrixXd actuator_metric(const Eigen::SparseMatrix<double>& c2p, const Eigen::VectorXd& w) {
   check_pupil(c2p, w, "actuator_metric");
   const SparseMetric m = sparse_metric(c2p, w);

@@ -1,6 +1,7 @@
 // Dense factorisations through LAPACKE (see linalg/dense_solvers.hpp).
 #include "srtc/linalg/dense_solvers.hpp"
 
+#include <cblas.h>
 #include <lapacke.h>
 
 #include <limits>
@@ -77,6 +78,26 @@ void DenseCholesky::solve_in_place(Eigen::Ref<Eigen::MatrixXf> b) const {
   const lapack_int info = LAPACKE_spotrs(LAPACK_COL_MAJOR, 'L', to_lapack(lf.rows()), to_lapack(b.cols()), lf.data(),
                                          ld(lf.rows()), b.data(), ld(b.outerStride()));
   if (info != 0) throw NumericalError("LAPACKE_spotrs failed, info = " + std::to_string(info));
+}
+
+void DenseCholesky::solve_right_in_place(Eigen::Ref<Eigen::MatrixXd> x) const {
+  check_solvable(status_, factor_.rows(), x.cols());
+  if (x.rows() == 0 || x.cols() == 0) return;
+  const int k = static_cast<int>(x.rows()), n = static_cast<int>(factor_.rows());
+  const int ldx = static_cast<int>(x.outerStride()), ldl = static_cast<int>(factor_.outerStride());
+  cblas_dtrsm(CblasColMajor, CblasRight, CblasLower, CblasTrans, CblasNonUnit, k, n, 1.0, factor_.data(), ldl, x.data(), ldx);
+  cblas_dtrsm(CblasColMajor, CblasRight, CblasLower, CblasNoTrans, CblasNonUnit, k, n, 1.0, factor_.data(), ldl, x.data(),
+              ldx);
+}
+
+void DenseCholesky::solve_right_in_place(Eigen::Ref<Eigen::MatrixXf> x) const {
+  check_solvable(status_, factor_.rows(), x.cols());
+  if (x.rows() == 0 || x.cols() == 0) return;
+  const Eigen::MatrixXf lf = factor_.triangularView<Eigen::Lower>().toDenseMatrix().cast<float>();
+  const int k = static_cast<int>(x.rows()), n = static_cast<int>(lf.rows());
+  const int ldx = static_cast<int>(x.outerStride()), ldl = static_cast<int>(lf.outerStride());
+  cblas_strsm(CblasColMajor, CblasRight, CblasLower, CblasTrans, CblasNonUnit, k, n, 1.0f, lf.data(), ldl, x.data(), ldx);
+  cblas_strsm(CblasColMajor, CblasRight, CblasLower, CblasNoTrans, CblasNonUnit, k, n, 1.0f, lf.data(), ldl, x.data(), ldx);
 }
 
 Eigen::MatrixXd DenseCholesky::inverse() const {

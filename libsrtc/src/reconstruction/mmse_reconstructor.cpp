@@ -190,9 +190,8 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::V
   return out;
 }
 
-Reconstructor compute_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
-                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond,
-                                      double min_rcond_single) {
+FactoredMmse factor_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
+                                    const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond) {
   check_inputs(v2s, noise_variance);
   const Eigen::Index n = v2s.cols(), m = v2s.rows();
   if (prior_inverse.rows() != n || prior_inverse.cols() != n)
@@ -201,69 +200,100 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::V
   if (!(alpha >= 0.0)) throw InvalidArgument(expected_got("alpha", ">= 0", value_text(alpha)));
   if (!v2s.allFinite()) throw InvalidArgument(expected_got("v2s", "finite entries", "a NaN or Inf"));
   Timer total;
-  Reconstructor out;
+  FactoredMmse out;
   auto& rep = out.report;
   rep.n_signals = m;
   rep.n_vdm = n;
   const Eigen::VectorXd inv_sigma = noise_variance.array().rsqrt().matrix();
+  const Eigen::VectorXf inv_var_f = noise_variance.array().inverse().cast<float>().matrix();
   Timer t;
   Eigen::MatrixXd normal(n, n);
   linalg::prefer_huge_pages(normal.data(), sizeof(double) * static_cast<std::size_t>(normal.size()));
-  Eigen::MatrixXd rhs;  // Y^T C_n^-1/2 = v2s^T C_n^-1, n x m
   {
     // Y = C_n^-1/2 v2s in double (the float32 entries are exact in double) and Y^T Y by dsyrk:
-    // rounding the normal matrix to float would make it indefinite at full METIS scale, whose
-    // prior-dominated directions sit 1e-9 below the sensed ones.
+    // rounding the normal matrix to float makes it indefinite at full METIS scale (rcond 7e-9).
     Eigen::MatrixXd y(m, n);
     linalg::prefer_huge_pages(y.data(), sizeof(double) * static_cast<std::size_t>(y.size()));
     y = inv_sigma.asDiagonal() * v2s.cast<double>();
     linalg::syrk_transposed(1.0, y, 0.0, normal);
-    normal.noalias() += alpha * prior_inverse;
-    rep.time_normal_s = t.elapsed_s();
-    // The right-hand side, the transpose of C_n^-1/2 Y written tile by tile (a whole-matrix
-    // transposed copy walks memory with a stride of m).
-    rhs.resize(n, m);
-    linalg::prefer_huge_pages(rhs.data(), sizeof(double) * static_cast<std::size_t>(rhs.size()));
-    constexpr Eigen::Index kTile = 64;
-    for (Eigen::Index i0 = 0; i0 < m; i0 += kTile) {
-      const Eigen::Index ni = std::min(kTile, m - i0);
-      const auto w = inv_sigma.segment(i0, ni);
-      for (Eigen::Index j0 = 0; j0 < n; j0 += kTile) {
-        const Eigen::Index nj = std::min(kTile, n - j0);
-        rhs.block(j0, i0, nj, ni) = (w.asDiagonal() * y.block(i0, j0, ni, nj)).transpose();
-      }
+  }
+  normal.noalias() += alpha * prior_inverse;
+  // B = v2s^T C_n^-1, the transpose of C_n^-1 v2s written tile by tile (a whole-matrix
+  // transposed copy walks memory with a stride of m).
+  out.b.resize(n, m);
+  linalg::prefer_huge_pages(out.b.data(), sizeof(float) * static_cast<std::size_t>(out.b.size()));
+  constexpr Eigen::Index kTile = 64;
+  for (Eigen::Index i0 = 0; i0 < m; i0 += kTile) {
+    const Eigen::Index ni = std::min(kTile, m - i0);
+    const auto w = inv_var_f.segment(i0, ni);
+    for (Eigen::Index j0 = 0; j0 < n; j0 += kTile) {
+      const Eigen::Index nj = std::min(kTile, n - j0);
+      out.b.block(j0, i0, nj, ni) = (w.asDiagonal() * v2s.block(i0, j0, ni, nj)).transpose();
     }
   }
+  rep.time_normal_s = t.elapsed_s();
   t.reset();
-  linalg::DenseCholesky chol;
-  const Status st = chol.compute(normal);
+  const Status st = out.cholesky.compute(normal);
   rep.time_factor_s = t.elapsed_s();
-  rep.rcond = chol.rcond();
+  rep.rcond = out.cholesky.rcond();
   if (st != Status::kSuccess && st != Status::kIllConditioned) {
     rep.status = Status::kNumericalIssue;
     rep.message = "Cholesky of v2s^T C_n^-1 v2s + alpha C_v^-1 failed (not positive definite): increase alpha or "
                   "remove unsensed VDM actuators";
-    rep.wall_time_s = total.elapsed_s();
-    return out;
-  }
-  normal.resize(0, 0);
-  t.reset();
-  if (rep.rcond >= min_rcond_single) {
-    out.s2v_f = rhs.cast<float>();
-    rhs.resize(0, 0);
-    chol.solve_in_place(out.s2v_f);
-  } else {
-    // Float solves would perturb the result by ~ eps_f / rcond: solve in double, round once.
-    rep.double_fallback = true;
-    chol.solve_in_place(rhs);
-    out.s2v_f = rhs.cast<float>();
-  }
-  rep.time_solve_s = t.elapsed_s();
-  if (rep.rcond < min_rcond) {
+  } else if (rep.rcond < min_rcond) {
     rep.status = Status::kIllConditioned;
     rep.message = "normal matrix rcond " + value_text(rep.rcond) + " < " + value_text(min_rcond);
   }
   rep.wall_time_s = total.elapsed_s();
+  return out;
+}
+
+bool FactoredMmse::solve_in_place(Eigen::MatrixXf& x) const {
+  if (x.rows() != cholesky.rows())
+    throw DimensionMismatch(expected_got("FactoredMmse::solve_in_place rows", std::to_string(cholesky.rows()),
+                                         std::to_string(x.rows())));
+  if (report.rcond >= min_rcond_single) {
+    cholesky.solve_in_place(x);
+    return false;
+  }
+  // Float solves would perturb the result by ~ eps_f / rcond: solve in double, round once.
+  Eigen::MatrixXd xd = x.cast<double>();
+  cholesky.solve_in_place(xd);
+  x = xd.cast<float>();
+  return true;
+}
+
+bool FactoredMmse::solve_right_in_place(Eigen::MatrixXf& x) const {
+  if (x.cols() != cholesky.rows())
+    throw DimensionMismatch(expected_got("FactoredMmse::solve_right_in_place columns", std::to_string(cholesky.rows()),
+                                         std::to_string(x.cols())));
+  if (report.rcond >= min_rcond_single) {
+    cholesky.solve_right_in_place(x);
+    return false;
+  }
+  Eigen::MatrixXd xd = x.cast<double>();
+  cholesky.solve_right_in_place(xd);
+  x = xd.cast<float>();
+  return true;
+}
+
+Reconstructor compute_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
+                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond,
+                                      double min_rcond_single) {
+  Timer total;
+  FactoredMmse f = factor_mmse_with_prior(v2s, noise_variance, prior_inverse, alpha, min_rcond);
+  Reconstructor out;
+  out.report = f.report;
+  if (!f.report.ok()) {
+    out.report.wall_time_s = total.elapsed_s();
+    return out;
+  }
+  Timer t;
+  f.min_rcond_single = min_rcond_single;
+  out.s2v_f = std::move(f.b);  // R = A^-1 B, solved in place
+  out.report.double_fallback = f.solve_in_place(out.s2v_f);
+  out.report.time_solve_s = t.elapsed_s();
+  out.report.wall_time_s = total.elapsed_s();
   return out;
 }
 

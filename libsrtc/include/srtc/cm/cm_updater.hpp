@@ -19,6 +19,7 @@
 #include "srtc/fitting/fitting.hpp"
 #include "srtc/geometry/grid.hpp"
 #include "srtc/geometry/misregistration.hpp"
+#include "srtc/reconstruction/mmse_reconstructor.hpp"
 
 namespace srtc::dm {
 class M4;
@@ -65,7 +66,8 @@ AngleModel make_angle_model(const dm::M4& m4, const geometry::ElPupil& pupil, co
 /// Timing of the last update [s].
 struct UpdateTiming {
   double projector_s = 0.0;  ///< c2p(theta), W(theta), P(theta) = c2p^T W v2p.
-  double sparse_s = 0.0;     ///< X = P s2v.
+  double sparse_s = 0.0;     ///< X = P s2v (or F = Q P with a factored reconstructor).
+  double solve_s = 0.0;      ///< Z = F A^-1 (factored reconstructor only).
   double gemm_s = 0.0;       ///< s2m = Q X (and s2c = m2c s2m).
   double refit_s = 0.0;      ///< G recomputed (exact mis-registration mode only).
   double petal_s = 0.0;      ///< Petal correction (PWFS of the actual pupil, s2p, rank update).
@@ -93,6 +95,15 @@ class CmUpdater {
   /// DimensionMismatch or InvalidArgument (a non-finite entry).
   void set_reconstructor(const Eigen::MatrixXd& s2v);
   void set_reconstructor(const Eigen::MatrixXf& s2v);
+  /// Uses a factored reconstructor R = A^-1 B (an angle table's MMSE at the CM's angle) for the
+  /// next updates, without ever forming R:
+  ///   F = Q P(theta)   (k x n_vdm, fitting::left_apply_projector)
+  ///   Z = F A^-1       (two triangular solves with the n_modes rows of F as right-hand sides)
+  ///   s2m = Z B        (ONE sgemm, n_modes x n_vdm x n_signals)
+  /// which replaces the n_signals right-hand sides of R's own solve by n_modes (4,656 instead of
+  /// 11,992 at full scale). Not with the petal correction (envelope calibrations only). Throws
+  /// DimensionMismatch or InvalidArgument (a failed factorisation).
+  void set_reconstructor(std::shared_ptr<const reconstruction::FactoredMmse> factored);
 
   const UpdateTiming& last_timing() const { return timing_; }
   const Calibration& calibration() const { return cal_; }
@@ -104,6 +115,7 @@ class CmUpdater {
   Eigen::MatrixXf s2v_t_;  ///< n_signals x n_vdm.
   Eigen::MatrixXf m2c_f_;  ///< n_act x n_modes (zonal CMs).
   Eigen::MatrixXf x_t_;    ///< Workspace n_signals x n_act.
+  std::shared_ptr<const reconstruction::FactoredMmse> factored_;  ///< When set, used instead of s2v_t_.
   std::shared_ptr<const PetalModel> petal_model_;
   Eigen::MatrixXf v2s_f_;  ///< n_signals x n_vdm (petal correction only).
   PetalPrior petal_prior_;

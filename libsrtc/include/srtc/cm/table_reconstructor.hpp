@@ -6,7 +6,8 @@
 //   mirrored: G, C_n, s_ref = M[G, C_n, s_ref]           (calibration::mirrored)
 //   s2v = (G^T C_n^-1 G + alpha C_v^-1)^-1 G^T C_n^-1    (C_v^-1 cached in the table)
 //
-// Then CmUpdater::set_reconstructor(s2v) and CmUpdater::update(theta, misreg) give the CM.
+// Then CmUpdater::set_reconstructor(s2v) and CmUpdater::update(theta, misreg) give the CM; or,
+// cheaper, factor_at(theta) and CmUpdater::set_reconstructor(factored), which never forms s2v.
 // Entries are loaded through a caller-supplied loader (the io module reads them from files), and
 // the last two are kept, so a batch of nearby angles reads each entry once.
 #include <Eigen/Core>
@@ -56,6 +57,17 @@ struct TableReconstruction {
   double time_interpolation_s = 0.0;
 };
 
+/// The MMSE of the table at an angle in factored form (reconstruction::FactoredMmse): what
+/// CmUpdater::set_reconstructor takes to make the CM without forming s2v.
+struct TableFactorization {
+  std::shared_ptr<const reconstruction::FactoredMmse> mmse;
+  Eigen::VectorXd reference;       ///< Reference signals at theta.
+  Eigen::VectorXd noise_variance;  ///< C_n diagonal at theta.
+  TableUse use;
+  double time_load_s = 0.0;        ///< Reading entries.
+  double time_interpolation_s = 0.0;
+};
+
 /// Loads entry `index` of the table (v2s, noise variance, reference at angles_deg[index]).
 using EntryLoader = std::function<calibration::TableEntry(int index)>;
 
@@ -67,6 +79,8 @@ class TableReconstructor {
   /// The reconstructor at pupil angle theta_deg (nearest_only: the nearest entry, no
   /// interpolation: the fallback). report.status says whether the MMSE solve succeeded.
   TableReconstruction at(double theta_deg, bool nearest_only = false);
+  /// The same MMSE, factored and not solved (mmse->report.status says whether it succeeded).
+  TableFactorization factor_at(double theta_deg, bool nearest_only = false);
   /// The interpolated (and mirrored) entry at theta_deg, without the MMSE solve.
   calibration::TableEntry entry_at(double theta_deg, TableUse* use = nullptr, bool nearest_only = false);
   /// The MMSE reconstructor (float32, n_vdm x n_signals) of an entry with the table's prior,

@@ -110,6 +110,11 @@ Projector make_projector(const Eigen::SparseMatrix<double>& c2p, const Eigen::Ve
 void apply_projector_transposed(const Projector& p, const Eigen::Ref<const Eigen::MatrixXf>& s2v_t,
                                 Eigen::Ref<Eigen::MatrixXf> x_t);
 
+/// F = Q P = Q S - (Q a) b^T for Q (k x n_act): k x n_vdm. Cost 2 nnz(S) k flop; threads over
+/// VDM actuators (columns of F), threads = linalg::threads(). With a factored reconstructor
+/// R = A^-1 B this gives the CM as (F A^-1) B (cm::CmUpdater).
+Eigen::MatrixXf left_apply_projector(const Projector& p, const Eigen::Ref<const Eigen::MatrixXf>& q);
+
 /// The angle-independent part of the fit (cached in memory and in the calibration directory).
 struct FittingCache {
   Eigen::MatrixXf q;          ///< Q = G^-1 m2c^T, n_modes x n_act.

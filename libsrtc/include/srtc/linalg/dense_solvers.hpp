@@ -22,6 +22,10 @@ class DenseCholesky {
   /// float): half the time and memory traffic of the double solve for many right-hand sides;
   /// relative accuracy ~ cond(L) x 6e-8 (L the Cholesky factor), so for well-regularised A only.
   void solve_in_place(Eigen::Ref<Eigen::MatrixXf> b) const;
+  /// X = X A^-1 in place (X: k x n), i.e. A^-1 applied from the right: X L^-T L^-1 by two
+  /// triangular solves (trsm, side right). The float form rounds the factor to float, as above.
+  void solve_right_in_place(Eigen::Ref<Eigen::MatrixXd> x) const;
+  void solve_right_in_place(Eigen::Ref<Eigen::MatrixXf> x) const;
   /// A^-1 (dpotri), symmetric.
   Eigen::MatrixXd inverse() const;
   Status info() const { return status_; }

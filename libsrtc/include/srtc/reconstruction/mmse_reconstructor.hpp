@@ -23,6 +23,7 @@
 #include "srtc/core/fields.hpp"
 #include "srtc/core/problems.hpp"
 #include "srtc/core/status.hpp"
+#include "srtc/linalg/dense_solvers.hpp"
 
 namespace srtc::reconstruction {
 
@@ -134,6 +135,29 @@ inline constexpr double kMinRcondSingleSolve = 1e-9;
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
                                       const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12,
                                       double min_rcond_single = kMinRcondSingleSolve);
+
+/// The MMSE reconstructor of a float32 IM in factored form, R = A^-1 B with
+///   A = v2s^T C_n^-1 v2s + alpha C_v^-1   (its Cholesky factor, double)
+///   B = v2s^T C_n^-1                      (n_vdm x n_signals, float)
+/// so that a product M R with fewer rows than n_signals (a CM's modes: M = Q P, n_modes rows) costs
+/// a solve with M's rows as right-hand sides, M R = (A^-1 M^T)^T B, instead of the n_signals
+/// right-hand sides of R itself (compute_mmse_with_prior above solves A R = B).
+struct FactoredMmse {
+  linalg::DenseCholesky cholesky;  ///< Of A (lower factor).
+  Eigen::MatrixXf b;               ///< B, n_vdm x n_signals.
+  ReconstructorReport report;      ///< Status, rcond, time_normal_s (A and B), time_factor_s.
+  /// Float solves when report.rcond >= this, else double solves rounded to float (0: always
+  /// float; infinity: always double).
+  double min_rcond_single = kMinRcondSingleSolve;
+  /// X = A^-1 X in place (X: n_vdm x k). Returns true when the solves ran in double.
+  bool solve_in_place(Eigen::MatrixXf& x) const;
+  /// X = X A^-1 in place (X: k x n_vdm, e.g. the fitting's Q P), same precision rule.
+  bool solve_right_in_place(Eigen::MatrixXf& x) const;
+};
+/// A and B from a float32 IM (double normal matrix and factor, as compute_mmse_with_prior).
+/// report.status kNumericalIssue (not positive definite) leaves the factor unusable.
+FactoredMmse factor_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
+                                    const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12);
 
 /// The static error of a reconstructor R (n_vdm x n_signals) on a sensor G (n_signals x n_vdm),
 /// as the rms OPD of the reconstruction error over a pupil, piston removed: with the error
