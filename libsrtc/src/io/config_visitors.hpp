@@ -15,6 +15,7 @@
 
 #include "srtc/core/fields.hpp"
 #include "srtc/core/problems.hpp"
+#include "srtc/core/suggest.hpp"
 #include "srtc/io/json.hpp"
 
 namespace srtc::io::detail {
@@ -217,22 +218,6 @@ void read_value(const YAML::Node& node, const std::string& path, T& value, Probl
   }
 }
 
-/// Levenshtein distance, for "did you mean" hints on unknown keys.
-inline std::size_t edit_distance(std::string_view a, std::string_view b) {
-  std::vector<std::size_t> row(b.size() + 1);
-  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
-  for (std::size_t i = 1; i <= a.size(); ++i) {
-    std::size_t diag = row[0];
-    row[0] = i;
-    for (std::size_t j = 1; j <= b.size(); ++j) {
-      const std::size_t up = row[j];
-      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
-      diag = up;
-    }
-  }
-  return row[b.size()];
-}
-
 /// Visitor that fills an options struct from a YAML mapping and records every problem.
 class YamlReader {
  public:
@@ -279,15 +264,8 @@ class YamlReader {
       seen.push_back(key);
       if (std::find(known_.begin(), known_.end(), key) != known_.end()) continue;
       std::string rule = "unknown key";
-      std::string best;
-      std::size_t best_d = std::numeric_limits<std::size_t>::max();
-      for (const auto& k : known_) {
-        const std::size_t d = edit_distance(key, k);
-        if (d < best_d) best_d = d, best = k;
-      }
       // Suggest a key within a third of its length (at least 2 edits): typos, not unrelated names.
-      if (!best.empty() && best_d <= std::max<std::size_t>(2, best.size() / 3))
-        rule += "; did you mean " + join_path(path_, best) + "?";
+      if (const auto best = closest_match(key, known_)) rule += "; did you mean " + join_path(path_, *best) + "?";
       problems_.add(path, render(it->second), rule);
     }
   }
