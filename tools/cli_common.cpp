@@ -2,17 +2,29 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <sstream>
 #include <vector>
 
+#include "srtc/core/problems.hpp"
+#include "srtc/core/suggest.hpp"
 #include "srtc/core/version.hpp"
+#include "srtc/io/atomic_file.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/hdf5.hpp"
+#include "srtc/io/json.hpp"
 #include "srtc/linalg/blas.hpp"
 
 namespace srtc::cli {
+namespace fs = std::filesystem;
 namespace {
 std::vector<RegisterFn>& registry() {
   static std::vector<RegisterFn> fns;
@@ -23,25 +35,319 @@ std::vector<RegisterFn>& registry() {
 Registrar::Registrar(RegisterFn fn) { registry().push_back(std::move(fn)); }
 
 void register_all(CLI::App& app, GlobalOptions& global) {
+  // Every option shows its default in --help (options added from here on copy this setting).
+  app.option_defaults()->always_capture_default();
   for (auto& fn : registry()) fn(app, global);
+  // An empty list or an unset std::optional has no default worth showing ("[]").
+  std::function<void(CLI::App&)> tidy = [&](CLI::App& a) {
+    for (CLI::Option* o : a.get_options())
+      if (o->get_default_str() == "[]") o->default_str("");
+    for (CLI::App* s : a.get_subcommands([](CLI::App*) { return true; })) tidy(*s);
+  };
+  tidy(app);
+  check_angle_options(app);
+}
+
+int exit_code_of(ErrorCategory category) noexcept {
+  switch (category) {
+    case ErrorCategory::kUsage: return kExitUsage;
+    case ErrorCategory::kInvalidConfiguration: return kExitConfig;
+    case ErrorCategory::kNumerical: return kExitNumerical;
+    case ErrorCategory::kIo: return kExitIo;
+    case ErrorCategory::kInternal: return kExitInternal;
+  }
+  return kExitInternal;
+}
+
+const char* error_class_name(int exit_code) noexcept {
+  switch (exit_code) {
+    case kExitOk: return "ok";
+    case kExitUsage: return "usage";
+    case kExitConfig: return "invalid_value";
+    case kExitNumerical: return "numerical";
+    case kExitIo: return "io";
+    case kExitValidationFailed: return "validation_failed";
+    default: return "internal";
+  }
+}
+
+namespace {
+/// With --json, the one JSON document on stdout of a run that failed.
+void print_json_error(int code, const std::string& message) {
+  io::Json j = io::Json::object();
+  j.set("ok", false).set("exit_code", code).set("error_class", error_class_name(code)).set("error", message);
+  std::cout << j.dump(0) << "\n";
+}
+
+bool starts_with(const std::string& s, const char* prefix) { return s.rfind(prefix, 0) == 0; }
+bool ends_with(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+/// Long option names ("--out") of app, help included.
+std::vector<std::string> long_names(const CLI::App& app) {
+  std::vector<std::string> names;
+  for (const CLI::Option* o : app.get_options())
+    for (const auto& n : o->get_lnames()) names.push_back("--" + n);
+  return names;
+}
+
+std::vector<const CLI::App*> subcommands_of(const CLI::App& app) {
+  return app.get_subcommands([](const CLI::App* s) { return !s->get_name().empty(); });
+}
+
+std::string join(const std::vector<std::string>& v, const char* sep) {
+  std::string s;
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? sep : "") + v[i];
+  return s;
+}
+}  // namespace
+
+std::string unknown_name_hint(const CLI::App& root, const std::vector<std::string>& args) {
+  const CLI::App* cur = &root;
+  for (const std::string& tok : args) {
+    if (tok == "--") break;
+    if (starts_with(tok, "--")) {
+      const std::string name = tok.substr(0, tok.find('='));
+      if (cur->get_option_no_throw(name) || root.get_option_no_throw(name)) continue;
+      std::vector<std::string> known = long_names(*cur);
+      if (cur != &root)
+        for (auto& n : long_names(root)) known.push_back(n);
+      const std::string where = cur == &root ? "srtc" : "srtc " + cur->get_name();
+      std::string hint = where + ": unknown option '" + name + "'";
+      if (const auto best = closest_match(name, known)) hint += "; did you mean '" + *best + "'?";
+      return hint + " (see " + where + " --help)";
+    }
+    if (starts_with(tok, "-")) continue;  // short flags, negative numbers
+    if (cur != &root) continue;           // a value or positional of the subcommand
+    std::vector<std::string> names;
+    for (const CLI::App* s : subcommands_of(root)) {
+      if (s->get_name() == tok) {
+        cur = s;
+        break;
+      }
+      if (!s->get_group().empty()) names.push_back(s->get_name());  // hidden ones are not offered
+    }
+    if (cur != &root) continue;
+    std::string hint = "unknown subcommand '" + tok + "'";
+    if (const auto best = closest_match(tok, names)) hint += "; did you mean '" + *best + "'?";
+    return hint + " (subcommands: " + join(names, ", ") + ")";
+  }
+  return "";
+}
+
+int exit_on_parse_error(CLI::App& app, const CLI::ParseError& e, int argc, const char* const* argv) {
+  if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);  // --help, --version
+  std::vector<std::string> args(argv + std::min(argc, 1), argv + argc);
+  const bool json = std::find(args.begin(), args.end(), "--json") != args.end();
+  std::string message = unknown_name_hint(app, args);
+  int code = kExitUsage;
+  if (message.empty()) {
+    message = e.what();
+    if (dynamic_cast<const CLI::ValidationError*>(&e) || dynamic_cast<const CLI::ConversionError*>(&e))
+      code = kExitConfig;  // a value outside its rule is an invalid argument value, as in the library
+  }
+  std::cerr << "srtc: error: " << message << "\n";
+  if (json) print_json_error(code, message);
+  return code;
 }
 
 void run_guarded(GlobalOptions& global, const std::function<int()>& body) {
+  std::string message;
   try {
     global.exit_code = body();
+    return;
   } catch (const srtc::Error& e) {
-    std::cerr << "srtc: error: " << e.what() << "\n";
-    switch (e.category()) {
-      case ErrorCategory::kUsage: global.exit_code = kExitUsage; break;
-      case ErrorCategory::kInvalidConfiguration: global.exit_code = kExitConfig; break;
-      case ErrorCategory::kNumerical: global.exit_code = kExitNumerical; break;
-      case ErrorCategory::kIo: global.exit_code = kExitIo; break;
-      default: global.exit_code = kExitInternal; break;
-    }
+    message = e.what();
+    std::cerr << "srtc: error: " << message << "\n";
+    global.exit_code = exit_code_of(e.category());
+  } catch (const std::filesystem::filesystem_error& e) {
+    message = e.what();
+    std::cerr << "srtc: error: " << message << "\n";
+    global.exit_code = kExitIo;
   } catch (const std::exception& e) {
-    std::cerr << "srtc: internal error: " << e.what() << "\n";
+    message = e.what();
+    std::cerr << "srtc: internal error: " << message << "\n";
     global.exit_code = kExitInternal;
   }
+  if (global.json) print_json_error(global.exit_code, message);
+}
+
+// ---- angles ----
+
+std::string angle_problem(const std::string& text, bool allow_range, bool ordered) {
+  std::vector<std::string> parts;
+  {
+    std::stringstream ss(text);
+    for (std::string p; std::getline(ss, p, ':');) parts.push_back(p);
+    if (!text.empty() && text.back() == ':') parts.push_back("");
+  }
+  const std::string range = "[-" + value_text(kMaxAngleDeg) + ", " + value_text(kMaxAngleDeg) + "] deg";
+  if (parts.size() != 1 && !(allow_range && parts.size() == 3))
+    return "got '" + text + "': expected " + std::string(allow_range ? "an angle or START:STOP:STEP" : "an angle") +
+           " in degrees";
+  const char* role[3] = {"START", "STOP", "STEP"};
+  double v[3] = {};
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    const std::string what = parts.size() == 1 ? "got '" + text + "'" : role[i] + std::string(" '") + parts[i] + "' of '" + text + "'";
+    const char* s = parts[i].c_str();
+    char* end = nullptr;
+    errno = 0;
+    v[i] = std::strtod(s, &end);
+    if (parts[i].empty() || end != s + parts[i].size()) return what + ": expected a number of degrees";
+    if (!std::isfinite(v[i])) return what + ": expected a finite number of degrees (NaN and Inf are not angles)";
+    if (i < 2 && std::abs(v[i]) > kMaxAngleDeg)
+      return what + ": expected an angle within " + range + " (angles are not wrapped: give " +
+             value_text(std::remainder(v[i], 360.0)) + ", the same pupil angle)";
+  }
+  if (parts.size() == 3) {
+    if (!(v[2] > 0)) return "STEP '" + parts[2] + "' of '" + text + "': expected a step > 0 deg";
+    if (ordered && v[1] < v[0]) return "'" + text + "': expected STOP >= START";
+  }
+  return "";
+}
+
+void check_angle_options(CLI::App& app) {
+  for (CLI::Option* o : app.get_options()) {
+    const auto& names = o->get_lnames();
+    if (!std::any_of(names.begin(), names.end(), [](const std::string& n) { return ends_with(n, "-deg"); })) continue;
+    const bool allow_range = o->get_type_name() == "TEXT";
+    o->check(CLI::Validator(
+        [allow_range](std::string& value) { return angle_problem(value, allow_range); },
+        "", "angle"));
+  }
+  for (CLI::App* s : app.get_subcommands([](CLI::App*) { return true; })) check_angle_options(*s);
+}
+
+// ---- input files ----
+
+void require_input(const std::string& option, const std::string& path, bool directory) {
+  std::error_code ec;
+  const fs::file_status st = fs::status(path, ec);
+  if (!fs::exists(st))
+    throw IoError(option + " " + path + ": " + (directory ? "directory" : "file") + " not found");
+  if (directory && !fs::is_directory(st)) throw IoError(expected_got(option + " " + path, "a directory", "a file"));
+  if (!directory && fs::is_directory(st)) throw IoError(expected_got(option + " " + path, "a file", "a directory"));
+}
+
+void require_cm_file(const std::string& option, const std::string& path) {
+  require_input(option, path);
+  const std::string what = option + " " + path;
+  const std::string expected = "a CM written by `srtc cm` (s2m: modes x signals, or s2c)";
+  if (io::is_fits_file(path)) {
+    const auto hdus = io::list_fits_hdus(path);
+    const io::FitsHeader& h = hdus.front().header;
+    const auto& ax = hdus.front().naxes;
+    const bool m2c_name = ends_with(fs::path(path).stem().string(), "_m2c");
+    if (!h.has("CMKIND") || !h.has("NMODES"))
+      throw IoError(expected_got(what, expected, m2c_name ? "an m2c file without CMKIND / NMODES" : "a FITS file without the CMKIND and NMODES keywords"));
+    const std::int64_t n_modes = h.get_int("NMODES");
+    const bool m2c_shape = ax.size() == 2 && ax[0] == n_modes && h.get_string("CMKIND") == "modal" && ax[1] != n_modes;
+    if (m2c_name || m2c_shape) {
+      const std::string shape = ax.size() == 2 ? std::to_string(ax[1]) + " actuators x " + std::to_string(ax[0]) + " modes" : "?";
+      std::string stem = fs::path(path).stem().string();
+      if (m2c_name) stem.resize(stem.size() - 4);
+      throw IoError(expected_got(what, expected,
+                                 "the modal basis m2c (" + shape + ") that `srtc cm` writes beside a FITS CM",
+                                 "give the CM itself, " + (fs::path(path).parent_path() / (stem + ".fits")).string()));
+    }
+    return;
+  }
+  if (io::is_hdf5_file(path)) {
+    const io::Hdf5Reader r(path);
+    if (r.has("s2m") || r.has("s2c")) return;
+    const std::string got = r.has("s2v") && r.has("m2c") ? "a calibration file (s2v, m2c: the output of `srtc calibrate`)"
+                            : r.has("m2c")               ? "an m2c file (the modal basis, no s2m)"
+                            : r.has("v2s")               ? "an interaction matrix (v2s: the output of `srtc imat`)"
+                                                         : "an HDF5 file with no dataset s2m or s2c";
+    throw IoError(expected_got(what, expected, got, "give the .h5 or .fits file of `srtc cm`"));
+  }
+  throw IoError(expected_got(what, expected + " in FITS or HDF5", "neither a FITS nor an HDF5 file"));
+}
+
+// ---- batches ----
+
+std::string bytes_text(std::uintmax_t bytes) {
+  const char* unit[] = {"B", "kB", "MB", "GB", "TB"};
+  double v = static_cast<double>(bytes);
+  int k = 0;
+  while (v >= 1000.0 && k < 4) v /= 1000.0, ++k;
+  std::ostringstream os;
+  os.precision(3);
+  os << v << " " << unit[k];
+  return os.str();
+}
+
+void check_batch(const std::string& what, long n_files, std::uintmax_t bytes_per_file, long max_files,
+                 const std::string& out_path) {
+  const std::uintmax_t total = static_cast<std::uintmax_t>(n_files) * bytes_per_file;
+  if (n_files > max_files)
+    throw InvalidArgument(expected_got(what, "at most --max-files " + std::to_string(max_files) + " files",
+                                       std::to_string(n_files) + " files" +
+                                           (total > 0 ? " (about " + bytes_text(total) + ")" : std::string()),
+                                       "use a coarser step or a shorter range, or raise --max-files"));
+  if (bytes_per_file == 0) return;
+  // The free space of the file system that will hold the files: that of the nearest existing folder.
+  fs::path dir = fs::absolute(out_path).parent_path();
+  std::error_code ec;
+  while (!dir.empty() && !fs::exists(dir, ec) && dir != dir.root_path()) dir = dir.parent_path();
+  const fs::space_info space = fs::space(dir, ec);
+  if (ec) return;  // unknown (e.g. a special file system): the writes will tell
+  if (total > space.available)
+    throw IoError(expected_got(what, "at most the " + bytes_text(space.available) + " free on " + dir.string(),
+                               std::to_string(n_files) + " files of about " + bytes_text(bytes_per_file) + " = " +
+                                   bytes_text(total),
+                               "free some space or write elsewhere (--out)"));
+}
+
+// ---- completion ----
+
+std::string bash_completion(const CLI::App& app) {
+  const auto words = [](const CLI::App& a, bool with_values) {
+    std::vector<std::string> out;
+    for (const CLI::Option* o : a.get_options()) {
+      if (o->get_lnames().empty()) continue;
+      const bool takes_value = o->get_type_size() != 0;
+      if (takes_value != with_values) continue;
+      for (const auto& n : o->get_lnames()) out.push_back("--" + n);
+    }
+    return join(out, " ");
+  };
+  std::vector<std::string> subs;
+  for (const CLI::App* s : subcommands_of(app))
+    if (!s->get_group().empty()) subs.push_back(s->get_name());
+  std::ostringstream os;
+  os << "# bash completion of srtc " << srtc::version() << ", generated by `srtc completion bash` from the CLI itself.\n"
+     << "# Enable: source <(srtc completion bash), or install it as\n"
+     << "# <prefix>/share/bash-completion/completions/srtc (cmake --install does).\n"
+     << "_srtc() {\n"
+     << "  local cur=\"${COMP_WORDS[COMP_CWORD]}\" prev=\"\" sub=\"\" i\n"
+     << "  ((COMP_CWORD > 0)) && prev=\"${COMP_WORDS[COMP_CWORD-1]}\"\n"
+     << "  local global_flags=\"" << words(app, false) << "\"\n"
+     << "  for ((i = 1; i < COMP_CWORD; i++)); do\n"
+     << "    case \"${COMP_WORDS[i]}\" in -*) ;; *) sub=\"${COMP_WORDS[i]}\"; break ;; esac\n"
+     << "  done\n"
+     << "  if [[ -z \"$sub\" ]]; then\n"
+     << "    COMPREPLY=($(compgen -W \"" << join(subs, " ") << " $global_flags\" -- \"$cur\"))\n"
+     << "    return\n"
+     << "  fi\n"
+     << "  local flags=\"\" valued=\"\"\n"
+     << "  case \"$sub\" in\n";
+  for (const CLI::App* s : subcommands_of(app)) {
+    os << "    " << s->get_name() << ") flags=\"" << words(*s, false) << "\"; valued=\"" << words(*s, true)
+       << "\" ;;\n";
+  }
+  os << "  esac\n"
+     << "  # After an option that takes a value, complete file names (-o default).\n"
+     << "  if [[ \" $valued \" == *\" $prev \"* ]]; then COMPREPLY=(); return; fi\n"
+     << "  if [[ \"$cur\" == -* ]]; then\n"
+     << "    COMPREPLY=($(compgen -W \"$flags $valued $global_flags\" -- \"$cur\"))\n"
+     << "  else\n"
+     << "    COMPREPLY=()\n"
+     << "  fi\n"
+     << "}\n"
+     << "complete -o default -F _srtc srtc\n";
+  return os.str();
 }
 
 ProgressFn make_progress(const GlobalOptions& global) {

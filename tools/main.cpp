@@ -14,13 +14,13 @@ int main(int argc, char** argv) {
   app.fallthrough();
   app.set_version_flag("--version", [] { return srtc::cli::version_text(); });
   srtc::cli::GlobalOptions global;
-  app.add_flag("--json", global.json, "Machine-readable JSON output on stdout");
+  app.add_flag("--json", global.json, "One JSON document on stdout (human text goes to stderr or is not printed)");
   app.add_flag("--progress", global.progress, "Show progress with ETA on stderr even when it is not a terminal");
   srtc::cli::register_all(app, global);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : srtc::cli::kExitUsage;
+    return srtc::cli::exit_on_parse_error(app, e, argc, argv);
   }
   return global.exit_code;
 }
