@@ -1,5 +1,5 @@
 // `srtc analyze --phase CUBE.fits --pupil PUPIL.fits --pixel-scale-m P [--unit nm] [--wavelength-m L]
-//  [--psf-size N] [--loop-hz F] [--n-zernike J] [--json OUT.json]`: AOSAT's metrics (PSF, PHS, TVC,
+//  [--psf-size N] [--loop-hz F] [--n-zernike J] [--json-out OUT.json]`: AOSAT's metrics (PSF, PHS, TVC,
 // FRG, ZRN; libsrtc/doc/metrics.md) on residual wavefronts a user already has. The cube holds
 // the frames along NAXIS3 (NAXIS1 = x, NAXIS2 = y), the pupil is a 2-D mask or transmission map
 // of the same size. Frames are streamed into metrics::MetricsAccumulator.
@@ -85,10 +85,12 @@ srtc::io::Json to_json(const srtc::metrics::MetricsSummary& s, const AnalyzeArgs
 
 int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   using namespace srtc;
+  cli::require_input("--phase", a.phase_path);
+  cli::require_input("--pupil", a.pupil_path);
   const double to_m = metres_per_unit(a.unit, a.wavelength_m);
   const io::FitsImage pupil = io::read_fits_image(a.pupil_path);
   if (pupil.data.rows() != pupil.data.cols())
-    throw DimensionMismatch(expected_got("--pupil " + a.pupil_path, "a square map (NAXIS1 = NAXIS2)",
+    throw IoError(expected_got("--pupil " + a.pupil_path, "a square map (NAXIS1 = NAXIS2)",
                                          std::to_string(pupil.data.cols()) + " x " + std::to_string(pupil.data.rows())));
   const io::FitsCube cube = io::read_fits_cube(a.phase_path);
   const int n = static_cast<int>(pupil.data.rows());
@@ -102,7 +104,7 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   for (std::size_t k = 0; k < cube.frames.size(); ++k) {
     const auto& f = cube.frames[k];
     if (f.rows() != n || f.cols() != n)
-      throw DimensionMismatch(expected_got("--phase frame size", std::to_string(n) + " x " + std::to_string(n) + " (the pupil's)",
+      throw IoError(expected_got("--phase frame size", std::to_string(n) + " x " + std::to_string(n) + " (the pupil's)",
                                            std::to_string(f.cols()) + " x " + std::to_string(f.rows())));
     acc.add(f * to_m);
     if (progress) progress("analyze", static_cast<double>(k + 1) / cube.frames.size());
@@ -112,9 +114,9 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   const std::string text = to_json(s, a).dump(2) + "\n";
   if (!a.json_path.empty()) {
     std::ofstream out(a.json_path);
-    if (!(out << text)) throw IoError("cannot write " + a.json_path);
+    if (!(out << text)) throw IoError("--json-out " + a.json_path + ": cannot write");
   }
-  if (global.json && a.json_path.empty()) {
+  if (global.json) {
     std::cout << text;
   } else {
     std::cout << "frames " << s.n_frames << " at " << a.wavelength_m * 1e6 << " um: Strehl (peak) " << s.strehl_peak
@@ -128,8 +130,8 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
 srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   auto args = std::make_shared<AnalyzeArgs>();
   auto* cmd = app.add_subcommand("analyze", "AOSAT metrics (PSF, PHS, TVC, FRG, ZRN) of a residual wavefront cube");
-  cmd->add_option("--phase", args->phase_path, "Residual cube (FITS, frames along NAXIS3)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--pupil", args->pupil_path, "Pupil mask or transmission (FITS, same size)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--phase", args->phase_path, "Residual cube (FITS, frames along NAXIS3)")->required();
+  cmd->add_option("--pupil", args->pupil_path, "Pupil mask or transmission (FITS, same size)")->required();
   cmd->add_option("--pixel-scale-m", args->pixel_scale_m, "Pupil pixel size [m]")->required()->check(CLI::PositiveNumber);
   cmd->add_option("--unit", args->unit, "Unit of the cube: m, um, nm or rad (phase at the wavelength)")
       ->check(CLI::IsMember({"m", "um", "nm", "rad"}));
@@ -137,7 +139,8 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   cmd->add_option("--psf-size", args->psf_size, "PSF array side [px] (pupil zero-padded, centred)")->check(CLI::NonNegativeNumber);
   cmd->add_option("--loop-hz", args->loop_hz, "Frame rate of the cube [Hz]")->check(CLI::PositiveNumber);
   cmd->add_option("--n-zernike", args->n_zernike, "Zernike coefficients (Noll j = 1..J)")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--json", args->json_path, "Write the metrics as JSON to this file");
+  // Not --json: that is the global flag (JSON on stdout), which works here as everywhere.
+  cmd->add_option("--json-out", args->json_path, "Also write the metrics as JSON to this file");
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_analyze(*args, global); }); });
 });
 

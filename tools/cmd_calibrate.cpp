@@ -452,11 +452,13 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   auto* cmd = app.add_subcommand("calibrate", "Compute and store everything that does not depend on the pupil angle");
   cmd->add_option("config", args->config_path, "Configuration (YAML)")->required();
   cmd->add_option("--out", args->out_dir, "Calibration directory to write")->required();
-  cmd->add_option("--pupil", args->pupil, "IM pupil: envelope (rotation-invariant, default) or actual");
-  cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil angle of an actual-pupil calibration [deg]");
+  cmd->add_option("--pupil", args->pupil, "IM pupil: envelope (rotation-invariant) or actual (default: the configuration's calibration.pupil)");
+  cmd->add_option("--rotation-deg", args->rotation_deg,
+                  "Pupil angle of an actual-pupil calibration [deg] (default: the configuration's calibration.rotation_deg)");
   cmd->add_option("--angle-table", args->angle_table,
                   "START:STOP:STEP [deg]: an actual-pupil angle table over the fundamental domain (libsrtc/doc/angle_table.md); "
-                  "resumes an interrupted build; spreads the entries over the ranks under mpirun");
+                  "resumes an interrupted build; spreads the entries over the ranks under mpirun")
+      ->check(CLI::Validator([](std::string& v) { return cli::angle_problem(v, true, false); }, "", "angle table"));
   cmd->add_option("--imat-cache", args->imat_cache,
                   "Folder of `srtc imat` results: reuse its IM when it was made for the same pupil, wfs, vdm and calibration sections");
   cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_calibrate(*args, global); }); });

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <memory>
 #include <filesystem>
 #include <iostream>
@@ -35,7 +36,8 @@ namespace fs = std::filesystem;
 constexpr double kStepTolerance = 1e-9;
 
 struct CmArgs {
-  std::string config_path, calibration_dir, out, rotation = "0";
+  std::string config_path, calibration_dir, out, rotation;
+  long max_files = cli::kDefaultMaxFiles;
   std::optional<double> shift_x_m, shift_y_m, magnification, magnification_x, magnification_y, rotation_misreg_deg;
   bool zonal = false;
   bool nearest_first = false;  ///< Angle tables: write the nearest entry's CM first (fallback).
@@ -106,6 +108,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const std::string ext = fs::path(args.out).extension().string();
   if (ext != ".fits" && ext != ".h5")
     throw InvalidArgument("--out " + args.out + ": expected a .fits or .h5 file name");
+  // Batch size: files and bytes checked once the calibration gives the sizes, before any write.
+  const long files_per_cm = (ext == ".fits" ? 2 : 1) * (args.nearest_first ? 2 : 1);  // FITS: CM + _m2c
+  const long n_files = static_cast<long>(angles.size()) * files_per_cm;
+  const std::string batch_what = "--rotation-deg " + args.rotation + " (" + std::to_string(angles.size()) + " angles)";
 
   geometry::Misregistration misreg = config.m4_misregistration;
   if (args.shift_x_m) misreg.shift_x_m = *args.shift_x_m;
@@ -127,6 +133,14 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
                        io::calibration_pupil_of(args.calibration_dir) == "envelope";
   const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras, nullptr, need_im);
   cm::check_provenance("calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash);
+  {
+    // float32 matrices: the CM (modes or actuators x signals) and m2c, plus headers/attributes.
+    constexpr std::uintmax_t kBytesPerValue = 4, kOverheadPerFile = 64 * 1024;
+    const std::uintmax_t rows = args.zonal ? cal.n_act() : cal.n_modes();
+    const std::uintmax_t values = rows * cal.n_signals() + std::uintmax_t(cal.n_act()) * cal.n_modes();
+    cli::check_batch(batch_what, n_files, values * kBytesPerValue / (ext == ".fits" ? 2 : 1) + kOverheadPerFile,
+                     args.max_files, args.out);
+  }
 
   // The M4 frame is the pupil at rotation 0; the CM angle adds to the configured pupil rotation.
   geometry::PupilOptions pupil0_options = config.pupil;
@@ -231,17 +245,26 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--calibration", args->calibration_dir, "Calibration directory of `srtc calibrate`")->required();
   cmd->add_option("--out", args->out, "Output FILE.fits or FILE.h5 (batch: {angle} or _rot<angle> in the name)")
       ->required();
-  cmd->add_option("--rotation-deg", args->rotation, "Pupil rotation [deg], or start:stop:step for a batch");
-  cmd->add_option("--shift-x-m", args->shift_x_m, "M4 shift along x [m] (default: config m4_misregistration)");
-  cmd->add_option("--shift-y-m", args->shift_y_m, "M4 shift along y [m]");
-  cmd->add_option("--magnification", args->magnification, "M4 magnification (both axes)");
-  cmd->add_option("--magnification-x", args->magnification_x, "M4 magnification along x");
-  cmd->add_option("--magnification-y", args->magnification_y, "M4 magnification along y");
-  cmd->add_option("--rotation-misreg-deg", args->rotation_misreg_deg, "M4 mis-registration rotation [deg]");
+  cmd->add_option("--rotation-deg", args->rotation,
+                  "Pupil rotation [deg] the CM is for, within [-360, 360] (required: there is no safe default angle), "
+                  "or START:STOP:STEP for a batch")
+      ->required();
+  cmd->add_option("--max-files", args->max_files,
+                  "Most files one run may write (a FITS CM is 2 files: the CM and its _m2c); a larger batch is refused "
+                  "before anything is written, as is one larger than the free disk space")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--shift-x-m", args->shift_x_m, "M4 shift along x [m] (default: the configuration's m4_misregistration)");
+  cmd->add_option("--shift-y-m", args->shift_y_m, "M4 shift along y [m] (default: the configuration's)");
+  cmd->add_option("--magnification", args->magnification, "M4 magnification, both axes (default: the configuration's)");
+  cmd->add_option("--magnification-x", args->magnification_x, "M4 magnification along x (default: the configuration's)");
+  cmd->add_option("--magnification-y", args->magnification_y, "M4 magnification along y (default: the configuration's)");
+  cmd->add_option("--rotation-misreg-deg", args->rotation_misreg_deg,
+                  "M4 mis-registration rotation [deg] (default: the configuration's)");
   cmd->add_flag("--zonal", args->zonal, "Write the zonal CM s2c = m2c s2m instead of s2m");
   cmd->add_flag("--nearest-first", args->nearest_first,
                 "Angle tables: first write the CM of the nearest entry (FILE_nearest.EXT, no interpolation) as a fallback");
-  cmd->add_option("--fitting-mode", args->fitting_mode, "fast (reuse G) or exact (recompute G for the mis-registration)");
+  cmd->add_option("--fitting-mode", args->fitting_mode,
+                  "fast (reuse G) or exact (recompute G for the mis-registration) (default: the configuration's fitting.misregistration_mode)");
   cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_cm(*args, global); }); });
 });
 

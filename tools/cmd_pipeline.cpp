@@ -6,7 +6,8 @@
 //   3. calibrate  everything angle-free     DIR/<name>-<hash>/calibration/
 //   4. cm         CM at the pupil angle     DIR/<name>-<hash>/cm/
 //   5. validate   closed-loop summary sheet DIR/<name>-<hash>/validation/
-// The first failing stage stops the pipeline and its exit code is returned.
+// The first failing stage stops the pipeline and its exit code is returned. With --json the stages'
+// own text goes to stderr, so that stdout holds one JSON document: the pipeline's report.
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -38,8 +39,9 @@ struct PipelineArgs {
   std::vector<std::string> stages_only;
 };
 
-/// Runs /proc/self/exe with args; returns its exit code (or 128 + signal).
-int run_stage(const std::vector<std::string>& args) {
+/// Runs /proc/self/exe with args; returns its exit code (or 128 + signal). stdout_to_stderr: the
+/// stage's stdout goes to this process's stderr.
+int run_stage(const std::vector<std::string>& args, bool stdout_to_stderr) {
   std::vector<char*> argv;
   std::string self = "/proc/self/exe";
   argv.push_back(self.data());
@@ -47,8 +49,12 @@ int run_stage(const std::vector<std::string>& args) {
   for (auto& a : copy) argv.push_back(a.data());
   argv.push_back(nullptr);
   pid_t pid = 0;
-  if (posix_spawn(&pid, "/proc/self/exe", nullptr, nullptr, argv.data(), environ) != 0)
-    throw srtc::Error("pipeline: could not start a stage process");
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  if (stdout_to_stderr) posix_spawn_file_actions_adddup2(&actions, STDERR_FILENO, STDOUT_FILENO);
+  const int spawned = posix_spawn(&pid, "/proc/self/exe", &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (spawned != 0) throw srtc::Error("pipeline: could not start a stage process");
   int status = 0;
   while (waitpid(pid, &status, 0) < 0) {
   }
@@ -109,6 +115,8 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
 
   srtc::io::Json report = srtc::io::Json::object();
   report.set("config", args.config_path).set("config_hash", hash).set("output", root.string());
+  report.set("rotation_deg", args.rotation_deg).set("cm_fits", cm_base + ".fits").set("cm_h5", cm_base + ".h5");
+  if (!args.skip_validation) report.set("validation", (root / "validation").string());
   srtc::io::Json stage_reports = srtc::io::Json::array();
   srtc::Timer total;
   for (auto& stage : stages) {
@@ -120,7 +128,8 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
     std::fprintf(stderr, "== srtc pipeline: %s\n", stage.name.c_str());
     std::fflush(stdout);
     srtc::Timer t;
-    const int rc = run_stage(argv);
+    std::fflush(stderr);
+    const int rc = run_stage(argv, global.json);
     stage_reports.push(srtc::io::Json::object().set("stage", stage.name).set("exit_code", rc).set("wall_time_s",
                                                                                                 t.elapsed_s()));
     if (rc != 0) {
@@ -145,10 +154,11 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
                                  "Run the whole CM factory on a configuration: geometry, IM, calibration, CM, validation");
   cmd->add_option("config", args->config_path, "Configuration file (YAML)")->required();
   cmd->add_option("--out", args->out_dir, "Output folder (results go into <out>/<name>-<config hash>/)");
-  cmd->add_option("--frames", args->frames, "Frames of the closed-loop validation (default: the configuration's)");
-  cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil rotation of the CM and of its validation [deg]");
+  cmd->add_option("--frames", args->frames, "Frames of the closed-loop validation (0: the configuration's validation.n_frames)");
+  cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil rotation of the CM and of its validation [deg], within [-360, 360]");
   cmd->add_flag("--skip-validation", args->skip_validation, "Stop after the CM");
-  cmd->add_option("--only", args->stages_only, "Run only these stages (geometry, imat, calibrate, cm, cm-h5, validate)");
+  cmd->add_option("--only", args->stages_only, "Run only these stages (geometry, imat, calibrate, cm, cm-h5, validate)")
+      ->check(CLI::IsMember({"geometry", "imat", "calibrate", "cm", "cm-h5", "validate"}));
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_pipeline(*args, global); }); });
 });
 

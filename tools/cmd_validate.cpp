@@ -123,6 +123,11 @@ struct ValidateArgs {
 
 int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& global) {
   using namespace srtc;
+  // Inputs first, each named by its option: a missing file is an IoError (exit 5) as everywhere.
+  cli::require_input("CONFIG", args.config_path);
+  cli::require_cm_file("--cm", args.cm_path);
+  if (!args.initial_cm_path.empty()) cli::require_cm_file("--initial-cm", args.initial_cm_path);
+  if (!args.calibration_dir.empty()) cli::require_input("--calibration", args.calibration_dir, true);
   io::Config config = io::load_config(args.config_path);
   sim::SimOptions& opts = config.validation;
   if (args.frames > 0) {
@@ -145,6 +150,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   in.m4_misregistration = opts.use_config_misregistration ? config.m4_misregistration : opts.m4_misregistration;
   // Pupil angle: --rotation-deg, else the CM's own angle (what it was made for), else the option.
   in.rotation_deg = args.rotation_deg ? *args.rotation_deg : (cm.rotation_deg ? *cm.rotation_deg : opts.rotation_deg);
+  const char* rotation_source = args.rotation_deg ? "--rotation-deg" : cm.rotation_deg ? "the CM's angle" : "validation.rotation_deg";
   apply_loop_sections(config, in);
   in.s2m = cm.s2m;
   in.m2c = cm.m2c;
@@ -169,7 +175,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   if (!opts.ncpa_fits.empty()) {
     const io::FitsImage img = io::read_fits_image(opts.ncpa_fits);
     if (img.data.rows() != grid.n || img.data.cols() != grid.n)
-      throw DimensionMismatch(expected_got(opts.ncpa_fits, std::to_string(grid.n) + " x " + std::to_string(grid.n),
+      throw IoError(expected_got(opts.ncpa_fits, std::to_string(grid.n) + " x " + std::to_string(grid.n),
                                            std::to_string(img.data.rows()) + " x " + std::to_string(img.data.cols()),
                                            "the NCPA map must be on the PWFS pupil grid (nm)"));
     in.ncpa_opd_m = img.data.array() / kNmPerM;
@@ -198,6 +204,8 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   run.set("n_modes", loop.n_modes()).set("n_signals", loop.n_signals()).set("n_actuators", loop.n_actuators());
   run.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
   run.set("frame_rate_hz", config.wfs.frame_rate_hz);
+  run.set("rotation_deg", in.rotation_deg).set("rotation_source", rotation_source);
+  run.set("out_dir", args.out_dir);
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
     io::FitsHeader header;
@@ -215,7 +223,9 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
               << " um, wavefront rms " << result.metrics.wavefront_rms_nm << " nm, max petal piston rms "
               << result.max_petal_piston_rms_nm() << " nm, tt jitter " << result.metrics.tt_jitter_wf_mas << " mas ("
               << result.frames_per_second << " frames/s)\n";
-    std::cout << (result.passed ? "PASSED" : "FAILED") << ": summary in " << args.out_dir << "\n";
+    std::cout << "pupil angle " << in.rotation_deg << " deg (" << rotation_source << ")\n";
+    std::cout << (result.passed ? "PASSED" : "FAILED") << ": summary in " << args.out_dir << " ("
+              << fs::absolute(args.out_dir).lexically_normal().string() << ")\n";
     for (const auto& f : result.failures) std::cout << "  " << f << "\n";
   }
   return result.passed ? cli::kExitOk : cli::kExitValidationFailed;
@@ -224,15 +234,15 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
 srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   auto args = std::make_shared<ValidateArgs>();
   auto* cmd = app.add_subcommand("validate", "Close the loop in simulation with a CM and write the summary sheet");
-  cmd->add_option("config", args->config_path, "Configuration (YAML)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--cm", args->cm_path, "CM file from `srtc cm` (.h5 or .fits)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("config", args->config_path, "Configuration (YAML)")->required();
+  cmd->add_option("--cm", args->cm_path, "CM file from `srtc cm` (.h5 or .fits; not its _m2c.fits)")->required();
   cmd->add_option("--calibration", args->calibration_dir, "Calibration directory (m2c, valid subapertures)");
   cmd->add_option("--initial-cm", args->initial_cm_path,
                   "A more regularised CM for the first validation.initial_cm_frames frames");
   cmd->add_option("--frames", args->frames, "Frames to simulate (default validation.n_frames)")->check(CLI::PositiveNumber);
   cmd->add_option("--rotation-deg", args->rotation_deg,
                   "Simulated pupil angle added to pupil.rotation_deg (default: the CM's angle) [deg]");
-  cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet");
+  cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet (relative to the current directory)");
   cmd->add_option("--dump-residuals", args->dump_path,
                   "Write the science residual cube (nm, after the warm-up) to this FITS file, and its pupil");
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_validate(*args, global); }); });

@@ -26,9 +26,10 @@ int run_wfs(const WfsArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
   const geometry::WfsGrid grid(config.wfs.grid);
   const geometry::SquareGrid pg = grid.pupil_grid();
+  cli::require_input("--phase", args.phase_path);
   const io::FitsImage phase = io::read_fits_image(args.phase_path);
   if (phase.data.rows() != pg.n || phase.data.cols() != pg.n)
-    throw DimensionMismatch(expected_got("--phase " + args.phase_path, std::to_string(pg.n) + " x " + std::to_string(pg.n) +
+    throw IoError(expected_got("--phase " + args.phase_path, std::to_string(pg.n) + " x " + std::to_string(pg.n) +
                                                                          " pixels (the pupil grid)",
                                          std::to_string(phase.data.cols()) + " x " + std::to_string(phase.data.rows()),
                                          "the OPD [m] must be sampled on wfs.n_subapertures x "

@@ -11,6 +11,7 @@
 
 #include "srtc/core/units.hpp"
 #include "srtc/io/fits.hpp"
+#include "testing/json_parse.hpp"
 
 namespace {
 namespace fs = std::filesystem;
@@ -82,7 +83,7 @@ TEST(CliAnalyze, KnownTiltAndPiston) {
   srtc::io::write_fits_image((dir / "pupil.fits").string(), pupil);
   const std::string cmd = std::string(SRTC_CLI) + " analyze --phase " + (dir / "cube.fits").string() + " --pupil " +
                           (dir / "pupil.fits").string() +
-                          " --pixel-scale-m 0.5 --unit nm --wavelength-m 3.7e-6 --psf-size 64 --loop-hz 1000 --json " +
+                          " --pixel-scale-m 0.5 --unit nm --wavelength-m 3.7e-6 --psf-size 64 --loop-hz 1000 --json-out " +
                           (dir / "out.json").string() + " > " + (dir / "log.txt").string() + " 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << read_text(dir / "log.txt");
   const std::string j = read_text(dir / "out.json");
@@ -110,6 +111,15 @@ TEST(CliAnalyze, KnownTiltAndPiston) {
   EXPECT_GT(sr_w, 0.0);
   EXPECT_EQ(values(j, "separation_arcsec").size(), 32u);
   EXPECT_EQ(values(j, "mean").size(), 2u * 32u);  // nocor and icor curves
+  // The global --json prints the same document on stdout, alone (--json-out is the file).
+  const fs::path stdout_path = dir / "stdout.json";
+  const std::string global = std::string(SRTC_CLI) + " --json analyze --phase " + (dir / "cube.fits").string() +
+                             " --pupil " + (dir / "pupil.fits").string() +
+                             " --pixel-scale-m 0.5 --psf-size 64 --json-out " + (dir / "out2.json").string() + " > " +
+                             stdout_path.string() + " 2>/dev/null";
+  ASSERT_EQ(std::system(global.c_str()), 0);
+  EXPECT_EQ(read_text(stdout_path), read_text(dir / "out2.json"));
+  EXPECT_NO_THROW(srtc::testing::parse_json(read_text(stdout_path))) << read_text(stdout_path);
   // A bad unit is a usage error.
   const std::string bad = std::string(SRTC_CLI) + " analyze --phase " + (dir / "cube.fits").string() + " --pupil " +
                           (dir / "pupil.fits").string() + " --pixel-scale-m 0.5 --unit furlong > /dev/null 2>&1";
