@@ -1,7 +1,10 @@
 // `srtc config CONFIG [--json] [--out FILE]`: validates a configuration and prints it fully
 // resolved (every key, defaults included) as YAML, or JSON with --json. A broken file lists every
 // problem and exits 3 (kExitConfig); a missing file exits 5 (kExitIo). `srtc config --reference`
-// prints the Markdown reference of every key (type, default, description).
+// prints the Markdown reference of every key (type, default, description); `srtc config --template`
+// a commented YAML template for a new system (every section and key at its default, with units),
+// which loads back as the default configuration. With --json, one JSON document on stdout: the
+// configuration, or {"reference": text} / {"template": text}.
 #include <filesystem>
 #include <iostream>
 
@@ -9,6 +12,7 @@
 #include "srtc/core/error.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/config.hpp"
+#include "srtc/io/json.hpp"
 
 namespace {
 
@@ -16,14 +20,23 @@ struct ConfigArgs {
   std::string config_path;
   std::string out;
   bool reference = false;
+  bool template_yaml = false;
 };
 
 int run_config(const ConfigArgs& args, const srtc::cli::GlobalOptions& global) {
-  if (args.reference) {
-    std::cout << srtc::io::config_reference_markdown();
+  if (args.reference || args.template_yaml) {
+    if (!args.config_path.empty() || !args.out.empty())
+      throw srtc::InvalidArgument(std::string(args.reference ? "--reference" : "--template") +
+                                  ": takes no CONFIG or --out (redirect stdout to a file)");
+    const std::string text = args.reference ? srtc::io::config_reference_markdown() : srtc::io::config_template_yaml();
+    if (global.json)
+      std::cout << srtc::io::Json::object().set(args.reference ? "reference" : "template", text).dump(0) << "\n";
+    else
+      std::cout << text;
     return srtc::cli::kExitOk;
   }
-  if (args.config_path.empty()) throw srtc::InvalidArgument("srtc config: a CONFIG file is required (or --reference)");
+  if (args.config_path.empty())
+    throw srtc::InvalidArgument("srtc config: a CONFIG file is required (or --reference, or --template for a new system)");
   // Load and validate first: nothing is written for a broken configuration.
   const srtc::io::Config config = srtc::io::load_config(args.config_path);
   const bool json = global.json || (!args.out.empty() && std::filesystem::path(args.out).extension() == ".json");
@@ -44,6 +57,8 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   cmd->add_option("CONFIG", args->config_path, "YAML configuration file");
   cmd->add_option("--out", args->out, "Also write the resolved configuration to FILE (.json: JSON, else YAML)");
   cmd->add_flag("--reference", args->reference, "Print the Markdown reference of every configuration key");
+  cmd->add_flag("--template", args->template_yaml,
+                "Print a commented YAML template for a new system (every section and key at its default, with units)");
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_config(*args, global); }); });
 });
 

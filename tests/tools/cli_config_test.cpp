@@ -9,6 +9,7 @@
 #include <sstream>
 #include <string>
 
+#include "srtc/io/config.hpp"
 #include "srtc/io/hdf5.hpp"
 
 namespace {
@@ -144,6 +145,35 @@ TEST_F(CliConfig, InspectListsDatasetsAndProvenance) {
 
   EXPECT_EQ(run("inspect " + (dir_ / "none.h5").string()).code, kExitIo);
   EXPECT_EQ(run("inspect " + file("t.txt", "text")).code, kExitIo);
+}
+
+TEST_F(CliConfig, TemplateForANewSystemLoadsBackAsTheDefaults) {
+  const Result r = run("config --template");
+  ASSERT_EQ(r.code, 0) << r.err;
+  // Every section and every key, each key with a comment line (description, units, type) above it.
+  const srtc::io::Config defaults{};
+  const std::string resolved = srtc::io::to_yaml(defaults);
+  std::istringstream lines(resolved);
+  int n_keys = 0;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    const std::string key = line.substr(0, line.find(':') + 1);  // "  n_subapertures:"
+    EXPECT_NE(r.out.find("\n" + key), std::string::npos) << key;
+    ++n_keys;
+  }
+  EXPECT_GT(n_keys, 50);
+  EXPECT_NE(r.out.find("  # Subapertures across"), std::string::npos) << "descriptions";
+  EXPECT_NE(r.out.find("[m]"), std::string::npos) << "units";
+  EXPECT_NE(r.out.find("(integer)"), std::string::npos) << "types";
+  EXPECT_NE(r.out.find("config_hash " + srtc::io::config_hash(defaults)), std::string::npos);
+  // Loaded back: the default configuration, the same hash.
+  const std::string path = file("template.yaml", r.out);
+  EXPECT_EQ(srtc::io::config_hash(srtc::io::load_config(path)), srtc::io::config_hash(defaults));
+  const Result check = run("config " + path);
+  ASSERT_EQ(check.code, 0) << check.err;
+  EXPECT_NE(check.out.find("# config_hash: " + srtc::io::config_hash(defaults)), std::string::npos);
+  // It cannot be mixed up with a CONFIG to resolve.
+  EXPECT_EQ(run("config --template " + path).code, kExitConfig);
 }
 
 }  // namespace

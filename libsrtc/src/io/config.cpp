@@ -199,4 +199,24 @@ std::string config_reference_markdown() {
   return out;
 }
 
+std::string config_template_yaml() {
+  const Config defaults{};
+  std::string out =
+      "# srtc configuration template for a new system: every section and key, set to its default.\n"
+      "# Edit what differs for your system and delete the rest (an absent key takes the default shown).\n"
+      "# Units are in the key names (_m metres, _deg degrees, _s seconds, _hz hertz, _n newtons) and in\n"
+      "# [brackets] in the descriptions. Check it with `srtc config FILE`; the reference of every key\n"
+      "# is `srtc config --reference`.\n"
+      "# Unchanged, this file is the default configuration: config_hash " +
+      config_hash(defaults) + "\n";
+  for (const auto& e : flatten(defaults)) {
+    const std::string indent(static_cast<std::size_t>(2 * e.depth), ' ');
+    if (e.depth == 0) out += "\n";
+    if (!e.doc.empty() || !e.is_section)
+      out += indent + "# " + e.doc + (e.is_section ? "" : (e.doc.empty() ? "" : " ") + std::string("(") + e.type + ")") + "\n";
+    out += indent + e.key + ":" + (e.is_section ? "" : " " + e.yaml) + "\n";
+  }
+  return out;
+}
+
 }  // namespace srtc::io

@@ -83,5 +83,9 @@ std::string section_hash(const Config& config, std::initializer_list<std::string
 std::string canonical_text(const Config& config);
 /// Markdown table of every key, its type, default and documentation (for the README).
 std::string config_reference_markdown();
+/// A commented YAML template for a new system (`srtc config --template`): every section and key
+/// with its default, one comment line per key (description with units, type). Loaded unchanged
+/// it is the default configuration (same config_hash as Config{}).
+std::string config_template_yaml();
 
 }  // namespace srtc::io
