@@ -2,7 +2,10 @@
 //  [--rotation-deg R] [--out DIR] [--dump-residuals FILE]`: closes the loop in simulation with a
 // CM and writes the summary sheet (summary.txt, summary.json, PNG plots) into DIR. Exits with
 // kExitValidationFailed (6) when the CM fails validation.thresholds, so it can gate an upload.
+#include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -56,13 +59,35 @@ bool find_dataset(const std::string& cm_path, const std::string& calibration_dir
   return false;
 }
 
+/// A zonal CM s2c = m2c s2m (what a zonal RTC uploads) back in modes for the modal controller:
+/// s2m = argmin ||m2c s2m - s2c||_F = (m2c^T m2c)^-1 m2c^T s2c (normal equations in double; m2c
+/// has full column rank). Refused when s2c is not in the span of m2c (relative residual above
+/// kZonalSpanTolerance): the modal loop would then not apply the CM that was given.
+constexpr double kZonalSpanTolerance = 1e-4;  ///< float32 round-off of s2c is ~1e-7 relative.
+Eigen::MatrixXf modal_from_zonal(const std::string& cm_path, const Eigen::MatrixXf& s2c, const Eigen::MatrixXf& m2c) {
+  using namespace srtc;
+  if (m2c.rows() != s2c.rows())
+    throw IoError(expected_got(cm_path + " (zonal CM s2c)", std::to_string(m2c.rows()) + " rows (the actuators of m2c)",
+                               std::to_string(s2c.rows())));
+  const Eigen::MatrixXd m = m2c.cast<double>();
+  const Eigen::MatrixXd z = s2c.cast<double>();
+  const Eigen::LDLT<Eigen::MatrixXd> normal((m.transpose() * m).eval());
+  if (normal.info() != Eigen::Success || !normal.isPositive())
+    throw NumericalError(cm_path + ": m2c^T m2c is not positive definite: the zonal CM cannot be expressed in modes");
+  const Eigen::MatrixXd s2m = normal.solve(m.transpose() * z);
+  const double residual = (m * s2m - z).norm() / std::max(z.norm(), std::numeric_limits<double>::min());
+  if (!(residual <= kZonalSpanTolerance))
+    throw ConfigError(expected_got(cm_path + " (zonal CM s2c)", "s2c = m2c s2m, in the span of m2c (relative residual <= " +
+                                                                   value_text(kZonalSpanTolerance) + ")",
+                                   "relative residual " + value_text(residual),
+                                   "validate the modal CM written with the same m2c"));
+  return s2m.cast<float>();
+}
+
 LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir) {
   using namespace srtc;
   LoadedCm cm;
   const cm::CommandMatrix c = io::read_cm(cm_path);
-  if (c.kind != cm::CmKind::kModal)
-    throw ConfigError(expected_got(cm_path, "a modal CM (s2m)", "a zonal CM (s2c)",
-                                   "validate the modal CM: the controller works on modes"));
   cm.s2m = c.data;
   cm.rotation_deg = c.rotation_deg;
   // m2c: the CM's own (float32 in the CM's HDF5 file, or <stem>_m2c.fits beside a FITS CM), else
@@ -80,6 +105,7 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
   if (cm.m2c.size() == 0)
     throw IoError(expected_got("m2c", "a dataset m2c in the CM's HDF5 file, <stem>_m2c.fits or the calibration directory",
                                "none found", "pass --calibration DIR (the directory of `srtc calibrate`)"));
+  if (c.kind == cm::CmKind::kZonal) cm.s2m = modal_from_zonal(cm_path, c.data, cm.m2c);
   find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
     const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
     cm.valid_subapertures = v.array() != 0.0;

@@ -14,6 +14,9 @@
 #include <vector>
 
 #include "srtc/io/fits.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/hdf5.hpp"
+#include "srtc/io/provenance.hpp"
 #include "testing/cli_runner.hpp"
 #include "testing/json_parse.hpp"
 
@@ -167,6 +170,10 @@ TEST(CliCommon, MisspeltSubcommandsAndOptionsGetASuggestion) {
   const Result eq = t.run("validate " + t.cfg.string() + " --cm " + t.cm_h5 + " --frams=3");
   EXPECT_EQ(eq.code, kExitUsage);
   EXPECT_TRUE(contains(eq.err, "did you mean '--frames'?")) << eq.err;
+  // The old `srtc analyze --json FILE`: --json is the global flag now, and the error says so.
+  const Result old_json = t.run("analyze --phase a.fits --pupil b.fits --pixel-scale-m 0.5 --json out.json");
+  EXPECT_EQ(old_json.code, kExitUsage);
+  EXPECT_TRUE(contains(old_json.err, "--json-out FILE")) << old_json.err;
   const Result global = t.run("--jsn info");
   EXPECT_EQ(global.code, kExitUsage);
   EXPECT_TRUE(contains(global.err, "did you mean '--json'?")) << global.err;
@@ -305,6 +312,34 @@ TEST(CliCommon, AnM2cOrCalibrationGivenAsCmIsRefusedAtOnce) {
                             " --frames 12 --out " + (t.dir / "v_fits").string());
   EXPECT_TRUE(fits.code == 0 || fits.code == 6) << fits.err;
   EXPECT_TRUE(fs::exists(t.dir / "v_fits" / "summary.json")) << fits.err;
+}
+
+TEST(CliCommon, AZonalCmIsValidatedAsItsModalCm) {
+  // s2c = m2c s2m: validate turns it back into modes (least squares on m2c) and closes the same loop.
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.setup_rc, 0);
+  const std::string zonal = (t.dir / "zonal.h5").string();
+  ASSERT_EQ(t.run(t.cm_args("--zonal --rotation-deg 12.5 --out " + zonal)).code, 0);
+  const auto metrics = [&](const std::string& cm, const std::string& out) {
+    const Result r = t.run("--json validate " + t.cfg.string() + " --cm " + cm + " --frames 12 --out " + (t.dir / out).string());
+    EXPECT_TRUE(r.code == 0 || r.code == 6) << r.err;
+    const auto doc = parse_json(r.out);
+    return std::make_pair(doc.find("strehl_peak")->number, doc.find("wavefront_rms_nm")->number);
+  };
+  const auto modal = metrics(t.cm_h5, "v_modal");
+  const auto from_zonal = metrics(zonal, "v_zonal");
+  // float32 round trip of s2c and s2m: the same loop to float precision.
+  EXPECT_NEAR(from_zonal.first, modal.first, 1e-4 * modal.first);
+  EXPECT_NEAR(from_zonal.second, modal.second, 1e-4 * modal.second);
+  // A zonal CM outside the span of m2c is not silently projected.
+  const std::string odd = (t.dir / "odd.h5").string();
+  srtc::cm::CommandMatrix c = srtc::io::read_cm(zonal);
+  const Eigen::MatrixXf m2c = srtc::io::Hdf5Reader(zonal).read_matrix_f32("m2c");
+  c.data.row(0).array() += c.data.cwiseAbs().maxCoeff();  // one actuator pushed outside the modes
+  srtc::io::write_cm(odd, c, m2c.cast<double>(), srtc::io::make_provenance(c.config_hash));
+  const Result r = t.run("validate " + t.cfg.string() + " --cm " + odd + " --frames 12 --out " + (t.dir / "v_odd").string());
+  EXPECT_EQ(r.code, kExitConfig) << r.err;
+  EXPECT_TRUE(contains(r.err, "in the span of m2c")) << r.err;
 }
 
 TEST(CliCommon, JsonIsOneDocumentOnStdoutEverywhere) {
