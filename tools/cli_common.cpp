@@ -146,6 +146,12 @@ int exit_on_parse_error(CLI::App& app, const CLI::ParseError& e, int argc, const
     message = e.what();
     if (dynamic_cast<const CLI::ValidationError*>(&e) || dynamic_cast<const CLI::ConversionError*>(&e))
       code = kExitConfig;  // a value outside its rule is an invalid argument value, as in the library
+    // `srtc analyze --json FILE` (the option's old name): say what --json is now.
+    if (dynamic_cast<const CLI::ExtrasError*>(&e))
+      for (std::size_t i = 0; i + 1 < args.size(); ++i)
+        if (args[i] == "--json" && !starts_with(args[i + 1], "-") && message.find(args[i + 1]) != std::string::npos)
+          message += " (--json takes no value: it is the global flag, JSON on stdout; `srtc analyze` writes a JSON "
+                     "file with --json-out FILE)";
   }
   std::cerr << "srtc: error: " << message << "\n";
   if (json) print_json_error(code, message);

@@ -107,7 +107,7 @@ TEST(CliValidate, WritesTheSummarySheetAndGatesOnThresholds) {
   // module); the cube is float32 nm, so they agree to a few float32 epsilons relative.
   const fs::path analyzed = t.dir / "analyze.json";
   ASSERT_EQ(run("analyze --phase " + dump.string() + " --pupil " + (t.dir / "residuals_pupil.fits").string() +
-                " --pixel-scale-m 1.25 --unit nm --wavelength-m 3.7e-6 --psf-size 512 --loop-hz 1000 --json " +
+                " --pixel-scale-m 1.25 --unit nm --wavelength-m 3.7e-6 --psf-size 512 --loop-hz 1000 --json-out " +
                 analyzed.string()),
             0)
       << read(t.dir / "out.txt");
