@@ -38,10 +38,11 @@ void register_all(CLI::App& app, GlobalOptions& global) {
   // Every option shows its default in --help (options added from here on copy this setting).
   app.option_defaults()->always_capture_default();
   for (auto& fn : registry()) fn(app, global);
-  // An empty list or an unset std::optional has no default worth showing ("[]").
+  // An empty list has no default worth showing ("[]"), nor has a required option (its initial value
+  // is never used).
   std::function<void(CLI::App&)> tidy = [&](CLI::App& a) {
     for (CLI::Option* o : a.get_options())
-      if (o->get_default_str() == "[]") o->default_str("");
+      if (o->get_default_str() == "[]" || o->get_required()) o->default_str("");
     for (CLI::App* s : a.get_subcommands([](CLI::App*) { return true; })) tidy(*s);
   };
   tidy(app);

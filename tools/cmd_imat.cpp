@@ -13,6 +13,7 @@
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/hdf5.hpp"
+#include "srtc/io/json.hpp"
 #include "srtc/io/provenance.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
@@ -107,11 +108,16 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
     w.commit();
   }
   if (global.json) {
-    std::cout << "{\"file\": \"" << cli::json_escape(s.file) << "\", \"cached\": " << (s.cached ? "true" : "false")
-              << ", \"hash\": \"" << hash << "\", \"shape\": [" << s.rows << ", " << s.cols
-              << "], \"n_valid_subapertures\": " << s.n_valid_subapertures << ", \"n_signals\": " << s.n_signals
-              << ", \"n_valid_actuators\": " << s.n_valid_actuators << ", \"n_kept\": " << s.cols
-              << ", \"method\": \"" << s.method << "\", \"time_s\": " << s.time_s << "}\n";
+    io::Json j = io::Json::object();
+    j.set("file", s.file).set("cached", s.cached).set("hash", hash);
+    j.set("shape", io::Json::array().push(static_cast<long long>(s.rows)).push(static_cast<long long>(s.cols)));
+    j.set("n_valid_subapertures", static_cast<long long>(s.n_valid_subapertures))
+        .set("n_signals", static_cast<long long>(s.n_signals))
+        .set("n_valid_actuators", static_cast<long long>(s.n_valid_actuators))
+        .set("n_kept", static_cast<long long>(s.cols))
+        .set("method", s.method)
+        .set("time_s", s.time_s);
+    std::cout << j.dump(0) << "\n";
   } else {
     std::cout << (s.cached ? "reused " : "wrote ") << s.file << "\n"
               << "  v2s " << s.rows << " x " << s.cols << " (" << s.n_signals << " signals of "

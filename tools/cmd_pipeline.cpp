@@ -154,7 +154,8 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
                                  "Run the whole CM factory on a configuration: geometry, IM, calibration, CM, validation");
   cmd->add_option("config", args->config_path, "Configuration file (YAML)")->required();
   cmd->add_option("--out", args->out_dir, "Output folder (results go into <out>/<name>-<config hash>/)");
-  cmd->add_option("--frames", args->frames, "Frames of the closed-loop validation (0: the configuration's validation.n_frames)");
+  cmd->add_option("--frames", args->frames, "Frames of the closed-loop validation (default: the configuration's validation.n_frames)")
+      ->default_str("validation.n_frames");
   cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil rotation of the CM and of its validation [deg], within [-360, 360]");
   cmd->add_flag("--skip-validation", args->skip_validation, "Stop after the CM");
   cmd->add_option("--only", args->stages_only, "Run only these stages (geometry, imat, calibrate, cm, cm-h5, validate)")

@@ -40,6 +40,7 @@ struct LoadedCm {
   Eigen::MatrixXf m2c;                 ///< n_act x n_modes.
   srtc::wfs::BoolMap valid_subapertures;
   std::optional<double> rotation_deg;  ///< Pupil angle the CM was made for (extra to pupil.rotation_deg).
+  std::optional<double> zonal_residual;  ///< A zonal CM: ||m2c s2m - s2c|| / ||s2c|| of its modal form.
 };
 
 /// Looks for dataset `name` in the CM file, then in the HDF5 files of the calibration directory.
@@ -64,7 +65,8 @@ bool find_dataset(const std::string& cm_path, const std::string& calibration_dir
 /// has full column rank). Refused when s2c is not in the span of m2c (relative residual above
 /// kZonalSpanTolerance): the modal loop would then not apply the CM that was given.
 constexpr double kZonalSpanTolerance = 1e-4;  ///< float32 round-off of s2c is ~1e-7 relative.
-Eigen::MatrixXf modal_from_zonal(const std::string& cm_path, const Eigen::MatrixXf& s2c, const Eigen::MatrixXf& m2c) {
+Eigen::MatrixXf modal_from_zonal(const std::string& cm_path, const Eigen::MatrixXf& s2c, const Eigen::MatrixXf& m2c,
+                                 double& residual) {
   using namespace srtc;
   if (m2c.rows() != s2c.rows())
     throw IoError(expected_got(cm_path + " (zonal CM s2c)", std::to_string(m2c.rows()) + " rows (the actuators of m2c)",
@@ -75,7 +77,7 @@ Eigen::MatrixXf modal_from_zonal(const std::string& cm_path, const Eigen::Matrix
   if (normal.info() != Eigen::Success || !normal.isPositive())
     throw NumericalError(cm_path + ": m2c^T m2c is not positive definite: the zonal CM cannot be expressed in modes");
   const Eigen::MatrixXd s2m = normal.solve(m.transpose() * z);
-  const double residual = (m * s2m - z).norm() / std::max(z.norm(), std::numeric_limits<double>::min());
+  residual = (m * s2m - z).norm() / std::max(z.norm(), std::numeric_limits<double>::min());
   if (!(residual <= kZonalSpanTolerance))
     throw ConfigError(expected_got(cm_path + " (zonal CM s2c)", "s2c = m2c s2m, in the span of m2c (relative residual <= " +
                                                                    value_text(kZonalSpanTolerance) + ")",
@@ -105,7 +107,11 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
   if (cm.m2c.size() == 0)
     throw IoError(expected_got("m2c", "a dataset m2c in the CM's HDF5 file, <stem>_m2c.fits or the calibration directory",
                                "none found", "pass --calibration DIR (the directory of `srtc calibrate`)"));
-  if (c.kind == cm::CmKind::kZonal) cm.s2m = modal_from_zonal(cm_path, c.data, cm.m2c);
+  if (c.kind == cm::CmKind::kZonal) {
+    double residual = 0.0;
+    cm.s2m = modal_from_zonal(cm_path, c.data, cm.m2c, residual);
+    cm.zonal_residual = residual;
+  }
   find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
     const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
     cm.valid_subapertures = v.array() != 0.0;
@@ -231,6 +237,8 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   run.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
   run.set("frame_rate_hz", config.wfs.frame_rate_hz);
   run.set("rotation_deg", in.rotation_deg).set("rotation_source", rotation_source);
+  run.set("cm_kind", cm.zonal_residual ? "zonal" : "modal");
+  if (cm.zonal_residual) run.set("zonal_span_residual", *cm.zonal_residual);
   run.set("out_dir", args.out_dir);
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
@@ -250,6 +258,9 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
               << result.max_petal_piston_rms_nm() << " nm, tt jitter " << result.metrics.tt_jitter_wf_mas << " mas ("
               << result.frames_per_second << " frames/s)\n";
     std::cout << "pupil angle " << in.rotation_deg << " deg (" << rotation_source << ")\n";
+    if (cm.zonal_residual)
+      std::cout << "zonal CM validated through its modes s2m = (m2c^T m2c)^-1 m2c^T s2c (relative residual "
+                << *cm.zonal_residual << ")\n";
     std::cout << (result.passed ? "PASSED" : "FAILED") << ": summary in " << args.out_dir << " ("
               << fs::absolute(args.out_dir).lexically_normal().string() << ")\n";
     for (const auto& f : result.failures) std::cout << "  " << f << "\n";
@@ -265,7 +276,9 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   cmd->add_option("--calibration", args->calibration_dir, "Calibration directory (m2c, valid subapertures)");
   cmd->add_option("--initial-cm", args->initial_cm_path,
                   "A more regularised CM for the first validation.initial_cm_frames frames");
-  cmd->add_option("--frames", args->frames, "Frames to simulate (default validation.n_frames)")->check(CLI::PositiveNumber);
+  cmd->add_option("--frames", args->frames, "Frames to simulate (default: the configuration's validation.n_frames)")
+      ->check(CLI::PositiveNumber)
+      ->default_str("validation.n_frames");
   cmd->add_option("--rotation-deg", args->rotation_deg,
                   "Simulated pupil angle added to pupil.rotation_deg (default: the CM's angle) [deg]");
   cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet (relative to the current directory)");

@@ -3,6 +3,7 @@
 
 #include "cli_common.hpp"
 #include "srtc/core/version.hpp"
+#include "srtc/io/json.hpp"
 #include "srtc/linalg/blas.hpp"
 #include "srtc/parallel/ranks.hpp"
 
@@ -14,10 +15,11 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
       const bool ok = srtc::linalg::verify_kernel();
       const auto info = srtc::linalg::blas_info();
       if (global.json) {
-        std::cout << "{\"version\": \"" << srtc::version() << "\", \"git_revision\": \"" << srtc::git_revision()
-                  << "\", \"blas_kernel\": \"" << info.kernel << "\", \"cpu\": \"" << info.cpu
-                  << "\", \"blas_threads\": " << info.n_threads << ", \"kernel_verified\": " << (ok ? "true" : "false")
-                  << ", \"mpi\": " << (srtc::parallel::Ranks::built_with_mpi() ? "true" : "false") << "}\n";
+        srtc::io::Json j = srtc::io::Json::object();
+        j.set("version", srtc::version()).set("git_revision", srtc::git_revision()).set("blas_kernel", info.kernel);
+        j.set("cpu", info.cpu).set("blas_threads", info.n_threads).set("kernel_verified", ok);
+        j.set("mpi", srtc::parallel::Ranks::built_with_mpi());
+        std::cout << j.dump(0) << "\n";
       } else {
         std::cout << srtc::cli::version_text() << "\n"
                   << "MPI: " << (srtc::parallel::Ranks::built_with_mpi() ? "yes (Open MPI; mpirun -np N spreads angle-table builds)" : "no (serial only)")

@@ -12,6 +12,7 @@
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
+#include "srtc/io/json.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
 namespace {
@@ -58,10 +59,11 @@ int run_wfs(const WfsArgs& args, cli::GlobalOptions& global) {
   hs.set("ORDER", "Sx block then Sy block", "Valid subapertures by index iy + nsub ix");
   io::write_fits_image(signals_path, Eigen::MatrixXd(s), hs);
   if (global.json) {
-    std::cout << "{\"image\": \"" << cli::json_escape(image_path) << "\", \"signals\": \""
-              << cli::json_escape(signals_path) << "\", \"n_signals\": " << s.size()
-              << ", \"n_valid_subapertures\": " << wfs.n_valid_subapertures() << ", \"photons\": " << image.sum()
-              << ", \"signal_rms\": " << std::sqrt(s.squaredNorm() / std::max<Eigen::Index>(s.size(), 1)) << "}\n";
+    io::Json j = io::Json::object();
+    j.set("image", image_path).set("signals", signals_path).set("n_signals", static_cast<long long>(s.size()));
+    j.set("n_valid_subapertures", wfs.n_valid_subapertures()).set("photons", image.sum());
+    j.set("signal_rms", std::sqrt(s.squaredNorm() / std::max<Eigen::Index>(s.size(), 1)));
+    std::cout << j.dump(0) << "\n";
   } else {
     std::cout << "wrote " << image_path << " (" << image.rows() << " x " << image.cols() << ", " << image.sum()
               << " photons) and " << signals_path << " (" << s.size() << " signals, "

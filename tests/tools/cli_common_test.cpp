@@ -6,8 +6,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <Eigen/Cholesky>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <random>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -335,18 +338,36 @@ TEST(CliCommon, AZonalCmIsValidatedAsItsModalCm) {
   const std::string odd = (t.dir / "odd.h5").string();
   srtc::cm::CommandMatrix c = srtc::io::read_cm(zonal);
   const Eigen::MatrixXf m2c = srtc::io::Hdf5Reader(zonal).read_matrix_f32("m2c");
-  c.data.row(0).array() += c.data.cwiseAbs().maxCoeff();  // one actuator pushed outside the modes
+  {
+    // Add a command pattern orthogonal to every mode: r - m2c (m2c^T m2c)^-1 m2c^T r for a fixed r.
+    const Eigen::MatrixXd m = m2c.cast<double>();
+    std::mt19937 rng(7);
+    std::normal_distribution<double> normal;
+    Eigen::VectorXd r(m.rows());
+    for (auto& v : r) v = normal(rng);
+    const Eigen::VectorXd outside = r - m * (m.transpose() * m).ldlt().solve(m.transpose() * r);
+    ASSERT_GT(outside.norm(), 0.1 * r.norm()) << "m2c has fewer modes than actuators";
+    c.data += (outside.normalized() * Eigen::RowVectorXd::Ones(c.data.cols()) * c.data.norm() /
+               std::sqrt(double(c.data.cols()))).cast<float>();
+  }
   srtc::io::write_cm(odd, c, m2c.cast<double>(), srtc::io::make_provenance(c.config_hash));
   const Result r = t.run("validate " + t.cfg.string() + " --cm " + odd + " --frames 12 --out " + (t.dir / "v_odd").string());
   EXPECT_EQ(r.code, kExitConfig) << r.err;
-  EXPECT_TRUE(contains(r.err, "in the span of m2c")) << r.err;
+  EXPECT_TRUE(contains(r.err, "in the span of m2c")) << r.err << r.out;
 }
 
 TEST(CliCommon, JsonIsOneDocumentOnStdoutEverywhere) {
   const Tiny& t = tiny();
   ASSERT_EQ(t.setup_rc, 0);
   const std::string cfg = t.cfg.string();
+  // An OPD map on the pupil grid for `srtc wfs` (its size from `srtc --json geometry`).
+  const Result g = t.run("--json geometry " + cfg);
+  ASSERT_EQ(g.code, 0) << g.err;
+  const int n = static_cast<int>(parse_json(g.out).find("wfs")->find("pupil_grid_pixels")->number);
+  const std::string phase = (t.dir / "phase.fits").string();
+  srtc::io::write_fits_image(phase, Eigen::MatrixXd(Eigen::MatrixXd::Zero(n, n)));
   const std::vector<std::string> commands = {
+      "wfs " + cfg + " --phase " + phase + " --out " + (t.dir / "wfs_json").string(),
       "config " + cfg,
       "config --template",
       "config --reference",
