@@ -39,6 +39,12 @@ if(tool_tests)
   gtest_discover_tests(srtc_tools_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS tools)
 endif()
 
+# `cmake --install` into a scratch prefix: every installed piece is there and the binary runs.
+add_test(NAME tools_install
+  COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DPREFIX=${PROJECT_BINARY_DIR}/install_test
+          -P ${PROJECT_SOURCE_DIR}/cmake/check_install.cmake)
+set_tests_properties(tools_install PROPERTIES LABELS tools)
+
 # Layering: the real tree must pass, a tree with a back-edge must fail.
 add_test(NAME layering
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}

@@ -207,7 +207,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     if (global.json) {
       if (json.size() > 1) json += ", ";
       std::ostringstream os;
-      os << "{\"file\": \"" << cli::json_escape(path) << "\", \"rotation_deg\": " << deg << ", \"rows\": " << cm.rows();
+      os << "{\"file\": \"" << cli::json_escape(path) << "\", \"rotation_deg\": " << deg << ", \"kind\": \""
+         << cm::to_string(cm.kind) << "\", \"n_modes\": " << cm.n_modes << ", \"rows\": " << cm.rows();
       if (table)
         os << ", \"table_lo_deg\": " << use.lo_deg << ", \"table_hi_deg\": " << use.hi_deg << ", \"table_weight\": "
            << use.weight << ", \"table_mirrored\": " << (use.mirrored ? "true" : "false")

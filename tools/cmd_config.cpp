@@ -39,15 +39,15 @@ int run_config(const ConfigArgs& args, const srtc::cli::GlobalOptions& global) {
     throw srtc::InvalidArgument("srtc config: a CONFIG file is required (or --reference, or --template for a new system)");
   // Load and validate first: nothing is written for a broken configuration.
   const srtc::io::Config config = srtc::io::load_config(args.config_path);
-  const bool json = global.json || (!args.out.empty() && std::filesystem::path(args.out).extension() == ".json");
-  const std::string text = json ? srtc::io::to_json(config) : srtc::io::to_yaml(config);
+  // The file's format follows its extension, stdout's the --json flag.
   if (!args.out.empty()) {
+    const bool json_file = std::filesystem::path(args.out).extension() == ".json";
     const auto parent = std::filesystem::path(args.out).parent_path();
     if (!parent.empty()) srtc::io::create_directories(parent.string());
-    srtc::io::write_text_file(args.out, text);
+    srtc::io::write_text_file(args.out, json_file ? srtc::io::to_json(config) : srtc::io::to_yaml(config));
     std::cerr << "srtc config: wrote " << args.out << " (config_hash " << srtc::io::config_hash(config) << ")\n";
   }
-  if (args.out.empty() || global.json) std::cout << text;
+  if (args.out.empty() || global.json) std::cout << (global.json ? srtc::io::to_json(config) : srtc::io::to_yaml(config));
   return srtc::cli::kExitOk;
 }
 

@@ -107,6 +107,13 @@ TEST_F(CliConfig, WritesResolvedFileWhenValid) {
   const Result r = run("config " + file("c.yaml", "name: lite\n") + " --out " + out);
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NE(slurp(out).find("\"name\": \"lite\""), std::string::npos);
+  // With the global --json: JSON on stdout, the file still in the format of its extension.
+  const std::string yaml = (dir_ / "resolved.yaml").string();
+  const Result j = run("--json config " + file("c.yaml") + " --out " + yaml);
+  ASSERT_EQ(j.code, 0) << j.err;
+  EXPECT_EQ(j.out.front(), '{');
+  EXPECT_NE(slurp(yaml).find("name: \"lite\""), std::string::npos) << slurp(yaml);
+  EXPECT_EQ(slurp(yaml).find("{"), std::string::npos) << "YAML, not JSON";
 }
 
 TEST_F(CliConfig, MissingFileAndUsageErrors) {
