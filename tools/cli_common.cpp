@@ -3,7 +3,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -80,11 +79,6 @@ void print_json_error(int code, const std::string& message) {
   std::cout << j.dump(0) << "\n";
 }
 
-bool starts_with(const std::string& s, const char* prefix) { return s.rfind(prefix, 0) == 0; }
-bool ends_with(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
-}
-
 /// Long option names ("--out") of app, help included.
 std::vector<std::string> long_names(const CLI::App& app) {
   std::vector<std::string> names;
@@ -108,7 +102,7 @@ std::string unknown_name_hint(const CLI::App& root, const std::vector<std::strin
   const CLI::App* cur = &root;
   for (const std::string& tok : args) {
     if (tok == "--") break;
-    if (starts_with(tok, "--")) {
+    if (tok.starts_with("--")) {
       const std::string name = tok.substr(0, tok.find('='));
       if (cur->get_option_no_throw(name) || root.get_option_no_throw(name)) continue;
       std::vector<std::string> known = long_names(*cur);
@@ -119,7 +113,7 @@ std::string unknown_name_hint(const CLI::App& root, const std::vector<std::strin
       if (const auto best = closest_match(name, known)) hint += "; did you mean '" + *best + "'?";
       return hint + " (see " + where + " --help)";
     }
-    if (starts_with(tok, "-")) continue;  // short flags, negative numbers
+    if (tok.starts_with("-")) continue;  // short flags, negative numbers
     if (cur != &root) continue;           // a value or positional of the subcommand
     std::vector<std::string> names;
     for (const CLI::App* s : subcommands_of(root)) {
@@ -150,7 +144,7 @@ int exit_on_parse_error(CLI::App& app, const CLI::ParseError& e, int argc, const
     // `srtc analyze --json FILE` (the option's old name): say what --json is now.
     if (dynamic_cast<const CLI::ExtrasError*>(&e))
       for (std::size_t i = 0; i + 1 < args.size(); ++i)
-        if (args[i] == "--json" && !starts_with(args[i + 1], "-") && message.find(args[i + 1]) != std::string::npos)
+        if (args[i] == "--json" && !args[i + 1].starts_with("-") && message.find(args[i + 1]) != std::string::npos)
           message += " (--json takes no value: it is the global flag, JSON on stdout; `srtc analyze` writes a JSON "
                      "file with --json-out FILE)";
   }
@@ -199,13 +193,12 @@ std::string angle_problem(const std::string& text, bool allow_range, bool ordere
     const std::string what = parts.size() == 1 ? "got '" + text + "'" : role[i] + std::string(" '") + parts[i] + "' of '" + text + "'";
     const char* s = parts[i].c_str();
     char* end = nullptr;
-    errno = 0;
     v[i] = std::strtod(s, &end);
     if (parts[i].empty() || end != s + parts[i].size()) return what + ": expected a number of degrees";
     if (!std::isfinite(v[i])) return what + ": expected a finite number of degrees (NaN and Inf are not angles)";
     if (i < 2 && std::abs(v[i]) > kMaxAngleDeg)
       return what + ": expected an angle within " + range + " (angles are not wrapped: give " +
-             value_text(std::remainder(v[i], 360.0)) + ", the same pupil angle)";
+             value_text(std::remainder(v[i], kTurnDeg)) + ", the same pupil angle)";
   }
   if (parts.size() == 3) {
     if (!(v[2] > 0)) return "STEP '" + parts[2] + "' of '" + text + "': expected a step > 0 deg";
@@ -217,7 +210,7 @@ std::string angle_problem(const std::string& text, bool allow_range, bool ordere
 void check_angle_options(CLI::App& app) {
   for (CLI::Option* o : app.get_options()) {
     const auto& names = o->get_lnames();
-    if (!std::any_of(names.begin(), names.end(), [](const std::string& n) { return ends_with(n, "-deg"); })) continue;
+    if (!std::any_of(names.begin(), names.end(), [](const std::string& n) { return n.ends_with("-deg"); })) continue;
     const bool allow_range = o->get_type_name() == "TEXT";
     o->check(CLI::Validator(
         [allow_range](std::string& value) { return angle_problem(value, allow_range); },
@@ -245,18 +238,23 @@ void require_cm_file(const std::string& option, const std::string& path) {
     const auto hdus = io::list_fits_hdus(path);
     const io::FitsHeader& h = hdus.front().header;
     const auto& ax = hdus.front().naxes;
-    const bool m2c_name = ends_with(fs::path(path).stem().string(), "_m2c");
+    const bool m2c_name = fs::path(path).stem().string().ends_with("_m2c");
     if (!h.has("CMKIND") || !h.has("NMODES"))
       throw IoError(expected_got(what, expected, m2c_name ? "an m2c file without CMKIND / NMODES" : "a FITS file without the CMKIND and NMODES keywords"));
+    // The m2c beside a FITS CM carries the CM's header: n_act x n_modes (NAXIS1 = NMODES), where an
+    // s2m is n_modes x n_signals (NAXIS2 = NMODES) and an s2c n_act x n_signals. Only when the shape
+    // cannot tell (n_signals = n_modes) does the name FILE_m2c.fits decide.
     const std::int64_t n_modes = h.get_int("NMODES");
-    const bool m2c_shape = ax.size() == 2 && ax[0] == n_modes && h.get_string("CMKIND") == "modal" && ax[1] != n_modes;
-    if (m2c_name || m2c_shape) {
-      const std::string shape = ax.size() == 2 ? std::to_string(ax[1]) + " actuators x " + std::to_string(ax[0]) + " modes" : "?";
+    const bool modal = h.get_string("CMKIND") == "modal";
+    const bool is_m2c = ax.size() == 2 && ax[0] == n_modes && (m2c_name || !modal || ax[1] != n_modes);
+    if (is_m2c) {
       std::string stem = fs::path(path).stem().string();
-      if (m2c_name) stem.resize(stem.size() - 4);
+      if (m2c_name) stem.resize(stem.size() - std::string("_m2c").size());
       throw IoError(expected_got(what, expected,
-                                 "the modal basis m2c (" + shape + ") that `srtc cm` writes beside a FITS CM",
-                                 "give the CM itself, " + (fs::path(path).parent_path() / (stem + ".fits")).string()));
+                                 "the modal basis m2c (" + std::to_string(ax[1]) + " actuators x " + std::to_string(ax[0]) +
+                                     " modes) that `srtc cm` writes beside a FITS CM",
+                                 m2c_name ? "give the CM itself, " + (fs::path(path).parent_path() / (stem + ".fits")).string()
+                                          : "give the CM file written with it (FILE.fits beside FILE_m2c.fits)"));
     }
     return;
   }

@@ -62,7 +62,8 @@ std::string unknown_name_hint(const CLI::App& app, const std::vector<std::string
 /// Largest |angle| accepted by every `--*-deg` option [deg]: one turn either way. Angles are not
 /// wrapped: 372 is refused (give 12), so that a file name or a log never shows another angle than
 /// the one the CM was made for.
-inline constexpr double kMaxAngleDeg = 360.0;
+inline constexpr double kTurnDeg = 360.0;
+inline constexpr double kMaxAngleDeg = kTurnDeg;
 
 /// The problem with an angle argument, "" when there is none: every number finite and within
 /// [-kMaxAngleDeg, kMaxAngleDeg]; with allow_range also START:STOP:STEP (step > 0, and stop >=

@@ -305,7 +305,16 @@ TEST(CliCommon, AnM2cOrCalibrationGivenAsCmIsRefusedAtOnce) {
   // The same m2c renamed: recognised by its shape (NAXIS1 = NMODES of a modal header).
   const std::string renamed = (t.dir / "basis.fits").string();
   fs::copy_file(m2c, renamed, fs::copy_options::overwrite_existing);
-  EXPECT_TRUE(contains(t.run("validate " + t.cfg.string() + " --cm " + renamed).err, "the modal basis m2c"));
+  const Result ren = t.run("validate " + t.cfg.string() + " --cm " + renamed);
+  EXPECT_EQ(ren.code, kExitIo) << ren.err;
+  EXPECT_TRUE(contains(ren.err, "the modal basis m2c")) << ren.err;
+  EXPECT_TRUE(contains(ren.err, "give the CM file written with it")) << ren.err;
+  // A real CM named like an m2c is a CM (its shape says so).
+  const std::string named = (t.dir / "odd_m2c.fits").string();
+  fs::copy_file(t.cm_fits, named, fs::copy_options::overwrite_existing);
+  fs::copy_file(m2c, (t.dir / "odd_m2c_m2c.fits").string(), fs::copy_options::overwrite_existing);
+  const Result real = t.run("validate " + t.cfg.string() + " --cm " + named + " --frames 12 --out " + (t.dir / "v_named").string());
+  EXPECT_TRUE(real.code == 0 || real.code == 6) << real.err;
   const Result c = t.run("validate " + t.cfg.string() + " --initial-cm " + (t.cal / "calibration.h5").string() + " --cm " + t.cm_h5);
   EXPECT_EQ(c.code, kExitIo) << c.err;
   EXPECT_TRUE(contains(c.err, "--initial-cm")) << c.err;
