@@ -2,7 +2,10 @@
 //  [--rotation-deg R] [--out DIR] [--dump-residuals FILE]`: closes the loop in simulation with a
 // CM and writes the summary sheet (summary.txt, summary.json, PNG plots) into DIR. Exits with
 // kExitValidationFailed (6) when the CM fails validation.thresholds, so it can gate an upload.
+#include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -37,6 +40,7 @@ struct LoadedCm {
   Eigen::MatrixXf m2c;                 ///< n_act x n_modes.
   srtc::wfs::BoolMap valid_subapertures;
   std::optional<double> rotation_deg;  ///< Pupil angle the CM was made for (extra to pupil.rotation_deg).
+  std::optional<double> zonal_residual;  ///< A zonal CM: ||m2c s2m - s2c|| / ||s2c|| of its modal form.
 };
 
 /// Looks for dataset `name` in the CM file, then in the HDF5 files of the calibration directory.
@@ -56,13 +60,36 @@ bool find_dataset(const std::string& cm_path, const std::string& calibration_dir
   return false;
 }
 
+/// A zonal CM s2c = m2c s2m (what a zonal RTC uploads) back in modes for the modal controller:
+/// s2m = argmin ||m2c s2m - s2c||_F = (m2c^T m2c)^-1 m2c^T s2c (normal equations in double; m2c
+/// has full column rank). Refused when s2c is not in the span of m2c (relative residual above
+/// kZonalSpanTolerance): the modal loop would then not apply the CM that was given.
+constexpr double kZonalSpanTolerance = 1e-4;  ///< float32 round-off of s2c is ~1e-7 relative.
+Eigen::MatrixXf modal_from_zonal(const std::string& cm_path, const Eigen::MatrixXf& s2c, const Eigen::MatrixXf& m2c,
+                                 double& residual) {
+  using namespace srtc;
+  if (m2c.rows() != s2c.rows())
+    throw IoError(expected_got(cm_path + " (zonal CM s2c)", std::to_string(m2c.rows()) + " rows (the actuators of m2c)",
+                               std::to_string(s2c.rows())));
+  const Eigen::MatrixXd m = m2c.cast<double>();
+  const Eigen::MatrixXd z = s2c.cast<double>();
+  const Eigen::LDLT<Eigen::MatrixXd> normal((m.transpose() * m).eval());
+  if (normal.info() != Eigen::Success || !normal.isPositive())
+    throw NumericalError(cm_path + ": m2c^T m2c is not positive definite: the zonal CM cannot be expressed in modes");
+  const Eigen::MatrixXd s2m = normal.solve(m.transpose() * z);
+  residual = (m * s2m - z).norm() / std::max(z.norm(), std::numeric_limits<double>::min());
+  if (!(residual <= kZonalSpanTolerance))
+    throw ConfigError(expected_got(cm_path + " (zonal CM s2c)", "s2c = m2c s2m, in the span of m2c (relative residual <= " +
+                                                                   value_text(kZonalSpanTolerance) + ")",
+                                   "relative residual " + value_text(residual),
+                                   "validate the modal CM written with the same m2c"));
+  return s2m.cast<float>();
+}
+
 LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir) {
   using namespace srtc;
   LoadedCm cm;
   const cm::CommandMatrix c = io::read_cm(cm_path);
-  if (c.kind != cm::CmKind::kModal)
-    throw ConfigError(expected_got(cm_path, "a modal CM (s2m)", "a zonal CM (s2c)",
-                                   "validate the modal CM: the controller works on modes"));
   cm.s2m = c.data;
   cm.rotation_deg = c.rotation_deg;
   // m2c: the CM's own (float32 in the CM's HDF5 file, or <stem>_m2c.fits beside a FITS CM), else
@@ -80,6 +107,11 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
   if (cm.m2c.size() == 0)
     throw IoError(expected_got("m2c", "a dataset m2c in the CM's HDF5 file, <stem>_m2c.fits or the calibration directory",
                                "none found", "pass --calibration DIR (the directory of `srtc calibrate`)"));
+  if (c.kind == cm::CmKind::kZonal) {
+    double residual = 0.0;
+    cm.s2m = modal_from_zonal(cm_path, c.data, cm.m2c, residual);
+    cm.zonal_residual = residual;
+  }
   find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
     const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
     cm.valid_subapertures = v.array() != 0.0;
@@ -139,6 +171,11 @@ srtc::io::Json spread_json(const srtc::sim::Spread& s) {
 
 int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& global) {
   using namespace srtc;
+  // Inputs first, each named by its option: a missing file is an IoError (exit 5) as everywhere.
+  cli::require_input("CONFIG", args.config_path);
+  cli::require_cm_file("--cm", args.cm_path);
+  if (!args.initial_cm_path.empty()) cli::require_cm_file("--initial-cm", args.initial_cm_path);
+  if (!args.calibration_dir.empty()) cli::require_input("--calibration", args.calibration_dir, true);
   io::Config config = io::load_config(args.config_path);
   sim::SimOptions& opts = config.validation;
   if (args.seeds > 0) opts.n_seeds = args.seeds;
@@ -165,6 +202,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   in.m4_misregistration = opts.use_config_misregistration ? config.m4_misregistration : opts.m4_misregistration;
   // Pupil angle: --rotation-deg, else the CM's own angle (what it was made for), else the option.
   in.rotation_deg = args.rotation_deg ? *args.rotation_deg : (cm.rotation_deg ? *cm.rotation_deg : opts.rotation_deg);
+  const char* rotation_source = args.rotation_deg ? "--rotation-deg" : cm.rotation_deg ? "the CM's angle" : "validation.rotation_deg";
   apply_loop_sections(config, in);
   in.s2m = cm.s2m;
   in.m2c = cm.m2c;
@@ -189,7 +227,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   if (!opts.ncpa_fits.empty()) {
     const io::FitsImage img = io::read_fits_image(opts.ncpa_fits);
     if (img.data.rows() != grid.n || img.data.cols() != grid.n)
-      throw DimensionMismatch(expected_got(opts.ncpa_fits, std::to_string(grid.n) + " x " + std::to_string(grid.n),
+      throw IoError(expected_got(opts.ncpa_fits, std::to_string(grid.n) + " x " + std::to_string(grid.n),
                                            std::to_string(img.data.rows()) + " x " + std::to_string(img.data.cols()),
                                            "the NCPA map must be on the PWFS pupil grid (nm)"));
     in.ncpa_opd_m = img.data.array() / kNmPerM;
@@ -273,6 +311,10 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   run.set("n_modes", loop.n_modes()).set("n_signals", loop.n_signals()).set("n_actuators", loop.n_actuators());
   run.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
   run.set("frame_rate_hz", config.wfs.frame_rate_hz);
+  run.set("rotation_deg", in.rotation_deg).set("rotation_source", rotation_source);
+  run.set("cm_kind", cm.zonal_residual ? "zonal" : "modal");
+  if (cm.zonal_residual) run.set("zonal_span_residual", *cm.zonal_residual);
+  run.set("out_dir", args.out_dir);
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
     io::FitsHeader header;
@@ -290,7 +332,12 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
               << " um, wavefront rms " << result.metrics.wavefront_rms_nm << " nm, max petal piston rms "
               << result.max_petal_piston_rms_nm() << " nm, tt jitter " << result.metrics.tt_jitter_wf_mas << " mas ("
               << result.frames_per_second << " frames/s)\n";
-    std::cout << (result.passed ? "PASSED" : "FAILED") << ": summary in " << args.out_dir << "\n";
+    std::cout << "pupil angle " << in.rotation_deg << " deg (" << rotation_source << ")\n";
+    if (cm.zonal_residual)
+      std::cout << "zonal CM validated through its modes s2m = (m2c^T m2c)^-1 m2c^T s2c (relative residual "
+                << *cm.zonal_residual << ")\n";
+    std::cout << (result.passed ? "PASSED" : "FAILED") << ": summary in " << args.out_dir << " ("
+              << fs::absolute(args.out_dir).lexically_normal().string() << ")\n";
     for (const auto& f : result.failures) std::cout << "  " << f << "\n";
   }
   return result.passed ? cli::kExitOk : cli::kExitValidationFailed;
@@ -299,19 +346,22 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
 srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   auto args = std::make_shared<ValidateArgs>();
   auto* cmd = app.add_subcommand("validate", "Close the loop in simulation with a CM and write the summary sheet");
-  cmd->add_option("config", args->config_path, "Configuration (YAML)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--cm", args->cm_path, "CM file from `srtc cm` (.h5 or .fits)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("config", args->config_path, "Configuration (YAML)")->required();
+  cmd->add_option("--cm", args->cm_path, "CM file from `srtc cm` (.h5 or .fits; not its _m2c.fits)")->required();
   cmd->add_option("--calibration", args->calibration_dir, "Calibration directory (m2c, valid subapertures)");
   cmd->add_option("--initial-cm", args->initial_cm_path,
                   "A more regularised CM for the first validation.initial_cm_frames frames");
-  cmd->add_option("--frames", args->frames, "Frames to simulate (default validation.n_frames)")->check(CLI::PositiveNumber);
+  cmd->add_option("--frames", args->frames, "Frames to simulate (default: the configuration's validation.n_frames)")
+      ->check(CLI::PositiveNumber)
+      ->default_str("validation.n_frames");
   cmd->add_option("--rotation-deg", args->rotation_deg,
                   "Simulated pupil angle added to pupil.rotation_deg (default: the CM's angle) [deg]");
   cmd->add_option("--seeds", args->seeds,
                   "Atmosphere/noise seeds to run (run k: atmosphere.seed + k, validation.noise_seed + k); every run "
-                  "must pass; the sheet is the worst run's (default validation.n_seeds)")
-      ->check(CLI::Range(1, 1000));
-  cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet");
+                  "must pass; the sheet is the worst run's")
+      ->check(CLI::Range(1, 1000))
+      ->default_str("validation.n_seeds");
+  cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet (relative to the current directory)");
   cmd->add_option("--dump-residuals", args->dump_path,
                   "Write the science residual cube (nm, after the warm-up) to this FITS file, and its pupil");
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_validate(*args, global); }); });
