@@ -43,7 +43,7 @@ atmosphere:
 validation:
   n_frames: 1000
   warmup_frames: 200
-  thresholds:               # with r0 scaled as the pitches and the angle table, metis-lite reaches
-    min_strehl: 0.85        # Strehl 0.93-0.95 at 3.7 um and petal pistons of 30-70 nm rms at 0, 10
-    max_petal_piston_nm: 150  # and 17 deg with three seeds (libsrtc/doc/angle_table.md); the gate
-                              # leaves room for seeds, not for a loop that is losing its petals
+  thresholds:               # METIS scaled and the angle table: Strehl 0.92-0.97 at 3.7 um and
+    min_strehl: 0.85        # petal pistons of 36-101 nm rms at 13 angles x 3 seeds
+    max_petal_piston_nm: 150  # (libsrtc/doc/simulation.md, "The petal channel"); the gate leaves
+                              # room for seeds, not for a loop that is losing its petals
