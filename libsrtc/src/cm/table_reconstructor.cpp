@@ -84,13 +84,19 @@ Eigen::MatrixXf TableReconstructor::solve(const calibration::TableEntry& e,
   return tb.single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
 }
 
-TableFactorization TableReconstructor::factor_at(double theta_deg, bool nearest_only) {
-  TableFactorization out;
+calibration::TableEntry TableReconstructor::timed_entry(double theta_deg, bool nearest_only, TableUse& use,
+                                                       double& time_load_s, double& time_interpolation_s) {
   Timer t;
   const double load0 = load_time_s_;
-  calibration::TableEntry e = entry_at(theta_deg, &out.use, nearest_only);
-  out.time_load_s = load_time_s_ - load0;
-  out.time_interpolation_s = t.elapsed_s() - out.time_load_s;
+  calibration::TableEntry e = entry_at(theta_deg, &use, nearest_only);
+  time_load_s = load_time_s_ - load0;
+  time_interpolation_s = t.elapsed_s() - time_load_s;
+  return e;
+}
+
+TableFactorization TableReconstructor::factor_at(double theta_deg, bool nearest_only) {
+  TableFactorization out;
+  calibration::TableEntry e = timed_entry(theta_deg, nearest_only, out.use, out.time_load_s, out.time_interpolation_s);
   const AngleTable& tb = *table_;
   auto f = std::make_shared<reconstruction::FactoredMmse>(
       reconstruction::factor_mmse_with_prior(e.v2s, e.noise_variance, tb.prior_inverse, tb.alpha, tb.min_rcond));
@@ -103,11 +109,7 @@ TableFactorization TableReconstructor::factor_at(double theta_deg, bool nearest_
 
 TableReconstruction TableReconstructor::at(double theta_deg, bool nearest_only) {
   TableReconstruction out;
-  Timer t;
-  const double load0 = load_time_s_;
-  calibration::TableEntry e = entry_at(theta_deg, &out.use, nearest_only);
-  out.time_load_s = load_time_s_ - load0;
-  out.time_interpolation_s = t.elapsed_s() - out.time_load_s;
+  calibration::TableEntry e = timed_entry(theta_deg, nearest_only, out.use, out.time_load_s, out.time_interpolation_s);
   out.s2v = solve(e, &out.report);
   out.reference = std::move(e.reference);
   out.noise_variance = std::move(e.noise_variance);

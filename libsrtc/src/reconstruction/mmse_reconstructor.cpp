@@ -248,33 +248,32 @@ FactoredMmse factor_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::Vec
   return out;
 }
 
-bool FactoredMmse::solve_in_place(Eigen::MatrixXf& x) const {
-  if (x.rows() != cholesky.rows())
-    throw DimensionMismatch(expected_got("FactoredMmse::solve_in_place rows", std::to_string(cholesky.rows()),
-                                         std::to_string(x.rows())));
-  if (report.rcond >= min_rcond_single) {
-    cholesky.solve_in_place(x);
+namespace {
+/// Runs solve(X) in float when rcond >= min_rcond_single, else on a double copy rounded back
+/// once (float solves would perturb the result by ~ eps_f / rcond). True when double ran.
+template <class Solve>
+bool solve_with_precision(const FactoredMmse& f, Eigen::MatrixXf& x, Eigen::Index got, const char* what, Solve solve) {
+  if (got != f.cholesky.rows())
+    throw DimensionMismatch(expected_got(what, std::to_string(f.cholesky.rows()) + " (n_vdm)", std::to_string(got)));
+  if (f.report.rcond >= f.min_rcond_single) {
+    solve(x);
     return false;
   }
-  // Float solves would perturb the result by ~ eps_f / rcond: solve in double, round once.
   Eigen::MatrixXd xd = x.cast<double>();
-  cholesky.solve_in_place(xd);
+  solve(xd);
   x = xd.cast<float>();
   return true;
 }
+}  // namespace
+
+bool FactoredMmse::solve_in_place(Eigen::MatrixXf& x) const {
+  return solve_with_precision(*this, x, x.rows(), "FactoredMmse::solve_in_place rows",
+                              [this](auto& m) { cholesky.solve_in_place(m); });
+}
 
 bool FactoredMmse::solve_right_in_place(Eigen::MatrixXf& x) const {
-  if (x.cols() != cholesky.rows())
-    throw DimensionMismatch(expected_got("FactoredMmse::solve_right_in_place columns", std::to_string(cholesky.rows()),
-                                         std::to_string(x.cols())));
-  if (report.rcond >= min_rcond_single) {
-    cholesky.solve_right_in_place(x);
-    return false;
-  }
-  Eigen::MatrixXd xd = x.cast<double>();
-  cholesky.solve_right_in_place(xd);
-  x = xd.cast<float>();
-  return true;
+  return solve_with_precision(*this, x, x.cols(), "FactoredMmse::solve_right_in_place columns",
+                              [this](auto& m) { cholesky.solve_right_in_place(m); });
 }
 
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,

@@ -90,6 +90,8 @@ class TableReconstructor {
 
  private:
   const calibration::TableEntry& load(int index, double* time_s);
+  calibration::TableEntry timed_entry(double theta_deg, bool nearest_only, TableUse& use, double& time_load_s,
+                                      double& time_interpolation_s);
   std::shared_ptr<const AngleTable> table_;
   EntryLoader loader_;
   std::map<int, calibration::TableEntry> cache_;  ///< At most the last two entries.
