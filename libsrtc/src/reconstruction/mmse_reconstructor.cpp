@@ -46,6 +46,18 @@ void check_inputs(const Matrix& v2s, const Eigen::VectorXd& noise_variance) {
     throw InvalidArgument(expected_got("v2s", "a non-empty matrix", "0 rows or columns"));
 }
 
+/// The inputs of an MMSE with a given prior: sizes, noise, alpha (and finiteness of a float IM).
+template <class Matrix>
+void check_mmse_inputs(const Matrix& v2s, const Eigen::VectorXd& noise_variance, const Eigen::MatrixXd& prior_inverse,
+                       double alpha) {
+  check_inputs(v2s, noise_variance);
+  const Eigen::Index n = v2s.cols();
+  if (prior_inverse.rows() != n || prior_inverse.cols() != n)
+    throw DimensionMismatch(expected_got("prior_inverse", std::to_string(n) + " x " + std::to_string(n),
+                                         std::to_string(prior_inverse.rows()) + " x " + std::to_string(prior_inverse.cols())));
+  if (!(alpha >= 0.0)) throw InvalidArgument(expected_got("alpha", ">= 0", value_text(alpha)));
+}
+
 }  // namespace
 
 std::string_view to_string(PriorModel m) { return enum_to_string(m, kPriorNames); }
@@ -134,12 +146,8 @@ Eigen::SparseMatrix<double> bilaplacian_prior(const Eigen::MatrixX2d& positions_
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
                                       const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond,
                                       bool single_precision_solve) {
-  check_inputs(v2s, noise_variance);
+  check_mmse_inputs(v2s, noise_variance, prior_inverse, alpha);
   const Eigen::Index n = v2s.cols(), m = v2s.rows();
-  if (prior_inverse.rows() != n || prior_inverse.cols() != n)
-    throw DimensionMismatch(expected_got("prior_inverse", std::to_string(n) + " x " + std::to_string(n),
-                                         std::to_string(prior_inverse.rows()) + " x " + std::to_string(prior_inverse.cols())));
-  if (!(alpha >= 0.0)) throw InvalidArgument(expected_got("alpha", ">= 0", value_text(alpha)));
   Timer total;
   Reconstructor out;
   auto& rep = out.report;
@@ -192,12 +200,8 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::V
 
 FactoredMmse factor_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::VectorXd& noise_variance,
                                     const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond) {
-  check_inputs(v2s, noise_variance);
+  check_mmse_inputs(v2s, noise_variance, prior_inverse, alpha);
   const Eigen::Index n = v2s.cols(), m = v2s.rows();
-  if (prior_inverse.rows() != n || prior_inverse.cols() != n)
-    throw DimensionMismatch(expected_got("prior_inverse", std::to_string(n) + " x " + std::to_string(n),
-                                         std::to_string(prior_inverse.rows()) + " x " + std::to_string(prior_inverse.cols())));
-  if (!(alpha >= 0.0)) throw InvalidArgument(expected_got("alpha", ">= 0", value_text(alpha)));
   if (!v2s.allFinite()) throw InvalidArgument(expected_got("v2s", "finite entries", "a NaN or Inf"));
   Timer total;
   FactoredMmse out;
