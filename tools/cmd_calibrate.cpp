@@ -292,8 +292,8 @@ int run_calibrate_table(const CalibrateArgs& args, cli::GlobalOptions& global, i
   tb.im_mirror_relative = symmetry.mirror ? check.mirror_relative : -1.0;
   extras.table = tb;
   const io::Provenance prov = io::make_provenance(
-      hash, {{"alpha", value_text(cal.alpha)},
-             {"alpha_f", value_text(config.fitting.alpha_f)},
+      hash, {{"alpha", io::option_text(cal.alpha)},
+             {"alpha_f", io::option_text(config.fitting.alpha_f)},
              {"calibration_pupil", "table"},
              {"table_hash", table_hash},
              {"fitting_symmetrised", af.symmetrised ? "yes" : "no"},
@@ -420,10 +420,10 @@ int run_calibrate(const CalibrateArgs& args, cli::GlobalOptions& global) {
   extras.valid_subapertures = wfs.valid_subapertures().cast<double>();
   extras.reference = im.reference;
   const io::Provenance prov = io::make_provenance(
-      hash, {{"alpha", std::to_string(cal.alpha)},
-             {"alpha_f", std::to_string(config.fitting.alpha_f)},
+      hash, {{"alpha", io::option_text(cal.alpha)},
+             {"alpha_f", io::option_text(config.fitting.alpha_f)},
              {"calibration_pupil", cal.calibration_pupil},
-             {"calibration_rotation_deg", std::to_string(cal.calibration_rotation_deg)},
+             {"calibration_rotation_deg", io::option_text(cal.calibration_rotation_deg)},
              {"fitting_symmetrised", symmetrised ? "yes" : "no"},
              {"full_config_hash", io::config_hash(config)}});
   io::write_calibration(args.out_dir, cal, prov, extras);

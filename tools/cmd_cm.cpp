@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
@@ -170,6 +171,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   }
   for (const auto& [deg, nearest_only] : jobs) {
     cm::TableUse use;
+    std::optional<Eigen::VectorXd> table_reference;  // the reference signals at this angle
     double t_table = 0.0;
     std::array<double, 4> t_split{};  // load, interpolation, normal matrix, Cholesky
     if (table) {
@@ -180,6 +182,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       if (!rep.ok()) throw NumericalError("angle-table reconstructor at " + std::to_string(deg) + " deg: " + rep.message);
       updater.set_reconstructor(tf.mmse);
       use = tf.use;
+      table_reference = tf.reference;
       t_table = tt.elapsed_s();
       t_split = {tf.time_load_s, tf.time_interpolation_s, rep.time_normal_s, rep.time_factor_s};
     }
@@ -200,10 +203,22 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     }
     // Written atomically into the folder of --out, created (only now, after every check) when missing.
     if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) fs::create_directories(parent);
+    // The file alone goes from a detector frame to commands: mask, reference (the table's at this
+    // angle), signal description; config_hash is the full hash (the output folder's), the
+    // calibration's goes to calibration_hash (cm.config_hash).
+    io::CmFileContents contents;
+    contents.valid_subapertures = extras.valid_subapertures;
+    contents.reference = table_reference ? table_reference : extras.reference;
+    contents.signal = std::string(wfs::to_string(config.wfs.signal));
+    contents.normalisation = std::string(wfs::to_string(config.wfs.normalisation));
+    contents.n_petals = config.m4.n_petals;
     io::write_cm(path, cm, cal.m2c,
-                 io::make_provenance(cal.config_hash, {{"alpha", std::to_string(cm.alpha)},
-                                                       {"alpha_f", std::to_string(cm.alpha_f)},
-                                                       {"petal_correction", updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}}));
+                 io::make_provenance(io::config_hash(config),
+                                     {{"alpha", io::option_text(cm.alpha)},
+                                      {"alpha_f", io::option_text(cm.alpha_f)},
+                                      {"calibration_hash", cal.config_hash},
+                                      {"petal_correction", updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}}),
+                 contents);
     const auto& tm = updater.last_timing();
     if (global.json) {
       if (json.size() > 1) json += ", ";

@@ -100,11 +100,11 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
     w.set_attribute("", "n_modulation_points", static_cast<std::int64_t>(wfs.n_modulation_points()));
     w.set_provenance(io::make_provenance(
         hash, {{"method", s.method},
-               {"norm_threshold", std::to_string(config.calibration.norm_threshold)},
-               {"push_amplitude_m", std::to_string(config.vdm.push_amplitude_m)},
+               {"norm_threshold", io::option_text(config.calibration.norm_threshold)},
+               {"push_amplitude_m", io::option_text(config.vdm.push_amplitude_m)},
                {"calibration_pupil", std::string(calibration::to_string(config.calibration.pupil))},
-               {"rotation_deg", std::to_string(config.calibration.rotation_deg)},
-               {"edge_tolerance", value_text(config.calibration.edge_tolerance)}}));
+               {"rotation_deg", io::option_text(config.calibration.rotation_deg)},
+               {"edge_tolerance", io::option_text(config.calibration.edge_tolerance)}}));
     w.commit();
   }
   if (global.json) {

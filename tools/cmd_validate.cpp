@@ -317,10 +317,21 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   run.set("out_dir", args.out_dir);
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
-    io::FitsHeader header;
+    // Provenance and what `srtc analyze` needs to read it back: unit, pixel scale, wavelength, rate.
+    io::FitsHeader header = io::provenance_header(io::make_provenance(
+        io::config_hash(config), {{"config", args.config_path}, {"cm", args.cm_path},
+                                  {"rotation_deg", io::option_text(in.rotation_deg)}}));
+    io::FitsHeader pupil_header = header;
+    header.set("BUNIT", "nm", "science residual wavefront, OPD");
+    header.set("PIXSCALE", grid.pixel_m, "[m] pupil pixel (srtc analyze --pixel-scale-m)");
+    header.set("WAVELEN", opts.science_wavelength_m, "[m] science wavelength of the metrics");
+    header.set("FRATE", config.wfs.frame_rate_hz, "[Hz] frame rate (one frame per NAXIS3 plane)");
+    header.set("WARMUP", static_cast<std::int64_t>(opts.warmup_frames), "warm-up frames simulated before plane 1");
+    pupil_header.set("BUNIT", "1", "pupil transmission");
+    pupil_header.set("PIXSCALE", grid.pixel_m, "[m] pupil pixel");
     io::write_fits_cube(args.dump_path, cube, header, io::FitsPixel::kFloat32);
     const std::string pupil_path = fs::path(args.dump_path).replace_extension("").string() + "_pupil.fits";
-    io::write_fits_image(pupil_path, Eigen::MatrixXd(loop.pupil().matrix()));
+    io::write_fits_image(pupil_path, Eigen::MatrixXd(loop.pupil().matrix()), pupil_header);
     run.set("dump_residuals", args.dump_path).set("dump_pupil", pupil_path).set("pixel_scale_m", grid.pixel_m);
   }
   const std::vector<std::string> files = io::write_summary(args.out_dir, result, run);

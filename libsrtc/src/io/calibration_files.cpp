@@ -1,8 +1,11 @@
 // Calibration directories and CM files (srtc/io/calibration_files.hpp).
 #include "srtc/io/calibration_files.hpp"
 
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 
 #include "srtc/core/error.hpp"
@@ -17,6 +20,78 @@ namespace {
 
 std::string extension_of(const std::string& path) { return fs::path(path).extension().string(); }
 
+// Units of the matrices of a CM file (libsrtc/doc/conventions.md, section 3): signals are
+// dimensionless (normalised intensities), modal coefficients are metres rms of OPD over the pupil
+// (the basis is normalised to 1 m rms OPD), M4 commands metres of mirror surface.
+constexpr const char* kUnitsS2m = "m";
+constexpr const char* kUnitsS2mText = "modal coefficient [m rms OPD over the pupil] per signal unit (signals dimensionless)";
+constexpr const char* kUnitsS2c = "m";
+constexpr const char* kUnitsS2cText = "M4 command [m of mirror surface] per signal unit (signals dimensionless)";
+constexpr const char* kUnitsM2c = "m/m";
+constexpr const char* kUnitsM2cText = "M4 command [m of mirror surface] per modal coefficient [m rms OPD]";
+constexpr const char* kUnitsDimensionless = "1";
+
+/// What the signal description says, computed once for both formats.
+struct SignalDescription {
+  bool slopes = true;
+  std::int64_t n_sub_side = 0;  ///< 0 when no mask is stored.
+  std::int64_t n_subap = 0;     ///< valid subapertures
+  std::int64_t n_signals = 0;
+  std::string order, numbering, sx, sy, layout, normalisation, mode_order;
+};
+
+SignalDescription describe_signals(const std::string& path, const cm::CommandMatrix& cm, const CmFileContents& c) {
+  SignalDescription d;
+  if (c.signal != "slopes" && c.signal != "full_frame")
+    throw InvalidArgument(expected_got("CM " + path + ": signal", "slopes or full_frame", "'" + c.signal + "'"));
+  if (c.normalisation != "mean_flux" && c.normalisation != "incident_flux")
+    throw InvalidArgument(
+        expected_got("CM " + path + ": normalisation", "mean_flux or incident_flux", "'" + c.normalisation + "'"));
+  if (c.n_petals < 0) throw InvalidArgument(expected_got("CM " + path + ": n_petals", ">= 0", std::to_string(c.n_petals)));
+  d.slopes = c.signal == "slopes";
+  const std::int64_t per_subap = d.slopes ? 2 : 4;  // Sx, Sy or I1..I4 per subaperture
+  d.n_signals = cm.n_signals();
+  if (d.n_signals % per_subap != 0)
+    throw DimensionMismatch(expected_got("CM " + path + ": n_signals", "a multiple of " + std::to_string(per_subap) +
+                                             " (" + c.signal + ")", std::to_string(d.n_signals)));
+  d.n_subap = d.n_signals / per_subap;
+  if (c.valid_subapertures) {
+    const Eigen::MatrixXd& m = *c.valid_subapertures;
+    if (m.rows() != m.cols() || m.rows() == 0)
+      throw DimensionMismatch(expected_got("CM " + path + ": valid_subapertures", "a square n_sub x n_sub map",
+                                           std::to_string(m.rows()) + " x " + std::to_string(m.cols())));
+    std::int64_t count = 0;
+    for (Eigen::Index i = 0; i < m.size(); ++i) {
+      if (m(i) != 0.0 && m(i) != 1.0)
+        throw InvalidArgument(expected_got("CM " + path + ": valid_subapertures value", "0 or 1", std::to_string(m(i))));
+      count += m(i) == 1.0;
+    }
+    if (count != d.n_subap)
+      throw DimensionMismatch(expected_got("CM " + path + ": valid subapertures", std::to_string(d.n_subap) + " (n_signals " +
+                                               std::to_string(d.n_signals) + " / " + std::to_string(per_subap) + ")",
+                                           std::to_string(count), "the mask must be the calibration's"));
+    d.n_sub_side = m.rows();
+  }
+  if (c.reference && c.reference->size() != d.n_signals)
+    throw DimensionMismatch(expected_got("CM " + path + ": reference signals", std::to_string(d.n_signals),
+                                         std::to_string(c.reference->size())));
+  d.order = d.slopes ? "Sx of the NSUBAP valid subapertures, then Sy of the same subapertures"
+                     : "I1, I2, I3, I4 blocks of the NSUBAP valid subapertures";
+  d.numbering = "valid subapertures by increasing iy + NSUBSIDE * ix (column-major; numpy: np.flatnonzero(mask.T))";
+  d.sx = d.slopes ? "Sx = (I1 - I2 + I4 - I3) / norm - REFSIG" : "Ik / norm - REFSIG";
+  d.sy = d.slopes ? "Sy = (I1 + I2 - I3 - I4) / norm - REFSIG" : "Ik / norm - REFSIG";
+  d.layout = "2 NSUBSIDE x 2 NSUBSIDE frame f[iy, ix] (y up), n = NSUBSIDE: I1 = f[n:, n:], I2 = f[n:, :n], "
+             "I3 = f[:n, :n], I4 = f[:n, n:]";
+  d.normalisation = c.normalisation == "mean_flux"
+                        ? "mean_flux: norm = sum of I1..I4 over the valid subapertures / NSUBAP"
+                        : "incident_flux: norm = incident photons per subaperture (not stored)";
+  d.mode_order = c.n_petals > 0 ? "petal pistons 0.." + std::to_string(c.n_petals - 1) + ", tip " +
+                                      std::to_string(c.n_petals) + ", tilt " + std::to_string(c.n_petals + 1) +
+                                      ", then KL modes by decreasing variance"
+                                : "tip 0, tilt 1, then KL modes by decreasing variance";
+  return d;
+}
+
 void cm_attributes(Hdf5Writer& w, const cm::CommandMatrix& cm) {
   w.set_attribute("/", "kind", std::string(cm::to_string(cm.kind)));
   w.set_attribute("/", "rotation_deg", cm.rotation_deg);
@@ -30,6 +105,7 @@ void cm_attributes(Hdf5Writer& w, const cm::CommandMatrix& cm) {
   w.set_attribute("/", "n_modes", static_cast<std::int64_t>(cm.n_modes));
   w.set_attribute("/", "fitting_mode", cm.fitting_mode);
   w.set_attribute("/", "calibration_pupil", cm.calibration_pupil);
+  w.set_attribute("/", "calibration_hash", cm.config_hash);
   if (!cm.table_hash.empty()) {
     w.set_attribute("/", "table_hash", cm.table_hash);
     w.set_attribute("/", "table_lo_deg", cm.table_lo_deg);
@@ -52,7 +128,7 @@ FitsHeader cm_header(const cm::CommandMatrix& cm, const Provenance& provenance) 
   h.set("ALPHA", cm.alpha, "reconstructor regularisation factor");
   h.set("ALPHAF", cm.alpha_f, "fitting regularisation factor");
   h.set("NMODES", cm.n_modes, "number of controlled modes");
-  h.set("CFGHASH", cm.config_hash, "configuration hash of the calibration");
+  h.set("CALHASH", cm.config_hash, "calibration_hash: hash of the sections of the calibration");
   h.set("SRTCVER", cm.srtc_version, "srtc version that computed the CM");
   h.set("FITMODE", cm.fitting_mode, "fast or exact mis-registration fitting");
   h.set("CALPUPIL", cm.calibration_pupil, "pupil of the interaction matrix");
@@ -297,26 +373,104 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
 }
 
 void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen::MatrixXd& m2c,
-              const Provenance& provenance) {
+              const Provenance& provenance, const CmFileContents& contents) {
   const std::string ext = extension_of(path);
   if (m2c.cols() != cm.n_modes)
     throw DimensionMismatch(expected_got("write_cm m2c", "n_act x " + std::to_string(cm.n_modes),
                                          std::to_string(m2c.rows()) + " x " + std::to_string(m2c.cols())));
-  if (ext == ".h5") {
-    Hdf5Writer w(path);
-    w.write(cm.kind == cm::CmKind::kModal ? "s2m" : "s2c", cm.data);
-    w.write("m2c", Eigen::MatrixXf(m2c.cast<float>()));
-    w.set_provenance(provenance);
-    cm_attributes(w, cm);
-    w.commit();
-  } else if (ext == ".fits") {
-    const FitsHeader h = cm_header(cm, provenance);
-    write_fits_image(path, cm.data, h);
-    write_fits_image(m2c_fits_path(path), Eigen::MatrixXf(m2c.cast<float>()), h);
-  } else {
+  const bool modal = cm.kind == cm::CmKind::kModal;
+  if (ext != ".h5" && ext != ".fits")
     throw IoError(expected_got("CM output " + path, "a .fits or .h5 extension", "'" + ext + "'",
                                "name the file FILE.fits or FILE.h5"));
+  const SignalDescription d = describe_signals(path, cm, contents);
+  const Eigen::MatrixXf m2c_f = m2c.cast<float>();
+  if (ext == ".h5") {
+    Hdf5Writer w(path);
+    const std::string cm_name = modal ? "s2m" : "s2c";
+    w.write(cm_name, cm.data);
+    w.set_attribute(cm_name, "units", modal ? kUnitsS2m : kUnitsS2c);
+    w.set_attribute(cm_name, "units_description", modal ? kUnitsS2mText : kUnitsS2cText);
+    w.write("m2c", m2c_f);
+    w.set_attribute("m2c", "units", kUnitsM2c);
+    w.set_attribute("m2c", "units_description", kUnitsM2cText);
+    if (contents.valid_subapertures) {
+      w.write("valid_subapertures", *contents.valid_subapertures);
+      w.set_attribute("valid_subapertures", "units", kUnitsDimensionless);
+      w.set_attribute("valid_subapertures", "units_description", "1 = valid; map(iy, ix), numpy mask[iy, ix] (y up)");
+    }
+    if (contents.reference) {
+      w.write("reference_signals", *contents.reference);
+      w.set_attribute("reference_signals", "units", kUnitsDimensionless);
+      w.set_attribute("reference_signals", "units_description",
+                      "flat-wavefront signals, subtracted from the measured ones, in signal_order");
+    }
+    w.set_provenance(provenance);
+    cm_attributes(w, cm);
+    w.set_attribute("/", "n_subapertures", d.n_subap);
+    if (d.n_sub_side > 0) w.set_attribute("/", "n_subapertures_side", d.n_sub_side);
+    w.set_attribute("/", "n_signals", d.n_signals);
+    w.set_attribute("/", "signal", contents.signal);
+    w.set_attribute("/", "signal_order", d.order);
+    w.set_attribute("/", "subaperture_numbering", d.numbering);
+    w.set_attribute("/", "signal_formula_x", d.sx);
+    w.set_attribute("/", "signal_formula_y", d.sy);
+    w.set_attribute("/", "detector_layout", d.layout);
+    w.set_attribute("/", "normalisation", d.normalisation);
+    w.set_attribute("/", "n_petals", static_cast<std::int64_t>(contents.n_petals));
+    w.set_attribute("/", "mode_order", d.mode_order);
+    w.commit();
+  } else {
+    FitsHeader h = cm_header(cm, provenance);
+    h.set("NSUBAP", d.n_subap, "valid subapertures");
+    if (d.n_sub_side > 0) h.set("NSUBSIDE", d.n_sub_side, "subapertures per side of the grid");
+    h.set("NSLOPES", d.n_signals, "signals (NAXIS1 of the CM): 2 NSUBAP slopes");
+    h.set("SIGTYPE", contents.signal, "slopes or full_frame");
+    h.set("SIGORDER", d.order, "order of the signal vector");
+    h.set("SUBAPNUM", d.numbering, "subaperture numbering");
+    h.set("SXFORM", d.sx, "x signal from the four pupil images");
+    h.set("SYFORM", d.sy, "y signal from the four pupil images");
+    h.set("DETLAYOU", d.layout, "pupil images I1..I4 on the detector frame");
+    h.set("NORMALIS", d.normalisation, "normaliser norm of the signals");
+    h.set("NPETALS", static_cast<std::int64_t>(contents.n_petals), "petal pistons at the head of the basis");
+    h.set("MODEORD", d.mode_order, "order of the modes (rows of s2m, columns of m2c)");
+    FitsHeader m2c_header = h;
+    m2c_header.set("BUNIT", kUnitsM2c, kUnitsM2cText);
+    h.set("BUNIT", modal ? kUnitsS2m : kUnitsS2c, modal ? kUnitsS2mText : kUnitsS2cText);
+    const std::string m2c_path = m2c_fits_path(path);
+    h.set("M2CFILE", fs::path(m2c_path).filename().string(), "m2c of this CM (same folder)");
+    h.set("M2CHASH", float32_data_hash(m2c_f), "FNV-1a 64 of the m2c data bytes (big-endian float32)");
+    std::vector<FitsImageExtension> ext_hdus;
+    if (contents.valid_subapertures) {
+      FitsImageExtension e{"VALIDSUB", *contents.valid_subapertures, FitsPixel::kFloat64, {}};
+      e.header.set("BUNIT", kUnitsDimensionless, "1 = valid subaperture; NAXIS1 = x, NAXIS2 = y");
+      ext_hdus.push_back(std::move(e));
+    }
+    if (contents.reference) {
+      FitsImageExtension e{"REFSIG", Eigen::MatrixXd(contents.reference->transpose()), FitsPixel::kFloat64, {}};
+      e.header.set("BUNIT", kUnitsDimensionless, "reference signals (1 x NSLOPES), subtracted");
+      ext_hdus.push_back(std::move(e));
+    }
+    // The m2c first: a CM on disk always has the m2c it names.
+    write_fits_image(m2c_path, m2c_f, m2c_header);
+    write_fits_image(path, cm.data, h, ext_hdus);
   }
+}
+
+std::string float32_data_hash(const Eigen::MatrixXf& m) {
+  constexpr std::uint64_t kOffsetBasis = 0xcbf29ce484222325ULL;  // FNV-1a 64 parameters
+  constexpr std::uint64_t kPrime = 0x100000001b3ULL;
+  std::uint64_t h = kOffsetBasis;
+  for (Eigen::Index i = 0; i < m.rows(); ++i)
+    for (Eigen::Index j = 0; j < m.cols(); ++j) {
+      const std::uint32_t bits = std::bit_cast<std::uint32_t>(m(i, j));
+      for (int shift = 24; shift >= 0; shift -= 8) {  // big-endian, as in FITS
+        h ^= (bits >> shift) & 0xffu;
+        h *= kPrime;
+      }
+    }
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
 }
 
 cm::CommandMatrix read_cm(const std::string& path) {
@@ -347,7 +501,8 @@ cm::CommandMatrix read_cm(const std::string& path) {
       cm.table_mirrored = r.int_attribute("/", "table_mirrored") != 0;
     }
     const Provenance p = r.provenance();
-    cm.config_hash = p.config_hash;
+    // calibration_hash since the two hashes were separated; before, config_hash held it.
+    cm.config_hash = r.has_attribute("/", "calibration_hash") ? r.string_attribute("/", "calibration_hash") : p.config_hash;
     cm.srtc_version = p.srtc_version;
   } else if (ext == ".fits") {
     const FitsImage img = read_fits_image(path);
@@ -363,7 +518,7 @@ cm::CommandMatrix read_cm(const std::string& path) {
     cm.alpha = h.get_double("ALPHA");
     cm.alpha_f = h.get_double("ALPHAF");
     cm.n_modes = static_cast<int>(h.get_int("NMODES"));
-    cm.config_hash = h.get_string("CFGHASH");
+    cm.config_hash = h.has("CALHASH") ? h.get_string("CALHASH") : h.get_string("CFGHASH");
     cm.srtc_version = h.get_string("SRTCVER");
     cm.fitting_mode = h.get_string("FITMODE");
     cm.calibration_pupil = h.get_string("CALPUPIL");

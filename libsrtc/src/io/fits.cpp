@@ -243,22 +243,48 @@ void finish(FitsHandle& h, AtomicFile& atomic) {
   atomic.commit();
 }
 
+/// Appends one 2-D image HDU (the primary when the file is empty) with its keywords and pixels.
 template <class Scalar>
-void write_image(const std::string& path, const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& data,
-                 const FitsHeader& header) {
+void append_image(fitsfile* f, const std::string& temp_path,
+                  const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& data, const FitsHeader& header,
+                  const std::string& what) {
   constexpr bool kSingle = std::is_same_v<Scalar, float>;
-  AtomicFile atomic(path);
-  FitsHandle h = create_file(atomic);
   int status = 0;
   long naxes[2] = {static_cast<long>(data.cols()), static_cast<long>(data.rows())};  // NAXIS1 = columns
-  fits_create_img(h.f, kSingle ? FLOAT_IMG : DOUBLE_IMG, 2, naxes, &status);
-  check(status, atomic.temp_path(), "cannot create the image");
-  write_header(h.f, header, atomic.temp_path());
+  fits_create_img(f, kSingle ? FLOAT_IMG : DOUBLE_IMG, 2, naxes, &status);
+  check(status, temp_path, "cannot create the " + what);
+  write_header(f, header, temp_path);
   // Row-major = FITS order (NAXIS1 fastest).
   const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm = data;
   if (rm.size() > 0) {
-    fits_write_img(h.f, kSingle ? TFLOAT : TDOUBLE, 1, rm.size(), const_cast<Scalar*>(rm.data()), &status);
-    check(status, atomic.temp_path(), "cannot write the pixels");
+    fits_write_img(f, kSingle ? TFLOAT : TDOUBLE, 1, rm.size(), const_cast<Scalar*>(rm.data()), &status);
+    check(status, temp_path, "cannot write the pixels of the " + what);
+  }
+}
+
+template <class Scalar>
+void write_image(const std::string& path, const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& data,
+                 const FitsHeader& header, const std::vector<FitsImageExtension>& extensions = {}) {
+  for (std::size_t i = 0; i < extensions.size(); ++i) {
+    if (extensions[i].extname.empty())
+      throw InvalidArgument(expected_got("FITS " + path + ": image extension " + std::to_string(i + 1) + " EXTNAME",
+                                         "a non-empty name", "''"));
+    for (std::size_t j = 0; j < i; ++j)
+      if (upper(extensions[j].extname) == upper(extensions[i].extname))
+        throw InvalidArgument(expected_got("FITS " + path + ": EXTNAME", "unique names",
+                                           "'" + extensions[i].extname + "' twice"));
+  }
+  AtomicFile atomic(path);
+  FitsHandle h = create_file(atomic);
+  append_image(h.f, atomic.temp_path(), data, header, "image");
+  for (const FitsImageExtension& e : extensions) {
+    FitsHeader eh = e.header;
+    eh.set("EXTNAME", e.extname, "name of this extension");
+    const std::string what = "extension " + e.extname;
+    if (e.pixel == FitsPixel::kFloat32)
+      append_image(h.f, atomic.temp_path(), Eigen::MatrixXf(e.data.cast<float>()), eh, what);
+    else
+      append_image(h.f, atomic.temp_path(), e.data, eh, what);
   }
   finish(h, atomic);
 }
@@ -415,6 +441,79 @@ FitsImage read_fits_image(const std::string& path) {
   if (rm.size() > 0) read_pixels(h.f, path, 1, rm.size(), rm.data());
   img.data = rm;
   return img;
+}
+
+void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, const FitsHeader& header,
+                      const std::vector<FitsImageExtension>& extensions) {
+  write_image(path, data, header, extensions);
+}
+
+FitsImage read_fits_extension(const std::string& path, const std::string& extname) {
+  FitsHandle h = open_for_reading(path);
+  int status = 0;
+  fits_movnam_hdu(h.f, IMAGE_HDU, const_cast<char*>(extname.c_str()), 0, &status);
+  if (status) {
+    fits_clear_errmsg();
+    throw IoError(expected_got(path, "an image extension EXTNAME = '" + extname + "'", "none",
+                               "write the file with a srtc that stores it, or use `srtc inspect` to list the HDUs"));
+  }
+  const ImageParams ip = image_params(h.f, path);
+  if (ip.naxes.size() != 2)
+    throw IoError(expected_got(path + " extension " + extname, "a 2-D image",
+                               "NAXIS = " + std::to_string(ip.naxes.size()) + " (" + naxes_text(ip.naxes) + ")"));
+  FitsImage img;
+  img.bitpix = ip.bitpix;
+  img.header = read_header(h.f, path);
+  const long cols = ip.naxes[0], rows = ip.naxes[1];
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
+  if (rm.size() > 0) read_pixels(h.f, path, 1, rm.size(), rm.data());
+  img.data = rm;
+  return img;
+}
+
+void write_fits_table(const std::string& path, const std::string& extname, const std::vector<FitsColumn>& columns,
+                      const FitsHeader& header) {
+  if (extname.empty())
+    throw InvalidArgument(expected_got("FITS table " + path + ": EXTNAME", "a non-empty name", "''"));
+  if (columns.empty()) throw InvalidArgument(expected_got("FITS table " + path + ": columns", ">= 1", "0"));
+  const Eigen::Index n_rows = columns.front().values.size();
+  for (const FitsColumn& c : columns) {
+    if (c.name.empty())
+      throw InvalidArgument(expected_got("FITS table " + path + ": TTYPE of a column", "a non-empty name", "''"));
+    if (c.values.size() != n_rows)
+      throw DimensionMismatch(expected_got("FITS table " + path + ": column " + c.name, std::to_string(n_rows) + " rows",
+                                           std::to_string(c.values.size()) + " rows",
+                                           "every column of a table has one value per row"));
+  }
+  AtomicFile atomic(path);
+  FitsHandle h = create_file(atomic);
+  int status = 0;
+  fits_create_img(h.f, BYTE_IMG, 0, nullptr, &status);  // empty primary HDU: the provenance
+  check(status, atomic.temp_path(), "cannot create the primary HDU");
+  write_header(h.f, header, atomic.temp_path());
+  std::vector<std::string> names, forms, units;
+  for (const FitsColumn& c : columns) {
+    names.push_back(c.name);
+    forms.push_back("1D");  // one float64 per row
+    units.push_back(c.unit);
+  }
+  std::vector<char*> tt, tf, tu;
+  for (std::size_t i = 0; i < columns.size(); ++i) {
+    tt.push_back(names[i].data());
+    tf.push_back(forms[i].data());
+    tu.push_back(units[i].data());
+  }
+  fits_create_tbl(h.f, BINARY_TBL, static_cast<LONGLONG>(n_rows), static_cast<int>(columns.size()), tt.data(),
+                  tf.data(), tu.data(), extname.c_str(), &status);
+  check(status, atomic.temp_path(), "cannot create the binary table " + extname);
+  write_header(h.f, header, atomic.temp_path());
+  for (std::size_t i = 0; i < columns.size(); ++i) {
+    if (n_rows == 0) break;
+    Eigen::VectorXd v = columns[i].values;
+    fits_write_col(h.f, TDOUBLE, static_cast<int>(i + 1), 1, 1, static_cast<LONGLONG>(n_rows), v.data(), &status);
+    check(status, atomic.temp_path(), "cannot write column " + columns[i].name + " of table " + extname);
+  }
+  finish(h, atomic);
 }
 
 void write_fits_cube(const std::string& path, const std::vector<Eigen::ArrayXXd>& frames, const FitsHeader& header,

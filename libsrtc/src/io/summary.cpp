@@ -12,6 +12,15 @@
 namespace srtc::io {
 namespace {
 
+/// A string member of the run object ("" when absent or not a string): its JSON text unquoted.
+/// Used for hashes and paths, which json_quote escapes only where they hold '"' or '\\'.
+std::string string_field(const Json& run, const std::string& key) {
+  const Json* v = run.find(key);
+  if (!v || v->kind() != Json::Kind::kString) return "";
+  const std::string text = v->dump(0);
+  return text.size() >= 2 ? text.substr(1, text.size() - 2) : std::string();
+}
+
 Json vec(const std::vector<double>& v) { return Json::array_of(v); }
 Json vec(const Eigen::VectorXd& v) {
   Json a = Json::array();
@@ -222,15 +231,22 @@ std::vector<std::string> write_summary(const std::string& dir, const sim::Valida
   write_text_file((d / "summary.json").string(), summary_json(r, run).dump(2) + "\n");
   written.push_back((d / "summary.json").string());
   if (r.actuator_force_rms_n.size() > 0) {
-    // One row per actuator (NAXIS2 = n_act): rms and max |position| [m], rms and max |force| [N].
-    Eigen::MatrixXd table(r.actuator_force_rms_n.size(), 4);
-    table << r.actuator_position_rms_m, r.actuator_position_max_m, r.actuator_force_rms_n, r.actuator_force_max_n;
-    FitsHeader h;
-    h.set("COL1", "position rms [m of surface]");
-    h.set("COL2", "position max abs [m]");
-    h.set("COL3", "force rms [N]");
-    h.set("COL4", "force max abs [N]");
-    write_fits_image((d / "actuators.fits").string(), table, h);
+    // A binary table (extension ACTUATORS), one row per M4 actuator in the order of m2c's rows:
+    // rms and max |position| [m of surface], rms and max |force| [N] after the warm-up; the
+    // provenance of the run on both HDUs.
+    const Eigen::Index n_act = r.actuator_force_rms_n.size();
+    FitsHeader h = provenance_header(make_provenance(string_field(run, "config_hash"),
+                                                     {{"config", string_field(run, "config")},
+                                                      {"cm", string_field(run, "cm")}}));
+    h.set("NACT", static_cast<std::int64_t>(n_act), "M4 actuators (rows)");
+    h.set("WARMUP", static_cast<std::int64_t>(r.warmup_frames), "frames excluded from the statistics");
+    std::vector<FitsColumn> columns = {
+        {"ACTUATOR", "", Eigen::VectorXd::LinSpaced(n_act, 0.0, static_cast<double>(n_act - 1))},
+        {"POS_RMS", "m", r.actuator_position_rms_m},
+        {"POS_MAX", "m", r.actuator_position_max_m},
+        {"FORCE_RMS", "N", r.actuator_force_rms_n},
+        {"FORCE_MAX", "N", r.actuator_force_max_n}};
+    write_fits_table((d / "actuators.fits").string(), "ACTUATORS", columns, h);
     written.push_back((d / "actuators.fits").string());
   }
   for (auto& p : write_summary_plots(dir, r)) written.push_back(std::move(p));

@@ -17,13 +17,17 @@
 //
 // CM files (by extension):
 //   FILE.h5: dataset s2m (modal) or s2c (zonal), float32, rows x n_signals; m2c (float32,
-//     n_act x n_modes); root attributes: provenance + kind, rotation_deg, shift_x_m, shift_y_m,
+//     n_act x n_modes), each with a `units` attribute; valid_subapertures and reference_signals
+//     (when known); root attributes: provenance + kind, rotation_deg, shift_x_m, shift_y_m,
 //     misregistration_rotation_deg, magnification_x, magnification_y, alpha, alpha_f, n_modes,
-//     fitting_mode, calibration_pupil.
-//   FILE.fits: one float32 image, NAXIS1 = signals, NAXIS2 = modes (or actuators), keywords
+//     fitting_mode, calibration_pupil, calibration_hash and the signal description (n_subapertures,
+//     n_signals, signal_order, subaperture_numbering, mode_order, ...).
+//   FILE.fits: primary float32 image, NAXIS1 = signals, NAXIS2 = modes (or actuators), keywords
 //     CMKIND, ROTATION [deg], SHIFTX, SHIFTY [m], MISROT [deg], MAGX, MAGY, ALPHA, ALPHAF, NMODES,
-//     CFGHASH, SRTCVER, FITMODE, CALPUPIL (+ the provenance keywords of io/fits.hpp); and
-//     FILE_m2c.fits: float32 image NAXIS1 = modes, NAXIS2 = actuators, same keywords.
+//     CFGHASH, CALHASH, SRTCVER, FITMODE, CALPUPIL, BUNIT, NSUBAP, NSLOPES, SIGORDER, SUBAPNUM,
+//     MODEORD, M2CFILE, M2CHASH (+ the provenance keywords of io/fits.hpp); image extensions
+//     VALIDSUB and REFSIG; and FILE_m2c.fits: float32 image NAXIS1 = modes, NAXIS2 = actuators,
+//     same keywords with its own BUNIT.
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <optional>
@@ -89,11 +93,33 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
 /// reading the matrices.
 std::string calibration_pupil_of(const std::string& dir);
 
+/// What a CM file holds besides the CM and m2c, so that the file alone goes from a detector frame
+/// to commands (keywords and datasets: libsrtc/doc/file_formats.md, "CM files").
+struct CmFileContents {
+  /// 0/1 map of the valid subapertures, n_sub x n_sub, map(iy, ix) (as calibration.h5 stores it).
+  /// Its count must be n_signals / 2 (slopes) or n_signals / 4 (full_frame).
+  std::optional<Eigen::MatrixXd> valid_subapertures;
+  /// Reference (flat-wavefront) signals subtracted from the measured ones, n_signals.
+  std::optional<Eigen::VectorXd> reference;
+  std::string signal = "slopes";            ///< wfs.signal: "slopes" or "full_frame".
+  std::string normalisation = "mean_flux";  ///< wfs.normalisation: "mean_flux" or "incident_flux".
+  int n_petals = 6;                         ///< Petal pistons at the head of the modal basis.
+};
+
 /// Writes a CM by the extension of path (".fits" or ".h5"; IoError otherwise). m2c (n_act x
-/// n_modes) goes into the HDF5 file, or into "<stem>_m2c.fits" next to a FITS CM.
+/// n_modes) goes into the HDF5 file, or into "<stem>_m2c.fits" next to a FITS CM (which names it
+/// and its data hash in M2CFILE / M2CHASH). provenance.config_hash is the full configuration hash
+/// (config_hash); cm.config_hash, the calibration's hash, is written as calibration_hash / CALHASH.
+/// Both files are written atomically; the m2c file first, so that a CM never names a missing m2c.
 void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen::MatrixXd& m2c,
-              const Provenance& provenance);
-/// Reads a CM written by write_cm (data and every provenance field).
+              const Provenance& provenance, const CmFileContents& contents = {});
+/// FNV-1a 64 (16 hex digits) of the float32 values of m in row-major order, big-endian: the bytes
+/// of the FITS data unit of m as an image (padding excluded); the M2CHASH of a FITS CM. Python:
+/// libsrtc/doc/file_formats.md, "CM files".
+std::string float32_data_hash(const Eigen::MatrixXf& m);
+/// Reads a CM written by write_cm (data and every provenance field). cm.config_hash is the
+/// calibration hash (calibration_hash / CALHASH; CFGHASH / config_hash in files written before they
+/// were separated).
 cm::CommandMatrix read_cm(const std::string& path);
 /// The angle table of a table calibration from what read_calibration returned (the entries are
 /// read on demand by read_table_entry). Throws IoError naming DIR when it holds no table.

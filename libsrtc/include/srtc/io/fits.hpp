@@ -81,6 +81,31 @@ void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, cons
 /// Reads the primary HDU, which must be a 2-D image.
 FitsImage read_fits_image(const std::string& path);
 
+/// An image extension (XTENSION = 'IMAGE') written after the primary HDU, named by EXTNAME.
+struct FitsImageExtension {
+  std::string extname;                   ///< EXTNAME (required, unique in the file).
+  Eigen::MatrixXd data;                  ///< NAXIS2 rows x NAXIS1 columns.
+  FitsPixel pixel = FitsPixel::kFloat64; ///< Stored BITPIX -64 or -32.
+  FitsHeader header;                     ///< Extra keywords of the extension (BUNIT, ...).
+};
+/// Writes a float32 primary image followed by image extensions, in one atomic write.
+void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, const FitsHeader& header,
+                      const std::vector<FitsImageExtension>& extensions);
+/// Reads the 2-D image extension named extname; IoError naming the file and EXTNAME when it is
+/// missing or not a 2-D image.
+FitsImage read_fits_extension(const std::string& path, const std::string& extname);
+
+/// One column of a binary table: TTYPE = name, TUNIT = unit, TFORM = 1D (float64 per row).
+struct FitsColumn {
+  std::string name;
+  std::string unit;
+  Eigen::VectorXd values;
+};
+/// Writes an empty primary HDU carrying `header` and one binary-table extension (EXTNAME = extname)
+/// with the columns (all of one length) and the same keywords; atomic.
+void write_fits_table(const std::string& path, const std::string& extname, const std::vector<FitsColumn>& columns,
+                      const FitsHeader& header = {});
+
 /// Writes frames (all of one size) as a cube, NAXIS3 = frames.size().
 void write_fits_cube(const std::string& path, const std::vector<Eigen::ArrayXXd>& frames, const FitsHeader& header = {},
                      FitsPixel pixel = FitsPixel::kFloat64);

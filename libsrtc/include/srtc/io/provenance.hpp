@@ -15,6 +15,11 @@ struct Provenance {
   std::map<std::string, std::string> options;  ///< Stage options, e.g. {"alpha", "0.1"}.
 };
 
+/// Text of a numeric stage option that reads back to the same double: the shortest round-trip
+/// form of std::to_chars ("5e-08", "0.1", "-0"); "nan", "inf", "-inf" for non-finite values.
+/// Every double in Provenance::options is written with it (never std::to_string's "%f").
+std::string option_text(double value);
+
 /// Provenance of a file written now by this build.
 Provenance make_provenance(const std::string& config_hash, std::map<std::string, std::string> options = {});
 
