@@ -5,8 +5,13 @@
 
 #include <fitsio.h>
 #include <gtest/gtest.h>
+#include <hdf5.h>
 
+#include <bit>
+#include <cstdint>
+#include <cstdlib>
 #include <filesystem>
+#include <string>
 
 #include "../fitting/synthetic_system.hpp"
 #include "srtc/core/error.hpp"
@@ -180,6 +185,239 @@ TEST(CalibrationFiles, FitsCmHasTheDocumentedAxesAndKeywordsForCfitsio) {
   EXPECT_EQ(b.data, m.data);
   EXPECT_EQ(b.misregistration.magnification_y, 0.99);
   EXPECT_EQ(b.config_hash, m.config_hash);
+}
+
+
+// ---- Self-describing CM files (issue 10): every keyword and dataset read back with the raw APIs.
+
+/// A 6 x 6 mask with 20 valid subapertures (the small CM has 40 signals = 2 x 20 slopes).
+Eigen::MatrixXd mask_20() {
+  Eigen::MatrixXd m = Eigen::MatrixXd::Zero(6, 6);
+  int n = 0;
+  for (int ix = 0; ix < 6; ++ix)
+    for (int iy = 0; iy < 6; ++iy)
+      if (n < 20 && (iy + ix) % 3 != 0) m(iy, ix) = 1.0, ++n;
+  return m;
+}
+
+CmFileContents small_contents(const cm::CommandMatrix& m) {
+  CmFileContents c;
+  c.valid_subapertures = mask_20();
+  c.reference = Eigen::VectorXd::Random(m.n_signals()) * 1e-3;
+  (*c.reference)[0] = 1.0 / 3.0;  // not exact in float32: the reference is stored as float64
+  return c;
+}
+
+constexpr const char* kFullHash = "fedcba9876543210";
+
+std::string fits_string(fitsfile* f, const char* key, int& status) {
+  char* text = nullptr;  // long strings: the CONTINUE convention
+  fits_read_key_longstr(f, key, &text, nullptr, &status);
+  std::string s = text ? text : "";
+  if (text) fits_free_memory(text, &status);
+  return s;
+}
+
+long fits_long(fitsfile* f, const char* key, int& status) {
+  long v = -1;
+  fits_read_key(f, TLONG, key, &v, nullptr, &status);
+  return v;
+}
+
+/// FNV-1a 64 over big-endian float32 bytes, written independently of srtc's float32_data_hash.
+std::string fnv_big_endian(const std::vector<float>& values) {
+  std::uint64_t h = 0xcbf29ce484222325ULL;
+  for (float v : values) {
+    unsigned char b[4];
+    const std::uint32_t u = std::bit_cast<std::uint32_t>(v);
+    b[0] = u >> 24; b[1] = (u >> 16) & 0xff; b[2] = (u >> 8) & 0xff; b[3] = u & 0xff;
+    for (unsigned char c : b) h = (h ^ c) * 0x100000001b3ULL;
+  }
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+TEST(CalibrationFiles, FitsCmIsSelfDescribingForCfitsio) {
+  TempDir dir;
+  const cm::Calibration c = small_calibration();
+  const cm::CommandMatrix m = small_cm(c);
+  const CmFileContents contents = small_contents(m);
+  const std::string path = (dir.path / "cm.fits").string();
+  write_cm(path, m, c.m2c, make_provenance(kFullHash, {{"alpha", option_text(5e-8)}}), contents);
+  fitsfile* f = nullptr;
+  int status = 0;
+  ASSERT_EQ(fits_open_file(&f, path.c_str(), READONLY, &status), 0);
+  EXPECT_EQ(fits_string(f, "BUNIT", status), "m");
+  const long nsubap = fits_long(f, "NSUBAP", status), nslopes = fits_long(f, "NSLOPES", status);
+  EXPECT_EQ(nsubap, 20);
+  EXPECT_EQ(nslopes, 2 * nsubap);
+  EXPECT_EQ(nslopes, m.n_signals());
+  EXPECT_EQ(fits_long(f, "NSUBSIDE", status), 6);
+  EXPECT_EQ(fits_long(f, "NMODES", status), m.n_modes);
+  EXPECT_EQ(fits_long(f, "NPETALS", status), 6);
+  EXPECT_EQ(fits_string(f, "SIGTYPE", status), "slopes");
+  EXPECT_NE(fits_string(f, "SIGORDER", status).find("Sx of the NSUBAP valid subapertures, then Sy"), std::string::npos);
+  EXPECT_NE(fits_string(f, "SUBAPNUM", status).find("iy + NSUBSIDE * ix"), std::string::npos);
+  EXPECT_NE(fits_string(f, "SUBAPNUM", status).find("np.flatnonzero(mask.T)"), std::string::npos);
+  EXPECT_EQ(fits_string(f, "SXFORM", status), "Sx = (I1 - I2 + I4 - I3) / norm - REFSIG");
+  EXPECT_EQ(fits_string(f, "SYFORM", status), "Sy = (I1 + I2 - I3 - I4) / norm - REFSIG");
+  EXPECT_NE(fits_string(f, "DETLAYOU", status).find("I1 = f[n:, n:]"), std::string::npos);
+  EXPECT_NE(fits_string(f, "NORMALIS", status).find("mean_flux"), std::string::npos);
+  EXPECT_EQ(fits_string(f, "MODEORD", status), "petal pistons 0..5, tip 6, tilt 7, then KL modes by decreasing variance");
+  // One hash name: CFGHASH is the full configuration hash, CALHASH the calibration's.
+  EXPECT_EQ(fits_string(f, "CFGHASH", status), kFullHash);
+  EXPECT_EQ(fits_string(f, "CALHASH", status), m.config_hash);
+  EXPECT_EQ(fits_string(f, "M2CFILE", status), "cm_m2c.fits");
+  const std::string m2c_hash = fits_string(f, "M2CHASH", status);
+  // The option read back exactly (HIERARCH SRTC OPT ALPHA).
+  EXPECT_EQ(fits_string(f, "SRTC OPT ALPHA", status), "5e-08");
+  ASSERT_EQ(status, 0);
+  // The mask extension: 1 = valid, NAXIS1 = x, count = NSUBAP.
+  int hdutype = 0;
+  ASSERT_EQ(fits_movnam_hdu(f, IMAGE_HDU, const_cast<char*>("VALIDSUB"), 0, &status), 0);
+  int bitpix = 0, naxis = 0;
+  long naxes[2] = {0, 0};
+  fits_get_img_param(f, 2, &bitpix, &naxis, naxes, &status);
+  ASSERT_EQ(naxis, 2);
+  EXPECT_EQ(naxes[0], 6);
+  EXPECT_EQ(naxes[1], 6);
+  std::vector<double> mask(36);
+  long first[2] = {1, 1};
+  fits_read_pix(f, TDOUBLE, first, 36, nullptr, mask.data(), nullptr, &status);
+  long count = 0;
+  for (int iy = 0; iy < 6; ++iy)
+    for (int ix = 0; ix < 6; ++ix) {
+      EXPECT_EQ(mask[iy * 6 + ix], (*contents.valid_subapertures)(iy, ix));  // row = y, NAXIS1 = x
+      count += mask[iy * 6 + ix] == 1.0;
+    }
+  EXPECT_EQ(count, nsubap);
+  EXPECT_EQ(fits_string(f, "BUNIT", status), "1");
+  // The reference: 1 x NSLOPES float64, exact.
+  ASSERT_EQ(fits_movnam_hdu(f, IMAGE_HDU, const_cast<char*>("REFSIG"), 0, &status), 0);
+  fits_get_img_param(f, 2, &bitpix, &naxis, naxes, &status);
+  EXPECT_EQ(bitpix, DOUBLE_IMG);
+  EXPECT_EQ(naxes[0], nslopes);
+  EXPECT_EQ(naxes[1], 1);
+  std::vector<double> ref(nslopes);
+  fits_read_pix(f, TDOUBLE, first, nslopes, nullptr, ref.data(), nullptr, &status);
+  for (long i = 0; i < nslopes; ++i) EXPECT_EQ(ref[i], (*contents.reference)[i]);
+  EXPECT_EQ(status, 0);
+  fits_close_file(f, &status);
+  (void)hdutype;
+  // The m2c file named by M2CFILE: its data hash is M2CHASH, its unit m/m.
+  const std::string m2c_path = (dir.path / "cm_m2c.fits").string();
+  ASSERT_EQ(fits_open_file(&f, m2c_path.c_str(), READONLY, &status), 0);
+  fits_get_img_param(f, 2, &bitpix, &naxis, naxes, &status);
+  std::vector<float> m2c(naxes[0] * naxes[1]);
+  fits_read_pix(f, TFLOAT, first, m2c.size(), nullptr, m2c.data(), nullptr, &status);
+  EXPECT_EQ(fnv_big_endian(m2c), m2c_hash);
+  EXPECT_EQ(float32_data_hash(Eigen::MatrixXf(c.m2c.cast<float>())), m2c_hash);
+  EXPECT_EQ(fits_string(f, "BUNIT", status), "m/m");
+  EXPECT_EQ(status, 0);
+  fits_close_file(f, &status);
+  // srtc's reader: cm.config_hash is the calibration hash.
+  EXPECT_EQ(read_cm(path).config_hash, m.config_hash);
+  EXPECT_EQ(read_fits_extension(path, "REFSIG").data.cols(), nslopes);
+  EXPECT_THROW(read_fits_extension(path, "NOSUCH"), IoError);
+}
+
+std::string h5_string_attribute(hid_t obj, const char* name) {
+  const hid_t a = H5Aopen(obj, name, H5P_DEFAULT);
+  if (a < 0) return "<missing " + std::string(name) + ">";
+  const hid_t t = H5Aget_type(a);
+  char* value = nullptr;
+  const hid_t mem = H5Tcopy(H5T_C_S1);
+  H5Tset_size(mem, H5T_VARIABLE);
+  H5Tset_cset(mem, H5T_CSET_UTF8);
+  std::string s = H5Aread(a, mem, &value) >= 0 && value ? value : "<unreadable>";
+  H5free_memory(value);
+  H5Tclose(mem);
+  H5Tclose(t);
+  H5Aclose(a);
+  return s;
+}
+
+long long h5_int_attribute(hid_t obj, const char* name) {
+  long long v = -1;
+  const hid_t a = H5Aopen(obj, name, H5P_DEFAULT);
+  if (a < 0) return -1;
+  H5Aread(a, H5T_NATIVE_LLONG, &v);
+  H5Aclose(a);
+  return v;
+}
+
+TEST(CalibrationFiles, Hdf5CmIsSelfDescribingForTheHdf5Library) {
+  TempDir dir;
+  const cm::Calibration c = small_calibration();
+  const cm::CommandMatrix m = small_cm(c);
+  const CmFileContents contents = small_contents(m);
+  const std::string path = (dir.path / "cm.h5").string();
+  write_cm(path, m, c.m2c, make_provenance(kFullHash, {{"alpha", option_text(1.0 / 3.0)}}), contents);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  const hid_t s2m = H5Dopen2(f, "s2m", H5P_DEFAULT), m2c = H5Dopen2(f, "m2c", H5P_DEFAULT);
+  ASSERT_GE(s2m, 0);
+  ASSERT_GE(m2c, 0);
+  EXPECT_EQ(h5_string_attribute(s2m, "units"), "m");
+  EXPECT_EQ(h5_string_attribute(m2c, "units"), "m/m");
+  EXPECT_NE(h5_string_attribute(s2m, "units_description").find("m rms OPD"), std::string::npos);
+  H5Dclose(s2m);
+  H5Dclose(m2c);
+  const long long nsubap = h5_int_attribute(f, "n_subapertures"), nsig = h5_int_attribute(f, "n_signals");
+  EXPECT_EQ(nsubap, 20);
+  EXPECT_EQ(nsig, 2 * nsubap);
+  EXPECT_EQ(h5_int_attribute(f, "n_subapertures_side"), 6);
+  EXPECT_EQ(h5_int_attribute(f, "n_petals"), 6);
+  EXPECT_EQ(h5_string_attribute(f, "signal"), "slopes");
+  EXPECT_EQ(h5_string_attribute(f, "config_hash"), kFullHash);
+  EXPECT_EQ(h5_string_attribute(f, "calibration_hash"), m.config_hash);
+  EXPECT_NE(h5_string_attribute(f, "subaperture_numbering").find("np.flatnonzero(mask.T)"), std::string::npos);
+  EXPECT_NE(h5_string_attribute(f, "signal_order").find("then Sy"), std::string::npos);
+  EXPECT_EQ(h5_string_attribute(f, "mode_order"), "petal pistons 0..5, tip 6, tilt 7, then KL modes by decreasing variance");
+  const std::string alpha = h5_string_attribute(f, "option.alpha");
+  EXPECT_EQ(std::strtod(alpha.c_str(), nullptr), 1.0 / 3.0) << alpha;
+  // valid_subapertures (6 x 6, count = n_subapertures) and reference_signals (n_signals, exact).
+  const hid_t vs = H5Dopen2(f, "valid_subapertures", H5P_DEFAULT);
+  ASSERT_GE(vs, 0);
+  EXPECT_EQ(h5_string_attribute(vs, "units"), "1");
+  Eigen::Matrix<double, 6, 6, Eigen::RowMajor> mask;
+  ASSERT_GE(H5Dread(vs, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, mask.data()), 0);
+  EXPECT_EQ(Eigen::MatrixXd(mask), *contents.valid_subapertures);  // h5py mask[iy, ix]
+  EXPECT_EQ(mask.sum(), static_cast<double>(nsubap));
+  H5Dclose(vs);
+  const hid_t rs = H5Dopen2(f, "reference_signals", H5P_DEFAULT);
+  ASSERT_GE(rs, 0);
+  Eigen::VectorXd ref(nsig);
+  ASSERT_GE(H5Dread(rs, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, ref.data()), 0);
+  EXPECT_EQ(ref, *contents.reference);
+  EXPECT_EQ(h5_string_attribute(rs, "units"), "1");
+  H5Dclose(rs);
+  H5Fclose(f);
+  EXPECT_EQ(read_cm(path).config_hash, m.config_hash);
+}
+
+TEST(CalibrationFiles, WriteCmRefusesAMaskOrReferenceThatDoesNotFitTheCm) {
+  TempDir dir;
+  const cm::Calibration c = small_calibration();
+  const cm::CommandMatrix m = small_cm(c);
+  const std::string path = (dir.path / "cm.fits").string();
+  CmFileContents bad = small_contents(m);
+  (*bad.valid_subapertures)(0, 1) = 1.0 - (*bad.valid_subapertures)(0, 1);  // 19 or 21 valid
+  try {
+    write_cm(path, m, c.m2c, make_provenance(kFullHash), bad);
+    FAIL() << "a mask of the wrong count was accepted";
+  } catch (const DimensionMismatch& e) {
+    EXPECT_NE(std::string(e.what()).find("valid subapertures"), std::string::npos) << e.what();
+  }
+  bad = small_contents(m);
+  bad.reference = Eigen::VectorXd::Zero(39);
+  EXPECT_THROW(write_cm(path, m, c.m2c, make_provenance(kFullHash), bad), DimensionMismatch);
+  bad = small_contents(m);
+  bad.signal = "intensities";
+  EXPECT_THROW(write_cm(path, m, c.m2c, make_provenance(kFullHash), bad), InvalidArgument);
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_FALSE(fs::exists(m2c_fits_path(path)));
 }
 
 }  // namespace

@@ -100,6 +100,61 @@ TEST(Fits, CubeRoundTrip) {
   EXPECT_FALSE(std::filesystem::exists(dir.file("bad.fits")));
 }
 
+
+TEST(Fits, BinaryTableHasTtypeTunitAndTheValuesForCfitsio) {
+  TempDir dir;
+  const std::string path = dir.file("table.fits");
+  const Eigen::VectorXd a = Eigen::VectorXd::Random(7), b = Eigen::VectorXd::Random(7) * 1e-7;
+  FitsHeader h = provenance_header(make_provenance("0123456789abcdef"));
+  write_fits_table(path, "ACTUATORS", {{"FORCE_RMS", "N", a}, {"POS_RMS", "m", b}}, h);
+  fitsfile* f = nullptr;
+  int status = 0, hdutype = 0;
+  ASSERT_EQ(fits_open_file(&f, path.c_str(), READONLY, &status), 0);
+  char text[FLEN_VALUE] = {0};
+  fits_read_key(f, TSTRING, "CFGHASH", text, nullptr, &status);  // provenance on the primary HDU
+  EXPECT_EQ(std::string(text), "0123456789abcdef");
+  fits_movabs_hdu(f, 2, &hdutype, &status);
+  EXPECT_EQ(hdutype, BINARY_TBL);
+  fits_read_key(f, TSTRING, "EXTNAME", text, nullptr, &status);
+  EXPECT_EQ(std::string(text), "ACTUATORS");
+  fits_read_key(f, TSTRING, "TTYPE1", text, nullptr, &status);
+  EXPECT_EQ(std::string(text), "FORCE_RMS");
+  fits_read_key(f, TSTRING, "TUNIT1", text, nullptr, &status);
+  EXPECT_EQ(std::string(text), "N");
+  fits_read_key(f, TSTRING, "TTYPE2", text, nullptr, &status);
+  EXPECT_EQ(std::string(text), "POS_RMS");
+  fits_read_key(f, TSTRING, "TUNIT2", text, nullptr, &status);
+  EXPECT_EQ(std::string(text), "m");
+  fits_read_key(f, TSTRING, "CFGHASH", text, nullptr, &status);  // and on the table
+  EXPECT_EQ(std::string(text), "0123456789abcdef");
+  long rows = 0;
+  fits_get_num_rows(f, &rows, &status);
+  EXPECT_EQ(rows, 7);
+  Eigen::VectorXd back(7);
+  fits_read_col(f, TDOUBLE, 2, 1, 1, 7, nullptr, back.data(), nullptr, &status);
+  EXPECT_EQ(back, b);  // float64 columns: exact
+  EXPECT_EQ(status, 0);
+  fits_close_file(f, &status);
+  EXPECT_THROW(write_fits_table(dir.file("bad.fits"), "T", {{"A", "m", a}, {"B", "m", Eigen::VectorXd(3)}}),
+               DimensionMismatch);
+  EXPECT_THROW(write_fits_table(dir.file("bad.fits"), "", {{"A", "m", a}}), InvalidArgument);
+}
+
+TEST(Fits, ImageExtensionsAreNamedAndReadBack) {
+  TempDir dir;
+  const std::string path = dir.file("multi.fits");
+  const Eigen::MatrixXf primary = Eigen::MatrixXf::Random(3, 4);
+  FitsImageExtension e{"MASK", Eigen::MatrixXd::Identity(5, 5), FitsPixel::kFloat64, {}};
+  e.header.set("BUNIT", "1");
+  write_fits_image(path, primary, FitsHeader{}, {e});
+  EXPECT_EQ(read_fits_image(path).data.cast<float>(), primary);
+  const FitsImage back = read_fits_extension(path, "MASK");
+  EXPECT_EQ(back.data, e.data);
+  EXPECT_EQ(back.header.get_string("BUNIT"), "1");
+  EXPECT_THROW(read_fits_extension(path, "OTHER"), IoError);
+  EXPECT_THROW(write_fits_image(dir.file("dup.fits"), primary, FitsHeader{}, {e, e}), InvalidArgument);
+}
+
 TEST(Fits, DimensionalityMismatch) {
   TempDir dir;
   write_fits_cube(dir.file("c.fits"), {Eigen::ArrayXXd::Zero(2, 2)});

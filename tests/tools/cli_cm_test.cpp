@@ -1,9 +1,11 @@
 // `srtc calibrate` + `srtc cm` end to end on a tiny system (16 x 16 subapertures, 6 x 28 M4
 // actuators): files, batch form, provenance refusal, and the CM recovering M4 modes seen through
 // the PWFS.
+#include <fitsio.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -108,6 +110,105 @@ TEST(CliCm, RefusesAMismatchedCalibrationAndReportsMissingFiles) {
   EXPECT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + (t.dir / "nowhere").string() +
                   " --rotation-deg 0 --out " + (t.dir / "y.fits").string()),
             5);
+}
+
+
+/// The reader recipe of libsrtc/doc/file_formats.md ("From a detector frame to commands") on a
+/// FITS CM read with cfitsio alone: mask (VALIDSUB), order (column-major iy + n ix, Sx then Sy),
+/// quadrant layout (DETLAYOU), mean-flux normaliser, reference (REFSIG), s2m (primary).
+Eigen::VectorXd command_from_fits_alone(const std::string& path, const Eigen::ArrayXXd& frame, long* nsubap_out) {
+  fitsfile* f = nullptr;
+  int status = 0, bitpix = 0, naxis = 0;
+  long naxes[2] = {0, 0}, first[2] = {1, 1}, n = 0, nsubap = 0, nslopes = 0;
+  fits_open_file(&f, path.c_str(), READONLY, &status);
+  fits_read_key(f, TLONG, "NSUBSIDE", &n, nullptr, &status);
+  fits_read_key(f, TLONG, "NSUBAP", &nsubap, nullptr, &status);
+  fits_read_key(f, TLONG, "NSLOPES", &nslopes, nullptr, &status);
+  fits_get_img_param(f, 2, &bitpix, &naxis, naxes, &status);
+  std::vector<float> s2m(naxes[0] * naxes[1]);
+  fits_read_pix(f, TFLOAT, first, s2m.size(), nullptr, s2m.data(), nullptr, &status);
+  const long n_modes = naxes[1];
+  std::vector<double> mask(n * n), ref(nslopes);
+  fits_movnam_hdu(f, IMAGE_HDU, const_cast<char*>("VALIDSUB"), 0, &status);
+  fits_read_pix(f, TDOUBLE, first, mask.size(), nullptr, mask.data(), nullptr, &status);
+  fits_movnam_hdu(f, IMAGE_HDU, const_cast<char*>("REFSIG"), 0, &status);
+  fits_read_pix(f, TDOUBLE, first, ref.size(), nullptr, ref.data(), nullptr, &status);
+  fits_close_file(f, &status);
+  EXPECT_EQ(status, 0);
+  *nsubap_out = nsubap;
+  // mask[iy * n + ix] (FITS row = y); valid subapertures by increasing iy + n ix.
+  std::vector<std::array<long, 2>> valid;  // (iy, ix)
+  for (long ix = 0; ix < n; ++ix)
+    for (long iy = 0; iy < n; ++iy)
+      if (mask[iy * n + ix] == 1.0) valid.push_back({iy, ix});
+  EXPECT_EQ(static_cast<long>(valid.size()), nsubap);
+  double sum = 0;
+  for (const auto& [iy, ix] : valid) sum += frame(n + iy, n + ix) + frame(n + iy, ix) + frame(iy, ix) + frame(iy, n + ix);
+  const double norm = sum / nsubap;
+  Eigen::VectorXd s(nslopes);
+  for (std::size_t v = 0; v < valid.size(); ++v) {
+    const auto [iy, ix] = valid[v];
+    const double i1 = frame(n + iy, n + ix), i2 = frame(n + iy, ix), i3 = frame(iy, ix), i4 = frame(iy, n + ix);
+    s[v] = (i1 - i2 + i4 - i3) / norm - ref[v];
+    s[nsubap + v] = (i1 + i2 - i3 - i4) / norm - ref[nsubap + v];
+  }
+  Eigen::VectorXd m = Eigen::VectorXd::Zero(n_modes);
+  for (long j = 0; j < n_modes; ++j)
+    for (long i = 0; i < nslopes; ++i) m[j] += static_cast<double>(s2m[j * nslopes + i]) * s[i];
+  return m;
+}
+
+TEST(CliCm, TheCmFileAloneGoesFromADetectorFrameToTheModalCommand) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0);
+  const fs::path fits = t.dir / "self.fits", h5 = t.dir / "self.h5";
+  for (const fs::path& out : {fits, h5})
+    ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 12.5 --out " +
+                    out.string()),
+              0)
+        << t.output();
+  const srtc::io::Config config = srtc::io::load_config(t.cfg.string());
+  srtc::io::CalibrationExtras extras;
+  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
+  ASSERT_TRUE(extras.valid_subapertures && extras.reference);
+  // srtc's own path: the PWFS with the calibration's mask and reference, as in `srtc validate`.
+  const srtc::geometry::WfsGrid grid(config.wfs.grid);
+  srtc::wfs::PyramidWfs wfs(srtc::calibration::calibration_pupil(config.pupil, grid, config.calibration), config.wfs);
+  wfs.set_valid_subapertures(extras.valid_subapertures->array() > 0.5);
+  wfs.set_reference_signals(*extras.reference);
+  const srtc::dm::M4 m4(config.m4);
+  const Eigen::SparseMatrix<double> c2p = m4.c2p(grid.pupil_grid(), 12.5, {});
+  const int n = grid.pupil_grid().n;
+  const Eigen::VectorXd opd = c2p * (cal.m2c.col(10) * 20e-9 + cal.m2c.col(6) * 10e-9);
+  const Eigen::ArrayXXd frame = wfs.detector_image(Eigen::Map<const Eigen::ArrayXXd>(opd.data(), n, n));
+  const srtc::cm::CommandMatrix cm = srtc::io::read_cm(fits.string());
+  const Eigen::VectorXd m_srtc = cm.data.cast<double>() * wfs.signals(frame);
+  long nsubap = 0;
+  const Eigen::VectorXd m_file = command_from_fits_alone(fits.string(), frame, &nsubap);
+  EXPECT_EQ(nsubap, wfs.n_valid_subapertures());
+  EXPECT_EQ(2 * nsubap, cm.n_signals());
+  // The same arithmetic in another order: equal to double rounding of the float32 products.
+  EXPECT_LT((m_file - m_srtc).norm(), 1e-9 * m_srtc.norm()) << m_file.head(12).transpose() << "\n"
+                                                             << m_srtc.head(12).transpose();
+  EXPECT_GT(m_srtc.norm(), 0.0);
+  // The HDF5 CM holds the same mask, reference and description; both name the full configuration hash.
+  srtc::io::Hdf5Reader r(h5.string());
+  EXPECT_EQ(r.read_matrix("valid_subapertures"), *extras.valid_subapertures);
+  EXPECT_EQ(r.read_vector("reference_signals"), *extras.reference);
+  EXPECT_EQ(r.int_attribute("/", "n_subapertures"), nsubap);
+  EXPECT_EQ(r.int_attribute("/", "n_signals"), 2 * nsubap);
+  EXPECT_EQ(r.string_attribute("/", "config_hash"), srtc::io::config_hash(config));
+  EXPECT_EQ(r.string_attribute("/", "calibration_hash"), srtc::io::calibration_hash(config));
+  EXPECT_EQ(r.string_attribute("s2m", "units"), "m");
+  EXPECT_EQ(r.string_attribute("m2c", "units"), "m/m");
+  const srtc::io::FitsImage primary = srtc::io::read_fits_image(fits.string());
+  EXPECT_EQ(primary.header.get_string("CFGHASH"), srtc::io::config_hash(config));
+  EXPECT_EQ(primary.header.get_string("CALHASH"), srtc::io::calibration_hash(config));
+  EXPECT_TRUE(fs::exists(t.dir / primary.header.get_string("M2CFILE")));
+  EXPECT_EQ(primary.header.get_string("M2CHASH"),
+            srtc::io::float32_data_hash(srtc::io::read_fits_image((t.dir / "self_m2c.fits").string()).data.cast<float>()));
+  // The stage options read back exactly.
+  EXPECT_EQ(std::stod(r.provenance().options.at("alpha")), cm.alpha);
 }
 
 TEST(CliCm, CmRecoversM4ModesSeenThroughThePwfs) {
