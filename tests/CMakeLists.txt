@@ -29,6 +29,16 @@ if(TARGET srtc_io_test)
   target_link_libraries(srtc_io_test PRIVATE HDF5::HDF5 PkgConfig::CFITSIO)
 endif()
 
+# A CM read by someone else's code: astropy and h5py open the CM files alone (issue 10). Skipped
+# (exit code 77) where python3-h5py / python3-astropy are not installed; tools/setup.sh installs them.
+find_package(Python3 COMPONENTS Interpreter QUIET)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME python_cm_reader
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/cm_reader_test.py
+                   $<TARGET_FILE:srtc_cli> ${CMAKE_CURRENT_BINARY_DIR}/python_cm_reader)
+  set_tests_properties(python_cm_reader PROPERTIES SKIP_RETURN_CODE 77 LABELS "tools;python" TIMEOUT 600)
+endif()
+
 # CLI tests (tests/tools/*_test.cpp) run the built `srtc` binary.
 file(GLOB tool_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cpp)
 if(tool_tests)

@@ -12,6 +12,7 @@ SRTC_PACKAGES=(
   libhdf5-dev libcli11-dev libfftw3-dev libcfitsio-dev libyaml-cpp-dev
   libgtest-dev libgmock-dev libbenchmark-dev libplplot-dev plplot-driver-cairo
   libopenmpi-dev openmpi-bin
+  python3 python3-h5py python3-astropy  # tests/python: a CM read with h5py and astropy alone
 )
 
 srtc_install_packages() {

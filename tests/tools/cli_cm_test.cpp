@@ -209,6 +209,17 @@ TEST(CliCm, TheCmFileAloneGoesFromADetectorFrameToTheModalCommand) {
             srtc::io::float32_data_hash(srtc::io::read_fits_image((t.dir / "self_m2c.fits").string()).data.cast<float>()));
   // The stage options read back exactly.
   EXPECT_EQ(std::stod(r.provenance().options.at("alpha")), cm.alpha);
+  // The hidden `srtc apply-cm` (srtc's side of tests/python/cm_reader_test.py) is this same path.
+  const fs::path frame_path = t.dir / "frame.fits", command_path = t.dir / "command.fits";
+  srtc::io::write_fits_image(frame_path.string(), Eigen::MatrixXd(frame.matrix()));
+  ASSERT_EQ(t.run("apply-cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --cm " + fits.string() +
+                  " --frame " + frame_path.string() + " --out " + command_path.string()),
+            0)
+      << t.output();
+  const srtc::io::FitsImage command = srtc::io::read_fits_image(command_path.string());
+  ASSERT_EQ(command.data.cols(), m_srtc.size());
+  EXPECT_LT((command.data.row(0).transpose() - m_srtc).norm(), 1e-12 * m_srtc.norm());
+  EXPECT_EQ(command.header.get_string("BUNIT"), "m");
 }
 
 TEST(CliCm, CmRecoversM4ModesSeenThroughThePwfs) {
