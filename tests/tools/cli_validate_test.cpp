@@ -1,6 +1,7 @@
 // `srtc validate` on a tiny system: a CM built through the library (16 x 16 subapertures, coarse
 // M4) written to HDF5, a matching YAML configuration, a few frames. Checks the summary sheet, the
 // exit code of the thresholds gate and the residual dump.
+#include <fitsio.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -14,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/provenance.hpp"
@@ -104,6 +106,46 @@ TEST(CliValidate, WritesTheSummarySheetAndGatesOnThresholds) {
   const srtc::io::FitsCube cube = srtc::io::read_fits_cube(dump.string());
   EXPECT_EQ(cube.frames.size(), 30u);
   EXPECT_EQ(cube.frames.front().rows(), 32);
+  // ... with its unit, pixel scale, wavelength, frame rate and provenance (issue 10).
+  const std::string hash = srtc::io::config_hash(srtc::io::load_config(cfg.string()));
+  EXPECT_EQ(cube.header.get_string("BUNIT"), "nm");
+  EXPECT_EQ(cube.header.get_double("PIXSCALE"), 1.25);
+  EXPECT_EQ(cube.header.get_double("WAVELEN"), srtc::io::load_config(cfg.string()).validation.science_wavelength_m);
+  EXPECT_EQ(cube.header.get_double("FRATE"), srtc::io::load_config(cfg.string()).wfs.frame_rate_hz);
+  EXPECT_EQ(cube.header.get_string("CFGHASH"), hash);
+  EXPECT_EQ(srtc::io::read_fits_image((t.dir / "residuals_pupil.fits").string()).header.get_double("PIXSCALE"), 1.25);
+  // actuators.fits: a binary table with TTYPE / TUNIT, one row per M4 actuator, read by cfitsio.
+  {
+    fitsfile* f = nullptr;
+    int status = 0;
+    const std::string path = (out / "actuators.fits").string();
+    ASSERT_EQ(fits_open_file(&f, path.c_str(), READONLY, &status), 0);
+    char text[FLEN_VALUE] = {0};
+    fits_read_key(f, TSTRING, "CFGHASH", text, nullptr, &status);
+    EXPECT_EQ(std::string(text), hash);
+    ASSERT_EQ(fits_movnam_hdu(f, BINARY_TBL, const_cast<char*>("ACTUATORS"), 0, &status), 0);
+    const char* names[] = {"ACTUATOR", "POS_RMS", "POS_MAX", "FORCE_RMS", "FORCE_MAX"};
+    const char* units[] = {"", "m", "m", "N", "N"};
+    for (int c = 0; c < 5; ++c) {
+      const std::string k = std::to_string(c + 1);
+      fits_read_key(f, TSTRING, ("TTYPE" + k).c_str(), text, nullptr, &status);
+      EXPECT_EQ(std::string(text), names[c]);
+      if (units[c][0]) {
+        fits_read_key(f, TSTRING, ("TUNIT" + k).c_str(), text, nullptr, &status);
+        EXPECT_EQ(std::string(text), units[c]) << names[c];
+      }
+    }
+    long rows = 0, nact = 0;
+    fits_get_num_rows(f, &rows, &status);
+    fits_read_key(f, TLONG, "NACT", &nact, nullptr, &status);
+    EXPECT_EQ(rows, nact);
+    EXPECT_GT(rows, 0);
+    std::vector<double> force(rows);
+    fits_read_col(f, TDOUBLE, 4, 1, 1, rows, nullptr, force.data(), nullptr, &status);
+    EXPECT_TRUE(std::all_of(force.begin(), force.end(), [](double v) { return std::isfinite(v) && v >= 0; }));
+    EXPECT_EQ(status, 0);
+    fits_close_file(f, &status);
+  }
 
   // `srtc analyze` on the dumped cube reproduces the validate metrics (same definitions, same
   // module); the cube is float32 nm, so they agree to a few float32 epsilons relative.
