@@ -100,6 +100,19 @@ TEST(CliTable, CmAtAnyAngleRecordsItsEntries) {
   EXPECT_DOUBLE_EQ(near.table_weight, 0.0);
   EXPECT_DOUBLE_EQ(near.table_lo_deg, 20.0);
   EXPECT_GT((near.data - cm.data).norm(), 0.0);
+  // The CM file holds the reference of its angle (here the 20 deg entry's), not the first entry's
+  // that calibration.h5 keeps, and the table's valid subapertures.
+  {
+    srtc::io::CalibrationExtras extras;
+    srtc::io::read_calibration(t.cal.string(), &extras, nullptr, false);
+    const srtc::calibration::TableEntry e20 = srtc::io::read_table_entry(t.cal.string(), 20.0, cm.table_hash);
+    srtc::io::Hdf5Reader r((t.dir / "cm17_nearest.h5").string());
+    const Eigen::VectorXd ref = r.read_vector("reference_signals");
+    EXPECT_EQ(ref, e20.reference);
+    EXPECT_GT((ref - *extras.reference).norm(), 0.0) << "the 0 deg reference was written";
+    EXPECT_EQ(r.read_matrix("valid_subapertures"), *extras.valid_subapertures);
+    EXPECT_EQ(2 * r.int_attribute("/", "n_subapertures"), near.n_signals());
+  }
   // 43 deg is the mirror image of 17 deg; a FITS CM carries the same record.
   const fs::path fits = t.dir / "cm43.fits";
   ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 43 --out " + fits.string()), 0)
