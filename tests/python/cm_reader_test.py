@@ -30,10 +30,11 @@ def srtc(*args):
         sys.exit(f"srtc {' '.join(args)} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}")
 
 
-def slopes(frame, mask, ref):
-    """The README's reader: column-major numbering, DETLAYOU, mean-flux normaliser, Sx then Sy."""
+def slopes(frame, mask, ref, natural_order=False):
+    """The README's reader: column-major numbering, DETLAYOU, mean-flux normaliser, Sx then Sy.
+    natural_order=True numbers the subapertures as np.flatnonzero(mask) (the trap)."""
     n = mask.shape[0]
-    iy, ix = np.nonzero(mask.T)[::-1]
+    iy, ix = np.nonzero(mask) if natural_order else np.nonzero(mask.T)[::-1]
     i1, i2 = frame[n + iy, n + ix], frame[n + iy, ix]
     i3, i4 = frame[iy, ix], frame[iy, n + ix]
     norm = (i1 + i2 + i3 + i4).sum() / mask.sum()
@@ -91,10 +92,11 @@ def main():
         print(f"HDF5: relative difference to srtc {err:.2e}")
         if not err < 1e-9:
             failures.append(f"HDF5 command differs from srtc's by {err:.2e}")
-        # the natural numpy order is the trap: it must give another command
-        iy, ix = np.nonzero(mask)
-        if np.array_equal(np.ravel_multi_index((iy, ix), mask.shape), np.flatnonzero(mask.T)):
-            failures.append("the mask is symmetric: the order check cannot fail")
+        # the natural numpy order is the trap: it must give another command (else this test
+        # could not tell the orders apart)
+        wrong = s2m @ slopes(frame, mask, ref, natural_order=True)
+        if not np.linalg.norm(wrong - expected) > 1e-3 * np.linalg.norm(expected):
+            failures.append("np.flatnonzero(mask) order gives the same command: the order check cannot fail")
 
     if not np.linalg.norm(expected) > 0:
         failures.append("srtc's command is zero: the frame senses nothing")
