@@ -31,6 +31,10 @@ endif()
 
 # A CM read by someone else's code: astropy and h5py open the CM files alone (issue 10). Skipped
 # (exit code 77) where python3-h5py / python3-astropy are not installed; tools/setup.sh installs them.
+# Debian's interpreter (where python3-h5py / python3-astropy install) before another python3 on PATH.
+if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
 find_package(Python3 COMPONENTS Interpreter QUIET)
 if(Python3_Interpreter_FOUND)
   add_test(NAME python_cm_reader
