@@ -242,10 +242,11 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     } else {
       std::cout << path << ": " << cm::to_string(cm.kind) << " CM " << cm.rows() << " x " << cm.n_signals()
                 << " at " << deg << " deg (" << cm.fitting_mode << " fit) in " << tm.total_s << " s (projector "
-                << tm.projector_s << ", P s2v " << tm.sparse_s << ", gemm " << tm.gemm_s
+                << tm.projector_s << (table ? ", F = Q P " : ", P s2v ") << tm.sparse_s
+                << (table ? ", F A^-1 " + std::to_string(tm.solve_s) : std::string()) << ", gemm " << tm.gemm_s
                 << (updater.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")";
       if (table)
-        std::cout << "; table reconstructor " << t_table << " s from entries " << use.lo_deg << "/" << use.hi_deg
+        std::cout << "; table MMSE factored in " << t_table << " s from entries " << use.lo_deg << "/" << use.hi_deg
                   << " deg, weight " << use.weight << (use.mirrored ? ", mirrored" : "")
                   << (nearest_only ? " (nearest entry: fallback)" : "");
       std::cout << "\n";
