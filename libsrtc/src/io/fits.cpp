@@ -425,6 +425,20 @@ void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, cons
   write_image(path, data, header);
 }
 
+namespace {
+/// The 2-D image of the current HDU (ip: its parameters, already checked to be 2-D).
+FitsImage read_current_image(fitsfile* f, const std::string& path, const ImageParams& ip) {
+  FitsImage img;
+  img.bitpix = ip.bitpix;
+  img.header = read_header(f, path);
+  const long cols = ip.naxes[0], rows = ip.naxes[1];
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
+  if (rm.size() > 0) read_pixels(f, path, 1, rm.size(), rm.data());
+  img.data = rm;
+  return img;
+}
+}  // namespace
+
 FitsImage read_fits_image(const std::string& path) {
   FitsHandle h = open_for_reading(path);
   move_to_image(h.f, path);
@@ -433,14 +447,7 @@ FitsImage read_fits_image(const std::string& path) {
     throw IoError(expected_got(path, "a 2-D image", "NAXIS = " + std::to_string(ip.naxes.size()) + " (" +
                                                         naxes_text(ip.naxes) + ")",
                                ip.naxes.size() == 3 ? "read it as a cube" : ""));
-  FitsImage img;
-  img.bitpix = ip.bitpix;
-  img.header = read_header(h.f, path);
-  const long cols = ip.naxes[0], rows = ip.naxes[1];
-  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
-  if (rm.size() > 0) read_pixels(h.f, path, 1, rm.size(), rm.data());
-  img.data = rm;
-  return img;
+  return read_current_image(h.f, path, ip);
 }
 
 void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, const FitsHeader& header,
@@ -461,14 +468,7 @@ FitsImage read_fits_extension(const std::string& path, const std::string& extnam
   if (ip.naxes.size() != 2)
     throw IoError(expected_got(path + " extension " + extname, "a 2-D image",
                                "NAXIS = " + std::to_string(ip.naxes.size()) + " (" + naxes_text(ip.naxes) + ")"));
-  FitsImage img;
-  img.bitpix = ip.bitpix;
-  img.header = read_header(h.f, path);
-  const long cols = ip.naxes[0], rows = ip.naxes[1];
-  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
-  if (rm.size() > 0) read_pixels(h.f, path, 1, rm.size(), rm.data());
-  img.data = rm;
-  return img;
+  return read_current_image(h.f, path, ip);
 }
 
 void write_fits_table(const std::string& path, const std::string& extname, const std::vector<FitsColumn>& columns,
