@@ -94,7 +94,7 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     // the factor's rcond >= reconstruction::kMinRcondSingleSolve).
     t.reset();
     const reconstruction::Reconstructor rd = reconstruction::compute_mmse_with_prior(
-        exact_v2s, exact.noise_variance, table->prior_inverse, table->alpha, table->min_rcond, false);
+        exact_v2s, exact.noise_variance, table->prior_inverse, table->alpha, table->min_rcond);
     const double t_double = t.elapsed_s();
     t.reset();
     const reconstruction::Reconstructor rf = reconstruction::compute_mmse_with_prior(

@@ -237,18 +237,25 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     in.ncpa_opd_m = in.ncpa_opd_m.size() > 0 ? geometry::Map(in.ncpa_opd_m + z) : z;
   }
 
+  // What every sheet records of the run (the single-seed one adds the loop's sizes and the dump).
+  io::Json base = io::Json::object();
+  base.set("config", args.config_path).set("config_hash", io::config_hash(config)).set("cm", args.cm_path);
+  base.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
+  base.set("frame_rate_hz", config.wfs.frame_rate_hz);
+  base.set("rotation_deg", in.rotation_deg).set("rotation_source", rotation_source);
+  base.set("cm_kind", cm.zonal_residual ? "zonal" : "modal");
+  if (cm.zonal_residual) base.set("zonal_span_residual", *cm.zonal_residual);
+  base.set("out_dir", args.out_dir);
+  const ProgressFn progress = cli::make_progress(global);
+  const std::string label = opts.n_seeds > 1 ? "validate (" + std::to_string(opts.n_seeds) + " seeds)" : "validate";
+  const sim::FrameProgress fp = progress ? sim::FrameProgress([&](long done, long total) {
+    progress(label, static_cast<double>(done) / total);
+  })
+                                         : sim::FrameProgress();
+
   if (opts.n_seeds > 1) {
     // Several atmosphere/noise seeds: each run's sheet in DIR/seed_<atmosphere>_<noise>/, the
     // worst run's (lowest Strehl) in DIR with the verdict over all runs and every run's figures.
-    const ProgressFn progress = cli::make_progress(global);
-    const sim::FrameProgress fp = progress ? sim::FrameProgress([&](long done, long total) {
-      progress("validate (" + std::to_string(opts.n_seeds) + " seeds)", static_cast<double>(done) / total);
-    })
-                                           : sim::FrameProgress();
-    io::Json base = io::Json::object();
-    base.set("config", args.config_path).set("config_hash", io::config_hash(config)).set("cm", args.cm_path);
-    base.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
-    base.set("frame_rate_hz", config.wfs.frame_rate_hz);
     auto dir_of = [&](const sim::SeedRun& run) {
       return (fs::path(args.out_dir) / ("seed_" + std::to_string(run.atmosphere_seed) + "_" +
                                         std::to_string(run.noise_seed)))
@@ -299,22 +306,10 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     cube.reserve(opts.n_frames - opts.warmup_frames);
     dump = [&cube](const geometry::Map& q) { cube.push_back(q * kNmPerM); };
   }
-  const ProgressFn progress = cli::make_progress(global);
-  const sim::FrameProgress fp = progress ? sim::FrameProgress([&](long done, long total) {
-    progress("validate", static_cast<double>(done) / total);
-  })
-                                         : sim::FrameProgress();
   const sim::ValidationResult result = sim::run_validation(loop, opts, metrics_options(config), dump, fp);
 
-  io::Json run = io::Json::object();
-  run.set("config", args.config_path).set("config_hash", io::config_hash(config)).set("cm", args.cm_path);
+  io::Json run = base;
   run.set("n_modes", loop.n_modes()).set("n_signals", loop.n_signals()).set("n_actuators", loop.n_actuators());
-  run.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
-  run.set("frame_rate_hz", config.wfs.frame_rate_hz);
-  run.set("rotation_deg", in.rotation_deg).set("rotation_source", rotation_source);
-  run.set("cm_kind", cm.zonal_residual ? "zonal" : "modal");
-  if (cm.zonal_residual) run.set("zonal_span_residual", *cm.zonal_residual);
-  run.set("out_dir", args.out_dir);
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
     // Provenance and what `srtc analyze` needs to read it back: unit, pixel scale, wavelength, rate.

@@ -62,14 +62,7 @@ void CmUpdater::set_reconstructor(std::shared_ptr<const reconstruction::Factored
   x_t_.resize(0, 0);
 }
 
-void CmUpdater::set_reconstructor(const Eigen::MatrixXd& s2v) {
-  if (s2v.rows() != cal_.n_vdm() || s2v.cols() != cal_.n_signals())
-    throw DimensionMismatch(expected_got("reconstructor s2v", shape(cal_.n_vdm(), cal_.n_signals()) + " (n_vdm x n_signals)",
-                                         shape(s2v.rows(), s2v.cols())));
-  if (!s2v.allFinite()) throw InvalidArgument("reconstructor s2v: expected finite entries, got a NaN or Inf");
-  s2v_t_ = s2v.transpose().cast<float>();
-  factored_.reset();
-}
+void CmUpdater::set_reconstructor(const Eigen::MatrixXd& s2v) { set_reconstructor(Eigen::MatrixXf(s2v.cast<float>())); }
 
 void CmUpdater::set_reconstructor(const Eigen::MatrixXf& s2v) {
   if (s2v.rows() != cal_.n_vdm() || s2v.cols() != cal_.n_signals())

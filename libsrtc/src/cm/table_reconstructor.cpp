@@ -22,7 +22,7 @@ TableReconstructor::TableReconstructor(std::shared_ptr<const AngleTable> table, 
     throw InvalidArgument("angle table: the prior inverse must be square");
 }
 
-const calibration::TableEntry& TableReconstructor::load(int index, double* time_s) {
+const calibration::TableEntry& TableReconstructor::load(int index) {
   auto it = cache_.find(index);
   if (it != cache_.end()) return it->second;
   Timer t;
@@ -35,7 +35,6 @@ const calibration::TableEntry& TableReconstructor::load(int index, double* time_
     throw DimensionMismatch(expected_got("angle table entry " + std::to_string(index) + " noise/reference",
                                          std::to_string(e.v2s.rows()) + " signals",
                                          std::to_string(e.noise_variance.size()) + " / " + std::to_string(e.reference.size())));
-  if (time_s) *time_s += t.elapsed_s();
   load_time_s_ += t.elapsed_s();
   while (cache_.size() >= kCachedEntries) {
     cache_.erase(order_.front());
@@ -55,15 +54,14 @@ calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse*
   }
   TableUse use{theta_deg, d.angle_deg, d.mirrored, b.lo, b.hi, tb.angles_deg[b.lo], tb.angles_deg[b.hi], b.weight,
                nearest_only};
-  double t_load = 0.0;
   calibration::TableEntry e;
   if (b.lo == b.hi || b.weight == 0.0) {
-    e = load(b.lo, &t_load);
+    e = load(b.lo);
   } else if (b.weight == 1.0) {
-    e = load(b.hi, &t_load);
+    e = load(b.hi);
   } else {
-    const calibration::TableEntry& a = load(b.lo, &t_load);
-    const calibration::TableEntry& c = load(b.hi, &t_load);
+    const calibration::TableEntry& a = load(b.lo);
+    const calibration::TableEntry& c = load(b.hi);
     e = calibration::interpolate(a, c, b.weight);
   }
   if (d.mirrored) e = calibration::mirrored(e, tb.mirror);
@@ -79,7 +77,7 @@ Eigen::MatrixXf TableReconstructor::solve(const calibration::TableEntry& e,
       tb.single_precision_solve
           ? reconstruction::compute_mmse_with_prior(e.v2s, e.noise_variance, tb.prior_inverse, tb.alpha, tb.min_rcond)
           : reconstruction::compute_mmse_with_prior(Eigen::MatrixXd(e.v2s.cast<double>()), e.noise_variance,
-                                                    tb.prior_inverse, tb.alpha, tb.min_rcond, false);
+                                                    tb.prior_inverse, tb.alpha, tb.min_rcond);
   if (report) *report = rec.report;
   return tb.single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
 }

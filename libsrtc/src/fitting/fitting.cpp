@@ -183,6 +183,23 @@ Projector make_projector(const Eigen::SparseMatrix<double>& c2p, const Eigen::Ve
   return p;
 }
 
+namespace {
+/// work(begin, end) over [0, n) split into equal ranges, one thread each (linalg::threads(),
+/// 0 = all cores); serial when there are fewer than two items per thread.
+template <class Work>
+void for_ranges(Eigen::Index n, const Work& work) {
+  const int n_threads_cfg = linalg::threads();
+  const int n_threads = std::max(1, n_threads_cfg > 0 ? n_threads_cfg : static_cast<int>(std::thread::hardware_concurrency()));
+  if (n_threads == 1 || n < 2 * n_threads) {
+    work(Eigen::Index(0), n);
+    return;
+  }
+  std::vector<std::thread> pool;
+  for (int t = 0; t < n_threads; ++t) pool.emplace_back(work, n * t / n_threads, n * (t + 1) / n_threads);
+  for (auto& th : pool) th.join();
+}
+}  // namespace
+
 // X^T(:, a) = sum_j S(a, j) s2v_t(:, j) - s2v_t b a_a: per actuator a an axpy over contiguous
 // columns of s2v_t, blocked over signals; threads split the actuators (disjoint output columns).
 void apply_projector_transposed(const Projector& p, const Eigen::Ref<const Eigen::MatrixXf>& s2v_t,
@@ -196,8 +213,6 @@ void apply_projector_transposed(const Projector& p, const Eigen::Ref<const Eigen
                                              std::to_string(x_t.rows()) + "x" + std::to_string(x_t.cols())));
   // Rank-one part: r = s2v_t b (n_signals), X^T -= r a^T.
   const Eigen::VectorXf r = s2v_t * p.b;
-  const int n_threads_cfg = linalg::threads();
-  const int n_threads = std::max(1, n_threads_cfg > 0 ? n_threads_cfg : static_cast<int>(std::thread::hardware_concurrency()));
   const auto* outer = p.s.outerIndexPtr();
   const auto* inner = p.s.innerIndexPtr();
   const float* values = p.s.valuePtr();
@@ -210,17 +225,7 @@ void apply_projector_transposed(const Projector& p, const Eigen::Ref<const Eigen
       projector_block(outer, inner, values, p.a.data(), r.data(), src, ld_src, dst, ld_dst, a_begin, a_end, s0,
                       std::min(kSignalBlock, n_sig - s0));
   };
-  const Eigen::Index n_act = p.n_act();
-  if (n_threads == 1 || n_act < 2 * n_threads) {
-    work(0, n_act);
-    return;
-  }
-  std::vector<std::thread> pool;
-  for (int t = 0; t < n_threads; ++t) {
-    const Eigen::Index b0 = n_act * t / n_threads, b1 = n_act * (t + 1) / n_threads;
-    pool.emplace_back(work, b0, b1);
-  }
-  for (auto& th : pool) th.join();
+  for_ranges(p.n_act(), work);
 }
 
 Eigen::MatrixXf left_apply_projector(const Projector& p, const Eigen::Ref<const Eigen::MatrixXf>& q) {
@@ -239,15 +244,7 @@ Eigen::MatrixXf left_apply_projector(const Projector& p, const Eigen::Ref<const 
       for (Eigen::SparseMatrix<float, Eigen::ColMajor>::InnerIterator it(s, j); it; ++it) col += it.value() * q.col(it.index());
     }
   };
-  const int n_threads_cfg = linalg::threads();
-  const int n_threads = std::max(1, n_threads_cfg > 0 ? n_threads_cfg : static_cast<int>(std::thread::hardware_concurrency()));
-  if (n_threads == 1 || n_vdm < 2 * n_threads) {
-    work(0, n_vdm);
-    return f;
-  }
-  std::vector<std::thread> pool;
-  for (int t = 0; t < n_threads; ++t) pool.emplace_back(work, n_vdm * t / n_threads, n_vdm * (t + 1) / n_threads);
-  for (auto& th : pool) th.join();
+  for_ranges(n_vdm, work);
   return f;
 }
 

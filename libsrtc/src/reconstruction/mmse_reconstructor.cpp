@@ -144,8 +144,7 @@ Eigen::SparseMatrix<double> bilaplacian_prior(const Eigen::MatrixX2d& positions_
 }
 
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
-                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond,
-                                      bool single_precision_solve) {
+                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond) {
   check_mmse_inputs(v2s, noise_variance, prior_inverse, alpha);
   const Eigen::Index n = v2s.cols(), m = v2s.rows();
   Timer total;
@@ -164,10 +163,7 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::V
     normal.noalias() += alpha * prior_inverse;
     rep.time_normal_s = t.elapsed_s();
     // Right-hand side R = Y^T C_n^-1/2 (n x m), solved in place below.
-    if (single_precision_solve)
-      out.s2v_f = (y.transpose() * inv_sigma.asDiagonal()).cast<float>();
-    else
-      out.s2v = y.transpose() * inv_sigma.asDiagonal();
+    out.s2v = y.transpose() * inv_sigma.asDiagonal();
   }
   t.reset();
   linalg::DenseCholesky chol;
@@ -179,16 +175,12 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::V
     rep.message = "Cholesky of v2s^T C_n^-1 v2s + alpha C_v^-1 failed (not positive definite): increase alpha or "
                   "remove unsensed VDM actuators";
     out.s2v.resize(0, 0);
-    out.s2v_f.resize(0, 0);
     rep.wall_time_s = total.elapsed_s();
     return out;
   }
   normal.resize(0, 0);
   t.reset();
-  if (single_precision_solve)
-    chol.solve_in_place(out.s2v_f);
-  else
-    chol.solve_in_place(out.s2v);
+  chol.solve_in_place(out.s2v);
   rep.time_solve_s = t.elapsed_s();
   if (rep.rcond < min_rcond) {
     rep.status = Status::kIllConditioned;

@@ -148,24 +148,11 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.ccs_modes_cut_t.reserve(static_cast<std::size_t>(measured));
   r.ccs_requested_force_n_t.reserve(static_cast<std::size_t>(measured));
 
-  // Piston-removed rms over the pupil, element loops (no temporaries in the per-frame path).
-  const geometry::Map& tr = loop.pupil();
-  const double tr_sum = tr.sum();
-  auto pupil_rms = [&](const geometry::Map& q) {
-    double s1 = 0.0, s2 = 0.0;
-    for (Eigen::Index i = 0; i < q.size(); ++i) {
-      const double w = tr.data()[i], v = q.data()[i];
-      if (w == 0.0) continue;
-      s1 += w * v;
-      s2 += w * v * v;
-    }
-    const double m = s1 / tr_sum;
-    return std::sqrt(std::max(0.0, s2 / tr_sum - m * m));
-  };
   loop.add_observer([&](const FrameView& f) {
     if (f.frame < options.warmup_frames) {
       if (f.frame < options.open_loop_frames + kWarmupGraceFrames) return;  // grace counted from the closure
-      const double res = pupil_rms(f.science_residual_m), turb = pupil_rms(f.turbulence_m);
+      // The loop's own piston-removed rms of this frame's science residual and turbulence.
+      const double res = loop.last_residual_rms_m(), turb = loop.last_turbulence_rms_m();
       const double ratio = std::isfinite(res) ? (turb > 0 ? res / turb : 0.0) : INFINITY;
       if (r.warmup_worst_frame < 0 || ratio > r.warmup_max_residual_ratio) {
         r.warmup_max_residual_ratio = ratio;

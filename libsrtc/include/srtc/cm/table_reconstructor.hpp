@@ -89,7 +89,7 @@ class TableReconstructor {
   const AngleTable& table() const { return *table_; }
 
  private:
-  const calibration::TableEntry& load(int index, double* time_s);
+  const calibration::TableEntry& load(int index);  ///< Cached; adds its reading time to load_time_s_.
   calibration::TableEntry timed_entry(double theta_deg, bool nearest_only, TableUse& use, double& time_load_s,
                                       double& time_interpolation_s);
   std::shared_ptr<const AngleTable> table_;

@@ -73,7 +73,7 @@ struct ReconstructorReport : Report {
 
 struct Reconstructor {
   Eigen::MatrixXd s2v;    ///< n_vdm x n_signals [m OPD per signal unit] (double solve).
-  Eigen::MatrixXf s2v_f;  ///< The same from the single-precision solve (then s2v is empty).
+  Eigen::MatrixXf s2v_f;  ///< The same from the float32-IM overload (then s2v is empty).
   ReconstructorReport report;
 };
 
@@ -113,12 +113,10 @@ Reconstructor compute_mmse(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& no
                            const Eigen::MatrixX2d& vdm_positions_m, double pitch_m, const MmseOptions& options,
                            double r0_m, double L0_m);
 
-/// Same with a caller-supplied prior inverse C_v^-1 (n_vdm x n_vdm, 1/m^2 of OPD).
-/// single_precision_solve: the normal matrix and its Cholesky factor in double, the triangular
-/// solves for the n_signals right-hand sides in float (the CM is float32): the result is in s2v_f.
+/// Same with a caller-supplied prior inverse C_v^-1 (n_vdm x n_vdm, 1/m^2 of OPD), all in double
+/// (the result is in s2v; the float32-IM overload below solves in float where that is safe).
 Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::VectorXd& noise_variance,
-                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12,
-                                      bool single_precision_solve = false);
+                                      const Eigen::MatrixXd& prior_inverse, double alpha, double min_rcond = 1e-12);
 
 /// Below this rcond of the normal matrix the float-IM path solves in double (see below).
 /// Measured: at full METIS scale (rcond 7.4e-9) float solves change the reconstructor by 2e-3
