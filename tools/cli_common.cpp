@@ -417,4 +417,17 @@ std::string json_escape(const std::string& s) {
   return out;
 }
 
+bool check_input_provenance(const std::string& what, const std::string& expected_hash, const std::string& got_hash,
+                            bool force, std::vector<std::string>* notes) {
+  if (expected_hash == got_hash) return true;
+  const std::string message = what + " was computed for another configuration: configuration hash '" + got_hash +
+                              "' (calibration_hash), this configuration has '" + expected_hash + "'";
+  if (!force)
+    throw ConfigError(message + " (hint: recompute it for this configuration, or pass --force-foreign to use it anyway; "
+                                "the output then says so)");
+  std::cerr << "srtc: warning: --force-foreign: " << message << "\n";
+  if (notes) notes->push_back("foreign input (--force-foreign): " + message);
+  return false;
+}
+
 }  // namespace srtc::cli

@@ -83,6 +83,13 @@ void require_input(const std::string& option, const std::string& path, bool dire
 /// and what is expected.
 void require_cm_file(const std::string& option, const std::string& path);
 
+/// Provenance of an input file (a CM, a calibration): unless force, refuses one computed for
+/// another configuration (ConfigError, exit 3, both hashes named, the hint --force-foreign);
+/// with force, prints the mismatch as a warning on stderr and appends it to notes (for the
+/// sheet). Returns true when the hashes match.
+bool check_input_provenance(const std::string& what, const std::string& expected_hash, const std::string& got_hash,
+                            bool force, std::vector<std::string>* notes = nullptr);
+
 /// The most files one `srtc cm` run writes unless --max-files says otherwise.
 inline constexpr long kDefaultMaxFiles = 1000;
 

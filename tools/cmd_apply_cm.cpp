@@ -31,11 +31,14 @@ int run_apply(const ApplyArgs& args, cli::GlobalOptions& global) {
   cli::require_input("--cm", args.cm_path);
   cli::require_input("--frame", args.frame_path);
   io::CalibrationExtras extras;
-  io::read_calibration(args.calibration_dir, &extras, nullptr, false);
+  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras, nullptr, false);
+  const std::string expected_hash = io::calibration_hash(config);
+  cli::check_input_provenance("--calibration " + args.calibration_dir, expected_hash, cal.config_hash, false);
   if (!extras.valid_subapertures || !extras.reference)
     throw IoError(expected_got("calibration " + args.calibration_dir, "valid_subapertures and reference", "none",
                                "recalibrate with this srtc"));
   const cm::CommandMatrix cm = io::read_cm(args.cm_path);
+  cli::check_input_provenance("--cm " + args.cm_path, expected_hash, cm.config_hash, false);
   const geometry::WfsGrid grid(config.wfs.grid);
   wfs::PyramidWfs wfs(calibration::calibration_pupil(config.pupil, grid, config.calibration), config.wfs);
   wfs.set_valid_subapertures(extras.valid_subapertures->array() > 0.5);

@@ -12,6 +12,7 @@
 #include <optional>
 #include <filesystem>
 #include <iostream>
+#include <map>
 #include <sstream>
 
 #include "cli_common.hpp"
@@ -43,6 +44,7 @@ struct CmArgs {
   bool zonal = false;
   bool nearest_first = false;  ///< Angle tables: write the nearest entry's CM first (fallback).
   std::string fitting_mode;
+  bool force_foreign = false;  ///< Use a calibration of another configuration (recorded in the CM).
 };
 
 std::vector<double> parse_angles(const std::string& text) {
@@ -133,7 +135,9 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const bool need_im = fo.petal_correction != fitting::PetalModes::kNone &&
                        io::calibration_pupil_of(args.calibration_dir) == "envelope";
   const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras, nullptr, need_im);
-  cm::check_provenance("calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash);
+  std::vector<std::string> foreign;
+  cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash,
+                              args.force_foreign, &foreign);
   {
     // float32 matrices: the CM (modes or actuators x signals) and m2c, plus headers/attributes.
     constexpr std::uintmax_t kBytesPerValue = 4, kOverheadPerFile = 64 * 1024;
@@ -149,6 +153,18 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   pupil0_options.rotation_deg = 0.0;
   const geometry::ElPupil pupil0(pupil0_options);
   const dm::M4 m4 = io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string());
+  // The calibration's grid and M4 must be this configuration's (its attributes are not hashed).
+  const geometry::SquareGrid config_grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
+  if (cal.pupil_grid.n != config_grid.n || !(std::abs(cal.pupil_grid.pixel_m - config_grid.pixel_m) <= 1e-12 * config_grid.pixel_m))
+    throw IoError(expected_got("--calibration " + args.calibration_dir + " pupil grid",
+                               std::to_string(config_grid.n) + " pixels of " + io::option_text(config_grid.pixel_m) +
+                                   " m (the configuration's)",
+                               std::to_string(cal.pupil_grid.n) + " pixels of " + io::option_text(cal.pupil_grid.pixel_m) + " m",
+                               "the calibration file was edited or is of another system"));
+  if (m4.n_actuators() != cal.n_act())
+    throw IoError(expected_got("--calibration " + args.calibration_dir + " m2c", std::to_string(m4.n_actuators()) +
+                                                                                   " actuator rows (the configuration's M4)",
+                               std::to_string(cal.n_act())));
   cm::CmUpdater updater(cal, cm::make_angle_model(m4, pupil0, cal.pupil_grid), fo);
   if (fo.petal_correction != fitting::PetalModes::kNone && cal.calibration_pupil == "envelope")
     enable_petal_correction(config, pupil0_options, cal, extras, updater);
@@ -212,13 +228,14 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     contents.signal = std::string(wfs::to_string(config.wfs.signal));
     contents.normalisation = std::string(wfs::to_string(config.wfs.normalisation));
     contents.n_petals = config.m4.n_petals;
-    io::write_cm(path, cm, cal.m2c,
-                 io::make_provenance(io::config_hash(config),
-                                     {{"alpha", io::option_text(cm.alpha)},
-                                      {"alpha_f", io::option_text(cm.alpha_f)},
-                                      {"calibration_hash", cal.config_hash},
-                                      {"petal_correction", updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}}),
-                 contents);
+    std::map<std::string, std::string> options{
+        {"alpha", io::option_text(cm.alpha)},
+        {"alpha_f", io::option_text(cm.alpha_f)},
+        {"calibration_hash", cal.config_hash},
+        {"petal_correction",
+         updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}};
+    if (!foreign.empty()) options["foreign_calibration"] = foreign.front();
+    io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), contents);
     const auto& tm = updater.last_timing();
     if (global.json) {
       if (json.size() > 1) json += ", ";
@@ -279,6 +296,9 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--rotation-misreg-deg", args->rotation_misreg_deg,
                   "M4 mis-registration rotation [deg] (default: the configuration's)");
   cmd->add_flag("--zonal", args->zonal, "Write the zonal CM s2c = m2c s2m instead of s2m");
+  cmd->add_flag("--force-foreign", args->force_foreign,
+                "Use a calibration made for another configuration (refused by default, exit 3); recorded in the CM's "
+                "provenance as option foreign_calibration");
   cmd->add_flag("--nearest-first", args->nearest_first,
                 "Angle tables: first write the CM of the nearest entry (FILE_nearest.EXT, no interpolation) as a fallback");
   cmd->add_option("--fitting-mode", args->fitting_mode,

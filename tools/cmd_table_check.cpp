@@ -37,7 +37,7 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
   io::CalibrationExtras extras;
   const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras);
-  cm::check_provenance("calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash);
+  cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash, false);
   auto table = std::make_shared<const cm::AngleTable>(io::angle_table(args.calibration_dir, cal, extras));
   const std::string dir = args.calibration_dir;
   cm::TableReconstructor rec(table, [table, dir](int i) { return io::read_table_entry(dir, table->angles_deg[i], table->hash); });

@@ -41,6 +41,7 @@ struct LoadedCm {
   srtc::wfs::BoolMap valid_subapertures;
   std::optional<double> rotation_deg;  ///< Pupil angle the CM was made for (extra to pupil.rotation_deg).
   std::optional<double> zonal_residual;  ///< A zonal CM: ||m2c s2m - s2c|| / ||s2c|| of its modal form.
+  std::string calibration_hash;         ///< The calibration the CM was made from (its provenance).
 };
 
 /// Looks for dataset `name` in the CM file, then in the HDF5 files of the calibration directory.
@@ -90,8 +91,10 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
   using namespace srtc;
   LoadedCm cm;
   const cm::CommandMatrix c = io::read_cm(cm_path);
+  const io::CmFileContents contents = io::read_cm_contents(cm_path, c);
   cm.s2m = c.data;
   cm.rotation_deg = c.rotation_deg;
+  cm.calibration_hash = c.config_hash;
   // m2c: the CM's own (float32 in the CM's HDF5 file, or <stem>_m2c.fits beside a FITS CM), else
   // the calibration's (float64 in calibration.h5).
   if (fs::path(cm_path).extension() == ".h5") {
@@ -112,10 +115,20 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
     cm.s2m = modal_from_zonal(cm_path, c.data, cm.m2c, residual);
     cm.zonal_residual = residual;
   }
-  find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
-    const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
-    cm.valid_subapertures = v.array() != 0.0;
-  });
+  if (cm.m2c.cols() != cm.s2m.rows())
+    throw IoError(expected_got(cm_path + ": m2c", std::to_string(cm.s2m.rows()) + " columns (the modes of the CM)",
+                               std::to_string(cm.m2c.rows()) + " x " + std::to_string(cm.m2c.cols()),
+                               "the m2c belongs to another CM"));
+  // The valid subapertures: the CM file's own mask (HDF5 dataset or FITS VALIDSUB), else the
+  // calibration's.
+  if (contents.valid_subapertures) {
+    cm.valid_subapertures = contents.valid_subapertures->array() != 0.0;
+  } else {
+    find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
+      const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
+      cm.valid_subapertures = v.array() != 0.0;
+    });
+  }
   return cm;
 }
 
@@ -152,6 +165,7 @@ struct ValidateArgs {
   int frames = 0;
   int seeds = 0;  ///< 0: validation.n_seeds.
   std::optional<double> rotation_deg;
+  bool force_foreign = false;  ///< Validate inputs of another configuration (the sheet says so).
 };
 
 /// The KPIs of one run, for the seeds table of a multi-seed sheet.
@@ -194,6 +208,17 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   }
 
   const LoadedCm cm = load_cm(args.cm_path, args.calibration_dir);
+  // Provenance: the CM, the initial CM and the calibration must all come from this
+  // configuration's calibration (io::calibration_hash), unless --force-foreign.
+  const std::string expected_hash = io::calibration_hash(config);
+  std::vector<std::string> foreign;
+  cli::check_input_provenance("--cm " + args.cm_path, expected_hash, cm.calibration_hash, args.force_foreign, &foreign);
+  if (!args.calibration_dir.empty()) {
+    const std::string cal_file = (fs::path(args.calibration_dir) / io::kCalibrationFile).string();
+    if (fs::exists(cal_file))
+      cli::check_input_provenance("--calibration " + args.calibration_dir, expected_hash,
+                                  io::Hdf5Reader(cal_file).provenance().config_hash, args.force_foreign, &foreign);
+  }
   sim::LoopInputs in;
   in.pupil = config.pupil;
   in.wfs = config.wfs;
@@ -217,7 +242,14 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     in.valid_subapertures = calib.valid_subapertures();
   }
   if (!args.initial_cm_path.empty()) {
-    in.s2m_initial = load_cm(args.initial_cm_path, args.calibration_dir).s2m;
+    const LoadedCm initial = load_cm(args.initial_cm_path, args.calibration_dir);
+    cli::check_input_provenance("--initial-cm " + args.initial_cm_path, expected_hash, initial.calibration_hash,
+                                args.force_foreign, &foreign);
+    if (initial.s2m.rows() != cm.s2m.rows() || initial.s2m.cols() != cm.s2m.cols())
+      throw IoError(expected_got("--initial-cm " + args.initial_cm_path,
+                                 "the shape of --cm, " + std::to_string(cm.s2m.rows()) + " x " + std::to_string(cm.s2m.cols()),
+                                 std::to_string(initial.s2m.rows()) + " x " + std::to_string(initial.s2m.cols())));
+    in.s2m_initial = initial.s2m;
     in.initial_cm_frames = opts.initial_cm_frames;
   }
   in.open_loop_frames = opts.open_loop_frames;
@@ -246,6 +278,12 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   base.set("cm_kind", cm.zonal_residual ? "zonal" : "modal");
   if (cm.zonal_residual) base.set("zonal_span_residual", *cm.zonal_residual);
   base.set("out_dir", args.out_dir);
+  base.set("calibration_hash", expected_hash);
+  if (!foreign.empty()) {
+    io::Json notes = io::Json::array();
+    for (const auto& f : foreign) notes.push(f);
+    base.set("foreign_inputs", notes);
+  }
   const ProgressFn progress = cli::make_progress(global);
   const std::string label = opts.n_seeds > 1 ? "validate (" + std::to_string(opts.n_seeds) + " seeds)" : "validate";
   const sim::FrameProgress fp = progress ? sim::FrameProgress([&](long done, long total) {
@@ -368,6 +406,9 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
       ->check(CLI::Range(1, 1000))
       ->default_str("validation.n_seeds");
   cmd->add_option("--out", args->out_dir, "Output directory of the summary sheet (relative to the current directory)");
+  cmd->add_flag("--force-foreign", args->force_foreign,
+                "Validate a CM, initial CM or calibration made for another configuration (refused by default, exit 3); "
+                "the sheet lists them under foreign_inputs");
   cmd->add_option("--dump-residuals", args->dump_path,
                   "Write the science residual cube (nm, after the warm-up) to this FITS file, and its pupil");
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_validate(*args, global); }); });

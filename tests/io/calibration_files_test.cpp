@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <string>
 
 #include "../fitting/synthetic_system.hpp"
@@ -63,8 +64,13 @@ TEST(CalibrationFiles, CalibrationRoundTripIsExact) {
   TempDir dir;
   const cm::Calibration c = small_calibration();
   CalibrationExtras extras;
-  extras.vdm_kept = std::vector<int>{1, 2, 5};
-  extras.valid_subapertures = Eigen::MatrixXd::Ones(4, 4);
+  // A consistent set: one kept index per VDM actuator (increasing), 20 valid subapertures for the
+  // 40 slopes of s2v.
+  extras.vdm_kept = std::vector<int>(static_cast<std::size_t>(c.n_vdm()));
+  for (std::size_t i = 0; i < extras.vdm_kept->size(); ++i) (*extras.vdm_kept)[i] = static_cast<int>(2 * i + 1);
+  Eigen::MatrixXd mask = Eigen::MatrixXd::Ones(5, 5);
+  mask.row(0).setZero();
+  extras.valid_subapertures = mask;
   write_calibration(dir.path.string(), c, make_provenance(c.config_hash, {{"alpha", "0.1"}}), extras);
   CalibrationExtras back_extras;
   Provenance prov;
@@ -110,6 +116,12 @@ TEST(CalibrationFiles, CalibrationHashIgnoresPerCmChoicesOnly) {
   Config b = base;
   b.basis.min_actuator_overlap = 0.5;
   EXPECT_NE(calibration_hash(b), h);
+  // The atmosphere's random draw is not part of a calibration, its statistics are (the MMSE prior).
+  Config a = base;
+  a.atmosphere.seed = 99;
+  EXPECT_EQ(calibration_hash(a), h);
+  a.atmosphere.r0_m = 0.2;
+  EXPECT_NE(calibration_hash(a), h);
 }
 
 TEST(CalibrationFiles, Hdf5CmRoundTrip) {
@@ -418,6 +430,145 @@ TEST(CalibrationFiles, WriteCmRefusesAMaskOrReferenceThatDoesNotFitTheCm) {
   EXPECT_THROW(write_cm(path, m, c.m2c, make_provenance(kFullHash), bad), InvalidArgument);
   EXPECT_FALSE(fs::exists(path));
   EXPECT_FALSE(fs::exists(m2c_fits_path(path)));
+}
+
+}  // namespace
+}  // namespace srtc::io
+
+namespace srtc::io {
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// Readers validate what they read (issue 11, failures 3 and 5): each corrupted calibration or CM
+// below was accepted before and gave a CM (or a CM of NaNs) with exit 0.
+
+/// Writes c (with extras) and expects read_calibration to refuse it with an IoError whose text
+/// names `field`.
+void expect_refused(const cm::Calibration& c, const CalibrationExtras& extras, const std::string& field) {
+  TempDir dir;
+  write_calibration(dir.path.string(), c, make_provenance(c.config_hash), extras);
+  try {
+    read_calibration(dir.path.string(), nullptr, nullptr);
+    // Without extras the optional datasets are not read: read them too.
+    CalibrationExtras back;
+    read_calibration(dir.path.string(), &back, nullptr);
+    ADD_FAILURE() << "accepted a calibration with a bad " << field;
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+  }
+}
+
+TEST(CalibrationFiles, ReadRefusesANonFiniteMatrixNamingTheDatasetAndIndex) {
+  cm::Calibration c = small_calibration();
+  c.s2v(3, 7) = std::numeric_limits<double>::quiet_NaN();
+  TempDir dir;
+  write_calibration(dir.path.string(), c, make_provenance(c.config_hash));
+  try {
+    read_calibration(dir.path.string());
+    ADD_FAILURE() << "a NaN in s2v was accepted";
+  } catch (const IoError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("s2v"), std::string::npos) << m;
+    EXPECT_NE(m.find("(3, 7)"), std::string::npos) << m;
+  }
+  cm::Calibration q = small_calibration();
+  q.fitting.q(1, 2) = std::numeric_limits<float>::infinity();
+  expect_refused(q, {}, "dataset q");
+  cm::Calibration v = small_calibration();
+  v.v2p.makeCompressed();
+  v.v2p.valuePtr()[v.v2p.nonZeros() / 2] = std::numeric_limits<double>::quiet_NaN();
+  expect_refused(v, {}, "v2p/data");
+}
+
+TEST(CalibrationFiles, ReadRefusesAttributesOutsideTheirRange) {
+  cm::Calibration c = small_calibration();
+  c.pupil_grid.pixel_m = -c.pupil_grid.pixel_m;  // silently changed the CM before
+  expect_refused(c, {}, "pupil_grid_pixel_m");
+  c = small_calibration();
+  c.alpha = -0.1;
+  expect_refused(c, {}, "alpha");
+  c = small_calibration();
+  c.calibration_pupil = "sideways";
+  expect_refused(c, {}, "calibration_pupil");
+  c = small_calibration();
+  c.fitting.scale_s = 0.0;
+  expect_refused(c, {}, "scale_s");
+}
+
+TEST(CalibrationFiles, ReadRefusesDatasetsOfInconsistentSizes) {
+  // A penalty vector of the wrong length.
+  cm::Calibration c = small_calibration();
+  c.fitting.penalty.conservativeResize(c.n_modes() - 1);
+  expect_refused(c, {}, "penalty");
+  // s2v one signal short of the calibration's mask and reference (gave a 120 x 335 CM for a
+  // 336-signal sensor): 20 valid subapertures make 40 slopes, s2v has 39 columns.
+  c = small_calibration();
+  Eigen::MatrixXd mask = Eigen::MatrixXd::Ones(5, 5);
+  mask.row(0).setZero();
+  CalibrationExtras extras;
+  extras.valid_subapertures = mask;
+  extras.reference = Eigen::VectorXd::Zero(40);
+  c.s2v.conservativeResize(Eigen::NoChange, 39);
+  expect_refused(c, extras, "valid_subapertures");
+  // A mask of values other than 0 and 1.
+  c = small_calibration();
+  extras = {};
+  mask(2, 2) = 0.5;
+  extras.valid_subapertures = mask;
+  expect_refused(c, extras, "valid_subapertures");
+  // Kept VDM indices that are not increasing.
+  c = small_calibration();
+  extras = {};
+  extras.vdm_kept = std::vector<int>(static_cast<std::size_t>(c.n_vdm()), 3);
+  expect_refused(c, extras, "vdm_kept");
+}
+
+TEST(CalibrationFiles, ReadCmRefusesNonFiniteOrOutOfRangeFields) {
+  const cm::Calibration c = small_calibration();
+  TempDir dir;
+  const std::string path = (dir.path / "cm.h5").string();
+  cm::CommandMatrix m = small_cm(c);
+  m.misregistration.shift_x_m = std::numeric_limits<double>::quiet_NaN();  // `--shift-x-m nan` was written
+  write_cm(path, m, c.m2c, make_provenance(c.config_hash));
+  try {
+    read_cm(path);
+    ADD_FAILURE() << "a NaN shift was accepted";
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("shift_x_m"), std::string::npos) << e.what();
+  }
+  m = small_cm(c);
+  m.misregistration.magnification_y = 0.0;
+  write_cm(path, m, c.m2c, make_provenance(c.config_hash));
+  EXPECT_THROW(read_cm(path), IoError);
+  // A modal CM whose rows are not its modes.
+  m = small_cm(c);
+  m.n_modes += 1;
+  write_cm((dir.path / "cm.fits").string(), m, Eigen::MatrixXd::Zero(c.n_act(), m.n_modes), make_provenance(c.config_hash));
+  EXPECT_THROW(read_cm((dir.path / "cm.fits").string()), IoError);
+}
+
+TEST(CalibrationFiles, ReadCmContentsGivesTheFilesOwnMaskAndReference) {
+  const cm::Calibration c = small_calibration();
+  TempDir dir;
+  const cm::CommandMatrix m = small_cm(c);
+  CmFileContents contents;
+  Eigen::MatrixXd mask = Eigen::MatrixXd::Ones(5, 5);
+  mask.row(0).setZero();
+  contents.valid_subapertures = mask;
+  contents.reference = Eigen::VectorXd::LinSpaced(40, -1.0, 1.0);
+  for (const char* name : {"cm.h5", "cm.fits"}) {
+    const std::string path = (dir.path / name).string();
+    write_cm(path, m, c.m2c, make_provenance(c.config_hash), contents);
+    const CmFileContents back = read_cm_contents(path, read_cm(path));
+    ASSERT_TRUE(back.valid_subapertures) << name;
+    EXPECT_EQ(*back.valid_subapertures, mask) << name;
+    ASSERT_TRUE(back.reference) << name;
+    EXPECT_EQ(*back.reference, *contents.reference) << name;
+    // The mask of another sensor (another count) does not fit this CM.
+    cm::CommandMatrix other = m;
+    other.data = Eigen::MatrixXf::Zero(m.data.rows(), 38);
+    EXPECT_THROW(read_cm_contents(path, other), IoError) << name;
+  }
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 
 #include "srtc/core/error.hpp"
@@ -236,6 +237,70 @@ TEST(Hdf5, AbandonedWriterLeavesNoFile) {
 
 TEST(Hdf5, WriterNeedsAnExistingFolder) {
   EXPECT_NE(io_error([] { Hdf5Writer w("/nonexistent-folder/x.h5"); }).find("the folder must exist"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace srtc::io
+
+namespace srtc::io {
+namespace {
+
+/// A file with one dataset `name` of the given dims, created with the raw C API and, unless
+/// write_data, never written (HDF5 would return fill values for every unwritten chunk).
+void write_raw_dataset(const std::string& path, const char* name, std::vector<hsize_t> dims, bool chunked,
+                       const std::vector<double>* data = nullptr) {
+  const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t space = H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr);
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  if (chunked) {
+    std::vector<hsize_t> chunk(dims.size(), 16);
+    H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data());
+  }
+  const hid_t ds = H5Dcreate2(f, name, H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  if (data) H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data->data());
+  H5Dclose(ds);
+  H5Pclose(dcpl);
+  H5Sclose(space);
+  H5Fclose(f);
+}
+
+// A corrupt or hostile file that declares a huge dataset used to end in std::bad_alloc (exit 70,
+// "internal error") or in gigabytes of fill values; it is refused before anything is allocated.
+TEST(Hdf5, DeclaredShapesBeyondMemoryOrBeyondTheStoredDataAreRefused) {
+  TempDir dir;
+  const std::string huge = dir.file("huge.h5");
+  write_raw_dataset(huge, "s2v", {hsize_t(1) << 24, hsize_t(1) << 24}, true);  // 2 PB declared
+  const std::string m1 = io_error([&] { Hdf5Reader(huge).read_matrix("s2v"); });
+  EXPECT_NE(m1.find("s2v"), std::string::npos) << m1;
+  EXPECT_NE(m1.find("GB"), std::string::npos) << m1;
+  const std::string hollow = dir.file("hollow.h5");
+  write_raw_dataset(hollow, "s2v", {4096, 4096}, true);  // 128 MB declared, nothing written
+  const std::string m2 = io_error([&] { Hdf5Reader(hollow).read_matrix("s2v"); });
+  EXPECT_NE(m2.find("never completely written"), std::string::npos) << m2;
+  const std::string vec = dir.file("vector.h5");
+  write_raw_dataset(vec, "lambda", {hsize_t(1) << 40}, true);
+  EXPECT_NE(io_error([&] { Hdf5Reader(vec).read_vector("lambda"); }).find("lambda"), std::string::npos);
+}
+
+TEST(Hdf5, NonFiniteValuesAreRefusedWithTheirIndex) {
+  TempDir dir;
+  const std::string path = dir.file("nan.h5");
+  std::vector<double> data(3 * 5, 1.0);
+  data[2 * 5 + 4] = std::numeric_limits<double>::infinity();  // row 2, column 4
+  write_raw_dataset(path, "m", {3, 5}, false, &data);
+  const std::string m = io_error([&] { Hdf5Reader(path).read_matrix("m"); });
+  EXPECT_NE(m.find("(2, 4)"), std::string::npos) << m;
+  EXPECT_NE(m.find("inf"), std::string::npos) << m;
+  const std::string vpath = dir.file("nanvec.h5");
+  std::vector<double> v(6, 0.5);
+  v[5] = std::numeric_limits<double>::quiet_NaN();
+  write_raw_dataset(vpath, "v", {6}, false, &v);
+  const std::string mv = io_error([&] { Hdf5Reader(vpath).read_vector("v"); });
+  EXPECT_NE(mv.find("[5]"), std::string::npos) << mv;
+  // The same values, finite, read back.
+  v[5] = 2.0;
+  write_raw_dataset(vpath, "v", {6}, false, &v);
+  EXPECT_EQ(Hdf5Reader(vpath).read_vector("v")(5), 2.0);
 }
 
 }  // namespace

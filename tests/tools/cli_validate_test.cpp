@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "srtc/io/config.hpp"
+#include "srtc/io/hdf5.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/provenance.hpp"
@@ -34,6 +35,10 @@ struct Tiny {
   int n_modes = 0, n_act = 0;
 };
 
+std::string config_text(double min_strehl);
+/// The calibration hash of the tiny configuration (its thresholds are not part of it).
+std::string tiny_calibration_hash() { return srtc::io::calibration_hash(srtc::io::parse_config(config_text(0.5))); }
+
 const Tiny& tiny() {
   static const Tiny t = [] {
     Tiny t;
@@ -44,6 +49,8 @@ const Tiny& tiny() {
     srtc::cm::CommandMatrix cm;
     cm.data = loop->s2m;
     cm.n_modes = static_cast<int>(loop->s2m.rows());
+    // Made for the configuration of config_text (its calibration hash), as `srtc cm` would.
+    cm.config_hash = tiny_calibration_hash();
     srtc::io::write_cm(t.cm, cm, loop->m2c.cast<double>(), srtc::io::make_provenance("test"));
     t.n_modes = static_cast<int>(loop->s2m.rows());
     t.n_act = static_cast<int>(loop->m2c.rows());
@@ -220,6 +227,49 @@ TEST(CliValidate, ACmOfAnotherSystemIsRejected) {
   const int rc = run("validate " + cfg.string() + " --cm " + t.cm + " --out " + (t.dir / "x").string());
   EXPECT_NE(rc, 0);
   EXPECT_NE(rc, kExitValidationFailed);
+}
+
+// Provenance (issue 11, failure 2): a CM of another configuration with the same shape (another
+// alpha, another M4 coupling) validated and PASSED with exit 0. It is refused (exit 3, both
+// hashes named) unless --force-foreign, and then the sheet says so.
+TEST(CliValidate, ACmOfAnotherConfigurationOfTheSameShapeIsRefusedUnlessForced) {
+  const Tiny& t = tiny();
+  constexpr int kExitConfig = 3;
+  const std::string own_hash = tiny_calibration_hash();
+  const fs::path own_cfg = t.dir / "own.yaml";
+  std::ofstream(own_cfg) << config_text(0.01);
+  for (const bool coupling : {false, true}) {
+    std::string text = config_text(0.01);
+    if (coupling)
+      text.replace(text.find("m4:\n"), 4, "m4:\n  coupling: 0.25\n");
+    else
+      text += "reconstruction:\n  alpha: 3.0\n";
+    const fs::path cfg = t.dir / "foreign.yaml";
+    std::ofstream(cfg) << text;
+    const std::string other_hash = srtc::io::calibration_hash(srtc::io::load_config(cfg.string()));
+    ASSERT_NE(other_hash, own_hash) << coupling;
+    const fs::path out = t.dir / "foreign";
+    EXPECT_EQ(run("validate " + cfg.string() + " --cm " + t.cm + " --out " + out.string() + " --frames 20"), kExitConfig)
+        << coupling;
+    const std::string err = read(t.dir / "out.txt");
+    EXPECT_NE(err.find(own_hash), std::string::npos) << err;
+    EXPECT_NE(err.find(other_hash), std::string::npos) << err;
+    EXPECT_NE(err.find("--force-foreign"), std::string::npos) << err;
+    // --initial-cm of another configuration: refused the same way.
+    srtc::cm::CommandMatrix foreign = srtc::io::read_cm(t.cm);
+    foreign.config_hash = other_hash;
+    const std::string foreign_cm = (t.dir / "foreign_cm.h5").string();
+    srtc::io::write_cm(foreign_cm, foreign, srtc::io::Hdf5Reader(t.cm).read_matrix_f32("m2c").cast<double>(),
+                       srtc::io::make_provenance("test"));
+    EXPECT_EQ(run("validate " + own_cfg.string() + " --cm " + t.cm + " --initial-cm " + foreign_cm + " --out " +
+                  out.string() + " --frames 20"),
+              kExitConfig);
+    // Forced: validated, and the sheet names the foreign input.
+    ASSERT_EQ(run("validate " + cfg.string() + " --cm " + t.cm + " --out " + out.string() + " --frames 20 --force-foreign"), 0)
+        << read(t.dir / "out.txt");
+    EXPECT_NE(read(out / "summary.txt").find("WARNING: inputs of another configuration"), std::string::npos);
+    EXPECT_NE(read(out / "summary.json").find("\"foreign_inputs\""), std::string::npos);
+  }
 }
 
 }  // namespace

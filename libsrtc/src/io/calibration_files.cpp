@@ -19,6 +19,7 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string extension_of(const std::string& path) { return fs::path(path).extension().string(); }
+std::string shape(Eigen::Index r, Eigen::Index c) { return std::to_string(r) + " x " + std::to_string(c); }
 
 // Units of the matrices of a CM file (libsrtc/doc/conventions.md, section 3): signals are
 // dimensionless (normalised intensities), modal coefficients are metres rms of OPD over the pupil
@@ -143,6 +144,116 @@ FitsHeader cm_header(const cm::CommandMatrix& cm, const Provenance& provenance) 
   return h;
 }
 
+/// The checks of a calibration read from path that its shapes alone (Calibration::check) do
+/// not make: every attribute in its range, every enumeration known, the optional datasets of
+/// the same sizes as the matrices (libsrtc/doc/file_formats.md, "Calibration directory").
+void check_read_calibration(const std::string& path, const cm::Calibration& c, const CalibrationExtras* extras) {
+  Problems p;
+  const auto finite_at_least = [&](const char* key, double v, double lo, bool strict) {
+    if (!std::isfinite(v) || (strict ? !(v > lo) : !(v >= lo)))
+      p.add(key, value_text(v), std::string("must be finite and ") + (strict ? "> " : ">= ") + value_text(lo));
+  };
+  finite_at_least("alpha", c.alpha, 0.0, false);
+  finite_at_least("alpha_f", c.fitting.alpha_f, 0.0, false);
+  finite_at_least("scale_s", c.fitting.scale_s, 0.0, true);
+  finite_at_least("rcond_g", c.fitting.rcond, 0.0, false);
+  finite_at_least("pupil_grid_pixel_m", c.pupil_grid.pixel_m, 0.0, true);
+  if (c.pupil_grid.n < 1) p.add("pupil_grid_n", std::to_string(c.pupil_grid.n), "must be >= 1");
+  if (!(std::abs(c.calibration_rotation_deg) <= 360.0))
+    p.add("calibration_rotation_deg", value_text(c.calibration_rotation_deg), "must be finite, in [-360, 360]");
+  if (c.calibration_pupil != "envelope" && c.calibration_pupil != "actual" && c.calibration_pupil != "table")
+    p.add("calibration_pupil", "'" + c.calibration_pupil + "'", "must be one of envelope, actual, table");
+  if (c.n_signals() == 0 || c.n_vdm() == 0 || c.n_modes() == 0 || c.n_act() == 0)
+    p.add("s2v / m2c", shape(c.n_vdm(), c.n_signals()) + " / " + shape(c.n_act(), c.n_modes()), "must not be empty");
+  if (c.fitting.penalty.size() != c.n_modes())
+    p.add("penalty", std::to_string(c.fitting.penalty.size()) + " values",
+          "must hold one value per mode (" + std::to_string(c.n_modes()) + ")");
+  else if ((c.fitting.penalty.array() < 0).any())
+    p.add("penalty", "a negative value", "the penalty alpha_f s / lambda must be >= 0");
+  if (c.lambda.size() == c.n_modes() && !(c.lambda.array() >= 0).all())
+    p.add("lambda", "a negative value", "modal variances must be >= 0");
+  if (extras) {
+    const auto& e = *extras;
+    if (e.v2s && (e.v2s->rows() != c.n_signals() || e.v2s->cols() != c.n_vdm()))
+      p.add("v2s", shape(e.v2s->rows(), e.v2s->cols()), "must be " + shape(c.n_signals(), c.n_vdm()) + " (n_signals x n_vdm of s2v)");
+    if (e.reference && e.reference->size() != c.n_signals())
+      p.add("reference", std::to_string(e.reference->size()) + " values",
+            "must hold one value per signal (" + std::to_string(c.n_signals()) + ")");
+    if (e.vdm_kept) {
+      const auto& k = *e.vdm_kept;
+      if (static_cast<Eigen::Index>(k.size()) != c.n_vdm())
+        p.add("vdm_kept", std::to_string(k.size()) + " indices", "must hold one index per VDM actuator of s2v (" +
+                                                                   std::to_string(c.n_vdm()) + ")");
+      for (std::size_t i = 0; i < k.size(); ++i)
+        if (k[i] < 0 || (i > 0 && k[i] <= k[i - 1])) {
+          p.add("vdm_kept[" + std::to_string(i) + "]", std::to_string(k[i]), "indices must be >= 0 and increasing");
+          break;
+        }
+    }
+    if (e.valid_subapertures) {
+      const Eigen::MatrixXd& m = *e.valid_subapertures;
+      const bool binary = ((m.array() == 0.0) || (m.array() == 1.0)).all();
+      const Eigen::Index count = static_cast<Eigen::Index>((m.array() == 1.0).count());
+      if (m.rows() != m.cols() || m.size() == 0 || !binary)
+        p.add("valid_subapertures", shape(m.rows(), m.cols()) + (binary ? "" : ", values other than 0 and 1"),
+              "must be a square 0/1 map");
+      else if (2 * count != c.n_signals() && 4 * count != c.n_signals())
+        p.add("valid_subapertures", std::to_string(count) + " valid",
+              "2 (slopes) or 4 (full frame) signals per valid subaperture must give the " + std::to_string(c.n_signals()) +
+                  " signals of s2v");
+    }
+    if (e.table) {
+      const auto& t = *e.table;
+      for (std::size_t i = 0; i < t.angles_deg.size(); ++i)
+        if (!std::isfinite(t.angles_deg[i]) || (i > 0 && !(t.angles_deg[i] > t.angles_deg[i - 1]))) {
+          p.add("table_angles_deg[" + std::to_string(i) + "]", value_text(t.angles_deg[i]), "must be finite and increasing");
+          break;
+        }
+      if (!(t.period_deg > 0.0 && t.period_deg <= 360.0))
+        p.add("table_period_deg", value_text(t.period_deg), "must be in (0, 360]");
+      if (!(t.step_deg > 0.0 && t.step_deg <= 360.0)) p.add("table_step_deg", value_text(t.step_deg), "must be in (0, 360]");
+      if (t.signal != "slopes" && t.signal != "full_frame")
+        p.add("table_signal", "'" + t.signal + "'", "must be slopes or full_frame");
+      if (t.vdm_n_side < 1) p.add("table_vdm_n_side", std::to_string(t.vdm_n_side), "must be >= 1");
+      const long long n_grid = static_cast<long long>(t.vdm_n_side) * t.vdm_n_side;
+      for (std::size_t i = 0; i < t.vdm_grid_indices.size(); ++i)
+        if (t.vdm_grid_indices[i] < 0 || t.vdm_grid_indices[i] >= n_grid) {
+          p.add("vdm_grid_indices[" + std::to_string(i) + "]", std::to_string(t.vdm_grid_indices[i]),
+                "must be in [0, table_vdm_n_side^2 = " + std::to_string(n_grid) + ")");
+          break;
+        }
+      if (t.hash.empty()) p.add("table_hash", "''", "must not be empty");
+    }
+  }
+  if (!p.empty()) throw IoError(path + ": invalid calibration:\n" + p.to_string());
+}
+
+/// What read_cm checks beyond the readers' types and finiteness: the CM's shape against its own
+/// keywords, and every number in its range.
+void check_read_cm(const std::string& path, const cm::CommandMatrix& cm) {
+  Problems p;
+  if (cm.data.size() == 0) p.add("CM", shape(cm.data.rows(), cm.data.cols()), "must not be empty");
+  if (!cm.data.allFinite()) p.add("CM", "a NaN or Inf", "every coefficient must be finite");
+  if (cm.n_modes < 1) p.add("n_modes", std::to_string(cm.n_modes), "must be >= 1");
+  if (cm.kind == cm::CmKind::kModal && cm.data.rows() != cm.n_modes)
+    p.add("CM rows", std::to_string(cm.data.rows()), "a modal CM has one row per mode (n_modes " + std::to_string(cm.n_modes) + ")");
+  const auto finite = [&](const char* key, double v) {
+    if (!std::isfinite(v)) p.add(key, value_text(v), "must be finite");
+  };
+  if (!(std::abs(cm.rotation_deg) <= 360.0)) p.add("rotation_deg", value_text(cm.rotation_deg), "must be finite, in [-360, 360]");
+  finite("shift_x_m", cm.misregistration.shift_x_m);
+  finite("shift_y_m", cm.misregistration.shift_y_m);
+  finite("misregistration_rotation_deg", cm.misregistration.rotation_deg);
+  if (!(cm.misregistration.magnification_x > 0.0) || !std::isfinite(cm.misregistration.magnification_x))
+    p.add("magnification_x", value_text(cm.misregistration.magnification_x), "must be finite and > 0");
+  if (!(cm.misregistration.magnification_y > 0.0) || !std::isfinite(cm.misregistration.magnification_y))
+    p.add("magnification_y", value_text(cm.misregistration.magnification_y), "must be finite and > 0");
+  if (!(cm.alpha >= 0.0) || !std::isfinite(cm.alpha)) p.add("alpha", value_text(cm.alpha), "must be finite and >= 0");
+  if (!(cm.alpha_f >= 0.0) || !std::isfinite(cm.alpha_f)) p.add("alpha_f", value_text(cm.alpha_f), "must be finite and >= 0");
+  if (cm.config_hash.empty()) p.add("calibration_hash", "''", "must name the calibration the CM was made from");
+  if (!p.empty()) throw IoError(path + ": invalid CM file:\n" + p.to_string());
+}
+
 }  // namespace
 
 std::string calibration_hash(const Config& config) {
@@ -154,6 +265,10 @@ std::string calibration_hash(const Config& config) {
   c.fitting.misregistration_mode = defaults.misregistration_mode;
   c.fitting.projector_drop_tolerance = defaults.projector_drop_tolerance;
   c.fitting.petal_correction = defaults.petal_correction;
+  // The atmosphere enters a calibration through its statistics (r0, L0, the profile: the MMSE
+  // prior), never through its random draw: a validation with another atmosphere seed uses the
+  // same calibration and CMs.
+  c.atmosphere.seed = atmos::AtmosphereOptions{}.seed;
   return section_hash(c, {"pupil", "wfs", "vdm", "m4", "reconstruction", "basis", "calibration", "fitting", "atmosphere"});
 }
 
@@ -369,6 +484,7 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
   } catch (const DimensionMismatch& e) {
     throw IoError(path + ": inconsistent calibration: " + e.what());
   }
+  check_read_calibration(path, c, extras);
   return c;
 }
 
@@ -379,6 +495,10 @@ void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen:
     throw DimensionMismatch(expected_got("write_cm m2c", "n_act x " + std::to_string(cm.n_modes),
                                          std::to_string(m2c.rows()) + " x " + std::to_string(m2c.cols())));
   const bool modal = cm.kind == cm::CmKind::kModal;
+  // Never a CM of NaNs on disk: a non-finite coefficient is a failed computation.
+  if (!cm.data.allFinite() || !m2c.allFinite())
+    throw NumericalError("CM " + path + ": a NaN or Inf in the " + std::string(cm.data.allFinite() ? "m2c" : "CM") +
+                         "; nothing written (check the calibration's matrices: srtc inspect)");
   if (ext != ".h5" && ext != ".fits")
     throw IoError(expected_got("CM output " + path, "a .fits or .h5 extension", "'" + ext + "'",
                                "name the file FILE.fits or FILE.h5"));
@@ -533,7 +653,40 @@ cm::CommandMatrix read_cm(const std::string& path) {
   } else {
     throw IoError(expected_got("CM file " + path, "a .fits or .h5 extension", "'" + ext + "'"));
   }
+  check_read_cm(path, cm);
   return cm;
+}
+
+CmFileContents read_cm_contents(const std::string& path, const cm::CommandMatrix& cm) {
+  CmFileContents c;
+  const std::string ext = extension_of(path);
+  if (ext == ".h5") {
+    Hdf5Reader r(path);
+    if (r.has("valid_subapertures")) c.valid_subapertures = r.read_matrix("valid_subapertures");
+    if (r.has("reference_signals")) c.reference = r.read_vector("reference_signals");
+    if (r.has_attribute("/", "signal")) c.signal = r.string_attribute("/", "signal");
+    if (r.has_attribute("/", "n_petals")) c.n_petals = static_cast<int>(r.int_attribute("/", "n_petals"));
+  } else if (ext == ".fits") {
+    const FitsImage img = read_fits_image(path);
+    if (img.header.has("SIGTYPE")) c.signal = img.header.get_string("SIGTYPE");
+    if (img.header.has("NPETALS")) c.n_petals = static_cast<int>(img.header.get_int("NPETALS"));
+    for (const FitsHduInfo& hdu : list_fits_hdus(path)) {
+      if (hdu.extname == "VALIDSUB") c.valid_subapertures = read_fits_extension(path, "VALIDSUB").data;
+      if (hdu.extname == "REFSIG") {
+        const Eigen::MatrixXd r = read_fits_extension(path, "REFSIG").data;
+        if (r.rows() != 1) throw IoError(expected_got(path + " REFSIG", "1 x NSLOPES", shape(r.rows(), r.cols())));
+        c.reference = r.row(0).transpose();
+      }
+    }
+  } else {
+    throw IoError(expected_got("CM file " + path, "a .fits or .h5 extension", "'" + ext + "'"));
+  }
+  try {
+    describe_signals(path, cm, c);  // mask 0/1 with n_signals / (2 or 4) valid, reference of n_signals
+  } catch (const Error& e) {
+    throw IoError(std::string(e.what()) + " (in the file " + path + ")");
+  }
+  return c;
 }
 
 }  // namespace srtc::io

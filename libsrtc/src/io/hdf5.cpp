@@ -3,8 +3,13 @@
 
 #include <hdf5.h>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <limits>
+#include <type_traits>
 #include <fstream>
 #include <mutex>
 
@@ -421,6 +426,58 @@ struct Hdf5Reader::Impl {
     if (got != expected && !integer_ok) throw IoError(expected_got("dataset " + name + " in " + path, expected, got));
   }
 
+  /// Refuses a dataset whose declared size cannot be real before anything is allocated: more
+  /// bytes than this machine's memory, or (stored without compression, as srtc writes) more than
+  /// the file stores for it: unwritten chunks that HDF5 would silently return as fill values.
+  void check_declared_size(const std::string& name, hid_t ds, const std::vector<std::int64_t>& d,
+                           std::size_t value_bytes) const {
+    long double values = 1;
+    for (const std::int64_t n : d) values *= static_cast<long double>(n);
+    if (values == 0) return;
+    const long double bytes = values * static_cast<long double>(value_bytes);
+    const long double memory = static_cast<long double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
+    if (memory > 0 && bytes > memory)
+      throw IoError(expected_got("dataset " + name + " in " + path, "a size this machine can hold (" +
+                                     format_double(static_cast<double>(memory / 1e9)) + " GB of memory)",
+                                 "shape " + shape_text(d) + ", " + format_double(static_cast<double>(bytes / 1e9)) + " GB",
+                                 "the file is corrupt or not an srtc file"));
+    Hid dcpl(H5Dget_create_plist(ds), H5Pclose);
+    const int n_filters = dcpl.ok() ? H5Pget_nfilters(dcpl.get()) : 0;
+    for (int i = 0; i < n_filters; ++i) {
+      unsigned flags = 0;
+      std::size_t n_values = 0;
+      unsigned filter_config = 0;
+      if (H5Pget_filter2(dcpl.get(), static_cast<unsigned>(i), &flags, &n_values, nullptr, 0, nullptr, &filter_config) !=
+          H5Z_FILTER_FLETCHER32) {
+        H5Eclear2(H5E_DEFAULT);
+        return;  // compressed: the stored size says nothing about the data size
+      }
+    }
+    const hsize_t stored = H5Dget_storage_size(ds);
+    if (static_cast<long double>(stored) < bytes)
+      throw IoError(expected_got("dataset " + name + " in " + path,
+                                 format_double(static_cast<double>(bytes)) + " bytes stored for shape " + shape_text(d),
+                                 std::to_string(stored) + " bytes", "the dataset was never completely written"));
+  }
+
+  /// A NaN or an Inf in a matrix is bad input: IoError naming the dataset and the first bad
+  /// element (row, column) of the (rows, cols) dataset; row0 offsets a block of rows.
+  template <class Scalar>
+  void check_finite(const std::string& name, const Scalar* values, std::int64_t n, std::int64_t cols,
+                    std::int64_t row0) const {
+    if constexpr (std::is_floating_point_v<Scalar>) {
+      for (std::int64_t k = 0; k < n; ++k)
+        if (!std::isfinite(values[k])) {
+          const std::string index = cols > 0 ? "(" + std::to_string(row0 + k / cols) + ", " + std::to_string(k % cols) + ")"
+                                             : "[" + std::to_string(k) + "]";
+          throw IoError(expected_got("dataset " + name + " in " + path, "finite values",
+                                     format_double(static_cast<double>(values[k])) + " at " + index,
+                                     "every matrix srtc reads must be finite; the file is corrupt or was made by a "
+                                     "failed computation"));
+        }
+    }
+  }
+
   void read_all(const std::string& name, hid_t ds, hid_t mem_type, void* buf) const {
     if (H5Dread(ds, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf) < 0)
       throw IoError(where(name) + ": cannot read, the file is truncated or corrupt (" + hdf5_error_text() + ")");
@@ -433,6 +490,7 @@ struct Hdf5Reader::Impl {
     const auto d = dims(ds.get());
     if (d.size() != 2) throw IoError(expected_got("dataset " + name + " in " + path, "a 2-D dataset", shape_text(d)));
     const Eigen::Index rows = d[0], cols = d[1];
+    check_declared_size(name, ds.get(), d, sizeof(Scalar));
     Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> out(rows, cols);
     if (out.size() == 0) return out;
     linalg::prefer_huge_pages(out.data(), sizeof(Scalar) * static_cast<std::size_t>(out.size()));
@@ -452,6 +510,7 @@ struct Hdf5Reader::Impl {
       Hid mspace(H5Screate_simple(2, count, nullptr), H5Sclose);
       if (H5Dread(ds.get(), native_type<Scalar>(), mspace.get(), fspace.get(), H5P_DEFAULT, buf.data()) < 0)
         throw IoError(where(name) + ": cannot read, the file is truncated or corrupt (" + hdf5_error_text() + ")");
+      check_finite(name, buf.data(), static_cast<std::int64_t>(buf.size()), cols, static_cast<std::int64_t>(r0));
       const Eigen::Index br = static_cast<Eigen::Index>(nr), row0 = static_cast<Eigen::Index>(r0);
       for (Eigen::Index c0 = 0; c0 < cols; c0 += kTile) {
         const Eigen::Index nc = std::min(kTile, cols - c0);
@@ -467,8 +526,10 @@ struct Hdf5Reader::Impl {
     check_type(name, ds.get(), expected);
     const auto d = dims(ds.get());
     if (d.size() != 1) throw IoError(expected_got("dataset " + name + " in " + path, "a 1-D dataset", shape_text(d)));
+    check_declared_size(name, ds.get(), d, sizeof(typename Vec::Scalar));
     Vec v(d[0]);
     if (v.size() > 0) read_all(name, ds.get(), native_type<typename Vec::Scalar>(), v.data());
+    check_finite(name, v.data(), static_cast<std::int64_t>(v.size()), 0, 0);
     return v;
   }
 
@@ -579,8 +640,10 @@ Eigen::SparseMatrix<double> Hdf5Reader::read_sparse(const std::string& name) con
       throw IoError(expected_got("dataset " + name + "/data in " + path, "float64 or float32", type_text(type.get())));
     const auto d = impl_->dims(ds.get());
     if (d.size() != 1) throw IoError(impl_->where(name) + ": data must be 1-D, got shape " + shape_text(d));
+    impl_->check_declared_size(name + "/data", ds.get(), d, H5Tget_size(type.get()));
     data.resize(d[0]);
     if (data.size()) impl_->read_all(name + "/data", ds.get(), H5T_NATIVE_DOUBLE, data.data());
+    impl_->check_finite(name + "/data", data.data(), static_cast<std::int64_t>(data.size()), 0, 0);
   }
   using VecL = Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>;
   const VecL indices = impl_->read_1d<VecL>(name + "/indices", "integer");
@@ -588,6 +651,8 @@ Eigen::SparseMatrix<double> Hdf5Reader::read_sparse(const std::string& name) con
   const std::int64_t rows = shape[0], cols = shape[1], nnz = data.size();
   const auto bad = [&](const std::string& what) { throw IoError(impl_->where(name) + ": invalid CSC matrix: " + what); };
   if (rows < 0 || cols < 0) bad("negative shape " + shape_attr);
+  constexpr std::int64_t kMaxIndex = std::numeric_limits<int>::max();
+  if (rows > kMaxIndex || cols >= kMaxIndex) bad("shape " + shape_attr + " beyond the int index range of a sparse matrix");
   if (indices.size() != nnz) bad("indices has " + std::to_string(indices.size()) + " entries, data " + std::to_string(nnz));
   if (indptr.size() != cols + 1) bad("indptr has " + std::to_string(indptr.size()) + " entries, expected columns + 1 = " + std::to_string(cols + 1));
   if (indptr[0] != 0 || indptr[cols] != nnz) bad("indptr must start at 0 and end at nnz");

@@ -152,6 +152,8 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
 std::string summary_text(const sim::ValidationResult& r, const Json& run) {
   std::ostringstream os;
   os << "srtc validation summary\n";
+  if (const Json* foreign = run.find("foreign_inputs"); foreign && foreign->size() > 0)
+    os << "WARNING: inputs of another configuration were used (--force-foreign): " << foreign->dump(0) << "\n";
   if (run.kind() == Json::Kind::kObject && run.size() > 0) os << "run: " << run.dump(0) << "\n";
   // The gate this sheet applied (0 = that check disabled), so a PASSED sheet says against what.
   const sim::ThresholdOptions& t = r.thresholds;

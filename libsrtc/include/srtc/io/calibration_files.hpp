@@ -72,9 +72,9 @@ struct Config;
 /// Hash of the configuration sections a calibration depends on (pupil, wfs, vdm, m4,
 /// reconstruction, basis, calibration, fitting, atmosphere): the provenance config_hash of a
 /// calibration directory and of its CMs. Changing the name, the M4 mis-registration, the
-/// validation options or the per-CM fitting choices (misregistration_mode,
-/// projector_drop_tolerance, petal_correction) does not invalidate a calibration; changing
-/// anything else does.
+/// validation options, the atmosphere's random seed or the per-CM fitting choices
+/// (misregistration_mode, projector_drop_tolerance, petal_correction) does not invalidate a
+/// calibration; changing anything else does.
 std::string calibration_hash(const Config& config);
 
 /// Name of the HDF5 file inside a calibration directory.
@@ -120,7 +120,14 @@ std::string float32_data_hash(const Eigen::MatrixXf& m);
 /// Reads a CM written by write_cm (data and every provenance field). cm.config_hash is the
 /// calibration hash (calibration_hash / CALHASH; CFGHASH / config_hash in files written before they
 /// were separated).
+/// Every number is checked: the CM finite and, when modal, of n_modes rows; the angles, shifts and
+/// magnifications finite (magnifications > 0), alpha >= 0 (IoError naming the file and the field).
 cm::CommandMatrix read_cm(const std::string& path);
+/// The valid-subaperture mask, reference signals, signal type and petal count stored in a CM
+/// file (HDF5 datasets / FITS extensions VALIDSUB, REFSIG; keywords SIGTYPE, NPETALS), checked
+/// against cm (read_cm of the same file): a 0/1 square mask with n_signals / 2 (or / 4) valid
+/// subapertures, n_signals reference values. Absent items stay empty (files of old srtc versions).
+CmFileContents read_cm_contents(const std::string& path, const cm::CommandMatrix& cm);
 /// The angle table of a table calibration from what read_calibration returned (the entries are
 /// read on demand by read_table_entry). Throws IoError naming DIR when it holds no table.
 cm::AngleTable angle_table(const std::string& dir, const cm::Calibration& calibration, const CalibrationExtras& extras);
