@@ -107,6 +107,15 @@ TEST(CliCm, RefusesAMismatchedCalibrationAndReportsMissingFiles) {
             3);
   EXPECT_NE(t.output().find("configuration hash"), std::string::npos) << t.output();
   EXPECT_FALSE(fs::exists(t.dir / "x.fits"));
+  // --force-foreign: written, and the CM's provenance says which calibration it was made from;
+  // srtc validate then refuses that CM for either configuration unless forced too.
+  const fs::path forced = t.dir / "forced.h5";
+  ASSERT_EQ(t.run("cm " + other.string() + " --calibration " + t.cal.string() + " --rotation-deg 0 --force-foreign --out " +
+                  forced.string()),
+            0)
+      << t.output();
+  EXPECT_NE(t.output().find("warning: --force-foreign"), std::string::npos) << t.output();
+  EXPECT_TRUE(srtc::io::Hdf5Reader(forced.string()).has_attribute("/", "option.foreign_calibration"));
   EXPECT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + (t.dir / "nowhere").string() +
                   " --rotation-deg 0 --out " + (t.dir / "y.fits").string()),
             5);
