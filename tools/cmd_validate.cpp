@@ -101,7 +101,12 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
     io::Hdf5Reader r(cm_path);
     if (r.has("m2c")) cm.m2c = r.read_matrix_f32("m2c");
   } else if (fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path))) {
-    cm.m2c = io::read_fits_image(io::m2c_fits_path(cm_path)).data.cast<float>();
+    const std::string m2c_path = io::m2c_fits_path(cm_path);
+    cm.m2c = io::read_fits_image(m2c_path).data.cast<float>();
+    // The CM names its m2c by the hash of its data (M2CHASH): another CM's m2c is refused.
+    if (!contents.m2c_hash.empty() && io::float32_data_hash(cm.m2c) != contents.m2c_hash)
+      throw IoError(expected_got(m2c_path, "the m2c of " + cm_path + " (M2CHASH " + contents.m2c_hash + ")",
+                                 "data hash " + io::float32_data_hash(cm.m2c), "the m2c file belongs to another CM"));
   }
   if (cm.m2c.size() == 0)
     find_dataset(cm_path, calibration_dir, "m2c", [&](const io::Hdf5Reader& r) {

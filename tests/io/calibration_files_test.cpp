@@ -564,6 +564,10 @@ TEST(CalibrationFiles, ReadCmContentsGivesTheFilesOwnMaskAndReference) {
     EXPECT_EQ(*back.valid_subapertures, mask) << name;
     ASSERT_TRUE(back.reference) << name;
     EXPECT_EQ(*back.reference, *contents.reference) << name;
+    if (std::string(name) == "cm.fits") {
+      EXPECT_EQ(back.m2c_hash, float32_data_hash(c.m2c.cast<float>()));
+      EXPECT_EQ(back.m2c_file, "cm_m2c.fits");
+    }
     // The mask of another sensor (another count) does not fit this CM.
     cm::CommandMatrix other = m;
     other.data = Eigen::MatrixXf::Zero(m.data.rows(), 38);

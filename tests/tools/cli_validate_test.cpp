@@ -229,6 +229,22 @@ TEST(CliValidate, ACmOfAnotherSystemIsRejected) {
   EXPECT_NE(rc, kExitValidationFailed);
 }
 
+// A FITS CM names its m2c by the hash of its data: the m2c of another CM beside it is refused.
+TEST(CliValidate, AFitsCmWithAnotherCmsM2cIsRefused) {
+  const Tiny& t = tiny();
+  const fs::path cfg = t.dir / "m2c.yaml";
+  std::ofstream(cfg) << config_text(0.01);
+  const srtc::cm::CommandMatrix cm = srtc::io::read_cm(t.cm);
+  const Eigen::MatrixXd m2c = srtc::io::Hdf5Reader(t.cm).read_matrix_f32("m2c").cast<double>();
+  const std::string fits = (t.dir / "swap.fits").string();
+  srtc::io::write_cm(fits, cm, m2c, srtc::io::make_provenance("test"));
+  EXPECT_EQ(run("validate " + cfg.string() + " --cm " + fits + " --out " + (t.dir / "swap").string() + " --frames 20"), 0)
+      << read(t.dir / "out.txt");
+  srtc::io::write_fits_image(srtc::io::m2c_fits_path(fits), Eigen::MatrixXf((1.01 * m2c).cast<float>()));
+  EXPECT_EQ(run("validate " + cfg.string() + " --cm " + fits + " --out " + (t.dir / "swap").string() + " --frames 20"), 5);
+  EXPECT_NE(read(t.dir / "out.txt").find("belongs to another CM"), std::string::npos) << read(t.dir / "out.txt");
+}
+
 // Provenance (issue 11, failure 2): a CM of another configuration with the same shape (another
 // alpha, another M4 coupling) validated and PASSED with exit 0. It is refused (exit 3, both
 // hashes named) unless --force-foreign, and then the sheet says so.

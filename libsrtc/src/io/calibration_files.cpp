@@ -667,10 +667,13 @@ CmFileContents read_cm_contents(const std::string& path, const cm::CommandMatrix
     if (r.has_attribute("/", "signal")) c.signal = r.string_attribute("/", "signal");
     if (r.has_attribute("/", "n_petals")) c.n_petals = static_cast<int>(r.int_attribute("/", "n_petals"));
   } else if (ext == ".fits") {
-    const FitsImage img = read_fits_image(path);
-    if (img.header.has("SIGTYPE")) c.signal = img.header.get_string("SIGTYPE");
-    if (img.header.has("NPETALS")) c.n_petals = static_cast<int>(img.header.get_int("NPETALS"));
-    for (const FitsHduInfo& hdu : list_fits_hdus(path)) {
+    const std::vector<FitsHduInfo> hdus = list_fits_hdus(path);  // headers only
+    const FitsHeader& h = hdus.at(0).header;
+    if (h.has("SIGTYPE")) c.signal = h.get_string("SIGTYPE");
+    if (h.has("NPETALS")) c.n_petals = static_cast<int>(h.get_int("NPETALS"));
+    if (h.has("M2CFILE")) c.m2c_file = h.get_string("M2CFILE");
+    if (h.has("M2CHASH")) c.m2c_hash = h.get_string("M2CHASH");
+    for (const FitsHduInfo& hdu : hdus) {
       if (hdu.extname == "VALIDSUB") c.valid_subapertures = read_fits_extension(path, "VALIDSUB").data;
       if (hdu.extname == "REFSIG") {
         const Eigen::MatrixXd r = read_fits_extension(path, "REFSIG").data;

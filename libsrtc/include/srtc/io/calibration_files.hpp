@@ -104,6 +104,9 @@ struct CmFileContents {
   std::string signal = "slopes";            ///< wfs.signal: "slopes" or "full_frame".
   std::string normalisation = "mean_flux";  ///< wfs.normalisation: "mean_flux" or "incident_flux".
   int n_petals = 6;                         ///< Petal pistons at the head of the modal basis.
+  /// FITS CMs (read_cm_contents): the m2c file named by M2CFILE and the float32_data_hash of its
+  /// data (M2CHASH); empty otherwise. write_cm computes both itself.
+  std::string m2c_file, m2c_hash;
 };
 
 /// Writes a CM by the extension of path (".fits" or ".h5"; IoError otherwise). m2c (n_act x
