@@ -547,6 +547,42 @@ TEST(CalibrationFiles, ReadCmRefusesNonFiniteOrOutOfRangeFields) {
   EXPECT_THROW(read_cm((dir.path / "cm.fits").string()), IoError);
 }
 
+// A CM of NaNs used to be validated (petal piston "0 nm"): one NaN written into a good file's s2m
+// (with the raw HDF5 API, which also updates the Fletcher-32 checksum) makes the file refused.
+TEST(CalibrationFiles, ReadCmRefusesACmWithANaN) {
+  const cm::Calibration c = small_calibration();
+  TempDir dir;
+  const std::string path = (dir.path / "cm.h5").string();
+  write_cm(path, small_cm(c), c.m2c, make_provenance(c.config_hash));
+  ASSERT_NO_THROW(read_cm(path));
+  {
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    const hid_t ds = H5Dopen2(f, "s2m", H5P_DEFAULT);
+    const hid_t space = H5Dget_space(ds);
+    const hsize_t start[2] = {2, 5}, count[2] = {1, 1};
+    H5Sselect_hyperslab(space, H5S_SELECT_SET, start, nullptr, count, nullptr);
+    const hid_t mem = H5Screate_simple(2, count, nullptr);
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    ASSERT_GE(H5Dwrite(ds, H5T_NATIVE_FLOAT, mem, space, H5P_DEFAULT, &nan), 0);
+    H5Sclose(mem);
+    H5Sclose(space);
+    H5Dclose(ds);
+    H5Fclose(f);
+  }
+  try {
+    read_cm(path);
+    ADD_FAILURE() << "a CM with a NaN was read";
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("(2, 5)"), std::string::npos) << e.what();
+  }
+  // And srtc never writes one.
+  cm::CommandMatrix bad = small_cm(c);
+  bad.data(0, 0) = std::numeric_limits<float>::infinity();
+  EXPECT_THROW(write_cm((dir.path / "bad.fits").string(), bad, c.m2c, make_provenance(c.config_hash)), NumericalError);
+  EXPECT_FALSE(fs::exists(dir.path / "bad.fits"));
+}
+
 TEST(CalibrationFiles, ReadCmContentsGivesTheFilesOwnMaskAndReference) {
   const cm::Calibration c = small_calibration();
   TempDir dir;
