@@ -1,9 +1,11 @@
 // `srtc analyze --phase CUBE.fits --pupil PUPIL.fits --pixel-scale-m P [--unit nm] [--wavelength-m L]
-//  [--psf-size N] [--loop-hz F] [--n-zernike J] [--json-out OUT.json]`: AOSAT's metrics (PSF, PHS, TVC,
+//  [--psf-size N] [--loop-hz F] [--n-zernike J] [--json-out OUT.json] [--plots DIR]`: AOSAT's metrics (PSF, PHS, TVC,
 // FRG, ZRN; libsrtc/doc/metrics.md) on residual wavefronts a user already has. The cube holds
 // the frames along NAXIS3 (NAXIS1 = x, NAXIS2 = y), the pupil is a 2-D mask or transmission map
 // of the same size. Frames are streamed into metrics::MetricsAccumulator.
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -14,6 +16,7 @@
 #include "srtc/core/units.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
+#include "srtc/io/summary.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 
 namespace {
@@ -25,7 +28,24 @@ struct AnalyzeArgs {
   int psf_size = 512;
   double loop_hz = 1000.0;       ///< Frame rate of the cube (time axis of the report).
   int n_zernike = 21;
+  std::string plots_dir;          ///< Folder of the plots (empty: none).
+  double diameter_m = 0.0;        ///< D of lambda/D [m]; 0 = the pupil's outer diameter.
+  double control_radius_lambda_d = 0.0;  ///< Marked on the TVC plot [lambda/D]; 0 = not marked.
 };
+
+/// Outer diameter of a pupil map: twice the distance of the farthest transmitting pixel centre
+/// from the grid centre, plus one pixel [m].
+double outer_diameter_m(const Eigen::MatrixXd& pupil, double pixel_m) {
+  const int n = static_cast<int>(pupil.rows());
+  double r2 = 0.0;
+  for (int ix = 0; ix < n; ++ix)
+    for (int iy = 0; iy < n; ++iy)
+      if (pupil(iy, ix) > 0) {
+        const double x = ix - 0.5 * (n - 1), y = iy - 0.5 * (n - 1);
+        r2 = std::max(r2, x * x + y * y);
+      }
+  return (2.0 * std::sqrt(r2) + 1.0) * pixel_m;
+}
 
 /// Metres per unit of the cube; "rad" is phase at the analysis wavelength.
 double metres_per_unit(const std::string& unit, double wavelength_m) {
@@ -116,6 +136,20 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
     std::ofstream out(a.json_path);
     if (!(out << text)) throw IoError("--json-out " + a.json_path + ": cannot write");
   }
+  if (!a.plots_dir.empty()) {
+    sim::ValidationResult r;
+    r.metrics = s;
+    r.n_frames = static_cast<int>(s.n_frames);
+    r.science_wavelength_m = a.wavelength_m;
+    r.frame_period_s = 1.0 / a.loop_hz;
+    r.pupil_pixel_m = a.pixel_scale_m;
+    r.pupil = pupil.data.array();
+    r.lambda_over_d_diameter_m = a.diameter_m > 0 ? a.diameter_m : outer_diameter_m(pupil.data, a.pixel_scale_m);
+    r.control_radius_lambda_d = a.control_radius_lambda_d;
+    const auto files = io::write_analysis_plots(
+        a.plots_dir, r, "srtc analyze of " + std::filesystem::path(a.phase_path).filename().string());
+    if (!global.json) std::cout << "plots: " << files.size() << " files in " << a.plots_dir << "\n";
+  }
   if (global.json) {
     std::cout << text;
   } else {
@@ -141,6 +175,14 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   cmd->add_option("--n-zernike", args->n_zernike, "Zernike coefficients (Noll j = 1..J)")->check(CLI::NonNegativeNumber);
   // Not --json: that is the global flag (JSON on stdout), which works here as everywhere.
   cmd->add_option("--json-out", args->json_path, "Also write the metrics as JSON to this file");
+  cmd->add_option("--plots", args->plots_dir,
+                  "Also write the plots of the validation sheet (PSF, residual maps, TVC, Zernike, fragments, sheet.png/pdf) "
+                  "into this folder");
+  cmd->add_option("--diameter-m", args->diameter_m, "D of lambda/D for the plots [m] (0 = the pupil's outer diameter)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--control-radius-lambda-d", args->control_radius_lambda_d,
+                  "Control radius marked on the TVC plot [lambda/D] (0 = not marked)")
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_analyze(*args, global); }); });
 });
 

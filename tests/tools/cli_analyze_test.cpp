@@ -120,6 +120,19 @@ TEST(CliAnalyze, KnownTiltAndPiston) {
   ASSERT_EQ(std::system(global.c_str()), 0);
   EXPECT_EQ(read_text(stdout_path), read_text(dir / "out2.json"));
   EXPECT_NO_THROW(srtc::testing::parse_json(read_text(stdout_path))) << read_text(stdout_path);
+  // --plots: the plots of the validation sheet that need no time series, no verdict.
+  const fs::path plots = dir / "plots";
+  const std::string with_plots = std::string(SRTC_CLI) + " analyze --phase " + (dir / "cube.fits").string() +
+                                 " --pupil " + (dir / "pupil.fits").string() +
+                                 " --pixel-scale-m 0.5 --psf-size 64 --control-radius-lambda-d 8 --plots " +
+                                 plots.string() + " > " + (dir / "log3.txt").string() + " 2>&1";
+  ASSERT_EQ(std::system(with_plots.c_str()), 0) << read_text(dir / "log3.txt");
+  for (const char* f : {"psf.png", "residual_map.png", "residual_mean_map.png", "tvc.png", "zernike.png", "fragments.png",
+                        "sheet.png", "sheet.pdf"}) {
+    ASSERT_TRUE(fs::exists(plots / f)) << f;
+    EXPECT_GT(fs::file_size(plots / f), 1000u) << f;
+  }
+  EXPECT_FALSE(fs::exists(plots / "strehl.png")) << "no time series in analyze";
   // A bad unit is a usage error.
   const std::string bad = std::string(SRTC_CLI) + " analyze --phase " + (dir / "cube.fits").string() + " --pupil " +
                           (dir / "pupil.fits").string() + " --pixel-scale-m 0.5 --unit furlong > /dev/null 2>&1";

@@ -28,6 +28,16 @@ Json vec(const Eigen::VectorXd& v) {
   return a;
 }
 
+/// Why the two tip-tilt jitters of the sheet differ (metrics.md, "Tip-tilt jitter").
+constexpr const char* kTipTiltNote =
+    "tip-tilt: tt_*_wf is the least-squares plane (Z-tilt) of the residual over the whole pupil, the\n"
+    "  quantity validation.thresholds.max_tt_jitter_mas gates; tt_*_psf is the centroid of the\n"
+    "  short-exposure PSF, i.e. the mean phase gradient inside the pupil fragments (G-tilt). Petal\n"
+    "  pistons and steps at the spiders have no gradient inside a fragment, so they do not move the\n"
+    "  centroid, but they project onto the plane fit; high-order residual near the pupil edge weighs\n"
+    "  more in the plane fit too. tt_*_wf > tt_*_psf is therefore expected when petal/edge residuals\n"
+    "  dominate the low orders (e.g. 2.80 vs 1.08 mas on metis-lite); compare the petal plots.\n";
+
 std::string line(const std::string& key, double value, int precision = 5) {
   std::ostringstream os;
   os.precision(precision);
@@ -95,6 +105,8 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   j.set("science_wavelength_m", r.science_wavelength_m);
   j.set("rotation_deg", r.rotation_deg);
   j.set("frames_per_second", r.frames_per_second);
+  j.set("frame_period_s", r.frame_period_s).set("pupil_pixel_m", r.pupil_pixel_m);
+  j.set("lambda_over_d_diameter_m", r.lambda_over_d_diameter_m).set("control_radius_lambda_d", r.control_radius_lambda_d);
   j.set("strehl_peak", r.metrics.strehl_peak);
   j.set("strehl_wavefront", r.metrics.strehl_wavefront);
   j.set("tt_jitter_psf_mas", r.metrics.tt_jitter_psf_mas);
@@ -104,13 +116,17 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   j.set("wavefront_rms_nm", r.metrics.wavefront_rms_nm);
   j.set("open_loop_rms_nm", r.open_loop_rms_nm);
   j.set("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm());
+  // Fragments in sheet order (by petal label, as petals.fits and time_series.petal_piston_nm);
+  // "fragment" is the metrics' own 1-based raster-order number (AOSAT's).
   Json frg = Json::array();
-  for (const auto& f : r.metrics.fragments) {
+  for (const auto& sf : sheet_fragments(r)) {
+    const auto& f = r.metrics.fragments[static_cast<std::size_t>(sf.index)];
     Json o = Json::object();
+    o.set("name", sf.name).set("petal", sf.petal).set("fragment", sf.index + 1);
     o.set("piston_mean_nm", f.piston_mean_nm).set("piston_rms_nm", f.piston_rms_nm);
     o.set("tip_mean_mas", f.tip_mean_mas).set("tip_rms_mas", f.tip_rms_mas);
     o.set("tilt_mean_mas", f.tilt_mean_mas).set("tilt_rms_mas", f.tilt_rms_mas);
-    o.set("n_pixels", f.n_pixels);
+    o.set("n_pixels", f.n_pixels).set("centroid_x_m", f.centroid_x_m).set("centroid_y_m", f.centroid_y_m);
     frg.push(o);
   }
   j.set("fragments", frg);
@@ -175,19 +191,22 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
      << line("wavefront_rms_nm", r.metrics.wavefront_rms_nm) << line("open_loop_rms_nm", r.open_loop_rms_nm)
      << line("tt_jitter_psf_mas", r.metrics.tt_jitter_psf_mas) << line("tt_q90_psf_mas", r.metrics.tt_q90_psf_mas)
      << line("tt_jitter_wf_mas", r.metrics.tt_jitter_wf_mas) << line("tt_q90_wf_mas", r.metrics.tt_q90_wf_mas)
-     << line("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm()) << "\n";
-  for (std::size_t i = 0; i < r.metrics.fragments.size(); ++i) {
-    const auto& f = r.metrics.fragments[i];
+     << line("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm()) << "\n"
+     << kTipTiltNote << "\n";
+  if (!r.metrics.fragments.empty())
+    os << "fragments by petal (petals.fits labels; fragment = AOSAT's raster-order number)\n";
+  for (const auto& sf : sheet_fragments(r)) {
+    const auto& f = r.metrics.fragments[static_cast<std::size_t>(sf.index)];
     std::ostringstream k;
-    k << "fragment " << i + 1 << " piston mean/rms nm";
+    k << sf.name << " piston mean/rms nm";
     os << k.str();
     for (std::size_t c = k.str().size(); c < 34; ++c) os << ' ';
     os << f.piston_mean_nm << " / " << f.piston_rms_nm << "  (tip rms " << f.tip_rms_mas << " mas, tilt rms "
-       << f.tilt_rms_mas << " mas, " << f.n_pixels << " px)\n";
+       << f.tilt_rms_mas << " mas, " << f.n_pixels << " px, fragment " << sf.index + 1 << ")\n";
   }
   if (!r.metrics.zernike_rms_nm.empty()) {
     os << "zernike rms nm (Noll 1..)         ";
-    for (std::size_t i = 0; i < std::min<std::size_t>(r.metrics.zernike_rms_nm.size(), 11); ++i) os << r.metrics.zernike_rms_nm[i] << " ";
+    for (double z : r.metrics.zernike_rms_nm) os << z << " ";
     os << "\n";
   }
   if (!r.metrics.tvc.separation_arcsec.empty()) {
@@ -249,8 +268,29 @@ std::vector<std::string> write_summary(const std::string& dir, const sim::Valida
     write_fits_table((d / "actuators.fits").string(), "ACTUATORS", columns, h);
     written.push_back((d / "actuators.fits").string());
   }
-  for (auto& p : write_summary_plots(dir, r)) written.push_back(std::move(p));
+  if (r.petal_labels.size() > 0) {
+    // The petal labels of the simulated pupil: the numbering of the fragments and petals on the sheet.
+    FitsHeader h = provenance_header(make_provenance(string_field(run, "config_hash"),
+                                                     {{"config", string_field(run, "config")},
+                                                      {"cm", string_field(run, "cm")}}));
+    h.set("BUNIT", std::string(""), "petal label: 0 outside the pupil, 1..n as on the sheet");
+    if (r.pupil_pixel_m > 0) h.set("PIXSIZE", r.pupil_pixel_m, "pixel size [m in the pupil]");
+    h.set("ROTDEG", r.rotation_deg, "[deg] simulated pupil angle");
+    write_fits_image((d / "petals.fits").string(), Eigen::MatrixXd(r.petal_labels.cast<double>().matrix()), h);
+    written.push_back((d / "petals.fits").string());
+  }
+  std::string title = "srtc validation";
+  if (!string_field(run, "config").empty()) title += " of " + std::filesystem::path(string_field(run, "config")).filename().string();
+  if (!string_field(run, "cm").empty()) title += ", CM " + std::filesystem::path(string_field(run, "cm")).filename().string();
+  title += r.passed ? ": PASSED" : ": FAILED";
+  for (auto& p : write_summary_plots(dir, r, title)) written.push_back(std::move(p));
   return written;
+}
+
+std::vector<std::string> write_analysis_plots(const std::string& dir, const sim::ValidationResult& r,
+                                              const std::string& title) {
+  create_directories(dir);
+  return write_summary_plots(dir, r, title, false);
 }
 
 }  // namespace srtc::io

@@ -1,169 +1,363 @@
-// PNG plots of the validation summary sheet, drawn with PLplot's pngcairo driver.
+// Plots of the validation summary sheet (io/plot.hpp: PLplot's cairo devices, atomic writes).
 #include "io/summary_plots.hpp"
-
-#include <plplot/plplot.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
+
+#include "srtc/core/units.hpp"
+#include "srtc/io/plot.hpp"
 
 namespace srtc::io {
 namespace {
 
-/// Page size of every plot [pixels].
-constexpr int kWidthPx = 900, kHeightPx = 650;
-/// Dynamic range of the log-scale PSF image (decades below the peak).
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+/// Dynamic range of the log-scale PSF image (decades below its peak).
 constexpr double kPsfDecades = 6.0;
-/// Floor of log-scale curves (values <= 0 are drawn at this).
-constexpr double kLogFloor = 1e-12;
+/// Half width of the PSF image in control radii (the whole array when the radius is unknown).
+constexpr double kPsfHalfWidthControlRadii = 1.5;
 
-struct Series {
-  std::vector<double> y;
-  int colour = 2;  // cmap0 index
-  std::string label;
-};
-
-void begin(const std::string& path) {
-  plsdev("pngcairo");
-  plsfnam(path.c_str());
-  plspage(0, 0, kWidthPx, kHeightPx, 0, 0);
-  plscolbg(255, 255, 255);
-  plscol0(1, 0, 0, 0);       // axes, labels: black
-  plscol0(2, 31, 119, 180);  // blue
-  plscol0(3, 214, 39, 40);   // red
-  plscol0(4, 44, 160, 44);   // green
-  plscol0(5, 255, 127, 14);  // orange
-  plscol0(6, 148, 103, 189); // purple
-  plscol0(7, 140, 86, 75);   // brown
-  plscol0(8, 127, 127, 127); // grey
-  plinit();
-  plcol0(1);
+std::string num(double v, int precision = 3) {
+  std::ostringstream os;
+  os.precision(precision);
+  os << v;
+  return os.str();
 }
 
-void line_plot(const std::string& path, const std::string& title, const std::string& xlabel, const std::string& ylabel,
-               const std::vector<double>& x, const std::vector<Series>& series, bool log_y) {
-  if (x.empty() || series.empty()) return;
-  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  auto tr = [&](double v) { return log_y ? std::log10(std::max(v, kLogFloor)) : v; };
-  for (const auto& s : series)
-    for (double v : s.y)
-      if (std::isfinite(v)) lo = std::min(lo, tr(v)), hi = std::max(hi, tr(v));
-  if (!std::isfinite(lo)) return;
-  if (hi - lo < 1e-12 * std::max(1.0, std::abs(hi))) lo -= 0.5, hi += 0.5;
-  const double pad = 0.05 * (hi - lo);
-  begin(path);
-  plenv(x.front(), x.back() > x.front() ? x.back() : x.front() + 1, lo - pad, hi + pad, 0, log_y ? 20 : 0);
-  pllab(xlabel.c_str(), ylabel.c_str(), title.c_str());
-  double ly = hi + pad;
-  for (const auto& s : series) {
-    std::vector<double> xx, yy;
-    for (std::size_t i = 0; i < std::min(x.size(), s.y.size()); ++i)
-      if (std::isfinite(s.y[i])) xx.push_back(x[i]), yy.push_back(tr(s.y[i]));
-    plcol0(s.colour);
-    if (!xx.empty()) plline(static_cast<PLINT>(xx.size()), xx.data(), yy.data());
-    if (!s.label.empty()) {
-      ly -= 0.06 * (hi - lo + 2 * pad);
-      plptex(x.front() + 0.02 * (x.back() - x.front()), ly, 1, 0, 0, s.label.c_str());
-    }
+/// lambda/D [mas] of the science wavelength, 0 when D is unknown.
+double lambda_over_d_mas(const sim::ValidationResult& r) {
+  return r.lambda_over_d_diameter_m > 0 ? r.science_wavelength_m / r.lambda_over_d_diameter_m * units::kRadToMas : 0.0;
+}
+
+/// Time axis of the per-frame series [s] from the first measured frame (frame numbers when the
+/// frame period is unknown); the label says which.
+std::vector<double> time_axis(const sim::ValidationResult& r, std::size_t n, std::string& label) {
+  std::vector<double> t(n);
+  const bool seconds = r.frame_period_s > 0;
+  for (std::size_t i = 0; i < n; ++i)
+    t[i] = seconds ? (r.warmup_frames + static_cast<double>(i)) * r.frame_period_s : r.warmup_frames + static_cast<double>(i);
+  label = seconds ? "time since the loop started [s]" : "frame";
+  return t;
+}
+
+std::optional<MapPanel> psf_panel(const sim::ValidationResult& r) {
+  const Eigen::ArrayXXd& psf = r.metrics.long_exposure_psf;
+  if (psf.size() == 0 || r.metrics.psf_pixel_mas <= 0) return std::nullopt;
+  const int n = static_cast<int>(psf.cols()), c = n / 2;  // zero frequency at (n/2, n/2)
+  int half = c;
+  const double lod = lambda_over_d_mas(r);
+  if (lod > 0 && r.control_radius_lambda_d > 0)
+    half = std::min(c, static_cast<int>(std::ceil(kPsfHalfWidthControlRadii * r.control_radius_lambda_d * lod /
+                                                  r.metrics.psf_pixel_mas)));
+  const int side = std::min(2 * half + 1, n - (c - half));
+  MapPanel p;
+  p.map = psf.block(c - half, c - half, side, side);
+  const double top = std::log10(std::max(p.map.maxCoeff(), 1e-300));
+  p.log_scale = true;
+  p.z_min = top - kPsfDecades;
+  p.z_max = top;
+  const double px = r.metrics.psf_pixel_mas;
+  p.x_min = p.y_min = (-half - 0.5) * px;
+  p.x_max = p.y_max = (side - half - 0.5) * px;
+  p.title = "Long-exposure PSF at " + num(r.science_wavelength_m * 1e6) + " #gmm (peak = Strehl " +
+            num(r.metrics.strehl_peak) + ")";
+  p.xlabel = "x [mas]";
+  p.ylabel = "y [mas]";
+  p.colour_label = "I / I#dperfect peak#u";
+  return p;
+}
+
+/// A pupil map [nm] with axes in metres (pixel edges), 0 outside the pupil.
+MapPanel pupil_map_panel(const sim::ValidationResult& r, const Eigen::ArrayXXd& map_nm, bool symmetric) {
+  MapPanel p;
+  p.map = map_nm;
+  const int n = static_cast<int>(map_nm.cols());
+  if (r.pupil_pixel_m > 0) {
+    p.x_min = p.y_min = -0.5 * n * r.pupil_pixel_m;
+    p.x_max = p.y_max = 0.5 * n * r.pupil_pixel_m;
+    p.xlabel = "x [m]";
+    p.ylabel = "y [m]";
   }
-  plend();
-}
-
-void image_plot(const std::string& path, const std::string& title, const std::string& xlabel, const std::string& ylabel,
-                const Eigen::ArrayXXd& img, double half_x, double half_y, double zmin, double zmax) {
-  if (img.size() == 0) return;
-  const int ny = static_cast<int>(img.rows()), nx = static_cast<int>(img.cols());
-  std::vector<PLFLT> storage(static_cast<std::size_t>(nx) * ny);
-  std::vector<PLFLT*> rows(nx);
-  for (int ix = 0; ix < nx; ++ix) {
-    rows[ix] = storage.data() + static_cast<std::size_t>(ix) * ny;
-    for (int iy = 0; iy < ny; ++iy) rows[ix][iy] = std::clamp(img(iy, ix), zmin, zmax);
+  p.colour_label = "nm";
+  if (symmetric) {
+    const double a = std::max(1e-3, map_nm.abs().maxCoeff());
+    p.z_min = -a, p.z_max = a;
+  } else {
+    p.z_min = 0.0;
   }
-  begin(path);
-  plenv(-half_x, half_x, -half_y, half_y, 1, 0);
-  pllab(xlabel.c_str(), ylabel.c_str(), title.c_str());
-  // cmap1: dark blue -> white -> yellow/red.
-  PLFLT pos[3] = {0.0, 0.5, 1.0}, red[3] = {0.0, 1.0, 0.9}, green[3] = {0.0, 1.0, 0.2}, blue[3] = {0.4, 1.0, 0.0};
-  plscmap1n(256);
-  plscmap1l(1, 3, pos, red, green, blue, nullptr);
-  plimage(rows.data(), nx, ny, -half_x, half_x, -half_y, half_y, zmin, zmax, -half_x, half_x, -half_y, half_y);
-  plcol0(1);
-  plbox("bcnst", 0, 0, "bcnstv", 0, 0);
-  plend();
+  return p;
 }
 
-std::vector<double> frames_axis(std::size_t n, int first) {
-  std::vector<double> x(n);
-  for (std::size_t i = 0; i < n; ++i) x[i] = first + static_cast<double>(i);
-  return x;
+std::optional<MapPanel> residual_rms_panel(const sim::ValidationResult& r) {
+  if (r.metrics.rms_residual_nm.size() == 0) return std::nullopt;
+  MapPanel p = pupil_map_panel(r, r.metrics.rms_residual_nm, false);
+  p.title = "Residual wavefront rms over time (piston removed), mean " + num(r.metrics.wavefront_rms_nm) + " nm";
+  return p;
+}
+
+std::optional<MapPanel> residual_mean_panel(const sim::ValidationResult& r) {
+  if (r.metrics.mean_residual_nm.size() == 0) return std::nullopt;
+  MapPanel p = pupil_map_panel(r, r.metrics.mean_residual_nm, true);
+  p.title = "Residual wavefront, mean over time (static part)";
+  return p;
+}
+
+std::optional<LinePanel> strehl_panel(const sim::ValidationResult& r) {
+  if (r.strehl_t.empty()) return std::nullopt;
+  LinePanel p;
+  std::string tl;
+  p.series = {{"per frame, exp(-#gs#u2#d)", time_axis(r, r.strehl_t.size(), tl), r.strehl_t}};
+  p.ref_lines.push_back({r.metrics.strehl_peak, "long-exposure strehl_peak " + num(r.metrics.strehl_peak)});
+  if (r.thresholds.min_strehl > 0)
+    p.ref_lines.push_back({r.thresholds.min_strehl, "gate min_strehl " + num(r.thresholds.min_strehl) + " (on strehl_peak)"});
+  p.title = "Strehl at " + num(r.science_wavelength_m * 1e6) + " #gmm";
+  p.xlabel = tl;
+  p.ylabel = "Strehl";
+  return p;
+}
+
+std::optional<LinePanel> tiptilt_panel(const sim::ValidationResult& r) {
+  if (r.tip_mas_t.empty()) return std::nullopt;
+  LinePanel p;
+  std::string tl;
+  const auto t = time_axis(r, r.tip_mas_t.size(), tl);
+  p.series = {{"tip (x)", t, r.tip_mas_t}, {"tilt (y)", t, r.tilt_mas_t}};
+  if (r.thresholds.max_tt_jitter_mas > 0) {
+    const std::string l = "#[0x00b1]gate max_tt_jitter_mas " + num(r.thresholds.max_tt_jitter_mas) + " (on the rms)";
+    p.ref_lines.push_back({r.thresholds.max_tt_jitter_mas, l});
+    p.ref_lines.push_back({-r.thresholds.max_tt_jitter_mas, l});
+  }
+  p.title = "Wavefront tip-tilt (plane fit), jitter " + num(r.metrics.tt_jitter_wf_mas) + " mas rms";
+  p.xlabel = tl;
+  p.ylabel = "angle [mas]";
+  return p;
+}
+
+std::optional<LinePanel> petal_panel(const sim::ValidationResult& r) {
+  if (r.petal_piston_nm_t.empty() || r.petal_piston_nm_t.front().empty()) return std::nullopt;
+  LinePanel p;
+  std::string tl;
+  const auto t = time_axis(r, r.petal_piston_nm_t.front().size(), tl);
+  for (std::size_t k = 0; k < r.petal_piston_nm_t.size(); ++k)
+    p.series.push_back({"petal " + std::to_string(k + 1), t, r.petal_piston_nm_t[k]});
+  if (r.thresholds.max_petal_piston_nm > 0) {
+    const std::string l = "#[0x00b1]gate max_petal_piston_nm " + num(r.thresholds.max_petal_piston_nm) + " (on the rms)";
+    p.ref_lines.push_back({r.thresholds.max_petal_piston_nm, l});
+    p.ref_lines.push_back({-r.thresholds.max_petal_piston_nm, l});
+  }
+  p.title = "Petal piston (petals.fits labels), worst rms " + num(r.max_petal_piston_rms_nm()) + " nm";
+  p.xlabel = tl;
+  p.ylabel = "piston [nm]";
+  return p;
+}
+
+std::optional<LinePanel> modal_panel(const sim::ValidationResult& r) {
+  if (r.modal_variance_nm2.size() == 0) return std::nullopt;
+  LinePanel p;
+  PlotSeries s{"", {}, {}};
+  for (Eigen::Index i = 0; i < r.modal_variance_nm2.size(); ++i) {
+    s.x.push_back(static_cast<double>(i + 1));
+    s.y.push_back(r.modal_variance_nm2[i]);
+  }
+  p.series = {s};
+  p.log_x = p.log_y = true;
+  p.title = "Residual variance per mode (modal basis of the CM)";
+  p.xlabel = "mode number (petals, tip/tilt, KL)";
+  p.ylabel = "variance [nm#u2#d]";
+  return p;
+}
+
+std::optional<LinePanel> tvc_panel(const sim::ValidationResult& r) {
+  const auto& tvc = r.metrics.tvc;
+  if (tvc.separation_arcsec.empty()) return std::nullopt;
+  const double lod_arcsec = lambda_over_d_mas(r) * 1e-3;
+  std::vector<double> x = tvc.separation_arcsec;
+  if (lod_arcsec > 0)
+    for (double& v : x) v /= lod_arcsec;
+  LinePanel p;
+  p.series = {{"5#gs TVC, no coronagraph (mean)", x, tvc.nocor_mean},
+              {"5#gs TVC, no coronagraph (max)", x, tvc.nocor_max},
+              {"5#gs TVC, ideal coronagraph (mean)", x, tvc.icor_mean},
+              {"raw PSF contrast", x, tvc.raw_contrast}};
+  if (lod_arcsec > 0 && r.control_radius_lambda_d > 0)
+    p.ref_lines.push_back({r.control_radius_lambda_d, "control radius " + num(r.control_radius_lambda_d) + " #gl/D", true});
+  p.log_y = true;
+  p.title = "Temporal variance contrast (AOSAT tvc)";
+  p.xlabel = lod_arcsec > 0 ? "separation [#gl/D]" : "separation [arcsec]";
+  p.ylabel = "contrast";
+  return p;
+}
+
+std::optional<LinePanel> zernike_panel(const sim::ValidationResult& r) {
+  const auto& rms = r.metrics.zernike_rms_nm;
+  const auto& mean = r.metrics.zernike_mean_nm;
+  if (rms.empty()) return std::nullopt;
+  std::vector<double> j(rms.size());
+  for (std::size_t i = 0; i < j.size(); ++i) j[i] = static_cast<double>(i + 1);
+  LinePanel p;
+  p.series = {{"rms over time", j, rms, true}, {"mean over time", j, mean, true}};
+  p.title = "Zernike residual (Noll j; 2 = tip x, 3 = tilt y, 4 = defocus)";
+  p.xlabel = "Noll index j";
+  p.ylabel = "coefficient [nm rms]";
+  return p;
+}
+
+/// Per-fragment piston (nm) or tip/tilt (mas) against the petal number.
+std::optional<LinePanel> fragment_panel(const sim::ValidationResult& r, bool piston) {
+  const auto frags = sheet_fragments(r);
+  if (frags.empty()) return std::nullopt;
+  const bool petals = frags.front().petal > 0;
+  std::vector<double> x;
+  PlotSeries a, b, c, d;
+  for (std::size_t k = 0; k < frags.size(); ++k) {
+    const auto& f = r.metrics.fragments[static_cast<std::size_t>(frags[k].index)];
+    x.push_back(petals ? frags[k].petal : frags[k].index + 1);
+    a.y.push_back(piston ? f.piston_rms_nm : f.tip_rms_mas);
+    b.y.push_back(piston ? f.piston_mean_nm : f.tilt_rms_mas);
+    c.y.push_back(f.tip_mean_mas);
+    d.y.push_back(f.tilt_mean_mas);
+  }
+  a.x = b.x = c.x = d.x = x;
+  a.markers = b.markers = c.markers = d.markers = true;
+  LinePanel p;
+  p.xlabel = petals ? "petal (petals.fits label)" : "fragment (raster order)";
+  if (piston) {
+    a.label = "piston rms over time";
+    b.label = "piston mean over time";
+    p.series = {a, b};
+    if (r.thresholds.max_petal_piston_nm > 0)
+      p.ref_lines.push_back({r.thresholds.max_petal_piston_nm,
+                             "gate max_petal_piston_nm " + num(r.thresholds.max_petal_piston_nm) + " (on the rms)"});
+    p.title = "Fragment piston";
+    p.ylabel = "piston [nm]";
+  } else {
+    a.label = "tip (x) rms";
+    b.label = "tilt (y) rms";
+    c.label = "tip (x) mean";
+    d.label = "tilt (y) mean";
+    p.series = {a, b, c, d};
+    p.title = "Fragment tip and tilt (plane fit per fragment)";
+    p.ylabel = "angle [mas]";
+  }
+  return p;
+}
+
+/// The KPPs, the thresholds and the CCS counters as text lines.
+TextPanel kpp_panel(const sim::ValidationResult& r, bool verdict) {
+  TextPanel p;
+  p.title = verdict ? std::string("Verdict: ") + (r.passed ? "PASSED" : "FAILED") : "KPPs (no thresholds applied)";
+  auto row = [](const std::string& key, const std::string& value) {
+    std::string s = key;
+    s.resize(std::max<std::size_t>(s.size() + 1, 30), ' ');
+    return s + value;
+  };
+  auto gate = [](double v) { return v > 0 ? num(v) : std::string("off"); };
+  const auto& t = r.thresholds;
+  const auto& m = r.metrics;
+  p.lines = {
+      row("science wavelength", num(r.science_wavelength_m * 1e6) + " um, pupil " + num(r.rotation_deg) + " deg"),
+      row("frames (after warm-up)", std::to_string(r.n_frames - r.warmup_frames) + " (" +
+                                        (r.frame_period_s > 0 ? num((r.n_frames - r.warmup_frames) * r.frame_period_s) + " s)"
+                                                              : std::string("? s)"))),
+      row("strehl_peak (long exp.)", num(m.strehl_peak) + "   gate >= " + gate(t.min_strehl)),
+      row("strehl_wavefront", num(m.strehl_wavefront)),
+      row("wavefront_rms_nm", num(m.wavefront_rms_nm) + "   gate <= " + gate(t.max_wavefront_rms_nm)),
+      row("open_loop_rms_nm", num(r.open_loop_rms_nm)),
+      row("tt_jitter_wf_mas (plane)", num(m.tt_jitter_wf_mas) + "   gate <= " + gate(t.max_tt_jitter_mas)),
+      row("tt_jitter_psf_mas (centroid)", num(m.tt_jitter_psf_mas) + "   (not gated)"),
+      row("max_petal_piston_rms_nm", num(r.max_petal_piston_rms_nm()) + "   gate <= " + gate(t.max_petal_piston_nm)),
+      row("warm-up residual/turbulence", num(r.warmup_max_residual_ratio) + "   gate <= " + gate(t.max_warmup_residual_ratio)),
+      "",
+      "CCS (after warm-up)",
+      row("frames / scaled / cut", std::to_string(r.ccs.frames) + " / " + std::to_string(r.ccs.scaled_frames) + " / " +
+                                       std::to_string(r.ccs.cut_frames)),
+      row("dropped / force-scaled", std::to_string(r.ccs.dropped_frames) + " / " + std::to_string(r.ccs.force_scaled_frames) +
+                                        "   gate <= " + (t.max_dropped_fraction < 0 ? std::string("off") : num(t.max_dropped_fraction)) +
+                                        " of frames"),
+      row("max modes cut", std::to_string(r.ccs.max_modes_cut)),
+      row("max force applied/requested", num(r.ccs.max_force_n) + " / " + num(r.ccs.max_requested_force_n) + " N"),
+      row("max gap / speed", num(r.ccs.max_gap_m * 1e6) + " um / " + num(r.ccs.max_speed_m_per_s) + " m/s"),
+  };
+  for (const auto& f : r.failures) p.lines.push_back("FAIL: " + f);
+  return p;
 }
 
 }  // namespace
 
-std::vector<std::string> write_summary_plots(const std::string& dir, const sim::ValidationResult& r) {
+std::vector<SheetFragment> sheet_fragments(const sim::ValidationResult& r) {
+  std::vector<SheetFragment> out;
+  const std::size_t n = r.metrics.fragments.size();
+  const bool petals = r.fragment_petal.size() == n && n > 0 &&
+                      std::all_of(r.fragment_petal.begin(), r.fragment_petal.end(), [](int p) { return p > 0; });
+  for (std::size_t i = 0; i < n; ++i) {
+    SheetFragment f;
+    f.index = static_cast<int>(i);
+    f.petal = petals ? r.fragment_petal[i] : 0;
+    f.name = petals ? "petal " + std::to_string(f.petal) : "fragment " + std::to_string(i + 1);
+    out.push_back(f);
+  }
+  std::stable_sort(out.begin(), out.end(), [](const SheetFragment& a, const SheetFragment& b) { return a.petal < b.petal; });
+  // Two fragments of one petal (a petal cut in two): "petal P.1", "petal P.2".
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    if (out[i].petal == 0) continue;
+    std::size_t e = i;
+    while (e + 1 < out.size() && out[e + 1].petal == out[i].petal) ++e;
+    if (e > i)
+      for (std::size_t k = i; k <= e; ++k) {
+        out[k].name.push_back('.');
+        out[k].name.append(std::to_string(k - i + 1));
+      }
+    i = e;
+  }
+  return out;
+}
+
+std::vector<std::string> write_summary_plots(const std::string& dir, const sim::ValidationResult& r,
+                                             const std::string& title, bool verdict) {
   namespace fs = std::filesystem;
   std::vector<std::string> out;
-  auto file = [&](const char* name) { return (fs::path(dir) / name).string(); };
-  auto done = [&](const std::string& p) {
-    if (fs::exists(p)) out.push_back(p);
+  auto one = [&](const char* name, const auto& panel) {
+    if (!panel) return;
+    const std::string path = (fs::path(dir) / name).string();
+    write_plot(path, *panel);
+    out.push_back(path);
   };
-
-  // Long-exposure PSF, log scale, in mas.
-  if (r.metrics.long_exposure_psf.size() > 0) {
-    Eigen::ArrayXXd l = r.metrics.long_exposure_psf.max(kLogFloor).log10();
-    const double top = l.maxCoeff();
-    const double half = 0.5 * r.metrics.long_exposure_psf.cols() * r.metrics.psf_pixel_mas;
-    const std::string p = file("psf.png");
-    image_plot(p, "Long-exposure PSF (log10, peak = Strehl)", "x [mas]", "y [mas]", l, half, half, top - kPsfDecades, top);
-    done(p);
+  const auto psf = psf_panel(r);
+  const auto rms = residual_rms_panel(r);
+  const auto strehl = strehl_panel(r);
+  const auto tt = tiptilt_panel(r);
+  const auto petal = petal_panel(r);
+  const auto tvc = tvc_panel(r);
+  const auto zernike = zernike_panel(r);
+  const auto frag_piston = fragment_panel(r, true);
+  const auto frag_tt = fragment_panel(r, false);
+  one("psf.png", psf);
+  one("residual_map.png", rms);
+  one("residual_mean_map.png", residual_mean_panel(r));
+  one("strehl.png", strehl);
+  one("tiptilt.png", tt);
+  one("petal_piston.png", petal);
+  one("modal_variance.png", modal_panel(r));
+  one("tvc.png", tvc);
+  one("zernike.png", zernike);
+  if (frag_piston && frag_tt) {
+    const std::string path = (fs::path(dir) / "fragments.png").string();
+    write_page(path, {*frag_piston, *frag_tt}, 2, 1, "Fragments: piston, tip and tilt (AOSAT frg)");
+    out.push_back(path);
   }
-  // Mean residual wavefront map [nm].
-  if (r.metrics.mean_residual_nm.size() > 0) {
-    const double a = std::max(1e-3, r.metrics.mean_residual_nm.abs().maxCoeff());
-    const double half = 0.5 * r.metrics.mean_residual_nm.cols();
-    const std::string p = file("residual_map.png");
-    image_plot(p, "Mean residual wavefront [nm]", "x [pixels]", "y [pixels]", r.metrics.mean_residual_nm, half, half, -a, a);
-    done(p);
-  }
-  const std::vector<double> t = frames_axis(r.strehl_t.size(), r.warmup_frames);
-  {
-    const std::string p = file("strehl.png");
-    line_plot(p, "Strehl (exp(-sigma^2)) vs frame", "frame", "Strehl", t, {{r.strehl_t, 2, ""}}, false);
-    done(p);
-  }
-  {
-    const std::string p = file("tiptilt.png");
-    line_plot(p, "Residual tip-tilt vs frame", "frame", "[mas]", t,
-              {{r.tip_mas_t, 2, "tip (x)"}, {r.tilt_mas_t, 3, "tilt (y)"}}, false);
-    done(p);
-  }
-  if (!r.petal_piston_nm_t.empty()) {
-    std::vector<Series> s;
-    for (std::size_t k = 0; k < r.petal_piston_nm_t.size(); ++k)
-      s.push_back({r.petal_piston_nm_t[k], 2 + static_cast<int>(k % 7), "petal " + std::to_string(k + 1)});
-    const std::string p = file("petal_piston.png");
-    line_plot(p, "Petal piston vs frame", "frame", "[nm]", t, s, false);
-    done(p);
-  }
-  if (r.modal_variance_nm2.size() > 0) {
-    std::vector<double> idx = frames_axis(static_cast<std::size_t>(r.modal_variance_nm2.size()), 0);
-    std::vector<double> v(r.modal_variance_nm2.data(), r.modal_variance_nm2.data() + r.modal_variance_nm2.size());
-    const std::string p = file("modal_variance.png");
-    line_plot(p, "Residual modal variance", "mode index", "[nm^2]", idx, {{v, 2, ""}}, true);
-    done(p);
-  }
-  if (!r.metrics.tvc.separation_arcsec.empty()) {
-    const std::string p = file("tvc.png");
-    line_plot(p, "Temporal variance contrast", "separation [arcsec]", "5 sigma contrast", r.metrics.tvc.separation_arcsec,
-              {{r.metrics.tvc.nocor_mean, 2, "no coronagraph (mean)"},
-               {r.metrics.tvc.nocor_max, 8, "no coronagraph (max)"},
-               {r.metrics.tvc.icor_mean, 3, "ideal coronagraph (mean)"},
-               {r.metrics.tvc.raw_contrast, 4, "raw PSF contrast"}},
-              true);
-    done(p);
+  // The one-page sheet: the KPPs and the CCS counters with the main curves and maps.
+  std::vector<Panel> page = {kpp_panel(r, verdict)};
+  for (const auto* p : {&psf, &rms}) if (*p) page.push_back(**p);
+  for (const auto* p : {&strehl, &tt, &petal, &tvc, &zernike, &frag_piston}) if (*p) page.push_back(**p);
+  for (const char* name : {"sheet.png", "sheet.pdf"}) {
+    const std::string path = (fs::path(dir) / name).string();
+    write_page(path, page, 3, 3, title);
+    out.push_back(path);
   }
   return out;
 }

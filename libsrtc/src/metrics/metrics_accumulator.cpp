@@ -109,7 +109,7 @@ struct MetricsAccumulator::Impl {
   std::vector<double> ttw_x, ttw_y, ttp_x, ttp_y;
   std::vector<Welford> fp, ftx, fty;
   Eigen::VectorXd z_mean, z_m2;
-  Eigen::ArrayXXd res_sum;
+  Eigen::ArrayXXd res_sum, res_sq_sum;
   Eigen::VectorXd mod_mean, mod_m2, mod_sq;
   long n_mod = 0;
   // PSF.
@@ -216,6 +216,7 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
   }
   m.q.resize(grid.n, grid.n);
   m.res_sum = Eigen::ArrayXXd::Zero(grid.n, grid.n);
+  m.res_sq_sum = Eigen::ArrayXXd::Zero(grid.n, grid.n);
   // PSF.
   if (options.psf_size > 0) {
     if (options.psf_size < grid.n)
@@ -275,6 +276,7 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
   m.sum_sr += sr;
   m.sum_rms += sigma_m;
   m.res_sum += m.q;
+  m.res_sq_sum += m.q.square();
   // Tip-tilt of the wavefront: slope of the fitted plane [rad].
   const Eigen::Vector3d g = m.global.fit(q);
   m.ttw_x.push_back(g[1]);
@@ -351,6 +353,7 @@ MetricsSummary MetricsAccumulator::summary() const {
   s.strehl_wavefront = m.sum_sr / n;
   s.wavefront_rms_nm = m.sum_rms / n * kNmPerM;
   s.mean_residual_nm = m.res_sum / n * kNmPerM;
+  s.rms_residual_nm = (m.res_sq_sum / n).sqrt() * kNmPerM;
   {
     const auto [j, q] = jitter(m.ttw_x, m.ttw_y, m.o.tt_quantile);
     s.tt_jitter_wf_mas = j * units::kRadToMas;

@@ -94,6 +94,24 @@ double ValidationResult::max_petal_piston_rms_nm() const {
   return m;
 }
 
+std::vector<int> fragment_petals(const Eigen::ArrayXXi& fragments, int n_fragments, const Eigen::ArrayXXi& petals) {
+  std::vector<int> out(static_cast<std::size_t>(n_fragments), 0);
+  if (fragments.rows() != petals.rows() || fragments.cols() != petals.cols() || petals.size() == 0 || n_fragments <= 0)
+    return out;
+  const int n_petals = std::max(0, petals.maxCoeff());
+  std::vector<long> count(static_cast<std::size_t>(n_fragments) * (n_petals + 1), 0);
+  for (Eigen::Index i = 0; i < fragments.size(); ++i)
+    if (fragments(i) > 0 && fragments(i) <= n_fragments && petals(i) > 0)
+      ++count[static_cast<std::size_t>(fragments(i) - 1) * (n_petals + 1) + petals(i)];
+  for (int f = 0; f < n_fragments; ++f) {
+    long best = 0;
+    for (int p = 1; p <= n_petals; ++p)
+      if (count[static_cast<std::size_t>(f) * (n_petals + 1) + p] > best)
+        best = count[static_cast<std::size_t>(f) * (n_petals + 1) + p], out[f] = p;
+  }
+  return out;
+}
+
 void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
   r.failures.clear();
   r.thresholds = t;
@@ -133,6 +151,15 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.science_wavelength_m = options.science_wavelength_m;
   r.rotation_deg = loop.inputs().pupil.rotation_deg + loop.inputs().rotation_deg;
   r.pupil = loop.pupil();
+  r.petal_labels = loop.petal_labels();
+  r.frame_period_s = loop.frame_period_s();
+  r.pupil_pixel_m = loop.grid().pixel_m;
+  r.lambda_over_d_diameter_m = loop.inputs().pupil.nominal_diameter_m;
+  {
+    const auto& l = loop.wfs().layout();
+    const double pitch_m = l.p * l.pixel_m;
+    r.control_radius_lambda_d = pitch_m > 0 ? r.lambda_over_d_diameter_m / (2.0 * pitch_m) : 0.0;
+  }
   const int measured = options.n_frames - options.warmup_frames;
   const int n_petals = loop.petal_labels().maxCoeff();
   TimeSeries series(loop.pupil(), loop.petal_labels(), n_petals, loop.grid(), options.science_wavelength_m, measured);
@@ -209,6 +236,8 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
     r.actuator_force_max_n = fmax.matrix();
   }
   r.metrics = metrics.summary();
+  r.fragment_petal = fragment_petals(metrics.fragment_labels(), static_cast<int>(r.metrics.fragments.size()),
+                                     r.petal_labels);
   apply_thresholds(options.thresholds, r);
   return r;
 }

@@ -84,6 +84,8 @@ struct MetricsSummary {
   Eigen::ArrayXXd tvc_nocor_map, tvc_icor_map;  ///< Same layout.
   double psf_pixel_mas = 0;
   Eigen::ArrayXXd mean_residual_nm;  ///< Temporal mean of the residual (piston removed), 0 outside [nm].
+  /// Temporal rms of the residual per pixel, sqrt(mean_k q'_k^2) (static part included), 0 outside [nm].
+  Eigen::ArrayXXd rms_residual_nm;
   Eigen::VectorXd modal_mean, modal_variance;  ///< add_modal(): per-mode temporal mean and variance.
   Eigen::VectorXd modal_mean_square;           ///< add_modal(): per-mode mean of the square.
 };

@@ -30,10 +30,21 @@ struct ValidationResult {
   double rotation_deg = 0;          ///< Simulated pupil angle (pupil.rotation_deg + extra) [deg].
   double frames_per_second = 0;     ///< Simulation speed (wall clock).
   FrameProfile profile;
+  double frame_period_s = 0;        ///< Loop frame period 1 / wfs.frame_rate_hz [s] (time axes; 0 = unknown).
+  double pupil_pixel_m = 0;         ///< Pupil-grid pixel [m] (axes of the maps; 0 = unknown).
+  double lambda_over_d_diameter_m = 0;  ///< D of lambda/D (pupil.nominal_diameter_m) [m] (0 = unknown).
+  /// Control radius of the WFS, D / (2 subaperture pitch) [lambda/D] (0 = unknown).
+  double control_radius_lambda_d = 0;
 
   // ---- AOSAT metrics (metrics module: PSF, PHS, TVC, FRG, ZRN; doc/metrics.md)
   metrics::MetricsSummary metrics;
   Eigen::ArrayXXd pupil;               ///< Simulated pupil transmission.
+  /// Petal labels of the simulated pupil (0 outside, 1..n_petals; what petals.fits holds): the
+  /// numbering of petal_piston_nm_t and, through fragment_petal, of the fragments on the sheet.
+  Eigen::ArrayXXi petal_labels;
+  /// Petal label of each entry of metrics.fragments (the label most of its pixels carry; 0 when
+  /// none). The metrics number fragments in raster order (AOSAT's), the sheet by petal.
+  std::vector<int> fragment_petal;
 
   // ---- Time series (after the warm-up)
   std::vector<double> strehl_t, tip_mas_t, tilt_mas_t;
@@ -72,6 +83,11 @@ struct ValidationResult {
 /// Warm-up frames after the closure (validation.open_loop_frames) not checked for divergence:
 /// the loop has not acted yet (delay) or is closing.
 inline constexpr int kWarmupGraceFrames = 10;
+
+/// For each fragment label f = 1..n_fragments of `fragments` (metrics::label_fragments), the petal
+/// label (0 outside, 1..n) that most of its pixels carry in `petals` (same size), 0 when none (or
+/// the sizes differ). Ties go to the lower petal label.
+std::vector<int> fragment_petals(const Eigen::ArrayXXi& fragments, int n_fragments, const Eigen::ArrayXXi& petals);
 
 /// Applies the thresholds (0 = disabled) to a result: sets passed and failures.
 void apply_thresholds(const ThresholdOptions& thresholds, ValidationResult& result);
