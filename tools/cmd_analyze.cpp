@@ -146,6 +146,10 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
     r.pupil = pupil.data.array();
     r.lambda_over_d_diameter_m = a.diameter_m > 0 ? a.diameter_m : outer_diameter_m(pupil.data, a.pixel_scale_m);
     r.control_radius_lambda_d = a.control_radius_lambda_d;
+    r.thresholds = sim::ThresholdOptions{};  // no gate in analyze: every check off
+    r.thresholds.min_strehl = r.thresholds.max_petal_piston_nm = r.thresholds.max_wavefront_rms_nm = 0.0;
+    r.thresholds.max_tt_jitter_mas = r.thresholds.max_warmup_residual_ratio = 0.0;
+    r.thresholds.max_dropped_fraction = -1.0;
     const auto files = io::write_analysis_plots(
         a.plots_dir, r, "srtc analyze of " + std::filesystem::path(a.phase_path).filename().string());
     if (!global.json) std::cout << "plots: " << files.size() << " files in " << a.plots_dir << "\n";

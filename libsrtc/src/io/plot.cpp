@@ -70,6 +70,8 @@ class Figure {
     plinit();
     plscol0(kInk, 0, 0, 0);   // colour 15 (white by default) is the ink of axes and text
     plcol0(kInk);
+    plsxax(6, 0);  // up to 6 digits before PLplot factors out a power of ten ("x10^3")
+    plsyax(6, 0);
     pladv(0);
     open_ = true;
   }
@@ -89,6 +91,15 @@ class Figure {
   AtomicFile atomic_;
   bool open_ = false;
 };
+
+/// Character scale of the figure being drawn: PLplot's cairo devices scale text with the page
+/// size, so a page of C x R panels draws at 1 / max(C, R) to keep about the one-panel text size.
+double g_char_scale = 1.0;
+
+void set_char_scale(double factor) {
+  plschr(0.0, g_char_scale * factor);
+  plssym(0.0, g_char_scale * factor);
+}
 
 /// A region of the page in normalised device coordinates.
 struct Box {
@@ -174,12 +185,8 @@ void draw_map(const Box& box, const MapPanel& p) {
              0, 0.0, 1, label_opts, labels, 1, axis_opts, ticks, sub_ticks, n_values, values);
 }
 
-std::string off_scale_label(const std::string& label, double value) {
-  std::ostringstream os;
-  os.precision(3);
-  os << label << " (off scale: " << value << ")";
-  return os.str();
-}
+/// The legend text of a reference line outside the plotted range (its label carries the value).
+std::string off_scale_label(const std::string& label) { return label + " (off scale)"; }
 
 void draw_lines(const Box& box, const LinePanel& p) {
   // Transform to the plotted coordinates and drop what a log axis cannot show.
@@ -207,7 +214,7 @@ void draw_lines(const Box& box, const LinePanel& p) {
     const RefLine& r = p.ref_lines[k];
     ref_labels[k] = r.label;
     if (r.vertical ? !shows_x(r.value) : !shows_y(r.value)) {
-      if (!r.label.empty()) ref_labels[k] = off_scale_label(r.label, r.value);
+      if (!r.label.empty()) ref_labels[k] = off_scale_label(r.label);
       continue;
     }
     const double v = r.vertical ? tx(r.value) : ty(r.value);
@@ -218,7 +225,7 @@ void draw_lines(const Box& box, const LinePanel& p) {
       lo = nlo, hi = nhi;
       ref_shown[k] = true;
     } else if (!r.label.empty()) {
-      ref_labels[k] = off_scale_label(r.label, r.value);
+      ref_labels[k] = off_scale_label(r.label);
     }
   }
   if (xhi <= xlo) xlo -= 0.5, xhi += 0.5;
@@ -254,10 +261,10 @@ void draw_lines(const Box& box, const LinePanel& p) {
   }
   symbol_colours = colours;
   symbol_numbers.assign(texts.size(), 1);
-  symbol_scales.assign(texts.size(), 1.0);
-  symbols.assign(texts.size(), "#(728)");  // a filled circle
+  symbol_scales.assign(texts.size(), g_char_scale);
+  symbols.assign(texts.size(), "#(728)");  // a star
 
-  box.viewport(0.11, texts.empty() ? 0.96 : 0.66, 0.12, 0.90);
+  box.viewport(0.11, texts.empty() ? 0.96 : 0.63, 0.12, 0.90);
   plwind(xlo, xhi, ylo - ym, yhi + ym);
   plcol0(kInk);
   plbox(p.log_x ? "bcnstl" : "bcnst", 0.0, 0, p.log_y ? "bcnstvl" : "bcnstv", 0.0, 0);
@@ -287,8 +294,8 @@ void draw_lines(const Box& box, const LinePanel& p) {
     std::vector<PLINT> text_colours(texts.size(), kInk);
     PLFLT lw = 0, lh = 0;
     pllegend(&lw, &lh, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX,
-             PL_POSITION_TOP | PL_POSITION_RIGHT | PL_POSITION_OUTSIDE | PL_POSITION_VIEWPORT, 0.02, 0.0, 0.06, 0, kInk,
-             1, 0, 0, static_cast<PLINT>(texts.size()), opts.data(), 0.8, 0.75, 2.0, 0.0, text_colours.data(),
+             PL_POSITION_RIGHT | PL_POSITION_OUTSIDE | PL_POSITION_VIEWPORT, 0.02, 0.0, 0.06, 0, kInk,
+             1, 0, 0, static_cast<PLINT>(texts.size()), opts.data(), 0.8, 0.75 * g_char_scale, 2.0, 0.0, text_colours.data(),
              texts.data(), nullptr, nullptr, nullptr, nullptr, colours.data(), styles.data(), widths.data(),
              symbol_colours.data(), symbol_scales.data(), symbol_numbers.data(), symbols.data());
   }
@@ -308,16 +315,16 @@ void draw_text(const Box& box, const TextPanel& p) {
   std::size_t longest = 1;
   for (const auto& l : p.lines) longest = std::max(longest, l.size());
   const double width_mm = (x1 - x0) * (box.x1 - box.x0) * 0.94, height_mm = (y1 - y0) * (box.y1 - box.y0) * 0.89;
-  const double ht = std::min({def_mm, height_mm / (1.5 * static_cast<double>(p.lines.size())),
+  const double ht = std::min({ht_mm, height_mm / (1.5 * static_cast<double>(p.lines.size())),
                               width_mm / (0.65 * static_cast<double>(longest))});
-  plschr(0.0, ht / def_mm);
+  set_char_scale(ht / std::max(ht_mm, 1e-9));  // ht_mm: the height at the figure's scale
   plsfont(PL_FCI_MONO, -1, -1);
   for (std::size_t i = 0; i < p.lines.size(); ++i) {
     const double y = 1.0 - (static_cast<double>(i) + 1.0) / (static_cast<double>(p.lines.size()) + 0.5);
     plptex(0.0, y, 1.0, 0.0, 0.0, p.lines[i].c_str());
   }
   plsfont(PL_FCI_SANS, -1, -1);
-  plschr(0.0, 1.0);
+  set_char_scale(1.0);
 }
 
 void draw(const Box& box, const Panel& panel) {
@@ -333,6 +340,8 @@ void write_plot(const std::string& path, const Panel& panel) {
   check_panel(path, panel);
   std::lock_guard<std::mutex> lock(plplot_mutex());
   Figure fig(path, kWidthPx, kHeightPx);
+  g_char_scale = 1.0;
+  set_char_scale(1.0);
   draw(Box{}, panel);
   fig.finish();
 }
@@ -345,12 +354,13 @@ void write_page(const std::string& path, const std::vector<Panel>& panels, int c
   for (const auto& p : panels) check_panel(path, p);
   std::lock_guard<std::mutex> lock(plplot_mutex());
   Figure fig(path, columns * kWidthPx, rows * kHeightPx);
-  constexpr double kTitleBand = 0.04;  // top of the page kept for the title
+  const double kTitleBand = 0.12 / rows;  // top of the page kept for the title
+  g_char_scale = 1.0 / std::max(rows, columns);
   plvpor(0, 1, 1 - kTitleBand, 1);
   plwind(0, 1, 0, 1);
-  plschr(0.0, 1.6);
+  set_char_scale(1.6);
   plptex(0.5, 0.4, 1.0, 0.0, 0.5, title.c_str());
-  plschr(0.0, 1.0);
+  set_char_scale(1.0);
   const double w = 1.0 / columns, h = (1.0 - kTitleBand) / rows;
   for (std::size_t k = 0; k < panels.size(); ++k) {
     const int c = static_cast<int>(k) % columns, r = static_cast<int>(k) / columns;

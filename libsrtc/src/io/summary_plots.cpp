@@ -84,12 +84,22 @@ MapPanel pupil_map_panel(const sim::ValidationResult& r, const Eigen::ArrayXXd& 
     p.ylabel = "y [m]";
   }
   p.colour_label = "nm";
-  if (symmetric) {
-    const double a = std::max(1e-3, map_nm.abs().maxCoeff());
-    p.z_min = -a, p.z_max = a;
-  } else {
-    p.z_min = 0.0;
+  // Colour range up to the 99th percentile of |value| over the pupil: a few partly transmitting
+  // pixels at the spiders and the rim would otherwise take the whole scale (the bar says so).
+  std::vector<double> v;
+  for (Eigen::Index i = 0; i < map_nm.size(); ++i)
+    if (r.pupil.size() == map_nm.size() ? r.pupil(i) > 0 : map_nm(i) != 0) v.push_back(std::abs(map_nm(i)));
+  double top = std::max(1e-3, map_nm.abs().maxCoeff());
+  if (v.size() > 100) {
+    const std::size_t k = static_cast<std::size_t>(0.99 * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+    if (v[k] > 0 && v[k] < top) {
+      top = v[k];
+      p.colour_label = "nm (99th pct)";
+    }
   }
+  p.z_min = symmetric ? -top : 0.0;
+  p.z_max = top;
   return p;
 }
 
@@ -111,10 +121,10 @@ std::optional<LinePanel> strehl_panel(const sim::ValidationResult& r) {
   if (r.strehl_t.empty()) return std::nullopt;
   LinePanel p;
   std::string tl;
-  p.series = {{"per frame, exp(-#gs#u2#d)", time_axis(r, r.strehl_t.size(), tl), r.strehl_t}};
-  p.ref_lines.push_back({r.metrics.strehl_peak, "long-exposure strehl_peak " + num(r.metrics.strehl_peak)});
+  p.series = {{"exp(-#gs#u2#d) per frame", time_axis(r, r.strehl_t.size(), tl), r.strehl_t}};
+  p.ref_lines.push_back({r.metrics.strehl_peak, "strehl_peak " + num(r.metrics.strehl_peak) + " (long exp.)"});
   if (r.thresholds.min_strehl > 0)
-    p.ref_lines.push_back({r.thresholds.min_strehl, "gate min_strehl " + num(r.thresholds.min_strehl) + " (on strehl_peak)"});
+    p.ref_lines.push_back({r.thresholds.min_strehl, "gate min_strehl " + num(r.thresholds.min_strehl)});
   p.title = "Strehl at " + num(r.science_wavelength_m * 1e6) + " #gmm";
   p.xlabel = tl;
   p.ylabel = "Strehl";
@@ -128,7 +138,7 @@ std::optional<LinePanel> tiptilt_panel(const sim::ValidationResult& r) {
   const auto t = time_axis(r, r.tip_mas_t.size(), tl);
   p.series = {{"tip (x)", t, r.tip_mas_t}, {"tilt (y)", t, r.tilt_mas_t}};
   if (r.thresholds.max_tt_jitter_mas > 0) {
-    const std::string l = "#[0x00b1]gate max_tt_jitter_mas " + num(r.thresholds.max_tt_jitter_mas) + " (on the rms)";
+    const std::string l = "#[0x00b1]" + num(r.thresholds.max_tt_jitter_mas) + " mas: gate on the rms";
     p.ref_lines.push_back({r.thresholds.max_tt_jitter_mas, l});
     p.ref_lines.push_back({-r.thresholds.max_tt_jitter_mas, l});
   }
@@ -146,7 +156,7 @@ std::optional<LinePanel> petal_panel(const sim::ValidationResult& r) {
   for (std::size_t k = 0; k < r.petal_piston_nm_t.size(); ++k)
     p.series.push_back({"petal " + std::to_string(k + 1), t, r.petal_piston_nm_t[k]});
   if (r.thresholds.max_petal_piston_nm > 0) {
-    const std::string l = "#[0x00b1]gate max_petal_piston_nm " + num(r.thresholds.max_petal_piston_nm) + " (on the rms)";
+    const std::string l = "#[0x00b1]" + num(r.thresholds.max_petal_piston_nm) + " nm: gate on the rms";
     p.ref_lines.push_back({r.thresholds.max_petal_piston_nm, l});
     p.ref_lines.push_back({-r.thresholds.max_petal_piston_nm, l});
   }
@@ -180,14 +190,14 @@ std::optional<LinePanel> tvc_panel(const sim::ValidationResult& r) {
   if (lod_arcsec > 0)
     for (double& v : x) v /= lod_arcsec;
   LinePanel p;
-  p.series = {{"5#gs TVC, no coronagraph (mean)", x, tvc.nocor_mean},
-              {"5#gs TVC, no coronagraph (max)", x, tvc.nocor_max},
-              {"5#gs TVC, ideal coronagraph (mean)", x, tvc.icor_mean},
-              {"raw PSF contrast", x, tvc.raw_contrast}};
+  p.series = {{"5#gs TVC nocor, mean", x, tvc.nocor_mean},
+              {"5#gs TVC nocor, max", x, tvc.nocor_max},
+              {"5#gs TVC icor, mean", x, tvc.icor_mean},
+              {"raw contrast (PSF)", x, tvc.raw_contrast}};
   if (lod_arcsec > 0 && r.control_radius_lambda_d > 0)
     p.ref_lines.push_back({r.control_radius_lambda_d, "control radius " + num(r.control_radius_lambda_d) + " #gl/D", true});
   p.log_y = true;
-  p.title = "Temporal variance contrast (AOSAT tvc)";
+  p.title = "Temporal variance contrast (AOSAT tvc; icor: ideal coronagraph)";
   p.xlabel = lod_arcsec > 0 ? "separation [#gl/D]" : "separation [arcsec]";
   p.ylabel = "contrast";
   return p;
@@ -232,7 +242,7 @@ std::optional<LinePanel> fragment_panel(const sim::ValidationResult& r, bool pis
     p.series = {a, b};
     if (r.thresholds.max_petal_piston_nm > 0)
       p.ref_lines.push_back({r.thresholds.max_petal_piston_nm,
-                             "gate max_petal_piston_nm " + num(r.thresholds.max_petal_piston_nm) + " (on the rms)"});
+                             num(r.thresholds.max_petal_piston_nm) + " nm: gate on the rms"});
     p.title = "Fragment piston";
     p.ylabel = "piston [nm]";
   } else {
@@ -256,7 +266,9 @@ TextPanel kpp_panel(const sim::ValidationResult& r, bool verdict) {
     s.resize(std::max<std::size_t>(s.size() + 1, 30), ' ');
     return s + value;
   };
-  auto gate = [](double v) { return v > 0 ? num(v) : std::string("off"); };
+  auto gate_of = [](double v) { return v > 0 ? num(v) : std::string("off"); };
+  // Without a verdict (srtc analyze) no gate is shown.
+  auto gate = [&](double v) { return verdict ? gate_of(v) : std::string("-"); };
   const auto& t = r.thresholds;
   const auto& m = r.metrics;
   p.lines = {
@@ -267,10 +279,20 @@ TextPanel kpp_panel(const sim::ValidationResult& r, bool verdict) {
       row("strehl_peak (long exp.)", num(m.strehl_peak) + "   gate >= " + gate(t.min_strehl)),
       row("strehl_wavefront", num(m.strehl_wavefront)),
       row("wavefront_rms_nm", num(m.wavefront_rms_nm) + "   gate <= " + gate(t.max_wavefront_rms_nm)),
-      row("open_loop_rms_nm", num(r.open_loop_rms_nm)),
+      row("open_loop_rms_nm", verdict ? num(r.open_loop_rms_nm) : std::string("-")),
       row("tt_jitter_wf_mas (plane)", num(m.tt_jitter_wf_mas) + "   gate <= " + gate(t.max_tt_jitter_mas)),
       row("tt_jitter_psf_mas (centroid)", num(m.tt_jitter_psf_mas) + "   (not gated)"),
       row("max_petal_piston_rms_nm", num(r.max_petal_piston_rms_nm()) + "   gate <= " + gate(t.max_petal_piston_nm)),
+  };
+  if (!verdict) {
+    // srtc analyze: the wavefront metrics only (no loop, no CCS, no gates).
+    for (auto& l : p.lines) {
+      const auto at = l.find("   gate");
+      if (at != std::string::npos) l.erase(at);
+    }
+    return p;
+  }
+  const std::vector<std::string> loop_lines = {
       row("warm-up residual/turbulence", num(r.warmup_max_residual_ratio) + "   gate <= " + gate(t.max_warmup_residual_ratio)),
       "",
       "CCS (after warm-up)",
@@ -283,6 +305,7 @@ TextPanel kpp_panel(const sim::ValidationResult& r, bool verdict) {
       row("max force applied/requested", num(r.ccs.max_force_n) + " / " + num(r.ccs.max_requested_force_n) + " N"),
       row("max gap / speed", num(r.ccs.max_gap_m * 1e6) + " um / " + num(r.ccs.max_speed_m_per_s) + " m/s"),
   };
+  p.lines.insert(p.lines.end(), loop_lines.begin(), loop_lines.end());
   for (const auto& f : r.failures) p.lines.push_back("FAIL: " + f);
   return p;
 }
@@ -354,9 +377,10 @@ std::vector<std::string> write_summary_plots(const std::string& dir, const sim::
   std::vector<Panel> page = {kpp_panel(r, verdict)};
   for (const auto* p : {&psf, &rms}) if (*p) page.push_back(**p);
   for (const auto* p : {&strehl, &tt, &petal, &tvc, &zernike, &frag_piston}) if (*p) page.push_back(**p);
+  const int rows = static_cast<int>((page.size() + 2) / 3);
   for (const char* name : {"sheet.png", "sheet.pdf"}) {
     const std::string path = (fs::path(dir) / name).string();
-    write_page(path, page, 3, 3, title);
+    write_page(path, page, 3, rows, title);
     out.push_back(path);
   }
   return out;
