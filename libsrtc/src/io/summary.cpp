@@ -36,7 +36,9 @@ constexpr const char* kTipTiltNote =
     "  pistons and steps at the spiders have no gradient inside a fragment, so they do not move the\n"
     "  centroid, but they project onto the plane fit; high-order residual near the pupil edge weighs\n"
     "  more in the plane fit too. tt_*_wf > tt_*_psf is therefore expected when petal/edge residuals\n"
-    "  dominate the low orders (e.g. 2.80 vs 1.08 mas on metis-lite); compare the petal plots.\n";
+    "  dominate the low orders (e.g. 2.80 vs 1.08 mas on metis-lite; on a metis-lite cube the mean\n"
+    "  gradient inside the fragments gave 0.204 mas for a centroid jitter of 0.198 and a plane fit of\n"
+    "  0.336 mas; libsrtc/doc/metrics.md); compare petal_piston.png and fragments.png.\n";
 
 std::string line(const std::string& key, double value, int precision = 5) {
   std::ostringstream os;
