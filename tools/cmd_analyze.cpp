@@ -12,6 +12,7 @@
 #include "cli_common.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/io/atomic_file.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
@@ -113,8 +114,7 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   const auto s = acc.summary();
   const std::string text = to_json(s, a).dump(2) + "\n";
   if (!a.json_path.empty()) {
-    std::ofstream out(a.json_path);
-    if (!(out << text)) throw IoError("--json-out " + a.json_path + ": cannot write");
+    io::write_text_file(a.json_path, text);  // atomic, every step checked; the error names the file
   }
   if (global.json) {
     std::cout << text;

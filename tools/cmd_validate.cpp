@@ -98,7 +98,7 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
     io::Hdf5Reader r(cm_path);
     if (r.has("m2c")) cm.m2c = r.read_matrix_f32("m2c");
   } else if (fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path))) {
-    cm.m2c = io::read_fits_image(io::m2c_fits_path(cm_path)).data.cast<float>();
+    cm.m2c = io::read_fits_matrix(io::m2c_fits_path(cm_path)).data.cast<float>();
   }
   if (cm.m2c.size() == 0)
     find_dataset(cm_path, calibration_dir, "m2c", [&](const io::Hdf5Reader& r) {

@@ -1,49 +1,220 @@
 #include "srtc/io/atomic_file.hpp"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
+#include <array>
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
+#include <optional>
 #include <sstream>
 
 #include "srtc/core/error.hpp"
 
 namespace srtc::io {
+namespace {
+
+namespace fs = std::filesystem;
+
+// ------------------------------------------------------------------------------------------------
+// Fault injection
+
+constexpr std::array<const char*, 7> kStages = {"open", "write", "flush", "close", "fsync", "rename", "dirsync"};
+
+struct FaultPlan {
+  std::optional<std::string> spec;  // unset: SRTC_FAULT_INJECT not read yet
+  int stage = -1;                   // index in kStages, -1: no injection
+  long nth = 0;                     // 1-based operation of that stage that fails
+  long count = 0;                   // operations of that stage seen so far
+};
+
+std::mutex& fault_mutex() {
+  static std::mutex m;
+  return m;
+}
+FaultPlan& fault_plan() {
+  static FaultPlan p;
+  return p;
+}
+
+std::string stage_list() {
+  std::string s;
+  for (const char* st : kStages) s += (s.empty() ? "" : ", ") + std::string(st);
+  return s;
+}
+
+/// Parses "<stage>[:<n>]" into plan (caller holds the mutex).
+void parse_plan(FaultPlan& plan, const std::string& spec) {
+  plan = FaultPlan{};
+  plan.spec = spec;
+  if (spec.empty()) return;
+  const std::size_t colon = spec.find(':');
+  const std::string stage = spec.substr(0, colon);
+  long nth = 1;
+  if (colon != std::string::npos) {
+    const std::string n = spec.substr(colon + 1);
+    char* end = nullptr;
+    errno = 0;
+    nth = std::strtol(n.c_str(), &end, 10);
+    if (n.empty() || *end != '\0' || errno != 0 || nth < 1)
+      throw InvalidArgument(expected_got("SRTC_FAULT_INJECT=" + spec + ": n", "an integer >= 1", "'" + n + "'"));
+  }
+  for (std::size_t i = 0; i < kStages.size(); ++i)
+    if (stage == kStages[i]) plan.stage = static_cast<int>(i);
+  if (plan.stage < 0)
+    throw InvalidArgument(expected_got("SRTC_FAULT_INJECT=" + spec + ": stage", "one of " + stage_list(),
+                                       "'" + stage + "'", "the form is <stage>[:<n>], e.g. write:2"));
+  plan.nth = nth;
+}
+
+// ------------------------------------------------------------------------------------------------
+// Temporaries
+
+std::atomic<unsigned long> g_counter{0};
+
+fs::path folder_of(const std::string& path) {
+  const fs::path parent = fs::path(path).parent_path();
+  return parent.empty() ? fs::path(".") : parent;
+}
+
+/// True when name is "<base>.tmp.<pid>" or "<base>.tmp.<pid>.<n>" of a process that is gone.
+bool is_stale_temporary(const std::string& name, const std::string& base) {
+  const std::string prefix = base + ".tmp.";
+  if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) return false;
+  const std::string rest = name.substr(prefix.size());
+  const std::size_t dot = rest.find('.');
+  const std::string pid_text = rest.substr(0, dot);
+  const std::string n_text = dot == std::string::npos ? "" : rest.substr(dot + 1);
+  const auto digits = [](const std::string& s) {
+    return !s.empty() && s.size() < 12 && s.find_first_not_of("0123456789") == std::string::npos;
+  };
+  if (!digits(pid_text) || (dot != std::string::npos && !digits(n_text))) return false;
+  const long pid = std::stol(pid_text);
+  if (pid <= 0 || pid == static_cast<long>(::getpid())) return false;
+  return ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH;
+}
+
+/// Removes the temporaries of path left by processes that no longer exist (best effort).
+void remove_stale_temporaries(const std::string& path) {
+  const std::string base = fs::path(path).filename().string();
+  if (base.empty()) return;
+  std::error_code ec;
+  fs::directory_iterator it(folder_of(path), ec);
+  if (ec) return;  // the folder is missing or unreadable: creating the temporary reports it
+  for (const fs::directory_entry& e : it) {
+    const std::string name = e.path().filename().string();
+    if (is_stale_temporary(name, base)) {
+      std::error_code rm;
+      fs::remove(e.path(), rm);
+    }
+  }
+}
+
+std::string cause(int err) {
+  std::string s = std::strerror(err);
+  if (err == ENOSPC || err == EDQUOT) s += "; free some space or write elsewhere";
+  else if (err == EROFS) s += "; the file system is mounted read-only";
+  else if (err == EACCES || err == EPERM) s += "; the folder is not writable by this user";
+  return s;
+}
+
+}  // namespace
+
+bool inject_fault(const char* stage) {
+  std::lock_guard<std::mutex> lock(fault_mutex());
+  FaultPlan& plan = fault_plan();
+  if (!plan.spec) {
+    const char* env = std::getenv("SRTC_FAULT_INJECT");
+    parse_plan(plan, env ? env : "");
+  }
+  if (plan.stage < 0 || std::strcmp(stage, kStages[static_cast<std::size_t>(plan.stage)]) != 0) return false;
+  if (++plan.count != plan.nth) return false;
+  errno = ENOSPC;
+  return true;
+}
+
+void set_fault_injection(const std::string& spec) {
+  std::lock_guard<std::mutex> lock(fault_mutex());
+  parse_plan(fault_plan(), spec);
+}
 
 AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
   if (path_.empty()) throw IoError("AtomicFile: empty file name");
-  temp_path_ = path_ + ".tmp." + std::to_string(::getpid());
+  remove_stale_temporaries(path_);
+  temp_path_ = path_ + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(g_counter.fetch_add(1));
 }
 
-AtomicFile::~AtomicFile() {
-  if (!committed_) std::remove(temp_path_.c_str());  // nothing to remove is fine
+AtomicFile::~AtomicFile() { abandon(); }
+
+void AtomicFile::abandon() noexcept {
+  if (!committed_) ::unlink(temp_path_.c_str());  // nothing to remove is fine
+}
+
+std::string AtomicFile::failure(const std::string& what, int err) const { return failure(what, cause(err)); }
+
+std::string AtomicFile::failure(const std::string& what, const std::string& why) const {
+  return "cannot write " + path_ + ": " + what + ": " + why + " (" + path_ + " is unchanged)";
 }
 
 void AtomicFile::commit() {
   if (committed_) throw IoError(path_ + ": commit() called twice");
-  // Flush the data to disk before the rename, so a crash cannot leave a renamed empty file.
-  const int fd = ::open(temp_path_.c_str(), O_RDONLY);
-  if (fd < 0) throw IoError("cannot commit " + path_ + ": temporary file " + temp_path_ + ": " + std::strerror(errno));
-  ::fsync(fd);
-  ::close(fd);
-  if (std::rename(temp_path_.c_str(), path_.c_str()) != 0)
-    throw IoError("cannot rename " + temp_path_ + " to " + path_ + ": " + std::strerror(errno));
+  const auto fail = [&](const std::string& what, int err) {
+    abandon();
+    throw IoError(failure(what, err));
+  };
+  // 1. The data on disk before the rename, so a crash cannot leave a renamed empty file.
+  const int fd = ::open(temp_path_.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) fail("cannot reopen the temporary file " + temp_path_, errno);
+  if (inject_fault("fsync") || ::fsync(fd) != 0) {
+    const int err = errno;
+    ::close(fd);
+    fail("fsync of the temporary file " + temp_path_, err);
+  }
+  ::close(fd);  // read-only descriptor: nothing left to write back
+  // 2. The atomic switch.
+  if (inject_fault("rename") || std::rename(temp_path_.c_str(), path_.c_str()) != 0)
+    fail("rename of " + temp_path_ + " onto it", errno);
   committed_ = true;
+  // 3. The new name on disk. Some file systems cannot fsync a folder (EINVAL): nothing to do there.
+  const std::string dir = folder_of(path_).string();
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd < 0 || inject_fault("dirsync") || (::fsync(dfd) != 0 && errno != EINVAL)) {
+    const int err = errno;
+    if (dfd >= 0) ::close(dfd);
+    throw IoError(path_ + ": the new file is complete in place, but its folder " + dir +
+                  " could not be synced (" + cause(err) + "); it may not survive a power cut");
+  }
+  ::close(dfd);
 }
 
 void write_text_file(const std::string& path, const std::string& text) {
   AtomicFile file(path);
-  {
-    std::ofstream out(file.temp_path(), std::ios::binary | std::ios::trunc);
-    if (!out) throw IoError("cannot create " + file.temp_path() + ": " + std::strerror(errno));
-    out << text;
-    out.flush();
-    if (!out) throw IoError("cannot write " + file.temp_path() + ": " + std::strerror(errno));
+  const std::string& temp = file.temp_path();
+  const int fd = inject_fault("open") ? -1 : ::open(temp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  if (fd < 0) throw IoError(file.failure("cannot create the temporary file " + temp, errno));
+  const char* p = text.data();
+  std::size_t left = text.size();
+  while (left > 0) {
+    const ssize_t n = inject_fault("write") ? -1 : ::write(fd, p, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int err = n < 0 ? errno : EIO;
+      ::close(fd);
+      throw IoError(file.failure("write of " + std::to_string(text.size()) + " bytes", err));
+    }
+    p += n;
+    left -= static_cast<std::size_t>(n);
   }
+  // No user-space buffer to flush; close reports a deferred write error (NFS, quotas).
+  const bool injected = inject_fault("close");
+  if (::close(fd) != 0 || injected) throw IoError(file.failure("close of " + temp, injected ? ENOSPC : errno));
   file.commit();
 }
 

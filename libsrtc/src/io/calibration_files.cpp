@@ -505,7 +505,7 @@ cm::CommandMatrix read_cm(const std::string& path) {
     cm.config_hash = r.has_attribute("/", "calibration_hash") ? r.string_attribute("/", "calibration_hash") : p.config_hash;
     cm.srtc_version = p.srtc_version;
   } else if (ext == ".fits") {
-    const FitsImage img = read_fits_image(path);
+    const FitsImage img = read_fits_matrix(path);
     const FitsHeader& h = img.header;
     cm.data = img.data.cast<float>();
     if (!cm::parse(h.get_string("CMKIND"), cm.kind)) throw IoError(path + ": unknown CMKIND");

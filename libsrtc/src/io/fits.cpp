@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 
 #include "srtc/core/error.hpp"
@@ -51,10 +53,48 @@ void check(int status, const std::string& path, const std::string& what) {
   if (status != 0) throw IoError(path + ": " + what + " (" + fits_error_text(status) + ")");
 }
 
+/// The check of a write-side cfitsio call at a fault-injection stage (atomic_file.hpp): the
+/// IoError names the final file, the step and the cause; the temporary is removed by AtomicFile.
+void check_write(int status, const AtomicFile& atomic, const std::string& what, const char* stage = "write") {
+  const bool injected = status == 0 && inject_fault(stage);
+  if (status == 0 && !injected) return;
+  const std::string cause =
+      injected ? std::string(std::strerror(ENOSPC)) + " (SRTC_FAULT_INJECT)" : fits_error_text(status);
+  throw IoError(atomic.failure(what, cause));
+}
+
+/// DATASUM and CHECKSUM of the current HDU (FITS checksum convention); after its data is written.
+void write_checksum(fitsfile* f, const AtomicFile& atomic, const std::string& what) {
+  int status = 0;
+  fits_write_chksum(f, &status);
+  check_write(status, atomic, "checksum of the " + what);
+}
+
+/// Verifies DATASUM/CHECKSUM of the current HDU (index: 0 = primary). A wrong sum is an IoError
+/// naming the file and the HDU; an HDU without the keywords (older srtc, foreign files) is read
+/// as before (libsrtc/doc/file_formats.md).
+void verify_checksum(fitsfile* f, const std::string& path) {
+  int status = 0, dataok = 0, hduok = 0, hdu = 0;
+  fits_get_hdu_num(f, &hdu);
+  fits_verify_chksum(f, &dataok, &hduok, &status);
+  check(status, path, "cannot verify the checksum of HDU " + std::to_string(hdu - 1));
+  if (dataok < 0 || hduok < 0) {
+    char extname[FLEN_VALUE] = {};
+    int st = 0;
+    fits_read_key(f, TSTRING, "EXTNAME", extname, nullptr, &st);
+    if (st) fits_clear_errmsg();
+    const std::string name = hdu == 1 ? "the primary HDU" : "HDU " + std::to_string(hdu - 1) +
+                                                               (extname[0] ? " (EXTNAME " + std::string(extname) + ")" : "");
+    throw IoError(expected_got(path + ": " + name + (dataok < 0 ? " DATASUM" : " CHECKSUM"), "the sum of its bytes",
+                               "another value", "the file is corrupt (a changed bit); rewrite it with srtc"));
+  }
+}
+
 /// Keywords cfitsio writes from the data layout; they are not part of FitsHeader.
 bool is_structural(const std::string& key) {
-  static const char* const kStructural[] = {"SIMPLE", "BITPIX", "NAXIS", "EXTEND", "PCOUNT", "GCOUNT", "XTENSION",
-                                            "END",    "BSCALE", "BZERO", "CONTINUE", "LONGSTRN"};
+  static const char* const kStructural[] = {"SIMPLE",   "BITPIX",   "NAXIS",    "EXTEND",  "PCOUNT",
+                                            "GCOUNT",   "XTENSION", "END",      "BSCALE",  "BZERO",
+                                            "CONTINUE", "LONGSTRN", "CHECKSUM", "DATASUM"};
   for (const char* k : kStructural)
     if (key == k) return true;
   if (key.rfind("NAXIS", 0) == 0 && key.size() > 5 && std::all_of(key.begin() + 5, key.end(), ::isdigit)) return true;
@@ -74,7 +114,7 @@ std::string unquote(const std::string& v) {
   return out;
 }
 
-void write_header(fitsfile* f, const FitsHeader& header, const std::string& path) {
+void write_header(fitsfile* f, const FitsHeader& header, const AtomicFile& atomic) {
   int status = 0;
   bool warned = false;
   for (const auto& kw : header.keywords) {
@@ -102,7 +142,7 @@ void write_header(fitsfile* f, const FitsHeader& header, const std::string& path
       int v = *b ? 1 : 0;
       fits_write_key(f, TLOGICAL, key.c_str(), &v, comment, &status);
     }
-    check(status, path, "cannot write keyword " + key);
+    check_write(status, atomic, "keyword " + key);
   }
 }
 
@@ -223,43 +263,52 @@ void read_pixels(fitsfile* f, const std::string& path, LONGLONG first, LONGLONG 
 
 /// Creates the temporary file of an atomic write (removing a stale one of a crashed run).
 FitsHandle create_file(const AtomicFile& atomic) {
-  std::remove(atomic.temp_path().c_str());
   FitsHandle h;
   int status = 0;
+  if (inject_fault("open")) {
+    throw IoError(atomic.failure("cannot create the temporary FITS file " + atomic.temp_path(), ENOSPC));
+  }
   fits_create_diskfile(&h.f, atomic.temp_path().c_str(), &status);
   if (status) {
     h.f = nullptr;
-    throw IoError("cannot create FITS file " + atomic.temp_path() + " (" + fits_error_text(status) +
-                  "; hint: the folder must exist and be writable)");
+    throw IoError(atomic.failure("cannot create the temporary FITS file " + atomic.temp_path() +
+                                     " (the folder must exist and be writable)",
+                                 fits_error_text(status)));
   }
   return h;
 }
 
+/// Flushes and closes (both checked: cfitsio writes its buffers there, where a full disk shows),
+/// then commits the atomic file.
 void finish(FitsHandle& h, AtomicFile& atomic) {
   int status = 0;
-  fits_close_file(h.f, &status);
+  fits_flush_file(h.f, &status);
+  check_write(status, atomic, "fits_flush_file", "flush");
+  fitsfile* f = h.f;
   h.f = nullptr;
-  check(status, atomic.temp_path(), "cannot close");
+  fits_close_file(f, &status);  // frees f even when it fails
+  check_write(status, atomic, "fits_close_file", "close");
   atomic.commit();
 }
 
 /// Appends one 2-D image HDU (the primary when the file is empty) with its keywords and pixels.
 template <class Scalar>
-void append_image(fitsfile* f, const std::string& temp_path,
+void append_image(fitsfile* f, const AtomicFile& atomic,
                   const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& data, const FitsHeader& header,
                   const std::string& what) {
   constexpr bool kSingle = std::is_same_v<Scalar, float>;
   int status = 0;
   long naxes[2] = {static_cast<long>(data.cols()), static_cast<long>(data.rows())};  // NAXIS1 = columns
   fits_create_img(f, kSingle ? FLOAT_IMG : DOUBLE_IMG, 2, naxes, &status);
-  check(status, temp_path, "cannot create the " + what);
-  write_header(f, header, temp_path);
+  check_write(status, atomic, "cannot create the " + what);
+  write_header(f, header, atomic);
   // Row-major = FITS order (NAXIS1 fastest).
   const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm = data;
   if (rm.size() > 0) {
     fits_write_img(f, kSingle ? TFLOAT : TDOUBLE, 1, rm.size(), const_cast<Scalar*>(rm.data()), &status);
-    check(status, temp_path, "cannot write the pixels of the " + what);
+    check_write(status, atomic, "pixels of the " + what);
   }
+  write_checksum(f, atomic, what);
 }
 
 template <class Scalar>
@@ -276,15 +325,15 @@ void write_image(const std::string& path, const Eigen::Matrix<Scalar, Eigen::Dyn
   }
   AtomicFile atomic(path);
   FitsHandle h = create_file(atomic);
-  append_image(h.f, atomic.temp_path(), data, header, "image");
+  append_image(h.f, atomic, data, header, "image");
   for (const FitsImageExtension& e : extensions) {
     FitsHeader eh = e.header;
     eh.set("EXTNAME", e.extname, "name of this extension");
     const std::string what = "extension " + e.extname;
     if (e.pixel == FitsPixel::kFloat32)
-      append_image(h.f, atomic.temp_path(), Eigen::MatrixXf(e.data.cast<float>()), eh, what);
+      append_image(h.f, atomic, Eigen::MatrixXf(e.data.cast<float>()), eh, what);
     else
-      append_image(h.f, atomic.temp_path(), e.data, eh, what);
+      append_image(h.f, atomic, e.data, eh, what);
   }
   finish(h, atomic);
 }
@@ -428,6 +477,7 @@ void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, cons
 namespace {
 /// The 2-D image of the current HDU (ip: its parameters, already checked to be 2-D).
 FitsImage read_current_image(fitsfile* f, const std::string& path, const ImageParams& ip) {
+  verify_checksum(f, path);
   FitsImage img;
   img.bitpix = ip.bitpix;
   img.header = read_header(f, path);
@@ -448,6 +498,14 @@ FitsImage read_fits_image(const std::string& path) {
                                                         naxes_text(ip.naxes) + ")",
                                ip.naxes.size() == 3 ? "read it as a cube" : ""));
   return read_current_image(h.f, path, ip);
+}
+
+FitsImage read_fits_matrix(const std::string& path) {
+  FitsImage img = read_fits_image(path);
+  if (img.bitpix != FLOAT_IMG && img.bitpix != DOUBLE_IMG)
+    throw IoError(expected_got(path + ": BITPIX of a matrix", "-32 (float32) or -64 (float64)",
+                               std::to_string(img.bitpix), "integer pixels are not a srtc matrix; rewrite it as float"));
+  return img;
 }
 
 void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, const FitsHeader& header,
@@ -489,8 +547,9 @@ void write_fits_table(const std::string& path, const std::string& extname, const
   FitsHandle h = create_file(atomic);
   int status = 0;
   fits_create_img(h.f, BYTE_IMG, 0, nullptr, &status);  // empty primary HDU: the provenance
-  check(status, atomic.temp_path(), "cannot create the primary HDU");
-  write_header(h.f, header, atomic.temp_path());
+  check_write(status, atomic, "cannot create the primary HDU");
+  write_header(h.f, header, atomic);
+  write_checksum(h.f, atomic, "primary HDU");
   std::vector<std::string> names, forms, units;
   for (const FitsColumn& c : columns) {
     names.push_back(c.name);
@@ -505,14 +564,15 @@ void write_fits_table(const std::string& path, const std::string& extname, const
   }
   fits_create_tbl(h.f, BINARY_TBL, static_cast<LONGLONG>(n_rows), static_cast<int>(columns.size()), tt.data(),
                   tf.data(), tu.data(), extname.c_str(), &status);
-  check(status, atomic.temp_path(), "cannot create the binary table " + extname);
-  write_header(h.f, header, atomic.temp_path());
+  check_write(status, atomic, "cannot create the binary table " + extname);
+  write_header(h.f, header, atomic);
   for (std::size_t i = 0; i < columns.size(); ++i) {
     if (n_rows == 0) break;
     Eigen::VectorXd v = columns[i].values;
     fits_write_col(h.f, TDOUBLE, static_cast<int>(i + 1), 1, 1, static_cast<LONGLONG>(n_rows), v.data(), &status);
-    check(status, atomic.temp_path(), "cannot write column " + columns[i].name + " of table " + extname);
+    check_write(status, atomic, "column " + columns[i].name + " of table " + extname);
   }
+  write_checksum(h.f, atomic, "table " + extname);
   finish(h, atomic);
 }
 
@@ -531,15 +591,16 @@ void write_fits_cube(const std::string& path, const std::vector<Eigen::ArrayXXd>
   int status = 0;
   long naxes[3] = {static_cast<long>(cols), static_cast<long>(rows), static_cast<long>(frames.size())};
   fits_create_img(h.f, pixel == FitsPixel::kFloat32 ? FLOAT_IMG : DOUBLE_IMG, 3, naxes, &status);
-  check(status, atomic.temp_path(), "cannot create the cube");
-  write_header(h.f, header, atomic.temp_path());
+  check_write(status, atomic, "cannot create the cube");
+  write_header(h.f, header, atomic);
   Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm;
   const LONGLONG frame_size = static_cast<LONGLONG>(rows) * cols;
   for (std::size_t k = 0; k < frames.size() && frame_size > 0; ++k) {
     rm = frames[k];
     fits_write_img(h.f, TDOUBLE, 1 + static_cast<LONGLONG>(k) * frame_size, frame_size, rm.data(), &status);
-    check(status, atomic.temp_path(), "cannot write frame " + std::to_string(k));
+    check_write(status, atomic, "frame " + std::to_string(k));
   }
+  write_checksum(h.f, atomic, "cube");
   finish(h, atomic);
 }
 
@@ -550,6 +611,7 @@ FitsCube read_fits_cube(const std::string& path) {
   if (ip.naxes.size() != 3)
     throw IoError(expected_got(path, "a 3-D cube (NAXIS = 3)",
                                "NAXIS = " + std::to_string(ip.naxes.size()) + " (" + naxes_text(ip.naxes) + ")"));
+  verify_checksum(h.f, path);
   FitsCube cube;
   cube.bitpix = ip.bitpix;
   cube.header = read_header(h.f, path);
@@ -577,6 +639,7 @@ std::vector<FitsHduInfo> list_fits_hdus(const std::string& path) {
     FitsHduInfo info;
     info.index = i - 1;
     info.type = hdutype == IMAGE_HDU ? "image" : hdutype == ASCII_TBL ? "ascii_table" : "binary_table";
+    verify_checksum(h.f, path);
     info.header = read_header(h.f, path);
     info.extname = info.header.find_string("EXTNAME").value_or("");
     if (hdutype == IMAGE_HDU) {

@@ -4,8 +4,11 @@
 #include <hdf5.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
+#include <functional>
 #include <mutex>
 
 #include "srtc/core/error.hpp"
@@ -17,9 +20,13 @@ namespace srtc::io {
 namespace {
 
 /// HDF5 prints its error stack on stderr by default; srtc reports errors itself.
+/// H5dont_atexit: a file whose H5Fclose failed (a full disk) stays in HDF5's open list, and the
+/// library's exit handler closing it again segfaults (HDF5 1.10: exit 139 after the error was
+/// reported); without the handler the process exits with srtc's own exit code.
 void silence_hdf5() {
   static std::once_flag once;
   std::call_once(once, [] {
+    H5dont_atexit();
     H5open();
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   });
@@ -36,11 +43,20 @@ std::string hdf5_error_text() {
       },
       &messages);
   H5Eclear2(H5E_DEFAULT);
-  // The deepest entries name the cause; the outer ones repeat "unable to open file".
+  // The deepest entries name the cause; the outer ones repeat "unable to open file". A failed
+  // system call's entry is long ("file write failed: time = ..., errno = 28, error message = 'No
+  // space left on device', buf = 0x..."): keep its system message.
   std::string text;
   for (auto it = messages.rbegin(); it != messages.rend() && it - messages.rbegin() < 2; ++it) {
+    std::string m = *it;
+    const std::string key = "error message = '";
+    const std::size_t at = m.find(key);
+    if (at != std::string::npos) {
+      const std::size_t end = m.find('\'', at + key.size());
+      m = m.substr(0, m.find(':')) + ": " + m.substr(at + key.size(), end == std::string::npos ? end : end - at - key.size());
+    }
     if (!text.empty()) text += "; ";
-    text += *it;
+    text += m;
   }
   return text.empty() ? "HDF5 library error" : text;
 }
@@ -62,6 +78,12 @@ class Hid {
   void reset() {
     if (id_ >= 0 && close_) close_(id_);
     id_ = -1;
+  }
+  /// Closes now and returns the result (< 0: HDF5 failed, e.g. writing cached chunks on a full disk).
+  herr_t close() {
+    const herr_t r = id_ >= 0 && close_ ? close_(id_) : 0;
+    id_ = -1;
+    return r;
   }
   hid_t get() const { return id_; }
   bool ok() const { return id_ >= 0; }
@@ -207,6 +229,18 @@ struct Hdf5Writer::Impl {
   Hid file;
 
   std::string where(const std::string& name) const { return atomic.path() + ": dataset " + name; }
+  /// The IoError of a failed HDF5 call on the file being written: names the file, the object and
+  /// the cause (HDF5's message, or the injected ENOSPC); the temporary is removed.
+  [[noreturn]] void fail(const std::string& what, bool injected) {
+    const std::string cause = injected ? std::string(std::strerror(ENOSPC)) + " (SRTC_FAULT_INJECT)" : hdf5_error_text();
+    H5Eclear2(H5E_DEFAULT);
+    throw IoError(atomic.failure(what, cause));
+  }
+  /// Checks the result of an HDF5 write-side call at a fault-injection stage.
+  void check(const char* stage, const std::string& what, const std::function<herr_t()>& call) {
+    const bool injected = inject_fault(stage);
+    if (injected || call() < 0) fail(what, injected);
+  }
   void check_open(const std::string& name) const {
     if (!file.ok()) throw IoError(where(name) + ": the file was already committed");
   }
@@ -225,7 +259,8 @@ struct Hdf5Writer::Impl {
       H5Eclear2(H5E_DEFAULT);
       Hid gcpl = ordered_gcpl();
       Hid g(H5Gcreate2(file.get(), parent.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose);
-      if (!g.ok()) throw IoError(where(name) + ": cannot create group " + parent + " (" + hdf5_error_text() + ")");
+      if (!g.ok()) fail("group " + parent + ": cannot create", false);
+      check("write", "group " + parent + ": close", [&] { return g.close(); });
     }
   }
 
@@ -238,15 +273,19 @@ struct Hdf5Writer::Impl {
     Hid space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
     Hid dcpl = make_dcpl(dims);
     Hid ds(H5Dcreate2(file.get(), name.c_str(), ftype, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), H5Dclose);
-    if (!ds.ok()) throw IoError(where(name) + ": cannot create (" + hdf5_error_text() + ")");
+    if (!ds.ok()) fail("dataset " + name + ": cannot create", false);
     return ds;
   }
 
   template <class T>
   void write_1d(const std::string& name, const T* data, std::size_t n) {
     Hid ds = create(name, file_type<T>(), {hsize_t(n)});
-    if (n > 0 && H5Dwrite(ds.get(), native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
-      throw IoError(where(name) + ": write failed (" + hdf5_error_text() + ")");
+    if (n > 0)
+      check("write", "dataset " + name + ": write", [&] {
+        return H5Dwrite(ds.get(), native_type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data);
+      });
+    // Closing writes the cached chunks: on a full disk this is where the write fails.
+    check("write", "dataset " + name + ": close", [&] { return ds.close(); });
   }
 
   /// R x C column-major -> (R, C) row-major on disk, in blocks of rows (one row-major copy of a
@@ -255,7 +294,10 @@ struct Hdf5Writer::Impl {
   void write_2d(const std::string& name, const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& m) {
     const hsize_t rows = static_cast<hsize_t>(m.rows()), cols = static_cast<hsize_t>(m.cols());
     Hid ds = create(name, file_type<Scalar>(), {rows, cols});
-    if (rows == 0 || cols == 0) return;
+    if (rows == 0 || cols == 0) {
+      check("write", "dataset " + name + ": close", [&] { return ds.close(); });
+      return;
+    }
     Hid fspace(H5Dget_space(ds.get()), H5Sclose);
     const hsize_t block = std::clamp<hsize_t>(kChunkElements / cols, 1, rows);
     Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> buf;
@@ -263,11 +305,14 @@ struct Hdf5Writer::Impl {
       const hsize_t nr = std::min(block, rows - r0);
       buf = m.middleRows(static_cast<Eigen::Index>(r0), static_cast<Eigen::Index>(nr));
       const hsize_t start[2] = {r0, 0}, count[2] = {nr, cols};
-      H5Sselect_hyperslab(fspace.get(), H5S_SELECT_SET, start, nullptr, count, nullptr);
+      if (H5Sselect_hyperslab(fspace.get(), H5S_SELECT_SET, start, nullptr, count, nullptr) < 0)
+        fail("dataset " + name + ": cannot select rows " + std::to_string(r0), false);
       Hid mspace(H5Screate_simple(2, count, nullptr), H5Sclose);
-      if (H5Dwrite(ds.get(), native_type<Scalar>(), mspace.get(), fspace.get(), H5P_DEFAULT, buf.data()) < 0)
-        throw IoError(where(name) + ": write failed (" + hdf5_error_text() + ")");
+      check("write", "dataset " + name + ": write of rows " + std::to_string(r0) + ".." + std::to_string(r0 + nr - 1), [&] {
+        return H5Dwrite(ds.get(), native_type<Scalar>(), mspace.get(), fspace.get(), H5P_DEFAULT, buf.data());
+      });
     }
+    check("write", "dataset " + name + ": close", [&] { return ds.close(); });
   }
 
   Hid open_object(const std::string& object) const {
@@ -283,22 +328,27 @@ struct Hdf5Writer::Impl {
     if (!attr.ok()) throw IoError(atomic.path() + ": cannot create attribute " + key + " (" + hdf5_error_text() + ")");
     return attr;
   }
+  /// Writes an attribute's value and closes it, both checked.
+  void write_attribute(Hid& attr, const std::string& key, hid_t mem_type, const void* value) {
+    check("write", "attribute " + key + ": write", [&] { return H5Awrite(attr.get(), mem_type, value); });
+    check("write", "attribute " + key + ": close", [&] { return attr.close(); });
+  }
 
-  void set_string(hid_t obj, const std::string& key, const std::string& value) const {
+  void set_string(hid_t obj, const std::string& key, const std::string& value) {
     Hid type(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(type.get(), H5T_VARIABLE);  // h5py reads variable-length UTF-8 as str
     H5Tset_cset(type.get(), H5T_CSET_UTF8);
     Hid space(H5Screate(H5S_SCALAR), H5Sclose);
     Hid attr = new_attribute(obj, key, type.get(), space.get());
     const char* p = value.c_str();
-    if (H5Awrite(attr.get(), type.get(), &p) < 0) throw IoError(atomic.path() + ": cannot write attribute " + key);
+    write_attribute(attr, key, type.get(), &p);
   }
 
-  void set_int64s(hid_t obj, const std::string& key, const std::vector<std::int64_t>& v, bool scalar) const {
+  void set_int64s(hid_t obj, const std::string& key, const std::vector<std::int64_t>& v, bool scalar) {
     const hsize_t n = v.size();
     Hid space(scalar ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &n, nullptr), H5Sclose);
     Hid attr = new_attribute(obj, key, H5T_STD_I64LE, space.get());
-    if (H5Awrite(attr.get(), H5T_NATIVE_INT64, v.data()) < 0) throw IoError(atomic.path() + ": cannot write attribute " + key);
+    write_attribute(attr, key, H5T_NATIVE_INT64, v.data());
   }
 };
 
@@ -310,10 +360,13 @@ Hdf5Writer::Hdf5Writer(const std::string& path) : impl_(std::make_unique<Impl>(p
   Hid fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
   // The 1.8 file format has checksummed metadata (superblock v2); h5py and HDF5 >= 1.8 read it.
   H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_LATEST);
-  impl_->file = Hid(H5Fcreate(impl_->atomic.temp_path().c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
+  const bool injected = inject_fault("open");
+  if (!injected)
+    impl_->file = Hid(H5Fcreate(impl_->atomic.temp_path().c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
   if (!impl_->file.ok())
-    throw IoError("cannot create HDF5 file " + impl_->atomic.temp_path() + " (" + hdf5_error_text() +
-                  "; hint: the folder must exist and be writable)");
+    impl_->fail("cannot create the temporary HDF5 file " + impl_->atomic.temp_path() +
+                    " (the folder must exist and be writable)",
+                injected);
 }
 
 Hdf5Writer::~Hdf5Writer() = default;  // Hid closes the file, AtomicFile removes the temporary
@@ -346,12 +399,13 @@ void Hdf5Writer::write(const std::string& name, const Eigen::SparseMatrix<double
   H5Eclear2(H5E_DEFAULT);
   Hid gcpl = Impl::ordered_gcpl();
   Hid group(H5Gcreate2(impl_->file.get(), name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose);
-  if (!group.ok()) throw IoError(impl_->where(name) + ": cannot create group (" + hdf5_error_text() + ")");
+  if (!group.ok()) impl_->fail("sparse group " + name + ": cannot create", false);
   impl_->write_1d(name + "/data", m.valuePtr(), static_cast<std::size_t>(nnz));
   impl_->write_1d(name + "/indices", indices.data(), indices.size());
   impl_->write_1d(name + "/indptr", indptr.data(), indptr.size());
   impl_->set_string(group.get(), "format", "csc");
   impl_->set_int64s(group.get(), "shape", {m.rows(), m.cols()}, false);
+  impl_->check("write", "sparse group " + name + ": close", [&] { return group.close(); });
 }
 
 void Hdf5Writer::set_attribute(const std::string& object, const std::string& key, const std::string& value) {
@@ -363,7 +417,7 @@ void Hdf5Writer::set_attribute(const std::string& object, const std::string& key
   Hid obj = impl_->open_object(object);
   Hid space(H5Screate(H5S_SCALAR), H5Sclose);
   Hid attr = impl_->new_attribute(obj.get(), key, H5T_IEEE_F64LE, space.get());
-  if (H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, &value) < 0) throw IoError(path() + ": cannot write attribute " + key);
+  impl_->write_attribute(attr, key, H5T_NATIVE_DOUBLE, &value);
 }
 
 void Hdf5Writer::set_attribute(const std::string& object, const std::string& key, std::int64_t value) {
@@ -381,8 +435,10 @@ void Hdf5Writer::set_provenance(const Provenance& p) {
 
 void Hdf5Writer::commit() {
   if (!impl_->file.ok()) throw IoError(path() + ": commit() called twice");
-  H5Fflush(impl_->file.get(), H5F_SCOPE_GLOBAL);
-  impl_->file = Hid();  // closes the file
+  // Every result checked: on a full disk the flush or the close is where HDF5 fails, and renaming
+  // the temporary then would replace a good file by an empty shell.
+  impl_->check("flush", "H5Fflush", [&] { return H5Fflush(impl_->file.get(), H5F_SCOPE_GLOBAL); });
+  impl_->check("close", "H5Fclose", [&] { return impl_->file.close(); });
   impl_->atomic.commit();
 }
 

@@ -7,8 +7,12 @@
 // Pixels are float64 (BITPIX -64) or float32 (BITPIX -32); reading accepts any BITPIX (BSCALE
 // and BZERO applied) and reports the stored BITPIX.
 //
-// Writes are atomic ("<path>.tmp.<pid>" renamed on success). Errors are IoError naming the
-// file: missing, not FITS, truncated, wrong dimensionality ("expected a 2-D image, got NAXIS = 3").
+// Writes are atomic (atomic_file.hpp: a temporary renamed on success; every cfitsio status is
+// checked, the flush and the close included) and every HDU carries DATASUM and CHECKSUM (the FITS
+// checksum convention). Reading verifies them: a wrong sum is an IoError naming the file and the
+// HDU; an HDU without them (an older srtc, a foreign file) is read as before. Errors are IoError
+// naming the file: missing, not FITS, truncated, wrong dimensionality ("expected a 2-D image, got
+// NAXIS = 3"), corrupt (checksum).
 // Paths are used literally (cfitsio's extended file-name syntax such as "file.fits[1]" is off).
 #include <Eigen/Core>
 #include <cstdint>
@@ -80,6 +84,10 @@ void write_fits_image(const std::string& path, const Eigen::MatrixXd& data, cons
 void write_fits_image(const std::string& path, const Eigen::MatrixXf& data, const FitsHeader& header = {});
 /// Reads the primary HDU, which must be a 2-D image.
 FitsImage read_fits_image(const std::string& path);
+/// read_fits_image for a matrix (a CM, an m2c): the pixels must be floating point, BITPIX -32
+/// or -64; an integer BITPIX (8, 16, 32, 64: quantised or scaled values) is an IoError naming the
+/// file and the BITPIX.
+FitsImage read_fits_matrix(const std::string& path);
 
 /// An image extension (XTENSION = 'IMAGE') written after the primary HDU, named by EXTNAME.
 struct FitsImageExtension {
