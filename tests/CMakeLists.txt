@@ -54,6 +54,18 @@ if(tool_tests)
   gtest_discover_tests(srtc_tools_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS tools)
 endif()
 
+# Reliability regression tests (issue 11: full disk, failed writes at every stage, corrupt files),
+# CTest label `reliability`: tests/reliability/*_test.cpp, one executable that may also run the
+# built `srtc` binary and read files with the raw HDF5 / cfitsio APIs.
+file(GLOB reliability_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/reliability/*_test.cpp)
+if(reliability_tests)
+  add_executable(srtc_reliability_test ${reliability_tests})
+  target_link_libraries(srtc_reliability_test PRIVATE srtc_testing srtc GTest::gtest_main HDF5::HDF5 PkgConfig::CFITSIO)
+  target_compile_definitions(srtc_reliability_test PRIVATE SRTC_CLI="$<TARGET_FILE:srtc_cli>")
+  add_dependencies(srtc_reliability_test srtc_cli)
+  gtest_discover_tests(srtc_reliability_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS reliability TIMEOUT 900)
+endif()
+
 # `cmake --install` into a scratch prefix: every installed piece is there and the binary runs.
 add_test(NAME tools_install
   COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DPREFIX=${PROJECT_BINARY_DIR}/install_test

@@ -18,7 +18,7 @@ TEST(AtomicFile, TemporaryNameAndCommit) {
   TempDir dir;
   const std::string path = dir.file("a.txt");
   AtomicFile f(path);
-  EXPECT_EQ(f.temp_path(), path + ".tmp." + std::to_string(::getpid()));
+  EXPECT_EQ(f.temp_path().rfind(path + ".tmp." + std::to_string(::getpid()) + ".", 0), 0u) << f.temp_path();
   std::ofstream(f.temp_path()) << "hello";
   EXPECT_FALSE(std::filesystem::exists(path));
   f.commit();

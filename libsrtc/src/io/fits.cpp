@@ -55,11 +55,15 @@ void check(int status, const std::string& path, const std::string& what) {
 
 /// The check of a write-side cfitsio call at a fault-injection stage (atomic_file.hpp): the
 /// IoError names the final file, the step and the cause; the temporary is removed by AtomicFile.
+/// Call it right after the cfitsio call: cfitsio reports a failed fwrite/fflush/fclose as
+/// WRITE_ERROR or FILE_NOT_CLOSED without the system's cause, which errno still holds.
 void check_write(int status, const AtomicFile& atomic, const std::string& what, const char* stage = "write") {
+  const int err = errno;
   const bool injected = status == 0 && inject_fault(stage);
   if (status == 0 && !injected) return;
-  const std::string cause =
-      injected ? std::string(std::strerror(ENOSPC)) + " (SRTC_FAULT_INJECT)" : fits_error_text(status);
+  std::string cause = injected ? std::string(std::strerror(ENOSPC)) + " (SRTC_FAULT_INJECT)" : fits_error_text(status);
+  const bool io_status = status == WRITE_ERROR || status == FILE_NOT_CLOSED || status == FILE_NOT_CREATED;
+  if (!injected && io_status && err != 0) cause = std::string(std::strerror(err)) + " (cfitsio: " + cause + ")";
   throw IoError(atomic.failure(what, cause));
 }
 
