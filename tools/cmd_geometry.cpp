@@ -14,6 +14,7 @@
 #include "srtc/dm/virtual_dm.hpp"
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/atomic_file.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
@@ -84,6 +85,7 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
     const std::filesystem::path dir(args.out_dir);
     std::filesystem::create_directories(dir);
     const io::FitsHeader prov = io::provenance_header(io::make_provenance(hash));
+    io::CommitGroup maps;  // all maps or none: a failed write leaves every previous map
     write_map(dir, "pupil", pupil_map.matrix(), prov, grid.pixel_m, "ELT pupil transmission");
     write_map(dir, "pupil_envelope", pupil.sample_envelope(grid).matrix(), prov, grid.pixel_m, "Pupil envelope");
     write_map(dir, "petals", pupil.petal_labels(grid).cast<double>().matrix(), prov, grid.pixel_m, "Petal labels");
@@ -98,6 +100,7 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
     io::FitsHeader ph = prov;
     ph.set("BUNIT", "m", "actuator x, y on M1 (M4 frame)");
     io::write_fits_image((dir / "m4_positions.fits").string(), pos, ph);
+    maps.commit();
   }
 
   if (global.json) {

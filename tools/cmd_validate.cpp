@@ -309,6 +309,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   const sim::ValidationResult result = sim::run_validation(loop, opts, metrics_options(config), dump, fp);
 
   io::Json run = base;
+  io::CommitGroup outputs;  // the dump and the whole sheet, or none: a failure leaves every previous file
   run.set("n_modes", loop.n_modes()).set("n_signals", loop.n_signals()).set("n_actuators", loop.n_actuators());
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
@@ -330,6 +331,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     run.set("dump_residuals", args.dump_path).set("dump_pupil", pupil_path).set("pixel_scale_m", grid.pixel_m);
   }
   const std::vector<std::string> files = io::write_summary(args.out_dir, result, run);
+  outputs.commit();
 
   if (global.json) {
     std::cout << io::summary_json(result, run).dump(0) << "\n";

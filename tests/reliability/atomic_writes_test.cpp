@@ -244,6 +244,59 @@ TEST(AtomicWrites, WrongFaultSpecificationsAreRefused) {
   EXPECT_EQ(bytes(path), "3");
 }
 
+TEST(AtomicWrites, ACommitGroupIsAllOrNothing) {
+  NoInjectionAfter reset;
+  Folder dir;
+  const std::string a = (dir.path / "a.txt").string(), b = (dir.path / "b.fits").string(),
+                    c = (dir.path / "c.h5").string();
+  const auto write_all = [&](int v, bool fail_last) {
+    io::CommitGroup group;
+    io::write_text_file(a, "a" + std::to_string(v));
+    io::write_fits_image(b, Eigen::MatrixXd(Eigen::MatrixXd::Constant(3, 3, v)));
+    {
+      io::CommitGroup inner;  // joins the outer group
+      io::Hdf5Writer h(c);
+      h.write("v", Eigen::VectorXd(Eigen::VectorXd::Constant(4, v)));
+      if (fail_last) io::set_fault_injection("close");
+      h.commit();
+      inner.commit();  // does nothing: the outer group commits
+    }
+    EXPECT_NE(bytes(a), "a" + std::to_string(v)) << "inside the group the file is renamed only at commit()";
+    group.commit();
+  };
+  write_all(1, false);
+  const std::string ba = bytes(a), bb = bytes(b), bc = bytes(c);
+  EXPECT_EQ(ba, "a1");
+  // The third file fails: the first two, already written and synced, are not renamed.
+  EXPECT_THROW(write_all(2, true), IoError);
+  io::set_fault_injection("");
+  EXPECT_EQ(bytes(a), ba);
+  EXPECT_EQ(bytes(b), bb);
+  EXPECT_EQ(bytes(c), bc);
+  EXPECT_TRUE(temporaries(dir.path).empty());
+  // The group's own rename fails: nothing renamed, nothing left.
+  {
+    io::CommitGroup group;
+    io::write_text_file(a, "a3");
+    io::write_text_file((dir.path / "d.txt").string(), "d3");
+    io::set_fault_injection("rename");
+    EXPECT_THROW(group.commit(), IoError);
+    io::set_fault_injection("");
+  }
+  EXPECT_EQ(bytes(a), ba);
+  EXPECT_FALSE(fs::exists(dir.path / "d.txt"));
+  EXPECT_TRUE(temporaries(dir.path).empty());
+  // And without fault all are renamed.
+  {
+    io::CommitGroup group;
+    io::write_text_file(a, "a4");
+    io::write_text_file((dir.path / "d.txt").string(), "d4");
+    group.commit();
+  }
+  EXPECT_EQ(bytes(a), "a4");
+  EXPECT_EQ(bytes(dir.path / "d.txt"), "d4");
+}
+
 /// A pid that no longer exists: a child that has exited and been reaped.
 pid_t dead_pid() {
   const pid_t pid = ::fork();

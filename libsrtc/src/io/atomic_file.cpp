@@ -4,6 +4,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cerrno>
@@ -78,6 +79,7 @@ void parse_plan(FaultPlan& plan, const std::string& spec) {
 // Temporaries
 
 std::atomic<unsigned long> g_counter{0};
+thread_local CommitGroup* t_group = nullptr;  // the outermost active group of this thread
 
 fs::path folder_of(const std::string& path) {
   const fs::path parent = fs::path(path).parent_path();
@@ -123,6 +125,19 @@ std::string cause(int err) {
   else if (err == EROFS) s += "; the file system is mounted read-only";
   else if (err == EACCES || err == EPERM) s += "; the folder is not writable by this user";
   return s;
+}
+
+/// Step 3 of a commit. Some file systems cannot fsync a folder (EINVAL): nothing to do there.
+void sync_folder(const std::string& path) {
+  const std::string dir = folder_of(path).string();
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd < 0 || inject_fault("dirsync") || (::fsync(dfd) != 0 && errno != EINVAL)) {
+    const int err = errno;
+    if (dfd >= 0) ::close(dfd);
+    throw IoError(path + ": the new file is complete in place, but its folder " + dir + " could not be synced (" +
+                  cause(err) + "); it may not survive a power cut");
+  }
+  ::close(dfd);
 }
 
 }  // namespace
@@ -178,20 +193,55 @@ void AtomicFile::commit() {
     fail("fsync of the temporary file " + temp_path_, err);
   }
   ::close(fd);  // read-only descriptor: nothing left to write back
+  if (t_group) {  // the group renames it with the others (or removes it)
+    t_group->staged_.emplace_back(path_, temp_path_);
+    committed_ = true;
+    return;
+  }
   // 2. The atomic switch.
   if (inject_fault("rename") || std::rename(temp_path_.c_str(), path_.c_str()) != 0)
     fail("rename of " + temp_path_ + " onto it", errno);
   committed_ = true;
-  // 3. The new name on disk. Some file systems cannot fsync a folder (EINVAL): nothing to do there.
-  const std::string dir = folder_of(path_).string();
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd < 0 || inject_fault("dirsync") || (::fsync(dfd) != 0 && errno != EINVAL)) {
-    const int err = errno;
-    if (dfd >= 0) ::close(dfd);
-    throw IoError(path_ + ": the new file is complete in place, but its folder " + dir +
-                  " could not be synced (" + cause(err) + "); it may not survive a power cut");
+  sync_folder(path_);
+}
+
+CommitGroup::CommitGroup() {
+  if (t_group) joined_ = true;
+  else t_group = this;
+}
+
+CommitGroup::~CommitGroup() {
+  if (joined_) return;
+  t_group = nullptr;
+  if (!done_)
+    for (const auto& [path, temp] : staged_) ::unlink(temp.c_str());
+}
+
+void CommitGroup::commit() {
+  if (joined_) return;
+  if (done_) throw IoError("CommitGroup: commit() called twice");
+  t_group = nullptr;
+  done_ = true;
+  std::string renamed;
+  for (std::size_t i = 0; i < staged_.size(); ++i) {
+    const auto& [path, temp] = staged_[i];
+    if (inject_fault("rename") || std::rename(temp.c_str(), path.c_str()) != 0) {
+      const int err = errno;
+      for (std::size_t j = i; j < staged_.size(); ++j) ::unlink(staged_[j].second.c_str());
+      throw IoError("cannot write " + path + ": rename of " + temp + " onto it: " + cause(err) + " (" + path +
+                    " and the files after it are unchanged" +
+                    (renamed.empty() ? std::string() : "; already in place: " + renamed) + ")");
+    }
+    renamed += (renamed.empty() ? "" : ", ") + path;
   }
-  ::close(dfd);
+  std::vector<std::string> folders;
+  for (const auto& [path, temp] : staged_) {
+    const std::string f = folder_of(path).string();
+    if (std::find(folders.begin(), folders.end(), f) == folders.end()) {
+      folders.push_back(f);
+      sync_folder(path);
+    }
+  }
 }
 
 void write_text_file(const std::string& path, const std::string& text) {

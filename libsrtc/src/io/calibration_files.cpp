@@ -10,6 +10,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/problems.hpp"
+#include "srtc/io/atomic_file.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
@@ -450,9 +451,12 @@ void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen:
       e.header.set("BUNIT", kUnitsDimensionless, "reference signals (1 x NSLOPES), subtracted");
       ext_hdus.push_back(std::move(e));
     }
-    // The m2c first: a CM on disk always has the m2c it names.
+    // The m2c first: a CM on disk always has the m2c it names; one group: a failure of either
+    // leaves both previous files.
+    CommitGroup both;
     write_fits_image(m2c_path, m2c_f, m2c_header);
     write_fits_image(path, cm.data, h, ext_hdus);
+    both.commit();
   }
 }
 

@@ -81,7 +81,7 @@ void verify_checksum(fitsfile* f, const std::string& path) {
   int status = 0, dataok = 0, hduok = 0, hdu = 0;
   fits_get_hdu_num(f, &hdu);
   fits_verify_chksum(f, &dataok, &hduok, &status);
-  check(status, path, "cannot verify the checksum of HDU " + std::to_string(hdu - 1));
+  check(status, path, "cannot read HDU " + std::to_string(hdu - 1) + " to verify its checksum, the file is truncated or corrupt");
   if (dataok < 0 || hduok < 0) {
     char extname[FLEN_VALUE] = {};
     int st = 0;

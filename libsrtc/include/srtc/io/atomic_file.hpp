@@ -29,6 +29,8 @@
 // Every writer calls inject_fault(stage) just before the real operation and treats a true as
 // that operation failing, so the same error path runs as on a real full disk.
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace srtc::io {
 
@@ -62,6 +64,32 @@ class AtomicFile {
   std::string path_;
   std::string temp_path_;
   bool committed_ = false;
+};
+
+/// All-or-nothing for a command's several files (geometry's maps, validate's sheet, a FITS CM and
+/// its _m2c.fits). While a CommitGroup lives on a thread, AtomicFile::commit() on that thread
+/// does step 1 (fsync) and hands the temporary to the group instead of renaming it; the group's
+/// commit() renames them all, in writing order, then syncs their folders. Destroyed without
+/// commit() (a later file failed: an exception), the group removes every temporary it holds, so
+/// every previous file is byte-identical. Inside the group a written file is at its final path
+/// only after commit(). A group created while another is active on the thread joins it (its own
+/// commit() does nothing; the outer one commits all). Only a failure of a rename itself (after
+/// every file was written and synced) can leave the files of the group half renamed; the
+/// IoError says which ones are in place.
+class CommitGroup {
+ public:
+  CommitGroup();
+  ~CommitGroup();
+  CommitGroup(const CommitGroup&) = delete;
+  CommitGroup& operator=(const CommitGroup&) = delete;
+  /// Renames every held temporary onto its path, then fsyncs the folders (IoError on failure).
+  void commit();
+
+ private:
+  friend class AtomicFile;
+  std::vector<std::pair<std::string, std::string>> staged_;  // (path, temporary), writing order
+  bool joined_ = false;                                     // an outer group holds the files
+  bool done_ = false;
 };
 
 /// Writes text to path atomically (IoError on failure, naming path and the cause).

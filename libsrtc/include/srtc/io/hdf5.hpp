@@ -11,7 +11,10 @@
 // Provenance is stored as root attributes srtc_version, git_revision, created_utc, config_hash
 // and one "option.<key>" attribute per option.
 //
-// Writes are atomic: the writer fills "<path>.tmp.<pid>" and commit() renames it onto path.
+// Writes are atomic (atomic_file.hpp): the writer fills a temporary "<path>.tmp.<pid>.<n>" and
+// commit() renames it onto path. Every HDF5 result of the write side is checked (H5Dwrite,
+// H5Dclose, H5Awrite, H5Fflush, H5Fclose): a full disk is an IoError naming the file, the dataset
+// and the cause, the temporary is removed and a previous file at path is left byte-identical.
 // Every failure is an IoError naming the file and the dataset (missing file, not HDF5,
 // truncated or corrupt, missing dataset, wrong type "expected float64, got float32", wrong shape).
 #include <Eigen/Core>
@@ -37,7 +40,7 @@ struct Hdf5DatasetInfo {
 
 class Hdf5Writer {
  public:
-  /// Creates "<path>.tmp.<pid>" (the folder of path must exist).
+  /// Creates the temporary "<path>.tmp.<pid>.<n>" (the folder of path must exist).
   explicit Hdf5Writer(const std::string& path);
   /// Without commit(): closes and removes the temporary file; path is left untouched.
   ~Hdf5Writer();
