@@ -65,6 +65,11 @@ if(reliability_tests)
   add_dependencies(srtc_reliability_test srtc_cli)
   gtest_discover_tests(srtc_reliability_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS reliability TIMEOUT 900)
 endif()
+# The same for the CLI on a real full file system (a small tmpfs; skipped, exit 77, where none can be mounted).
+add_test(NAME reliability_full_disk_cli
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/reliability/full_disk_cli.sh $<TARGET_FILE:srtc_cli>
+                 ${CMAKE_CURRENT_BINARY_DIR}/reliability_full_disk_cli)
+set_tests_properties(reliability_full_disk_cli PROPERTIES SKIP_RETURN_CODE 77 LABELS reliability TIMEOUT 900)
 
 # `cmake --install` into a scratch prefix: every installed piece is there and the binary runs.
 add_test(NAME tools_install
