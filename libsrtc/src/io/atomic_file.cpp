@@ -229,7 +229,7 @@ void CommitGroup::commit() {
       const int err = errno;
       for (std::size_t j = i; j < staged_.size(); ++j) ::unlink(staged_[j].second.c_str());
       throw IoError("cannot write " + path + ": rename of " + temp + " onto it: " + cause(err) + " (" + path +
-                    " and the files after it are unchanged" +
+                    " is unchanged, and so are the files written after it" +
                     (renamed.empty() ? std::string() : "; already in place: " + renamed) + ")");
     }
     renamed += (renamed.empty() ? "" : ", ") + path;
