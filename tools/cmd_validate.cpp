@@ -102,7 +102,7 @@ LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir)
     if (r.has("m2c")) cm.m2c = r.read_matrix_f32("m2c");
   } else if (fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path))) {
     const std::string m2c_path = io::m2c_fits_path(cm_path);
-    cm.m2c = io::read_fits_image(m2c_path).data.cast<float>();
+    cm.m2c = io::read_fits_matrix(m2c_path).data.cast<float>();
     // The CM names its m2c by the hash of its data (M2CHASH): another CM's m2c is refused.
     if (!contents.m2c_hash.empty() && io::float32_data_hash(cm.m2c) != contents.m2c_hash)
       throw IoError(expected_got(m2c_path, "the m2c of " + cm_path + " (M2CHASH " + contents.m2c_hash + ")",
@@ -352,6 +352,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   const sim::ValidationResult result = sim::run_validation(loop, opts, metrics_options(config), dump, fp);
 
   io::Json run = base;
+  io::CommitGroup outputs;  // the dump and the whole sheet, or none: a failure leaves every previous file
   run.set("n_modes", loop.n_modes()).set("n_signals", loop.n_signals()).set("n_actuators", loop.n_actuators());
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
@@ -373,6 +374,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     run.set("dump_residuals", args.dump_path).set("dump_pupil", pupil_path).set("pixel_scale_m", grid.pixel_m);
   }
   const std::vector<std::string> files = io::write_summary(args.out_dir, result, run);
+  outputs.commit();
 
   if (global.json) {
     std::cout << io::summary_json(result, run).dump(0) << "\n";

@@ -2,11 +2,14 @@
 #include "srtc/io/plot.hpp"
 
 #include <plplot.h>
+#include <sys/statvfs.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <mutex>
 #include <sstream>
@@ -47,6 +50,24 @@ void require_device(const char* device) {
   throw IoError(std::string("PLplot has no ") + device + " device (install the Debian package plplot-driver-cairo)");
 }
 
+/// Below this much free space a cut-short plot is reported as a full disk (PLplot gives no errno).
+constexpr double kFullDiskBytes = 4.0 * 1024 * 1024;
+
+/// True when path is a whole PNG (ends with its IEND chunk) or PDF (ends with %%EOF).
+bool complete_file(const std::string& path, bool pdf) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) return false;
+  const std::streamoff size = in.tellg();
+  constexpr std::streamoff kTail = 32;
+  if (size < kTail) return false;
+  std::string tail(static_cast<std::size_t>(kTail), '\0');
+  in.seekg(size - kTail);
+  if (!in.read(tail.data(), kTail)) return false;
+  if (pdf) return tail.find("%%EOF") != std::string::npos;
+  static const char kIend[] = {'I', 'E', 'N', 'D', '\xae', 'B', '`', '\x82'};
+  return tail.compare(tail.size() - 8, 8, std::string(kIend, 8)) == 0;
+}
+
 /// A figure in its own PLplot stream writing to AtomicFile's temporary file; finish() ends the
 /// stream, checks that PLplot wrote a non-empty file and commits it.
 class Figure {
@@ -81,9 +102,17 @@ class Figure {
   void finish() {
     plend1();
     open_ = false;
-    std::error_code ec;
-    const auto size = std::filesystem::file_size(atomic_.temp_path(), ec);
-    if (ec || size == 0) throw IoError("PLplot did not write " + atomic_.temp_path() + " (for " + atomic_.path() + ")");
+    // PLplot reports no write error: the file must end as its format ends (PNG: the IEND
+    // chunk; PDF: %%EOF), else it was cut short (a full disk) and is not committed.
+    if (!complete_file(atomic_.temp_path(), ends_with(atomic_.path(), ".pdf"))) {
+      std::string cause = "the plotting library wrote an incomplete file";
+      struct statvfs fs_info {};
+      const std::string folder = std::filesystem::path(atomic_.temp_path()).parent_path().string();
+      if (::statvfs(folder.empty() ? "." : folder.c_str(), &fs_info) == 0 &&
+          static_cast<double>(fs_info.f_bavail) * fs_info.f_frsize < kFullDiskBytes)
+        cause = std::strerror(ENOSPC);
+      throw IoError("cannot write " + atomic_.path() + ": PLplot: " + cause + " (" + atomic_.path() + " is unchanged)");
+    }
     atomic_.commit();
   }
 
