@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -46,6 +47,7 @@ void register_all(CLI::App& app, GlobalOptions& global) {
   };
   tidy(app);
   check_angle_options(app);
+  check_finite_options(app);
 }
 
 int exit_code_of(ErrorCategory category) noexcept {
@@ -217,6 +219,51 @@ void check_angle_options(CLI::App& app) {
         "", "angle"));
   }
   for (CLI::App* s : app.get_subcommands([](CLI::App*) { return true; })) check_angle_options(*s);
+}
+
+// ---- numbers ----
+
+namespace {
+bool parse_number(const std::string& text, double& v) {
+  const char* s = text.c_str();
+  char* end = nullptr;
+  errno = 0;
+  v = std::strtod(s, &end);
+  return !text.empty() && end == s + text.size();
+}
+
+CLI::Validator number_check(double bound, bool strict, const char* name) {
+  return CLI::Validator(
+      [bound, strict](std::string& text) -> std::string {
+        double v = 0;
+        if (!parse_number(text, v)) return "expected a number, got '" + text + "'";
+        if (!std::isfinite(v)) return "expected a finite number, got '" + text + "' (NaN and Inf are not accepted)";
+        if (strict ? !(v > bound) : !(v >= bound))
+          return "expected a number " + std::string(strict ? "> " : ">= ") + value_text(bound) + ", got " + value_text(v);
+        return "";
+      },
+      name, name);
+}
+}  // namespace
+
+CLI::Validator positive_number() { return number_check(0.0, true, "POSITIVE"); }
+CLI::Validator non_negative_number() { return number_check(0.0, false, "NONNEGATIVE"); }
+
+std::string finite_number_problem(const std::string& text) {
+  double v = 0;
+  if (!parse_number(text, v)) return "";  // not a number: CLI11's conversion says so
+  if (!std::isfinite(v)) return "expected a finite number, got '" + text + "' (NaN and Inf are not accepted)";
+  return "";
+}
+
+void check_finite_options(CLI::App& app) {
+  for (CLI::Option* o : app.get_options()) {
+    const auto& names = o->get_lnames();
+    if (std::any_of(names.begin(), names.end(), [](const std::string& n) { return n.ends_with("-deg"); })) continue;
+    if (o->get_type_name().rfind("FLOAT", 0) != 0) continue;
+    o->check(CLI::Validator([](std::string& value) { return finite_number_problem(value); }, "", "finite"));
+  }
+  for (CLI::App* s : app.get_subcommands([](CLI::App*) { return true; })) check_finite_options(*s);
 }
 
 // ---- input files ----

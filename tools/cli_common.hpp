@@ -40,8 +40,9 @@ using RegisterFn = std::function<void(CLI::App&, GlobalOptions&)>;
 struct Registrar {
   explicit Registrar(RegisterFn fn);
 };
-/// Registers every subcommand, then applies what all of them share: defaults shown in --help and
-/// the angle checks of every `--*-deg` option (check_angle_options).
+/// Registers every subcommand, then applies what all of them share: defaults shown in --help, the
+/// angle checks of every `--*-deg` option (check_angle_options) and the finiteness of every other
+/// number option (check_finite_options).
 void register_all(CLI::App& app, GlobalOptions& global);
 
 /// Runs body, mapping srtc::Error categories to exit codes and printing one clear line on stderr
@@ -73,6 +74,20 @@ std::string angle_problem(const std::string& text, bool allow_range, bool ordere
 /// Adds the angle check to every option whose long name ends in "-deg" (ranges allowed where the
 /// option is text, i.e. takes START:STOP:STEP).
 void check_angle_options(CLI::App& app);
+
+/// Checks of a number option that print the bound readably (CLI11's PositiveNumber and
+/// NonNegativeNumber print DBL_MAX with its 309 digits) and refuse NaN and Inf; their help text
+/// is the same (":POSITIVE", ":NONNEGATIVE").
+CLI::Validator positive_number();
+CLI::Validator non_negative_number();
+
+/// The problem with a number option's text, "" when it is a finite number (NaN and Inf are no
+/// value of any srtc option: `--shift-x-m nan` went into a CM).
+std::string finite_number_problem(const std::string& text);
+
+/// Adds the finiteness check to every floating-point option of app and its subcommands (the
+/// `--*-deg` options have theirs in check_angle_options).
+void check_finite_options(CLI::App& app);
 
 /// Throws IoError (exit code 5) naming the option when path is not an existing regular file (or,
 /// with directory, an existing directory): every subcommand reports a missing input the same way.

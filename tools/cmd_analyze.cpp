@@ -3,6 +3,7 @@
 // FRG, ZRN; libsrtc/doc/metrics.md) on residual wavefronts a user already has. The cube holds
 // the frames along NAXIS3 (NAXIS1 = x, NAXIS2 = y), the pupil is a 2-D mask or transmission map
 // of the same size. Frames are streamed into metrics::MetricsAccumulator.
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -92,6 +93,19 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   if (pupil.data.rows() != pupil.data.cols())
     throw IoError(expected_got("--pupil " + a.pupil_path, "a square map (NAXIS1 = NAXIS2)",
                                          std::to_string(pupil.data.cols()) + " x " + std::to_string(pupil.data.rows())));
+  {
+    // Bounded before the cube is read: a fit of J Zernike polynomials needs J pupil samples, and
+    // its basis is J x pixels values (--n-zernike 100000 ran for ever).
+    const long n_lit = static_cast<long>((pupil.data.array() > 0.0).count());
+    const long most = std::min<long>(metrics::kMaxZernike, n_lit);
+    if (a.n_zernike > most)
+      throw InvalidArgument(expected_got("--n-zernike", "at most " + std::to_string(most) + " (the smaller of " +
+                                             std::to_string(metrics::kMaxZernike) + " and the " + std::to_string(n_lit) +
+                                             " transmitting pixels of --pupil: a fit of J polynomials needs J samples)",
+                                         std::to_string(a.n_zernike)));
+    if (a.psf_size > metrics::kMaxPsfSize)
+      throw InvalidArgument(expected_got("--psf-size", "at most " + std::to_string(metrics::kMaxPsfSize), std::to_string(a.psf_size)));
+  }
   const io::FitsCube cube = io::read_fits_cube(a.phase_path);
   const int n = static_cast<int>(pupil.data.rows());
   metrics::MetricsOptions o;
@@ -132,13 +146,13 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   auto* cmd = app.add_subcommand("analyze", "AOSAT metrics (PSF, PHS, TVC, FRG, ZRN) of a residual wavefront cube");
   cmd->add_option("--phase", args->phase_path, "Residual cube (FITS, frames along NAXIS3)")->required();
   cmd->add_option("--pupil", args->pupil_path, "Pupil mask or transmission (FITS, same size)")->required();
-  cmd->add_option("--pixel-scale-m", args->pixel_scale_m, "Pupil pixel size [m]")->required()->check(CLI::PositiveNumber);
+  cmd->add_option("--pixel-scale-m", args->pixel_scale_m, "Pupil pixel size [m]")->required()->check(srtc::cli::positive_number());
   cmd->add_option("--unit", args->unit, "Unit of the cube: m, um, nm or rad (phase at the wavelength)")
       ->check(CLI::IsMember({"m", "um", "nm", "rad"}));
-  cmd->add_option("--wavelength-m", args->wavelength_m, "Wavelength of the metrics [m]")->check(CLI::PositiveNumber);
-  cmd->add_option("--psf-size", args->psf_size, "PSF array side [px] (pupil zero-padded, centred)")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--loop-hz", args->loop_hz, "Frame rate of the cube [Hz]")->check(CLI::PositiveNumber);
-  cmd->add_option("--n-zernike", args->n_zernike, "Zernike coefficients (Noll j = 1..J)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--wavelength-m", args->wavelength_m, "Wavelength of the metrics [m]")->check(srtc::cli::positive_number());
+  cmd->add_option("--psf-size", args->psf_size, "PSF array side [px] (pupil zero-padded, centred)")->check(srtc::cli::non_negative_number());
+  cmd->add_option("--loop-hz", args->loop_hz, "Frame rate of the cube [Hz]")->check(srtc::cli::positive_number());
+  cmd->add_option("--n-zernike", args->n_zernike, "Zernike coefficients (Noll j = 1..J)")->check(srtc::cli::non_negative_number());
   // Not --json: that is the global flag (JSON on stdout), which works here as everywhere.
   cmd->add_option("--json-out", args->json_path, "Also write the metrics as JSON to this file");
   cmd->callback([args, &global] { srtc::cli::run_guarded(global, [&] { return run_analyze(*args, global); }); });

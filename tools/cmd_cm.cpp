@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <set>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
@@ -45,7 +46,9 @@ struct CmArgs {
   std::string fitting_mode;
 };
 
-std::vector<double> parse_angles(const std::string& text) {
+/// The angles of --rotation-deg: one angle, or START:STOP:STEP. A batch is counted before it is
+/// built: more than max_angles angles is refused (--max-files), so 0:360:1e-300 costs nothing.
+std::vector<double> parse_angles(const std::string& text, long max_angles) {
   auto number = [&](const std::string& s) {
     try {
       size_t used = 0;
@@ -62,26 +65,54 @@ std::vector<double> parse_angles(const std::string& text) {
   if (parts.size() == 1) return {number(parts[0])};
   if (parts.size() != 3) throw InvalidArgument("--rotation-deg: expected start:stop:step, got '" + text + "'");
   const double a = number(parts[0]), b = number(parts[1]), s = number(parts[2]);
-  if (!(s > 0) || b < a) throw InvalidArgument("--rotation-deg " + text + ": need step > 0 and stop >= start");
+  if (!(s > 0) || b < a || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(s))
+    throw InvalidArgument("--rotation-deg " + text + ": need finite angles, step > 0 and stop >= start");
+  const double count = std::floor((b - a) / s + kStepTolerance) + 1;  // finite: a, b, s finite and s > 0
+  if (!(count <= static_cast<double>(max_angles)))
+    throw InvalidArgument(expected_got("--rotation-deg " + text, "at most " + std::to_string(max_angles) + " angles (the --max-files limit)",
+                                       value_text(count) + " angles", "use a coarser step or a shorter range, or raise --max-files"));
   std::vector<double> out;
   for (long k = 0; a + k * s <= b + kStepTolerance * s; ++k) out.push_back(a + k * s);
   return out;
 }
 
-std::string angle_tag(double deg) {
+/// Decimals of the angle in the names of a batch: 2 (0.25 -> "0.25") unless the step needs more;
+/// at most kMaxAngleDecimals.
+constexpr int kMinAngleDecimals = 2, kMaxAngleDecimals = 9;
+
+std::string angle_tag(double deg, int decimals = kMinAngleDecimals) {
   std::ostringstream os;
   os.setf(std::ios::fixed);
-  os.precision(2);
+  os.precision(decimals);
   os << deg;
   return os.str();
 }
 
-std::string output_path(const std::string& pattern, double deg, bool batch) {
+/// The fewest decimals (>= 2) that give every angle of the batch its own name: 0:1:0.001 needs 3
+/// (with 2, 1001 CMs went to 101 names and 900 were overwritten). A batch whose angles no
+/// kMaxAngleDecimals-decimal name tells apart is refused.
+int angle_decimals(const std::vector<double>& angles, const std::string& text) {
+  for (int d = kMinAngleDecimals; d <= kMaxAngleDecimals; ++d) {
+    std::set<std::string> names;
+    bool distinct = true;
+    for (const double a : angles)
+      if (!names.insert(angle_tag(a, d)).second) {
+        distinct = false;
+        break;
+      }
+    if (distinct) return d;
+  }
+  throw InvalidArgument(expected_got("--rotation-deg " + text, "angles that " + std::to_string(kMaxAngleDecimals) +
+                                         "-decimal file names tell apart",
+                                     "a step too fine for distinct CM file names", "use a coarser step"));
+}
+
+std::string output_path(const std::string& pattern, double deg, bool batch, int decimals) {
   const auto pos = pattern.find("{angle}");
-  if (pos != std::string::npos) return std::string(pattern).replace(pos, 7, angle_tag(deg));
+  if (pos != std::string::npos) return std::string(pattern).replace(pos, 7, angle_tag(deg, decimals));
   if (!batch) return pattern;
   const fs::path p(pattern);
-  return (p.parent_path() / (p.stem().string() + "_rot" + angle_tag(deg) + p.extension().string())).string();
+  return (p.parent_path() / (p.stem().string() + "_rot" + angle_tag(deg, decimals) + p.extension().string())).string();
 }
 
 /// The per-angle petal correction of an envelope calibration (cm/petal_correction.hpp): the PWFS
@@ -105,7 +136,9 @@ void enable_petal_correction(const io::Config& config, const geometry::PupilOpti
 
 int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
-  const std::vector<double> angles = parse_angles(args.rotation);
+  const long files_per_angle = (fs::path(args.out).extension() == ".fits" ? 2 : 1) * (args.nearest_first ? 2 : 1);
+  const std::vector<double> angles = parse_angles(args.rotation, std::max(1L, args.max_files / files_per_angle));
+  const int decimals = angle_decimals(angles, args.rotation);
   const std::string ext = fs::path(args.out).extension().string();
   if (ext != ".fits" && ext != ".h5")
     throw InvalidArgument("--out " + args.out + ": expected a .fits or .h5 file name");
@@ -196,7 +229,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       cm.table_domain_deg = use.domain_angle_deg;
       cm.table_mirrored = use.mirrored;
     }
-    std::string path = output_path(args.out, deg, angles.size() > 1);
+    std::string path = output_path(args.out, deg, angles.size() > 1, decimals);
     if (nearest_only) {
       const fs::path p(path);
       path = (p.parent_path() / (p.stem().string() + "_nearest" + p.extension().string())).string();
@@ -270,7 +303,7 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--max-files", args->max_files,
                   "Most files one run may write (a FITS CM is 2 files: the CM and its _m2c); a larger batch is refused "
                   "before anything is written, as is one larger than the free disk space")
-      ->check(CLI::PositiveNumber);
+      ->check(srtc::cli::positive_number());
   cmd->add_option("--shift-x-m", args->shift_x_m, "M4 shift along x [m] (default: the configuration's m4_misregistration)");
   cmd->add_option("--shift-y-m", args->shift_y_m, "M4 shift along y [m] (default: the configuration's)");
   cmd->add_option("--magnification", args->magnification, "M4 magnification, both axes (default: the configuration's)");

@@ -358,7 +358,7 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
   cmd->add_option("--initial-cm", args->initial_cm_path,
                   "A more regularised CM for the first validation.initial_cm_frames frames");
   cmd->add_option("--frames", args->frames, "Frames to simulate (default: the configuration's validation.n_frames)")
-      ->check(CLI::PositiveNumber)
+      ->check(srtc::cli::positive_number())
       ->default_str("validation.n_frames");
   cmd->add_option("--rotation-deg", args->rotation_deg,
                   "Simulated pupil angle added to pupil.rotation_deg (default: the CM's angle) [deg]");

@@ -74,7 +74,7 @@ TEST(Config, EveryProblemIsReportedInOneError) {
   EXPECT_NE(msg.find("pupil.spider_angles_deg[1]: \"x\" (must be a number)"), std::string::npos) << msg;
   EXPECT_NE(msg.find("pupil.gap_m: [1, 2] (must be a number)"), std::string::npos) << msg;
   EXPECT_NE(msg.find("vdm: \"3\" (must be a mapping of keys)"), std::string::npos) << msg;
-  EXPECT_NE(msg.find("m4.pitch_m: 0 (must be > 0)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("m4.pitch_m: 0 (must be in [0.001, 100] m)"), std::string::npos) << msg;
   EXPECT_NE(msg.find("turbulence_zoo: {} (unknown key)"), std::string::npos) << msg;
   EXPECT_NE(msg.find("test.yaml: 8 problems"), std::string::npos) << msg;
   // The field with the wrong type keeps its (valid) default: no extra range line for it.
@@ -95,7 +95,8 @@ TEST(Config, StrictScalarTypes) {
   EXPECT_NE(error_of("wfs:\n  wavelength_m: ~\n").find("must be a number"), std::string::npos);
   EXPECT_NE(error_of("name: [a]\n").find("must be a string"), std::string::npos);
   // Integers are numbers; a single value stands for a one-element list.
-  EXPECT_EQ(parse_config("wfs:\n  wavelength_m: 2\n").wfs.wavelength_m, 2.0);
+  EXPECT_EQ(parse_config("validation:\n  n_frames: 2\n  warmup_frames: 1\n").validation.n_frames, 2);
+  EXPECT_EQ(parse_config("m4:\n  pitch_m: 2\n").m4.pitch_m, 2.0);
   EXPECT_EQ(parse_config("pupil:\n  spider_widths_m: 0.5\n").pupil.spider_widths_m, std::vector<double>{0.5});
 }
 
@@ -120,12 +121,12 @@ TEST(Config, MissingFileIsAnIoError) {
 TEST(Config, ResolvedYamlRoundTripsExactly) {
   Config c;
   c.name = "round-trip_1.0";
-  c.wfs.wavelength_m = 1.0 / 3.0;  // needs all 17 digits
+  c.wfs.wavelength_m = 1e-6 / 3.0;  // needs all 17 digits
   c.pupil.gap_m = 4e-3;
   c.pupil.rotation_deg = -0.0;
   c.pupil.spider_widths_m = {0.1, 0.2, std::nextafter(0.3, 1.0), 0.4, 0.5, 0.6};
   c.pupil.missing_segments = {};
-  c.m4.pitch_m = 1e-300;
+  c.m4.pitch_m = 2.0 / 3.0;  // 17 digits
   c.m4.positions_fits = "a \"b\"\\c\n.fits";  // quotes, backslash, newline
   const Config back = parse_config(to_yaml(c), "resolved");
   EXPECT_EQ(canonical_text(back), canonical_text(c));
@@ -312,6 +313,91 @@ TEST(ConfigVisitors, DoublesPrintRoundTrip) {
   double inf = 0;
   EXPECT_TRUE(detail::parse_floating("-.inf", inf));
   EXPECT_EQ(inf, -std::numeric_limits<double>::infinity());
+}
+
+
+// ---- issue 11: finite values, physical ranges, CR-only files, null lists (regression tests) ----
+
+/// YAML text setting the key at a dotted path ("validation.thresholds.min_strehl") to value.
+std::string yaml_at(const std::string& path, const std::string& value) {
+  std::string out, indent;
+  std::size_t start = 0;
+  for (std::size_t dot; (dot = path.find('.', start)) != std::string::npos; start = dot + 1) {
+    out += indent + path.substr(start, dot - start) + ":\n";
+    indent += "  ";
+  }
+  return out + indent + path.substr(start) + ": " + value + "\n";
+}
+
+TEST(ConfigReliability, EveryNumberKeyRefusesNanInfAndSubnormals) {
+  int keys = 0;
+  for (const auto& e : detail::flatten_options(Config{})) {
+    const bool list = e.type == "list of number";
+    if (e.type != "number" && !list) continue;
+    ++keys;
+    for (const std::string v : {".nan", ".inf", "-.inf", "1e-310"}) {
+      const std::string text = error_of(yaml_at(e.path, list ? "[" + v + "]" : v));
+      const std::string where = e.path + (list ? "[0]" : "") + ": ";
+      EXPECT_NE(text.find(where), std::string::npos) << e.path << " = " << v << ": " << text;
+      EXPECT_NE(text.find(v == "1e-310" ? "subnormal" : "must be a finite number"), std::string::npos)
+          << e.path << " = " << v << ": " << text;
+      EXPECT_EQ(count_lines_with(text, e.path), 1) << e.path << " = " << v << ": one line per mistake\n" << text;
+    }
+  }
+  EXPECT_GE(keys, 70);  // every number key of the configuration was tried (73 at the time of issue 11)
+}
+
+TEST(ConfigReliability, LayoutKeysHavePhysicalRanges) {
+  // srtc geometry never returned for these (issue 11, item 6): refused when loading.
+  for (const std::string v : {"1e308", "1e-300", "0.0001", "1000"}) {
+    const std::string text = error_of("m4:\n  pitch_m: " + v + "\n");
+    EXPECT_NE(text.find("m4.pitch_m: "), std::string::npos) << v << ": " << text;
+  }
+  EXPECT_NE(error_of("m4:\n  inner_radius_m: 1e308\n").find("m4.inner_radius_m: 1e+308 (must be <= 1000 x pitch_m"),
+            std::string::npos)
+      << error_of("m4:\n  inner_radius_m: 1e308\n");
+  EXPECT_NE(error_of("m4:\n  actuators_per_petal: 2000000000\n").find("m4.actuators_per_petal: "), std::string::npos);
+  EXPECT_NE(error_of("m4:\n  n_petals: 100000\n").find("m4.n_petals: "), std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  n_subapertures: 100000\n").find("wfs.n_subapertures: "), std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  wavelength_m: 1e-30\n").find("wfs.wavelength_m: 1e-30 (must be in"), std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  frame_rate_hz: 1e300\n").find("wfs.frame_rate_hz: "), std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  noise:\n    throughput: 0\n").find("wfs.noise.throughput: 0 (must be in (0, 1])"),
+            std::string::npos);
+  EXPECT_NE(error_of("wfs:\n  n_threads: 1000000\n").find("wfs.n_threads: "), std::string::npos);
+  EXPECT_NE(error_of("calibration:\n  n_threads: 1000000\n").find("calibration.n_threads: "), std::string::npos);
+  EXPECT_NE(error_of("validation:\n  n_frames: 2000000000\n").find("validation.n_frames: "), std::string::npos);
+  // Segment indices within the ring (798 segments by default).
+  const std::string seg = error_of("pupil:\n  missing_segments: [3, 798]\n  missing_flowers: [-1]\n");
+  EXPECT_NE(seg.find("pupil.missing_segments[1]: 798 (must be in [0, 797])"), std::string::npos) << seg;
+  EXPECT_EQ(seg.find("missing_segments[0]"), std::string::npos) << seg;
+  EXPECT_NE(seg.find("pupil.missing_flowers[0]: -1 (must be in [0, 797])"), std::string::npos) << seg;
+  // The defaults and the shipped examples stay valid (Config.ExamplesLoad loads every example).
+  EXPECT_EQ(error_of(""), "");
+  EXPECT_EQ(error_of("pupil:\n  missing_segments: [797]\nm4:\n  pitch_m: 0.001\n  inner_radius_m: 1.0\n"), "");
+}
+
+TEST(ConfigReliability, CrOnlyLineEndingsReadAsLines) {
+  // A classic-Mac file starting with a comment was one comment line: the default full METIS.
+  const Config cr = parse_config("# my system\rname: lite\rm4:\r  pitch_m: 0.7\r", "cr.yaml");
+  EXPECT_EQ(cr.name, "lite");
+  EXPECT_EQ(cr.m4.pitch_m, 0.7);
+  const Config crlf = parse_config("# my system\r\nname: lite\r\nm4:\r\n  pitch_m: 0.7\r\n", "crlf.yaml");
+  EXPECT_EQ(canonical_text(crlf), canonical_text(cr));
+  EXPECT_EQ(crlf.name, "lite");
+  // Line numbers of errors count CR breaks.
+  const std::string text = error_of("# c\rwfs:\r  n_subapertures: [\r");
+  EXPECT_NE(text.find("line"), std::string::npos) << text;
+}
+
+TEST(ConfigReliability, NullIsNotAList) {
+  for (const std::string v : {"", "~", "null"}) {
+    const std::string text = error_of("pupil:\n  missing_segments: " + v + "\n");
+    EXPECT_NE(text.find("pupil.missing_segments: null (must be a list of integer values (write [] for an empty list))"),
+              std::string::npos)
+        << "'" << v << "': " << text;
+  }
+  EXPECT_TRUE(parse_config("pupil:\n  missing_segments: []\n").pupil.missing_segments.empty());
+  EXPECT_NE(error_of("pupil:\n  spider_widths_m: [0.5, ~]\n").find("pupil.spider_widths_m[1]: null"), std::string::npos);
 }
 
 }  // namespace

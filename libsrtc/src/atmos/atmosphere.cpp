@@ -37,8 +37,10 @@ void AtmosphereOptions::validate(Problems& p, const std::string& path) const {
   check_per_layer(p, join_path(path, "wind_directions_deg"), wind_directions_deg, n);
   check_per_layer(p, join_path(path, "wind_speeds_m_s"), wind_speeds_m_s, n);
   for (double v : wind_speeds_m_s) check_min(p, join_path(path, "wind_speeds_m_s"), v, 0.0);
-  check_min(p, join_path(path, "stencil_full_rows"), stencil_full_rows, 1);
-  check_min(p, join_path(path, "stencil_depth_m"), stencil_depth_m, 0.0);
+  check_range(p, join_path(path, "stencil_full_rows"), stencil_full_rows, 1, 64);
+  check_range(p, join_path(path, "stencil_depth_m"), stencil_depth_m, 0.0, geometry::kMaxSizeM);
+  check_range(p, join_path(path, "r0_m"), r0_m, 0.0, 100.0);
+  if (!(L0_m <= 1e5)) p.add(join_path(path, "L0_m"), value_text(L0_m), "must be <= 100000 m");
 }
 
 double AtmosphereOptions::r0_zenith_m() const { return r0_m > 0.0 ? r0_m : eso_r0_m(profile); }

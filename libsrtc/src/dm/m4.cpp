@@ -46,10 +46,21 @@ StiffnessModel parse_stiffness_model(std::string_view text) {
 }
 
 void M4Options::validate(Problems& problems, const std::string& path) const {
-  check_min(problems, join_path(path, "n_petals"), n_petals, 1);
-  check_min(problems, join_path(path, "actuators_per_petal"), actuators_per_petal, 1);
-  check_greater(problems, join_path(path, "pitch_m"), pitch_m, 0.0);
+  // Ranges that keep generate_layout bounded: its lattice spans (inner_radius_m / pitch_m + a few)^2
+  // sites per try and grows by 1.25 until actuators_per_petal sites are found.
+  check_range(problems, join_path(path, "n_petals"), n_petals, 1, kMaxPetals);
+  check_range(problems, join_path(path, "actuators_per_petal"), actuators_per_petal, 1, kMaxActuatorsPerPetal);
+  if (!(pitch_m >= kMinPitchM && pitch_m <= kMaxPitchM))
+    problems.add(join_path(path, "pitch_m"), value_text(pitch_m),
+                 "must be in [" + value_text(kMinPitchM) + ", " + value_text(kMaxPitchM) + "] m");
   check_min(problems, join_path(path, "inner_radius_m"), inner_radius_m, 0.0);
+  if (pitch_m >= kMinPitchM && pitch_m <= kMaxPitchM && inner_radius_m > kMaxInnerRadiusPitches * pitch_m)
+    problems.add(join_path(path, "inner_radius_m"), value_text(inner_radius_m),
+                 "must be <= " + value_text(kMaxInnerRadiusPitches) + " x pitch_m = " +
+                     value_text(kMaxInnerRadiusPitches * pitch_m) + " m");
+  if (!(support_radius_pitches <= kMaxSupportRadiusPitches))
+    problems.add(join_path(path, "support_radius_pitches"), value_text(support_radius_pitches),
+                 "must be <= " + value_text(kMaxSupportRadiusPitches));
   if (!(coupling > 0.0 && coupling < 1.0)) problems.add(join_path(path, "coupling"), value_text(coupling), "must be in (0, 1)");
   check_greater(problems, join_path(path, "support_radius_pitches"), support_radius_pitches, 0.0);
   check_greater(problems, join_path(path, "shell_thickness_m"), shell_thickness_m, 0.0);
@@ -99,6 +110,11 @@ Eigen::MatrixX2d M4::generate_layout(const M4Options& o) {
         pts.push_back({r, q});
       }
     if (static_cast<int>(pts.size()) >= n) break;
+    // Validated options need ~log(n)/log(1.25) tries; anything else is a bug, not a wait.
+    if (reach > 1e6 * (o.inner_radius_m + n * p))
+      throw NumericalError("m4 layout: " + std::to_string(pts.size()) + " of " + std::to_string(n) +
+                           " actuators per petal fit (pitch_m " + value_text(p) + ", n_petals " +
+                           std::to_string(o.n_petals) + ")");
     reach *= 1.25;
   }
   std::sort(pts.begin(), pts.end(), [&](const auto& x, const auto& y) {

@@ -136,11 +136,38 @@ void PupilOptions::validate(Problems& problems, const std::string& path) const {
                  "must hold 1 value or one per spider arm (" + std::to_string(spider_angles_deg.size()) + ")");
   for (std::size_t k = 0; k < spider_widths_m.size(); ++k)
     check_min(problems, join_path(path, "spider_widths_m[" + std::to_string(k) + "]"), spider_widths_m[k], 0.0);
-  for (std::size_t k = 0; k < missing_segments.size(); ++k)
-    check_min(problems, join_path(path, "missing_segments[" + std::to_string(k) + "]"), missing_segments[k], 0);
-  for (std::size_t k = 0; k < missing_flowers.size(); ++k)
-    check_min(problems, join_path(path, "missing_flowers[" + std::to_string(k) + "]"), missing_flowers[k], 0);
+  // Segment indices run over the ring's segments (ElPupil numbers them 0..n-1): count them as the
+  // constructor does, when the ring itself is valid.
+  int n_ring = -1;
+  if (ring_inner_pitches >= 0 && ring_outer_pitches > ring_inner_pitches && ring_outer_pitches <= 200) {
+    const int half = static_cast<int>(std::ceil(ring_outer_pitches * 2.0 / std::sqrt(3.0))) + kLatticeMargin;
+    n_ring = 0;
+    for (int j = -half; j <= half; ++j)
+      for (int i = -half; i <= half; ++i) {
+        const double r = std::sqrt(double(long(i) * i + long(i) * j + long(j) * j));
+        if (r > ring_inner_pitches && r < ring_outer_pitches) ++n_ring;
+      }
+  }
+  const auto check_indices = [&](const char* key, const std::vector<int>& list) {
+    for (std::size_t k = 0; k < list.size(); ++k) {
+      const std::string at = join_path(path, std::string(key) + "[" + std::to_string(k) + "]");
+      if (n_ring >= 0)
+        check_range(problems, at, list[k], 0, std::max(0, n_ring - 1));
+      else
+        check_min(problems, at, list[k], 0);
+    }
+  };
+  check_indices("missing_segments", missing_segments);
+  check_indices("missing_flowers", missing_flowers);
+  if (!(segment_pitch_m <= kMaxSizeM))
+    problems.add(join_path(path, "segment_pitch_m"), value_text(segment_pitch_m), "must be <= " + value_text(kMaxSizeM) + " m");
+  for (std::size_t k = 0; k < spider_angles_deg.size(); ++k)
+    check_range(problems, join_path(path, "spider_angles_deg[" + std::to_string(k) + "]"), spider_angles_deg[k], -360.0, 360.0);
+  if (spider_angles_deg.size() > 64)
+    problems.add(join_path(path, "spider_angles_deg"), std::to_string(spider_angles_deg.size()) + " values", "must hold at most 64 arms");
   check_greater(problems, join_path(path, "nominal_diameter_m"), nominal_diameter_m, 0.0);
+  if (!(nominal_diameter_m <= kMaxSizeM))
+    problems.add(join_path(path, "nominal_diameter_m"), value_text(nominal_diameter_m), "must be <= " + value_text(kMaxSizeM) + " m");
 }
 
 Eigen::ArrayXXi label_fragments(const Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic>& mask, int& n_fragments) {

@@ -8,6 +8,12 @@ void WfsGridOptions::validate(Problems& problems, const std::string& path) const
   check_min(problems, join_path(path, "n_subapertures"), n_subapertures, 2);
   check_greater(problems, join_path(path, "grid_span_m"), grid_span_m, 0.0);
   check_min(problems, join_path(path, "pixels_per_subaperture"), pixels_per_subaperture, 1);
+  if (!(grid_span_m <= kMaxSizeM))
+    problems.add(join_path(path, "grid_span_m"), value_text(grid_span_m), "must be <= " + value_text(kMaxSizeM) + " m");
+  if (n_subapertures >= 2 && pixels_per_subaperture >= 1 &&
+      static_cast<long long>(n_subapertures) * pixels_per_subaperture > kMaxPupilGridSide)
+    problems.add(join_path(path, "n_subapertures"), value_text(n_subapertures) + " x " + value_text(pixels_per_subaperture) + " pixels",
+                 "n_subapertures x pixels_per_subaperture (the pupil grid side) must be <= " + value_text(kMaxPupilGridSide));
   check_range(problems, join_path(path, "valid_subaperture_threshold"), valid_subaperture_threshold, 0.0, 1.0);
 }
 

@@ -58,8 +58,60 @@ std::string canonical_lines(const std::vector<Entry>& entries, const std::vector
   return text;
 }
 
+/// Visitor over every field of the configuration: a number must be finite (no key documents NaN or
+/// Inf as a value: they reach loops and matrices as "never ends" or "a CM of NaNs") and not
+/// subnormal (|x| < 2.2e-308 but != 0: no physical quantity, and where a rule is "> 0" it passes
+/// the rule while making every division overflow).
+class FiniteChecker {
+ public:
+  FiniteChecker(Problems& problems, std::string path = "") : problems_(problems), path_(std::move(path)) {}
+  template <class T>
+  void field(std::string_view name, T& value, std::string_view = {}) {
+    const std::string path = join_path(path_, std::string(name));
+    if constexpr (detail::IsVector<T>::value) {
+      if constexpr (std::is_floating_point_v<typename T::value_type>)
+        for (std::size_t i = 0; i < value.size(); ++i) check(path + "[" + std::to_string(i) + "]", value[i]);
+    } else if constexpr (std::is_floating_point_v<T>) {
+      check(path, value);
+    }
+  }
+  template <class S>
+  void section(std::string_view name, S& sub, std::string_view = {}) {
+    FiniteChecker inner(problems_, join_path(path_, std::string(name)));
+    sub.visit_fields(inner);
+  }
+
+ private:
+  void check(const std::string& path, double v) {
+    if (!std::isfinite(v))
+      problems_.add(path, detail::yaml_scalar(v), "must be a finite number: NaN and Inf are not accepted for any key");
+    else if (std::fpclassify(v) == FP_SUBNORMAL)
+      problems_.add(path, value_text(v), "must be 0 or of magnitude >= 2.2e-308: a subnormal number is no physical value");
+  }
+  Problems& problems_;
+  std::string path_;
+};
+
 bool valid_name_char(char c) {
   return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' || c == '.';
+}
+
+/// YAML line breaks are LF, CR LF and a lone CR (YAML 1.2, 5.4); yaml-cpp knows the first two
+/// only, so a classic-Mac file read as is would be one line: a first-line comment then hides the
+/// whole file (which silently became the default configuration). Every break becomes LF.
+std::string normalise_line_breaks(const std::string& text) {
+  if (text.find('\r') == std::string::npos) return text;
+  std::string out;
+  out.reserve(text.size());
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    if (text[i] != '\r') {
+      out += text[i];
+    } else {
+      out += '\n';
+      if (i + 1 < text.size() && text[i + 1] == '\n') ++i;
+    }
+  }
+  return out;
 }
 
 }  // namespace
@@ -69,11 +121,25 @@ void Config::validate(Problems& problems) const {
   if (name.empty() || name == "." || name == ".." || !std::all_of(name.begin(), name.end(), valid_name_char))
     problems.add("name", json_quote(name), "must be a non-empty file name of letters, digits, '_', '-', '.'");
   Config copy = *this;  // visit_fields is non-const; validate() of each section is const
-  SectionValidator v(problems);
+  // Finiteness first, then the sections' own rules; a section rule on a key already reported as
+  // not finite is dropped (one line per mistake: "nan (must be > 0)" says less).
+  Problems finite;
+  FiniteChecker f(finite);
+  copy.visit_fields(f);
+  Problems rules;
+  SectionValidator v(rules);
   copy.visit_fields(v);
+  for (const auto& p : finite.items()) problems.add(p.path, p.value, p.rule);
+  for (const auto& p : rules.items()) {
+    const bool dup = std::any_of(finite.items().begin(), finite.items().end(), [&](const Problem& q) {
+      return q.path == p.path || q.path.rfind(p.path + "[", 0) == 0;
+    });
+    if (!dup) problems.add(p.path, p.value, p.rule);
+  }
 }
 
-Config parse_config(const std::string& yaml_text, const std::string& source_name) {
+Config parse_config(const std::string& raw_yaml_text, const std::string& source_name) {
+  const std::string yaml_text = normalise_line_breaks(raw_yaml_text);
   std::vector<YAML::Node> docs;
   try {
     docs = YAML::LoadAll(yaml_text);

@@ -185,8 +185,8 @@ void read_value(const YAML::Node& node, const std::string& path, T& value, Probl
   if constexpr (IsVector<T>::value) {
     using E = typename T::value_type;
     T out;
-    if (node.IsNull()) {  // "key:" with no value: an empty list
-      value = out;
+    if (node.IsNull()) {  // "key:" with no value (or ~, null): not a list; [] is the empty one
+      problems.add(path, "null", type_rule<T>() + " (write [] for an empty list)");
       return;
     }
     if (node.IsScalar()) {  // a single value stands for a list of one

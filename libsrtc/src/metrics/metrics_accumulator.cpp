@@ -79,8 +79,9 @@ void MetricsOptions::validate(Problems& p, const std::string& path) const {
   check_greater(p, join_path(path, "wavelength_m"), wavelength_m, 0.0);
   if (!(psf_size == 0 || (psf_size >= 2 && psf_size % 2 == 0)))
     p.add(join_path(path, "psf_size"), value_text(psf_size), "must be 0 or even >= 2");
-  check_min(p, join_path(path, "n_zernike"), n_zernike, 0);
-  check_min(p, join_path(path, "fft_threads"), fft_threads, 0);
+  check_range(p, join_path(path, "n_zernike"), n_zernike, 0, kMaxZernike);
+  check_range(p, join_path(path, "fft_threads"), fft_threads, 0, geometry::kMaxThreads);
+  if (psf_size > kMaxPsfSize) p.add(join_path(path, "psf_size"), value_text(psf_size), "must be <= " + value_text(kMaxPsfSize));
   check_min(p, join_path(path, "zernike_radius_m"), zernike_radius_m, 0.0);
   check_greater(p, join_path(path, "tvc_sigma"), tvc_sigma, 0.0);
   if (!(tt_quantile > 0.0 && tt_quantile <= 1.0)) p.add(join_path(path, "tt_quantile"), value_text(tt_quantile), "must be in (0, 1]");
@@ -167,6 +168,12 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
       m.global.y.push_back(grid.y_m(iy));
       rmax = std::max(rmax, std::hypot(grid.x_m(ix), grid.y_m(iy)));
     }
+  // A least-squares fit of n_zernike polynomials needs at least as many pupil samples (and then
+  // n_zernike x pixels values of the basis: the bound is also one on memory and time).
+  if (static_cast<std::size_t>(options.n_zernike) > m.pupil.size())
+    throw InvalidArgument(expected_got("metrics n_zernike", "at most the " + std::to_string(m.pupil.size()) +
+                                           " transmitting pupil pixels (a fit of J polynomials needs J samples)",
+                                       std::to_string(options.n_zernike)));
   m.wp = Eigen::Map<const Eigen::ArrayXd>(m.global.w.data(), static_cast<Eigen::Index>(m.global.w.size()));
   m.global.prepare();
   // Fragments: plane fits about each fragment's (weighted) centroid.

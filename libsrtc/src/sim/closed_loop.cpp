@@ -31,12 +31,18 @@ void ThresholdOptions::validate(Problems& problems, const std::string& path) con
 }
 
 void SimOptions::validate(Problems& problems, const std::string& path) const {
-  check_min(problems, join_path(path, "n_frames"), n_frames, 1);
+  check_range(problems, join_path(path, "n_frames"), n_frames, 1, kMaxFrames);
   check_min(problems, join_path(path, "warmup_frames"), warmup_frames, 0);
   if (warmup_frames >= n_frames)
     problems.add(join_path(path, "warmup_frames"), value_text(warmup_frames),
                  "must be < validation.n_frames (" + value_text(n_frames) + ")");
   check_greater(problems, join_path(path, "science_wavelength_m"), science_wavelength_m, 0.0);
+  if (!(science_wavelength_m >= wfs::kMinWavelengthM && science_wavelength_m <= wfs::kMaxWavelengthM))
+    problems.add(join_path(path, "science_wavelength_m"), value_text(science_wavelength_m),
+                 "must be in [" + value_text(wfs::kMinWavelengthM) + ", " + value_text(wfs::kMaxWavelengthM) + "] m");
+  if (ncpa_zernike_nm.size() > static_cast<std::size_t>(kMaxNcpaZernike))
+    problems.add(join_path(path, "ncpa_zernike_nm"), std::to_string(ncpa_zernike_nm.size()) + " values",
+                 "must hold at most " + std::to_string(kMaxNcpaZernike) + " Zernike coefficients");
   m4_misregistration.validate(problems, join_path(path, "m4_misregistration"));
   check_range(problems, join_path(path, "true_m4_coupling"), true_m4_coupling, 0.0, 0.99);
   check_min(problems, join_path(path, "open_loop_frames"), open_loop_frames, 0);

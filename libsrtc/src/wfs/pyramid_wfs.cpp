@@ -69,7 +69,29 @@ void PyramidOptions::validate(Problems& problems, const std::string& path) const
   if (!(face_shifts_px.empty() || face_shifts_px.size() == 2 * kFaces))
     problems.add(join_path(path, "face_shifts_px"), value_text(face_shifts_px.size()) + " values",
                  "must be empty or hold 8 values x1, y1, ..., x4, y4");
-  check_min(problems, join_path(path, "n_threads"), n_threads, 0);
+  check_range(problems, join_path(path, "n_threads"), n_threads, 0, geometry::kMaxThreads);
+  // Physical ranges (upper bounds keep the FFT and modulation loops bounded).
+  if (!(wavelength_m >= kMinWavelengthM && wavelength_m <= kMaxWavelengthM))
+    problems.add(join_path(path, "wavelength_m"), value_text(wavelength_m),
+                 "must be in [" + value_text(kMinWavelengthM) + ", " + value_text(kMaxWavelengthM) + "] m (EUV to far infrared)");
+  if (!(frame_rate_hz <= kMaxFrameRateHz))
+    problems.add(join_path(path, "frame_rate_hz"), value_text(frame_rate_hz), "must be <= " + value_text(kMaxFrameRateHz) + " Hz");
+  if (!(lambda_over_d_diameter_m <= geometry::kMaxSizeM))
+    problems.add(join_path(path, "lambda_over_d_diameter_m"), value_text(lambda_over_d_diameter_m),
+                 "must be <= " + value_text(geometry::kMaxSizeM) + " m");
+  if (!(modulation_radius_lambda_over_d <= kMaxLambdaOverD))
+    problems.add(join_path(path, "modulation_radius_lambda_over_d"), value_text(modulation_radius_lambda_over_d),
+                 "must be <= " + value_text(kMaxLambdaOverD));
+  if (modulation_points > kMaxModulationPoints)
+    problems.add(join_path(path, "modulation_points"), value_text(modulation_points), "must be <= " + value_text(kMaxModulationPoints));
+  if (fft_size > kMaxFftSize)
+    problems.add(join_path(path, "fft_size"), value_text(fft_size), "must be <= " + value_text(kMaxFftSize));
+  if (!(min_samples_per_lambda_over_d <= kMaxLambdaOverD))
+    problems.add(join_path(path, "min_samples_per_lambda_over_d"), value_text(min_samples_per_lambda_over_d),
+                 "must be <= " + value_text(kMaxLambdaOverD));
+  if (field_stop != FieldStop::kNone && !(field_stop_size_lambda_over_d <= 100 * kMaxLambdaOverD))
+    problems.add(join_path(path, "field_stop_size_lambda_over_d"), value_text(field_stop_size_lambda_over_d),
+                 "must be <= " + value_text(100 * kMaxLambdaOverD));
   noise.validate(problems, join_path(path, "noise"));
 }
 
@@ -206,6 +228,13 @@ PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options
   const double energy = pupil_.square().sum();
   if (!(energy > 0.0))
     throw InvalidArgument(expected_got("PyramidWfs pupil", "a transmission map with some light", "an all-zero map"));
+  // The options are finite and in range (validate), yet their product can leave the doubles: a
+  // star of magnitude -30 at 1e-6 Hz, or one of magnitude 50 seen for 1 us, gives inf or 0 photons.
+  if (!(std::isfinite(photons_per_frame_) && photons_per_frame_ > 0.0))
+    throw InvalidArgument(expected_got(
+        "photons per WFS frame (wfs.noise.zero_point_ph_s_m2 x 10^(-0.4 wfs.noise.magnitude) x wfs.noise.throughput x "
+        "pupil area / wfs.frame_rate_hz)",
+        "a finite number > 0", value_text(photons_per_frame_), "check the star's magnitude and the frame rate"));
   photon_scale_ = photons_per_frame_ / energy;
   incident_per_sub_ = photon_scale_ * l.p * l.p;
 
@@ -297,12 +326,17 @@ void PyramidWfs::compute_reference_and_valid() {
   propagate_accumulate(nullptr);
   reference_image_ = bin_images(impl_->acc);
   const int ns = layout_.n_sub;
-  const double thr = options_.grid.valid_subaperture_threshold * incident_per_sub_ / kFaces;
+  // The valid set depends on the pupil and the threshold only: it is taken on the noise-free
+  // image in the model's own intensity units (a fully illuminated subaperture carries p^2), not in
+  // photons, which the star, the throughput and the frame rate scale (their 0 or inf made every
+  // grid subaperture valid: 0 >= 0).
+  const Eigen::ArrayXXd unit_image = bin_images(impl_->acc) / photon_scale_;
+  const double thr = options_.grid.valid_subaperture_threshold * layout_.p * layout_.p / kFaces;
   BoolMap valid = BoolMap::Constant(ns, ns, false);
   for (int ix = 0; ix < ns; ++ix)
     for (int iy = 0; iy < ns; ++iy)
       for (int q = 0; q < kFaces; ++q)
-        if (quadrant_flux(reference_image_, ns, q, iy, ix) >= thr) valid(iy, ix) = true;
+        if (quadrant_flux(unit_image, ns, q, iy, ix) >= thr) valid(iy, ix) = true;
   set_valid_subapertures(valid);
 }
 

@@ -95,7 +95,7 @@ struct ImOptions {
   }
   void validate(Problems& problems, const std::string& path) const {
     check_min(problems, join_path(path, "norm_threshold"), norm_threshold, 0.0);
-    check_min(problems, join_path(path, "n_threads"), n_threads, 0);
+    check_range(problems, join_path(path, "n_threads"), n_threads, 0, geometry::kMaxThreads);
     check_range(problems, join_path(path, "table_start_deg"), table_start_deg, 0.0, 360.0);
     if (!std::isfinite(table_stop_deg) || table_stop_deg > 360.0)
       problems.add(join_path(path, "table_stop_deg"), value_text(table_stop_deg), "must be finite and <= 360 (negative: end of the domain)");

@@ -28,6 +28,14 @@ std::string to_string(StiffnessModel m);
 /// Parses "thin_plate_spline" or "local"; InvalidArgument otherwise.
 StiffnessModel parse_stiffness_model(std::string_view text);
 
+/// Ranges of the layout keys (M4Options::validate): they bound the work of M4::generate_layout.
+inline constexpr int kMaxPetals = 64;
+inline constexpr int kMaxActuatorsPerPetal = 100000;  ///< ESO: 892.
+inline constexpr double kMinPitchM = 1e-3;            ///< Actuator pitch projected on M1 [m] (ESO: 0.5).
+inline constexpr double kMaxPitchM = 100.0;
+inline constexpr double kMaxInnerRadiusPitches = 1000.0;  ///< inner_radius_m / pitch_m (ESO: 9.2).
+inline constexpr double kMaxSupportRadiusPitches = 50.0;
+
 struct M4Options {
   int n_petals = 6;
   int actuators_per_petal = 892;   ///< 892 x 6 = 5352 (ESO FEM data).

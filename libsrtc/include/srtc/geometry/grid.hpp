@@ -10,6 +10,15 @@
 
 namespace srtc::geometry {
 
+/// Largest length a pupil or sensor key accepts [m] (diameters, pitches, spans): no telescope is
+/// larger, and a bound keeps every layout loop finite (the ELT: 39 m).
+inline constexpr double kMaxSizeM = 1000.0;
+/// Largest side of the pupil grid, n_subapertures x pixels_per_subaperture [pixels]: 16384^2
+/// doubles are 2 GiB per map (METIS: 180).
+inline constexpr int kMaxPupilGridSide = 16384;
+/// Most threads a thread-count key accepts (0 = all cores).
+inline constexpr int kMaxThreads = 1024;
+
 using Map = Eigen::ArrayXXd;  ///< (n rows = y) x (n cols = x) sampled map.
 
 struct SquareGrid {

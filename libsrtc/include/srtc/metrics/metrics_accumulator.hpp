@@ -14,6 +14,12 @@
 
 namespace srtc::metrics {
 
+/// Most Zernike polynomials fitted (Noll j <= 10000: radial order ~140); the pupil must also
+/// support them: n_zernike <= the pupil's transmitting pixels (MetricsAccumulator).
+inline constexpr int kMaxZernike = 10000;
+/// Largest PSF array side [px] (16384^2 complex doubles: 4 GiB).
+inline constexpr int kMaxPsfSize = 16384;
+
 struct MetricsOptions {
   /// Science wavelength [m] (METIS L band).
   double wavelength_m = 3.7e-6;

@@ -73,6 +73,10 @@ struct ThresholdOptions {
 };
 
 /// The closed-loop validation (section `validation:`).
+/// Bounds of the validation run's counts (SimOptions::validate).
+inline constexpr int kMaxFrames = 10000000;    ///< 10^7 frames: ~3 hours of a 1 kHz loop.
+inline constexpr int kMaxNcpaZernike = 10000;  ///< Zernike coefficients of validation.ncpa_zernike_nm.
+
 struct SimOptions {
   /// Frames simulated (at wfs.frame_rate_hz).
   int n_frames = 2000;

@@ -37,6 +37,14 @@ std::string_view to_string(Normalisation n);
 bool parse(std::string_view text, Normalisation& out);
 std::vector<std::string_view> enum_names(Normalisation);
 
+/// Physical ranges of the sensor keys (PyramidOptions::validate).
+inline constexpr double kMinWavelengthM = 1e-8;   ///< 10 nm.
+inline constexpr double kMaxWavelengthM = 1e-3;   ///< 1 mm.
+inline constexpr double kMaxFrameRateHz = 1e6;    ///< 1 MHz (METIS: 1 kHz).
+inline constexpr double kMaxLambdaOverD = 1000.0; ///< Modulation radius, samples per lambda/D.
+inline constexpr int kMaxModulationPoints = 100000;
+inline constexpr int kMaxFftSize = 65536;
+
 /// Photon and detector noise (section `wfs.noise`).
 struct NoiseOptions {
   /// false: noise-free frames (the interaction matrix is always computed noise-free).
@@ -67,9 +75,14 @@ struct NoiseOptions {
   }
   void validate(Problems& problems, const std::string& path) const {
     check_greater(problems, join_path(path, "zero_point_ph_s_m2"), zero_point_ph_s_m2, 0.0);
-    check_range(problems, join_path(path, "throughput"), throughput, 0.0, 1.0);
+    // throughput 0 is a sensor without light: no signal to normalise, no valid subaperture.
+    if (!(throughput > 0.0 && throughput <= 1.0))
+      problems.add(join_path(path, "throughput"), value_text(throughput), "must be in (0, 1]");
     check_min(problems, join_path(path, "read_noise_e"), read_noise_e, 0.0);
     check_min(problems, join_path(path, "excess_noise_factor"), excess_noise_factor, 1.0);
+    // A star of any brightness the noise model can carry: magnitude -30 (brighter than the Sun,
+    // -26.7) to 50 (no photon in a year on the ELT); finiteness is checked for every key.
+    check_range(problems, join_path(path, "magnitude"), magnitude, -30.0, 50.0);
   }
 };
 
