@@ -54,6 +54,17 @@ if(tool_tests)
   gtest_discover_tests(srtc_tools_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS tools)
 endif()
 
+# Issue 11 regression cases of the configuration and the CLI (`ctest -L reliability`): the
+# *Reliability suites of srtc_io_test and srtc_tools_test once more, under one label.
+if(TARGET srtc_io_test)
+  add_test(NAME reliability_config COMMAND srtc_io_test --gtest_filter=ConfigReliability.*)
+  set_tests_properties(reliability_config PROPERTIES LABELS "reliability;io")
+endif()
+if(TARGET srtc_tools_test)
+  add_test(NAME reliability_cli COMMAND srtc_tools_test --gtest_filter=CliReliability.*)
+  set_tests_properties(reliability_cli PROPERTIES LABELS "reliability;tools" TIMEOUT 600)
+endif()
+
 # `cmake --install` into a scratch prefix: every installed piece is there and the binary runs.
 add_test(NAME tools_install
   COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DPREFIX=${PROJECT_BINARY_DIR}/install_test

@@ -246,9 +246,17 @@ TEST(ElPupil, RejectsBadOptionsAndIndices) {
   Problems p;
   o.validate(p, "pupil");
   EXPECT_EQ(p.size(), 3u);  // pitch, widths count, gap > pitch/2
+  // A segment index beyond the ring (798 segments: 0..797) is a range problem of the options
+  // themselves (issue 11: checked by `srtc config`, not first when the pupil is built).
   PupilOptions bad;
   bad.missing_segments = {798};
-  EXPECT_THROW(ElPupil{bad}, InvalidArgument);
+  Problems q;
+  bad.validate(q, "pupil");
+  ASSERT_EQ(q.size(), 1u);
+  EXPECT_EQ(q.items()[0].to_string(), "pupil.missing_segments[0]: 798 (must be in [0, 797])");
+  EXPECT_THROW(ElPupil{bad}, ConfigError);
+  bad.missing_segments = {797};
+  EXPECT_NO_THROW(ElPupil{bad});
 }
 
 TEST(ElPupil, PerArmSpiderWidths) {

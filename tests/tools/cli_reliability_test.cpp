@@ -143,7 +143,7 @@ TEST(CliReliability, NumberFlagsAreFiniteAndTheirErrorsReadable) {
   EXPECT_EQ(n.code, kExitConfig) << n.err;
   EXPECT_TRUE(contains(n.err, "--pixel-scale-m: expected a finite number")) << n.err;
   // A NaN angle names its flag (it reached the pupil as "an all-zero map").
-  for (const std::string args : {"validate " + tiny().cfg.string() + " --cm " + cm + " --rotation-deg nan",
+  for (const auto& args : {"validate " + tiny().cfg.string() + " --cm " + cm + " --rotation-deg nan",
                                   tiny().cm_args("--rotation-deg nan --out " + cm),
                                   "pipeline " + tiny().cfg.string() + " --rotation-deg nan --out " + cm}) {
     const Result g = tiny().run(args);
@@ -257,9 +257,26 @@ char process_state(pid_t pid) {
   return close == std::string::npos || close + 2 >= stat.size() ? 0 : stat[close + 2];
 }
 
+/// Live (not zombie) processes whose command line mentions text.
+std::vector<pid_t> live_processes_with(const std::string& text) {
+  std::vector<pid_t> out;
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::string cmd = read_text(e.path() / "cmdline");
+    for (char& c : cmd) c = c == '\0' ? ' ' : c;
+    const pid_t pid = static_cast<pid_t>(std::stol(name));
+    if (contains(cmd, text) && pid != ::getpid()) {
+      const char state = process_state(pid);
+      if (state != 0 && state != 'Z') out.push_back(pid);
+    }
+  }
+  return out;
+}
+
 TEST(CliReliability, PipelineStagesDieWithThePipeline) {
   // kill -9 of `srtc pipeline` left its running stage alive and writing.
-  const fs::path out = tiny().dir / "pipe";
+  const fs::path out = tiny().dir / "pipe_out_dir";
   const pid_t pid = fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
@@ -268,25 +285,24 @@ TEST(CliReliability, PipelineStagesDieWithThePipeline) {
     execl(SRTC_CLI, SRTC_CLI, "pipeline", tiny().cfg.c_str(), "--out", out.c_str(), static_cast<char*>(nullptr));
     _exit(98);
   }
-  // The first stage's process: a child of the pipeline.
-  pid_t stage = 0;
-  for (int i = 0; i < 600 && stage == 0; ++i) {
-    const std::string children = read_text("/proc/" + std::to_string(pid) + "/task/" + std::to_string(pid) + "/children");
-    if (!children.empty()) stage = static_cast<pid_t>(std::stol(children));
-    else std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  // Wait for a stage process: a child of the pipeline (its command line names the output folder).
+  bool seen = false;
+  for (int i = 0; i < 1000 && !seen; ++i) {
+    for (const pid_t p : live_processes_with(out.string())) seen = seen || p != pid;
+    if (!seen) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  ASSERT_GT(stage, 0) << "no stage process seen";
+  ASSERT_TRUE(seen) << "no stage process seen";
   ASSERT_EQ(::kill(pid, SIGKILL), 0);
   int status = 0;
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
-  // The stage is gone (or a zombie waiting for init) within a second.
-  char state = 'R';
-  for (int i = 0; i < 100 && state != 0 && state != 'Z'; ++i) {
+  // Every stage is gone (or a zombie waiting for init) within a second.
+  std::vector<pid_t> left = live_processes_with(out.string());
+  for (int i = 0; i < 100 && !left.empty(); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    state = process_state(stage);
+    left = live_processes_with(out.string());
   }
-  EXPECT_TRUE(state == 0 || state == 'Z') << "stage " << stage << " still running, state " << state;
-  if (state != 0 && state != 'Z') ::kill(stage, SIGKILL);
+  EXPECT_TRUE(left.empty()) << left.size() << " stage process(es) still running after the pipeline was killed";
+  for (const pid_t p : left) ::kill(p, SIGKILL);
 }
 
 }  // namespace

@@ -309,3 +309,41 @@ TEST(PyramidWfs, FullFrameSignalsAreTheNormalisedImages) {
 
 }  // namespace
 }  // namespace srtc::wfs
+
+namespace srtc::wfs {
+namespace {
+
+// Issue 11: an infinite frame rate or a star with no light made every grid subaperture valid.
+TEST(PyramidWfsReliability, ValidSetDependsOnThePupilAndTheThresholdOnly) {
+  const auto o = small_options();
+  const PyramidWfs reference(small_pupil(o), o);
+  const int n_valid = reference.n_valid_subapertures();
+  ASSERT_GT(n_valid, 0);
+  ASSERT_LT(n_valid, o.grid.n_subapertures * o.grid.n_subapertures);  // the annulus leaves some out
+  // Faint, bright, fast, slow: the same set.
+  for (const auto& [magnitude, rate_hz] : {std::pair{45.0, 1e6}, std::pair{-25.0, 1e-3}, std::pair{4.5, 1e3}}) {
+    PyramidOptions p = o;
+    p.noise.magnitude = magnitude;
+    p.frame_rate_hz = rate_hz;
+    const PyramidWfs w(small_pupil(p), p);
+    EXPECT_TRUE((w.valid_subapertures() == reference.valid_subapertures()).all()) << magnitude << " mag, " << rate_hz << " Hz";
+  }
+  // Photometry that leaves the doubles (0 or inf photons per frame) is refused, naming its keys.
+  for (const double rate_hz : {std::numeric_limits<double>::infinity(), 1e-310}) {
+    PyramidOptions p = o;
+    p.frame_rate_hz = rate_hz;
+    try {
+      const PyramidWfs w(small_pupil(p), p);
+      ADD_FAILURE() << rate_hz << " Hz gave " << w.n_valid_subapertures() << " valid subapertures";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("frame_rate_hz"), std::string::npos) << e.what();
+    }
+  }
+  PyramidOptions dark = o;
+  dark.noise.magnitude = -30.0;
+  dark.frame_rate_hz = 1e-300;  // each key in range; 1.9e9 x 10^12 x ... / 1e-300 photons overflow
+  EXPECT_THROW(PyramidWfs(small_pupil(dark), dark), InvalidArgument);
+}
+
+}  // namespace
+}  // namespace srtc::wfs
