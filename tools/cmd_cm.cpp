@@ -46,8 +46,13 @@ struct CmArgs {
   std::string fitting_mode;
 };
 
+/// Batches of up to this many angles are built and then checked with their sizes (check_batch);
+/// a larger one over --max-files is refused before it is built.
+constexpr double kMaxBuiltAngles = 1e6;
+
 /// The angles of --rotation-deg: one angle, or START:STOP:STEP. A batch is counted before it is
-/// built: more than max_angles angles is refused (--max-files), so 0:360:1e-300 costs nothing.
+/// built: more than kMaxBuiltAngles angles and more than max_angles (--max-files) is refused at
+/// once, so 0:360:1e-300 costs nothing.
 std::vector<double> parse_angles(const std::string& text, long max_angles) {
   auto number = [&](const std::string& s) {
     try {
@@ -68,7 +73,7 @@ std::vector<double> parse_angles(const std::string& text, long max_angles) {
   if (!(s > 0) || b < a || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(s))
     throw InvalidArgument("--rotation-deg " + text + ": need finite angles, step > 0 and stop >= start");
   const double count = std::floor((b - a) / s + kStepTolerance) + 1;  // finite: a, b, s finite and s > 0
-  if (!(count <= static_cast<double>(max_angles)))
+  if (!(count <= static_cast<double>(max_angles)) && !(count <= kMaxBuiltAngles))
     throw InvalidArgument(expected_got("--rotation-deg " + text, "at most " + std::to_string(max_angles) + " angles (the --max-files limit)",
                                        value_text(count) + " angles", "use a coarser step or a shorter range, or raise --max-files"));
   std::vector<double> out;
