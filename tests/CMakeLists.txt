@@ -70,6 +70,27 @@ add_test(NAME reliability_full_disk_cli
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/reliability/full_disk_cli.sh $<TARGET_FILE:srtc_cli>
                  ${CMAKE_CURRENT_BINARY_DIR}/reliability_full_disk_cli)
 set_tests_properties(reliability_full_disk_cli PROPERTIES SKIP_RETURN_CODE 77 LABELS reliability TIMEOUT 900)
+# Issue 11 regression cases of the configuration and the CLI (`ctest -L reliability`): the
+# *Reliability suites of srtc_io_test and srtc_tools_test once more, under one label.
+if(TARGET srtc_io_test)
+  add_test(NAME reliability_config COMMAND srtc_io_test --gtest_filter=ConfigReliability.*)
+  set_tests_properties(reliability_config PROPERTIES LABELS "reliability;io")
+endif()
+if(TARGET srtc_tools_test)
+  add_test(NAME reliability_cli COMMAND srtc_tools_test --gtest_filter=CliReliability.*)
+  set_tests_properties(reliability_cli PROPERTIES LABELS "reliability;tools" TIMEOUT 600)
+endif()
+# The readers' validation and the provenance refusals (failures 2, 3 and 5 of issue 11).
+if(TARGET srtc_io_test)
+  add_test(NAME reliability_readers
+           COMMAND srtc_io_test --gtest_filter=CalibrationFiles.Read*:Hdf5.DeclaredShapes*:Hdf5.NonFinite*:ReaderLimits.*)
+  set_tests_properties(reliability_readers PROPERTIES LABELS "reliability;io")
+endif()
+if(TARGET srtc_tools_test)
+  add_test(NAME reliability_provenance
+           COMMAND srtc_tools_test --gtest_filter=CliValidate.ACmOfAnotherConfiguration*:CliValidate.AFitsCmWithAnotherCms*)
+  set_tests_properties(reliability_provenance PROPERTIES LABELS "reliability;tools" TIMEOUT 600)
+endif()
 
 # `cmake --install` into a scratch prefix: every installed piece is there and the binary runs.
 add_test(NAME tools_install
