@@ -20,6 +20,35 @@ if(SRTC_NATIVE)
 endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# Sanitizer build (CI gate, tools/ci_extra.sh): every target of the build folder is compiled and
+# linked with -fsanitize=<list>, e.g. -DSRTC_SANITIZE=address,undefined with Debian's gcc. UB is
+# fatal (-fno-sanitize-recover), so a test that triggers it fails. Run the tests with the
+# environment of tools/ci_extra.sh (LSAN_OPTIONS suppressions=tests/lsan.supp).
+set(SRTC_SANITIZE "" CACHE STRING "Comma-separated -fsanitize= list for every target (empty: none)")
+# libFuzzer targets of tests/fuzz (needs clang: CC=clang CXX=clang++). The library is built with
+# coverage instrumentation and ASan + UBSan in that build folder; see tests/fuzz/README.md.
+option(SRTC_BUILD_FUZZERS "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
+if(SRTC_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "SRTC_BUILD_FUZZERS=ON needs clang (libFuzzer): configure with CC=clang CXX=clang++, "
+                        "got ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  if(NOT SRTC_SANITIZE)
+    set(SRTC_SANITIZE "address,undefined")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+if(SRTC_SANITIZE)
+  # -O1 with line tables only: the quickest to build and run that still gives file:line in reports
+  # (these options come after CMAKE_CXX_FLAGS_<CONFIG>, so they win over Release's -O3).
+  add_compile_options(-fsanitize=${SRTC_SANITIZE} -fno-omit-frame-pointer -O1
+                      $<IF:$<CXX_COMPILER_ID:Clang>,-gline-tables-only,-g1>)
+  if(SRTC_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+  add_link_options(-fsanitize=${SRTC_SANITIZE})
+endif()
+
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
@@ -41,4 +70,7 @@ add_subdirectory(examples)
 if(SRTC_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(SRTC_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
 endif()

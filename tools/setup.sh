@@ -14,10 +14,15 @@ SRTC_PACKAGES=(
   libopenmpi-dev openmpi-bin
   python3 python3-h5py python3-astropy  # tests/python: a CM read with h5py and astropy alone
 )
+# The CI gates of tools/ci_extra.sh: clang with libFuzzer (libclang-rt-14-dev holds
+# libclang_rt.fuzzer, only a Recommends of clang-14). The sanitizer build uses gcc (libasan8 and
+# libubsan1 come with build-essential's gcc-12).
+SRTC_CI_PACKAGES=(clang libclang-rt-14-dev)
 
+# srtc_install_packages [extra packages...]: SRTC_PACKAGES and the extra ones.
 srtc_install_packages() {
   local missing=()
-  for p in "${SRTC_PACKAGES[@]}"; do
+  for p in "${SRTC_PACKAGES[@]}" "$@"; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
       missing+=("$p")
     fi

@@ -1,0 +1,2 @@
+base: &b {gap_m: 0.004}
+pupil: *b

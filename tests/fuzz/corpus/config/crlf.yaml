@@ -1,0 +1,4 @@
+# comment first
+name: cr
+vdm:
+  valid_threshold: 0.03

@@ -1,0 +1,1 @@
+# comment firstname: cronlypupil:  missing_segments: [1, 2]
