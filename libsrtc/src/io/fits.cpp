@@ -5,7 +5,10 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstdint>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 
 #include "srtc/core/error.hpp"
@@ -212,6 +215,30 @@ std::string naxes_text(const std::vector<long>& naxes) {
   std::string s;
   for (std::size_t i = 0; i < naxes.size(); ++i) s += (i ? " x " : "") + std::to_string(naxes[i]);
   return s.empty() ? "none" : s;
+}
+
+/// Refuses an image HDU whose header declares more data (|BITPIX| / 8 x NAXIS1 x NAXIS2 x ...
+/// bytes) than the file holds after the header, before anything is allocated: a corrupt or
+/// hostile NAXISn cannot ask for terabytes (found by tests/fuzz, issue 11).
+void check_data_in_file(fitsfile* f, const std::string& path, const ImageParams& ip) {
+  LONGLONG head = 0, data = 0, end = 0;
+  int status = 0;
+  fits_get_hduaddrll(f, &head, &data, &end, &status);
+  check(status, path, "cannot locate the data unit");
+  std::uint64_t bytes = static_cast<std::uint64_t>(std::abs(ip.bitpix) / 8);
+  const bool empty = std::any_of(ip.naxes.begin(), ip.naxes.end(), [](long n) { return n <= 0; });
+  for (long n : ip.naxes) {
+    if (empty) bytes = 0;
+    else bytes = bytes > UINT64_MAX / static_cast<std::uint64_t>(n) ? UINT64_MAX : bytes * static_cast<std::uint64_t>(n);
+  }
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  const std::uintmax_t left = !ec && static_cast<std::uintmax_t>(data) < size ? size - static_cast<std::uintmax_t>(data) : 0;
+  if (!ec && bytes > left)
+    throw IoError(expected_got(path, "an image whose data fits in the file",
+                               naxes_text(ip.naxes) + " pixels of BITPIX " + std::to_string(ip.bitpix) + " = " +
+                                   std::to_string(bytes) + " bytes, " + std::to_string(left) + " in the file",
+                               "the file is truncated or its header is corrupt"));
 }
 
 void read_pixels(fitsfile* f, const std::string& path, LONGLONG first, LONGLONG n, double* out) {
@@ -432,6 +459,7 @@ FitsImage read_current_image(fitsfile* f, const std::string& path, const ImagePa
   img.bitpix = ip.bitpix;
   img.header = read_header(f, path);
   const long cols = ip.naxes[0], rows = ip.naxes[1];
+  check_data_in_file(f, path, ip);
   Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
   if (rm.size() > 0) read_pixels(f, path, 1, rm.size(), rm.data());
   img.data = rm;
@@ -555,6 +583,9 @@ FitsCube read_fits_cube(const std::string& path) {
   cube.header = read_header(h.f, path);
   const long cols = ip.naxes[0], rows = ip.naxes[1], n = ip.naxes[2];
   const LONGLONG frame_size = static_cast<LONGLONG>(rows) * cols;
+  check_data_in_file(h.f, path, ip);
+  if (frame_size == 0 && n > 0)  // no data to bound NAXIS3, which would drive the loop below
+    throw IoError(expected_got(path, "frames of at least one pixel", naxes_text(ip.naxes)));
   Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
   cube.frames.reserve(static_cast<std::size_t>(n));
   for (long k = 0; k < n; ++k) {
