@@ -152,16 +152,23 @@ FitsHeader read_header(fitsfile* f, const std::string& path) {
       if (longstr) fits_free_memory(longstr, &status);
     } else if (type == 'L') {
       kw.value = std::string(value) == "T";
-    } else if (type == 'I') {
-      try {
-        kw.value = static_cast<std::int64_t>(std::stoll(value));
-      } catch (const std::exception&) {
-        kw.value = std::stod(value);  // beyond 64 bits: keep it as a number
-      }
-    } else if (type == 'F') {
+    } else if (type == 'I' || type == 'F') {
+      // A corrupt card that cfitsio still calls numeric ("~m", "1E999") keeps its text: reading a
+      // header never ends in std::invalid_argument / std::out_of_range (found by tests/fuzz).
       std::string v = value;
       std::replace(v.begin(), v.end(), 'D', 'E');  // Fortran exponent
-      kw.value = std::stod(v);
+      kw.value = v;
+      try {
+        if (type == 'I') kw.value = static_cast<std::int64_t>(std::stoll(v));
+      } catch (const std::exception&) {
+      }
+      if (!std::holds_alternative<std::int64_t>(kw.value)) {
+        try {
+          kw.value = std::stod(v);  // 'F', or an integer beyond 64 bits: keep it as a number
+        } catch (const std::exception&) {
+          kw.value = std::string(value);
+        }
+      }
     } else {
       kw.value = std::string(value);  // complex: keep the text
     }
