@@ -6,7 +6,7 @@
 #   fuzz  the libFuzzer targets of tests/fuzz (Debian's clang), build-fuzz/
 #         (-DSRTC_BUILD_FUZZERS=ON): each target SRTC_FUZZ_SECONDS (default 60) s on its seeds
 #         (tests/fuzz/corpus/<target> + the binary seeds srtc_fuzz_seeds writes), -timeout=10,
-#         -rss_limit_mb=2048; any crash, sanitizer report, uncaught non-srtc exception, hang or
+#         -rss_limit_mb=2048 (hdf5: valid files of any content, see tests/fuzz/README.md); any crash, sanitizer report, uncaught non-srtc exception, hang or
 #         OOM fails it and leaves the input in build-fuzz/artifacts/.
 # Usage: tools/ci_extra.sh [asan] [fuzz]    (both when none is given)
 # Prints the time of each stage ("ci_extra: <stage> <s> s").
@@ -57,9 +57,10 @@ fuzz_gate() {
     [ -d "$b/seeds/$t" ] && seeds+=("$b/seeds/$t")
     local dict=()
     [ -f "tests/fuzz/$t.dict" ] && dict=(-dict="tests/fuzz/$t.dict")
-    timed "fuzz-$t" "$b/bin/srtc_${t}_fuzz" -max_total_time="$fuzz_seconds" -timeout=10 -rss_limit_mb=2048 \
-        -malloc_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$b/artifacts/$t-" "${dict[@]}" \
-        "$b/corpus/$t" "${seeds[@]}" > "$b/fuzz-$t.log" 2>&1 || { failed=1; tail -n 60 "$b/fuzz-$t.log"; }
+    timed "fuzz-$t" bash -c '"$@" > "'"$b/fuzz-$t.log"'" 2>&1' fuzz "$b/bin/srtc_${t}_fuzz" \
+        -max_total_time="$fuzz_seconds" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048 -print_final_stats=1 \
+        -artifact_prefix="$b/artifacts/$t-" "${dict[@]}" "$b/corpus/$t" "${seeds[@]}" \
+      || { failed=1; grep -v -E "^#|NEW_FUNC" "$b/fuzz-$t.log" | tail -n 60; }
     grep -E "^stat::number_of_executed_units|^Done" "$b/fuzz-$t.log" | sed "s/^/ci_extra: fuzz-$t: /" || true
   done
   return "$failed"
