@@ -245,7 +245,7 @@ void check_data_in_file(fitsfile* f, const std::string& path, const ImageParams&
     throw IoError(expected_got(path, "an image whose data fits in the file",
                                naxes_text(ip.naxes) + " pixels of BITPIX " + std::to_string(ip.bitpix) + " = " +
                                    std::to_string(bytes) + " bytes, " + std::to_string(left) + " in the file",
-                               "the file is truncated or its header is corrupt"));
+                               "the file is truncated or corrupt: its header declares more data than it holds"));
 }
 
 void read_pixels(fitsfile* f, const std::string& path, LONGLONG first, LONGLONG n, double* out) {
