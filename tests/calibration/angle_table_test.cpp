@@ -194,7 +194,9 @@ TEST(AngleTable, LinearInterpolationErrorShrinksQuadraticallyWithTheStep) {
     EXPECT_NEAR(in.angle_deg, mid, 1e-12);
     const double err = (in.v2s - exact.v2s).norm() / exact.v2s.norm();
     std::printf("[ measured ] 16x16 ELT, step %.1f deg: ||G_interp - G||/||G|| = %.3e\n", step, err);
-    if (previous > 0) EXPECT_LT(err, 0.6 * previous);  // ~1/4 for a smooth G(theta); spiders make it rougher
+    if (previous > 0) {
+      EXPECT_LT(err, 0.6 * previous);  // ~1/4 for a smooth G(theta); spiders make it rougher
+    }
     previous = err;
   }
   EXPECT_THROW(interpolate(exact, exact, 1.5), InvalidArgument);

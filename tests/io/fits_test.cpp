@@ -3,6 +3,8 @@
 #include <fitsio.h>
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <filesystem>
 #include <fstream>
 
@@ -203,6 +205,28 @@ TEST(Fits, ProvenanceKeywords) {
   EXPECT_EQ(back.config_hash, p.config_hash);
   EXPECT_EQ(back.options.size(), 2u);
   EXPECT_EQ(back.options.at("alpha"), "0.1");
+}
+
+// One NaN pixel gave NaN metrics with exit 0 (`srtc analyze`, `srtc wfs`): every image and cube
+// read is finite or refused, naming the HDU and the pixel as numpy indexes it.
+TEST(Fits, NonFinitePixelsAreRefusedNamingThePixel) {
+  TempDir dir;
+  Eigen::MatrixXd m = Eigen::MatrixXd::Ones(4, 6);
+  m(2, 5) = std::numeric_limits<double>::quiet_NaN();
+  const std::string image = dir.file("nan.fits");
+  write_fits_image(image, m);
+  const std::string e = io_error([&] { read_fits_image(image); });
+  EXPECT_NE(e.find("NaN at [2, 5]"), std::string::npos) << e;
+  EXPECT_NE(e.find("primary HDU"), std::string::npos) << e;
+  std::vector<Eigen::ArrayXXd> frames(3, Eigen::ArrayXXd::Zero(4, 6));
+  frames[2](1, 3) = std::numeric_limits<double>::infinity();
+  const std::string cube = dir.file("inf_cube.fits");
+  write_fits_cube(cube, frames);
+  const std::string c = io_error([&] { read_fits_cube(cube); });
+  EXPECT_NE(c.find("Inf at [2, 1, 3]"), std::string::npos) << c;
+  frames[2](1, 3) = 7.0;
+  write_fits_cube(cube, frames);
+  EXPECT_EQ(read_fits_cube(cube).frames[2](1, 3), 7.0);
 }
 
 }  // namespace

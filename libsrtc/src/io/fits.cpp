@@ -6,8 +6,12 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 
 #include "srtc/core/error.hpp"
@@ -193,16 +197,23 @@ FitsHeader read_header(fitsfile* f, const std::string& path) {
       if (longstr) fits_free_memory(longstr, &status);
     } else if (type == 'L') {
       kw.value = std::string(value) == "T";
-    } else if (type == 'I') {
-      try {
-        kw.value = static_cast<std::int64_t>(std::stoll(value));
-      } catch (const std::exception&) {
-        kw.value = std::stod(value);  // beyond 64 bits: keep it as a number
-      }
-    } else if (type == 'F') {
+    } else if (type == 'I' || type == 'F') {
+      // A corrupt card that cfitsio still calls numeric ("~m", "1E999") keeps its text: reading a
+      // header never ends in std::invalid_argument / std::out_of_range (found by tests/fuzz).
       std::string v = value;
       std::replace(v.begin(), v.end(), 'D', 'E');  // Fortran exponent
-      kw.value = std::stod(v);
+      kw.value = v;
+      try {
+        if (type == 'I') kw.value = static_cast<std::int64_t>(std::stoll(v));
+      } catch (const std::exception&) {
+      }
+      if (!std::holds_alternative<std::int64_t>(kw.value)) {
+        try {
+          kw.value = std::stod(v);  // 'F', or an integer beyond 64 bits: keep it as a number
+        } catch (const std::exception&) {
+          kw.value = std::string(value);
+        }
+      }
     } else {
       kw.value = std::string(value);  // complex: keep the text
     }
@@ -258,11 +269,52 @@ std::string naxes_text(const std::vector<long>& naxes) {
   return s.empty() ? "none" : s;
 }
 
+/// Refuses an image HDU whose header declares more data (|BITPIX| / 8 x NAXIS1 x NAXIS2 x ...
+/// bytes) than the file holds after the header, before anything is allocated: a corrupt or
+/// hostile NAXISn cannot ask for terabytes (found by tests/fuzz, issue 11).
+void check_data_in_file(fitsfile* f, const std::string& path, const ImageParams& ip) {
+  LONGLONG head = 0, data = 0, end = 0;
+  int status = 0;
+  fits_get_hduaddrll(f, &head, &data, &end, &status);
+  check(status, path, "cannot locate the data unit");
+  std::uint64_t bytes = static_cast<std::uint64_t>(std::abs(ip.bitpix) / 8);
+  const bool empty = std::any_of(ip.naxes.begin(), ip.naxes.end(), [](long n) { return n <= 0; });
+  for (long n : ip.naxes) {
+    if (empty) bytes = 0;
+    else bytes = bytes > UINT64_MAX / static_cast<std::uint64_t>(n) ? UINT64_MAX : bytes * static_cast<std::uint64_t>(n);
+  }
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  const std::uintmax_t left = !ec && static_cast<std::uintmax_t>(data) < size ? size - static_cast<std::uintmax_t>(data) : 0;
+  if (!ec && bytes > left)
+    throw IoError(expected_got(path, "an image whose data fits in the file",
+                               naxes_text(ip.naxes) + " pixels of BITPIX " + std::to_string(ip.bitpix) + " = " +
+                                   std::to_string(bytes) + " bytes, " + std::to_string(left) + " in the file",
+                               "the file is truncated or corrupt: its header declares more data than it holds"));
+}
+
 void read_pixels(fitsfile* f, const std::string& path, LONGLONG first, LONGLONG n, double* out) {
   int status = 0, anynul = 0;
   double nulval = 0;
   fits_read_img(f, TDOUBLE, first, n, &nulval, out, &anynul, &status);
   check(status, path, "cannot read the pixels, the file is truncated or corrupt");
+}
+
+/// A NaN or an Inf is bad input: IoError naming the file, the HDU and the first bad pixel as
+/// numpy indexes it ([frame, ]row, column: astropy's data[k, iy, ix]). first: 1-based FITS
+/// element number of out[0]; cols, rows: NAXIS1, NAXIS2.
+void check_finite_pixels(const std::string& path, const std::string& hdu, const double* out, LONGLONG n,
+                         LONGLONG first, long cols, long rows, bool cube) {
+  for (LONGLONG k = 0; k < n; ++k) {
+    if (std::isfinite(out[k])) continue;
+    const LONGLONG e = first - 1 + k, plane = static_cast<LONGLONG>(cols) * rows;
+    const LONGLONG frame = plane > 0 ? e / plane : 0, in_plane = plane > 0 ? e % plane : e;
+    const std::string index = (cube ? std::to_string(frame) + ", " : "") + std::to_string(in_plane / std::max(cols, 1L)) +
+                              ", " + std::to_string(in_plane % std::max(cols, 1L));
+    throw IoError(expected_got(path + " (" + hdu + ")", "finite pixels",
+                               std::string(std::isnan(out[k]) ? "NaN" : "Inf") + " at [" + index + "]",
+                               "every image srtc reads must be finite (mask unwanted pixels with 0 in a pupil instead)"));
+  }
 }
 
 /// Creates the temporary file of an atomic write (removing a stale one of a crashed run).
@@ -486,8 +538,11 @@ FitsImage read_current_image(fitsfile* f, const std::string& path, const ImagePa
   img.bitpix = ip.bitpix;
   img.header = read_header(f, path);
   const long cols = ip.naxes[0], rows = ip.naxes[1];
+  check_data_in_file(f, path, ip);
   Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
   if (rm.size() > 0) read_pixels(f, path, 1, rm.size(), rm.data());
+  check_finite_pixels(path, img.header.find_string("EXTNAME").value_or("primary HDU"), rm.data(), rm.size(), 1, cols,
+                      rows, false);
   img.data = rm;
   return img;
 }
@@ -621,10 +676,16 @@ FitsCube read_fits_cube(const std::string& path) {
   cube.header = read_header(h.f, path);
   const long cols = ip.naxes[0], rows = ip.naxes[1], n = ip.naxes[2];
   const LONGLONG frame_size = static_cast<LONGLONG>(rows) * cols;
+  check_data_in_file(h.f, path, ip);
+  if (frame_size == 0 && n > 0)  // no data to bound NAXIS3, which would drive the loop below
+    throw IoError(expected_got(path, "frames of at least one pixel", naxes_text(ip.naxes)));
   Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm(rows, cols);
   cube.frames.reserve(static_cast<std::size_t>(n));
   for (long k = 0; k < n; ++k) {
-    if (frame_size > 0) read_pixels(h.f, path, 1 + k * frame_size, frame_size, rm.data());
+    if (frame_size > 0) {
+      read_pixels(h.f, path, 1 + k * frame_size, frame_size, rm.data());
+      check_finite_pixels(path, "cube", rm.data(), frame_size, 1 + k * frame_size, cols, rows, true);
+    }
     cube.frames.emplace_back(rm);
   }
   return cube;
