@@ -338,11 +338,30 @@ TEST(CliCommon, AZonalCmIsValidatedAsItsModalCm) {
     const auto doc = parse_json(r.out);
     return std::make_pair(doc.find("strehl_peak")->number, doc.find("wavefront_rms_nm")->number);
   };
+  // FFTW plans chosen by timing round differently from run to run and the loops drift apart at
+  // the 1e-3 level (seen under load): estimate plans make both runs reproducible.
+  ::setenv("SRTC_FFT_PLANNING", "estimate", 1);
   const auto modal = metrics(t.cm_h5, "v_modal");
   const auto from_zonal = metrics(zonal, "v_zonal");
-  // float32 round trip of s2c and s2m: the same loop to float precision.
-  EXPECT_NEAR(from_zonal.first, modal.first, 1e-4 * modal.first);
-  EXPECT_NEAR(from_zonal.second, modal.second, 1e-4 * modal.second);
+  const auto again = metrics(t.cm_h5, "v_modal2");
+  ::unsetenv("SRTC_FFT_PLANNING");
+  EXPECT_EQ(again.first, modal.first);  // bit-reproducible
+  EXPECT_EQ(again.second, modal.second);
+  // The modes of the zonal CM are the modal CM to float precision (the float32 round trip of s2c):
+  // s2m = (m2c^T m2c)^-1 m2c^T s2c, computed here as validate does.
+  {
+    const srtc::io::Hdf5Reader zr(zonal), mr(t.cm_h5);
+    const Eigen::MatrixXd m2c = zr.read_matrix_f32("m2c").cast<double>();
+    const Eigen::MatrixXd s2c = zr.read_matrix_f32("s2c").cast<double>();
+    const Eigen::MatrixXd s2m = mr.read_matrix_f32("s2m").cast<double>();
+    const Eigen::MatrixXd back = (m2c.transpose() * m2c).ldlt().solve(m2c.transpose() * s2c);
+    EXPECT_LT((back - s2m).norm() / s2m.norm(), 1e-5);
+  }
+  // The same loop: this tiny loop runs at Strehl ~0.08, where the PWFS is far from linear and a
+  // 1e-7 change of s2m moves the 12-frame Strehl by ~5e-3 relative (measured 4.9e-3 with
+  // reproducible FFT plans), so the loops agree to 2 %, not to float precision.
+  EXPECT_NEAR(from_zonal.first, modal.first, 2e-2 * modal.first);
+  EXPECT_NEAR(from_zonal.second, modal.second, 2e-2 * modal.second);
   // A zonal CM outside the span of m2c is not silently projected.
   const std::string odd = (t.dir / "odd.h5").string();
   srtc::cm::CommandMatrix c = srtc::io::read_cm(zonal);

@@ -42,8 +42,22 @@ int resolve_threads(int n_threads) {
   return n > 0 ? static_cast<int>(n) : 1;
 }
 
+/// SRTC_FFT_PLANNING=estimate makes every plan FFTW_ESTIMATE: the plan, hence the rounding of
+/// every transform, no longer depends on timings, so two runs are bit-for-bit equal (slower FFTs).
+bool estimate_forced() {
+  static const bool forced = [] {
+    const char* v = std::getenv("SRTC_FFT_PLANNING");
+    if (!v || !*v) return false;
+    const std::string s(v);
+    if (s == "estimate") return true;
+    if (s == "measure") return false;
+    throw InvalidArgument(expected_got("environment variable SRTC_FFT_PLANNING", "estimate or measure", "'" + s + "'"));
+  }();
+  return forced;
+}
+
 unsigned planner_flags(FftPlanning planning) {
-  return planning == FftPlanning::kMeasure ? FFTW_MEASURE : FFTW_ESTIMATE;
+  return planning == FftPlanning::kMeasure && !estimate_forced() ? FFTW_MEASURE : FFTW_ESTIMATE;
 }
 
 void check_size(int n, int batch) {

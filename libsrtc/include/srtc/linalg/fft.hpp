@@ -1,7 +1,9 @@
 #pragma once
 // 2-D complex FFTs through FFTW (hidden behind this header): planned once (FFTW_MEASURE by
 // default), threaded, in place, on batches of contiguous n x n arrays. Unnormalised: a forward
-// then backward transform multiplies by n^2.
+// then backward transform multiplies by n^2. FFTW_MEASURE picks the plan by timing, so two runs
+// may round differently (a closed loop then drifts apart at the 1e-3 level); the environment
+// variable SRTC_FFT_PLANNING=estimate forces FFTW_ESTIMATE everywhere for bit-reproducible runs.
 #include <Eigen/Core>
 #include <complex>
 #include <memory>
