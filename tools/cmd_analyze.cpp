@@ -12,6 +12,7 @@
 #include "cli_common.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/io/aosat_json.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
@@ -80,6 +81,7 @@ srtc::io::Json to_json(const srtc::metrics::MetricsSummary& s, const AnalyzeArgs
       .set("raw_contrast", Json::array_of(s.tvc.raw_contrast))
       .set("raw_contrast_icor", Json::array_of(s.tvc.raw_contrast_icor));
   j.set("tvc", std::move(tvc));
+  if (s.has_aosat) j.set("aosat", srtc::io::aosat_json(s.aosat)).set("unbiased", srtc::io::aosat_unbiased_json(s.aosat));
   return j;
 }
 
@@ -98,6 +100,8 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   o.wavelength_m = a.wavelength_m;
   o.psf_size = a.psf_size;
   o.n_zernike = a.n_zernike;
+  o.aosat = true;
+  o.loop_hz = a.loop_hz;
   metrics::MetricsAccumulator acc(o, geometry::SquareGrid{n, a.pixel_scale_m}, pupil.data.array());
   acc.reserve(static_cast<long>(cube.frames.size()));
   const auto progress = cli::make_progress(global);

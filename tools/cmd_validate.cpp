@@ -157,7 +157,9 @@ srtc::geometry::Map zernike_opd_m(const std::vector<double>& coefficients_nm, co
 /// The metrics options of the configuration (the metrics module's defaults when it has none).
 srtc::metrics::MetricsOptions metrics_options(const srtc::io::Config& config) {
   (void)config;
-  return {};
+  srtc::metrics::MetricsOptions o;
+  o.aosat = true;  // the sheet's `aosat` block (AOSAT's definitions, issue 12)
+  return o;
 }
 
 struct ValidateArgs {

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "srtc/io/aosat_json.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/fits.hpp"
 #include "io/summary_plots.hpp"
@@ -123,6 +124,7 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   icor.set("mean", vec(r.metrics.tvc.icor_mean)).set("min", vec(r.metrics.tvc.icor_min)).set("max", vec(r.metrics.tvc.icor_max));
   tvc.set("nocor", nocor).set("icor", icor).set("raw_contrast", vec(r.metrics.tvc.raw_contrast));
   j.set("tvc", tvc);
+  if (r.metrics.has_aosat) j.set("aosat", aosat_json(r.metrics.aosat)).set("unbiased", aosat_unbiased_json(r.metrics.aosat));
   j.set("modal_variance_nm2", vec(r.modal_variance_nm2));
   Json ccs = Json::object();
   ccs.set("frames", r.ccs.frames).set("scaled_frames", r.ccs.scaled_frames).set("cut_frames", r.ccs.cut_frames);

@@ -83,6 +83,7 @@ void MetricsOptions::validate(Problems& p, const std::string& path) const {
   check_min(p, join_path(path, "fft_threads"), fft_threads, 0);
   check_min(p, join_path(path, "zernike_radius_m"), zernike_radius_m, 0.0);
   check_greater(p, join_path(path, "tvc_sigma"), tvc_sigma, 0.0);
+  check_greater(p, join_path(path, "loop_hz"), loop_hz, 0.0);
   if (!(tt_quantile > 0.0 && tt_quantile <= 1.0)) p.add(join_path(path, "tt_quantile"), value_text(tt_quantile), "must be in (0, 1]");
   if (!(fragment_threshold > 0.0 && fragment_threshold <= 1.0))
     p.add(join_path(path, "fragment_threshold"), value_text(fragment_threshold), "must be in (0, 1]");
@@ -121,6 +122,7 @@ struct MetricsAccumulator::Impl {
   Eigen::ArrayXd i_mean, i_m2, c_mean, c_m2;
   Eigen::ArrayXi ring;  // per PSF pixel (unshifted layout), -1 beyond the last ring
   int n_rings = 0;
+  std::unique_ptr<AosatAccumulator> aosat;  // MetricsOptions::aosat
 
   ~Impl() {
     if (field) linalg::Fft2f::release(field);
@@ -242,6 +244,14 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
         m.ring[iy + Eigen::Index(m.N) * ix] = r < m.n_rings ? static_cast<int>(r) : -1;
       }
   }
+  if (options.aosat) {
+    AosatOptions ao;
+    ao.wavelength_m = options.wavelength_m;
+    ao.psf_size = options.psf_size;
+    ao.zterms = options.n_zernike;
+    ao.loop_hz = options.loop_hz;
+    m.aosat = std::make_unique<AosatAccumulator>(ao, grid, transmission);
+  }
 }
 
 MetricsAccumulator::~MetricsAccumulator() = default;
@@ -260,6 +270,7 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
     throw DimensionMismatch(expected_got("MetricsAccumulator::add residual", std::to_string(m.grid.n) + "x" + std::to_string(m.grid.n),
                                          std::to_string(residual_m.rows()) + "x" + std::to_string(residual_m.cols())));
   ++m.n;
+  if (m.aosat) m.aosat->add(residual_m);
   // Global piston removed (transmission-weighted); sigma over the pupil.
   const double* r = residual_m.data();
   double s = 0.0;
@@ -346,6 +357,7 @@ MetricsSummary MetricsAccumulator::summary() const {
     s.modal_variance = m.mod_m2 / static_cast<double>(m.n_mod);
     s.modal_mean_square = m.mod_sq;
   }
+  if (m.aosat) s.has_aosat = true, s.aosat = m.aosat->summary();
   if (m.n == 0) return s;
   const double n = static_cast<double>(m.n);
   s.strehl_wavefront = m.sum_sr / n;

@@ -138,6 +138,7 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   TimeSeries series(loop.pupil(), loop.petal_labels(), n_petals, loop.grid(), options.science_wavelength_m, measured);
   metrics::MetricsOptions mo = metrics_options;
   mo.wavelength_m = options.science_wavelength_m;
+  mo.loop_hz = 1.0 / loop.frame_period_s();
   metrics::MetricsAccumulator metrics(mo, loop.grid(), loop.pupil());
   metrics.reserve(measured);
   Eigen::VectorXd modal_sum = Eigen::VectorXd::Zero(loop.n_modes());

@@ -11,6 +11,7 @@
 
 #include "srtc/core/problems.hpp"
 #include "srtc/geometry/grid.hpp"
+#include "srtc/metrics/aosat_metrics.hpp"
 
 namespace srtc::metrics {
 
@@ -34,6 +35,11 @@ struct MetricsOptions {
   /// Threads of the PSF FFTs (0 = all cores). With more than one, FFTW may start a worker thread
   /// (an allocation) inside add() when its pool is still busy; 1 makes add() allocation-free.
   int fft_threads = 0;
+  /// Also compute the AOSAT parity block (metrics/aosat_metrics.hpp) at wavelength_m, psf_size
+  /// and n_zernike: a second (double) FFT per frame, and add() then allocates.
+  bool aosat = false;
+  /// Frame rate of the residuals [Hz] (AOSAT loopfreq: its correlation time in ms).
+  double loop_hz = 1000.0;
 
   template <class V>
   void visit_fields(V& v) {
@@ -86,6 +92,8 @@ struct MetricsSummary {
   Eigen::ArrayXXd mean_residual_nm;  ///< Temporal mean of the residual (piston removed), 0 outside [nm].
   Eigen::VectorXd modal_mean, modal_variance;  ///< add_modal(): per-mode temporal mean and variance.
   Eigen::VectorXd modal_mean_square;           ///< add_modal(): per-mode mean of the square.
+  bool has_aosat = false;  ///< MetricsOptions::aosat: `aosat` holds AOSAT's definitions.
+  AosatSummary aosat;
 };
 
 /// 4-connected components of (transmission >= threshold): 0 outside, labels 1..n numbered in
