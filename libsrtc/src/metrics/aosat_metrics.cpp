@@ -252,7 +252,9 @@ AosatAccumulator::AosatAccumulator(const AosatOptions& options, const geometry::
   {
     Eigen::MatrixXd A(np, 3);
     A.col(0) = m.xs, A.col(1) = m.ys, A.col(2).setOnes();
-    m.plane = A.completeOrthogonalDecomposition().pseudoInverse();
+    // (A^T A)^+ A^T: the pseudo-inverse of the tall A itself would form its n_pix^2 Q.
+    const Eigen::Matrix3d ata = A.transpose() * A;
+    m.plane = ata.completeOrthogonalDecomposition().pseudoInverse() * A.transpose();
   }
   // Fragments: scipy.ndimage.label(tel_mirror > 1e-6), 4-connected, raster order.
   int nl = 0;
@@ -321,9 +323,10 @@ AosatAccumulator::AosatAccumulator(const AosatOptions& options, const geometry::
     }
     m.z_w.resize(static_cast<std::size_t>(options.zterms));
   }
-  // Correlation-time tracks: ntracks pupil pixels spread evenly over the pupil's pixel list.
+  // Correlation-time tracks: pixels int((t + 1/2) / ntracks * n_pupil) of the pupil's row-major
+  // pixel list (AOSAT: int(random * n_pupil) with numpy's unseeded random).
   for (int t = 0; t < options.ntracks; ++t)
-    m.track_idx.push_back(static_cast<int>(std::floor((t + 0.5) * static_cast<double>(np) / options.ntracks)));
+    m.track_idx.push_back(static_cast<int>((t + 0.5) / options.ntracks * static_cast<double>(np)));
   m.tracks.resize(m.track_idx.size());
   // PSF.
   m.fft = std::make_unique<linalg::Fft2d>(m.N, linalg::FftDirection::kForward, linalg::FftPlanning::kEstimate, 1);
