@@ -111,6 +111,17 @@ TEST(CliAnalyze, KnownTiltAndPiston) {
   EXPECT_GT(sr_w, 0.0);
   EXPECT_EQ(values(j, "separation_arcsec").size(), 32u);
   EXPECT_EQ(values(j, "mean").size(), 2u * 32u);  // nocor and icor curves
+  // The `aosat` block (AOSAT's definitions) and the `unbiased` tilts: the piston-free plane fit
+  // and the circular PSF centroid (no lag-1 pixel pair straddles the 2-px spiders) give the
+  // rotating tilt exactly, blind to the fragment's piston.
+  EXPECT_NEAR(values(j, "s_psf").at(0), sr_p, 1e-5);
+  const auto apm = values(j, "pist_mean_nm");
+  ASSERT_EQ(apm.size(), 4u);
+  EXPECT_NEAR(apm[1] - apm[0], piston_nm, 1e-6);
+  EXPECT_NEAR(values(j, "ttjit_wf_pistfree_mas").at(0), a_mas, 1e-9 * a_mas);
+  EXPECT_NEAR(values(j, "ttq90_wf_pistfree_mas").at(0), a_mas, 1e-9 * a_mas);
+  EXPECT_NEAR(values(j, "ttjit_psf_circ_mas").at(0), a_mas, 1e-6 * a_mas);
+  EXPECT_GT(values(j, "ttjit_wf_grad_mas").at(0), a_mas);  // the piston step reads as tilt
   // The global --json prints the same document on stdout, alone (--json-out is the file).
   const fs::path stdout_path = dir / "stdout.json";
   const std::string global = std::string(SRTC_CLI) + " --json analyze --phase " + (dir / "cube.fits").string() +
