@@ -208,6 +208,17 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
          << (best < r.metrics.tvc.icor_mean.size() ? r.metrics.tvc.icor_mean[best] : NAN) << "\n";
     }
   }
+  if (r.metrics.has_aosat) {  // AOSAT's definitions (summary.json `aosat`, `unbiased`; doc/metrics.md)
+    const auto& a = r.metrics.aosat;
+    os << "\nAOSAT definitions (summary.json aosat / unbiased)\n"
+       << line("s_psf", a.s_psf) << line("s_wf", a.s_wf) << line("std_wf_nm", a.std_wf_nm)
+       << line("ttjit_psf_mas (Gaussian fit)", a.ttjit_psf_mas) << line("ttq90_psf_mas", a.ttq90_psf_mas)
+       << line("ttjit_wf_mas (plane P-V)", a.ttjit_wf_mas) << line("ttq90_wf_mas", a.ttq90_wf_mas)
+       << line("ttjit_wf_grad_mas", a.unbiased.ttjit_wf_grad_mas)
+       << line("ttjit_wf_pistfree_mas", a.unbiased.ttjit_wf_pistfree_mas)
+       << line("ttjit_psf_circ_mas", a.unbiased.ttjit_psf_circ_mas)
+       << line("estim_corr_time_ms", a.tvc_nocor.estim_corr_time_ms);
+  }
   os << "\nCCS\n"
      << line("frames", r.ccs.frames) << line("scaled_frames", r.ccs.scaled_frames) << line("cut_frames", r.ccs.cut_frames)
      << line("dropped_frames", r.ccs.dropped_frames) << line("force_scaled_frames", r.ccs.force_scaled_frames)
