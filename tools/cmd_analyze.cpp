@@ -2,7 +2,8 @@
 //  [--psf-size N] [--loop-hz F] [--n-zernike J] [--json-out OUT.json]`: AOSAT's metrics (PSF, PHS, TVC,
 // FRG, ZRN; libsrtc/doc/metrics.md) on residual wavefronts a user already has. The cube holds
 // the frames along NAXIS3 (NAXIS1 = x, NAXIS2 = y), the pupil is a 2-D mask or transmission map
-// of the same size. Frames are streamed into metrics::MetricsAccumulator.
+// of the same size. Frames are streamed from the file (io::FitsCubeReader, one frame in memory)
+// into metrics::MetricsAccumulator.
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -94,7 +95,7 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   if (pupil.data.rows() != pupil.data.cols())
     throw IoError(expected_got("--pupil " + a.pupil_path, "a square map (NAXIS1 = NAXIS2)",
                                          std::to_string(pupil.data.cols()) + " x " + std::to_string(pupil.data.rows())));
-  const io::FitsCube cube = io::read_fits_cube(a.phase_path);
+  io::FitsCubeReader cube(a.phase_path);  // streamed: one frame in memory
   const int n = static_cast<int>(pupil.data.rows());
   metrics::MetricsOptions o;
   o.wavelength_m = a.wavelength_m;
@@ -103,15 +104,16 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   o.aosat = true;
   o.loop_hz = a.loop_hz;
   metrics::MetricsAccumulator acc(o, geometry::SquareGrid{n, a.pixel_scale_m}, pupil.data.array());
-  acc.reserve(static_cast<long>(cube.frames.size()));
+  acc.reserve(cube.n_frames());
   const auto progress = cli::make_progress(global);
-  for (std::size_t k = 0; k < cube.frames.size(); ++k) {
-    const auto& f = cube.frames[k];
-    if (f.rows() != n || f.cols() != n)
-      throw IoError(expected_got("--phase frame size", std::to_string(n) + " x " + std::to_string(n) + " (the pupil's)",
-                                           std::to_string(f.cols()) + " x " + std::to_string(f.rows())));
+  if (cube.rows() != n || cube.cols() != n)
+    throw IoError(expected_got("--phase frame size", std::to_string(n) + " x " + std::to_string(n) + " (the pupil's)",
+                               std::to_string(cube.cols()) + " x " + std::to_string(cube.rows())));
+  Eigen::ArrayXXd f;
+  for (long k = 0; k < cube.n_frames(); ++k) {
+    cube.read(k, f);
     acc.add(f * to_m);
-    if (progress) progress("analyze", static_cast<double>(k + 1) / cube.frames.size());
+    if (progress) progress("analyze", static_cast<double>(k + 1) / static_cast<double>(cube.n_frames()));
   }
   if (acc.n_frames() == 0) throw IoError(expected_got("--phase " + a.phase_path, "at least one frame", "0"));
   const auto s = acc.summary();

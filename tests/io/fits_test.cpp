@@ -100,6 +100,26 @@ TEST(Fits, CubeRoundTrip) {
   EXPECT_FALSE(std::filesystem::exists(dir.file("bad.fits")));
 }
 
+// The streaming reader of `srtc analyze`: frame k equals read_fits_cube's, in any order.
+TEST(Fits, CubeReaderReadsFrameByFrame) {
+  TempDir dir;
+  std::vector<Eigen::ArrayXXd> frames;
+  for (int k = 0; k < 5; ++k) frames.push_back(Eigen::ArrayXXd::Random(4, 7) + k);
+  write_fits_cube(dir.file("cube.fits"), frames, {}, FitsPixel::kFloat32);
+  FitsCubeReader reader(dir.file("cube.fits"));
+  ASSERT_EQ(reader.n_frames(), 5);
+  EXPECT_EQ(reader.rows(), 4);
+  EXPECT_EQ(reader.cols(), 7);
+  Eigen::ArrayXXd f;
+  for (int k : {3, 0, 4, 1, 2}) {
+    reader.read(k, f);
+    EXPECT_TRUE((f == frames[k].cast<float>().cast<double>()).all()) << k;
+  }
+  EXPECT_THROW(reader.read(5, f), InvalidArgument);
+  write_fits_image(dir.file("image.fits"), Eigen::MatrixXd(Eigen::MatrixXd::Ones(3, 3)));
+  EXPECT_THROW(FitsCubeReader(dir.file("image.fits")), IoError);
+  EXPECT_THROW(FitsCubeReader(dir.file("missing.fits")), IoError);
+}
 
 TEST(Fits, BinaryTableHasTtypeTunitAndTheValuesForCfitsio) {
   TempDir dir;

@@ -564,6 +564,42 @@ FitsCube read_fits_cube(const std::string& path) {
   return cube;
 }
 
+struct FitsCubeReader::Impl {
+  FitsHandle h;
+  std::string path;
+  long cols = 0, rows = 0, n = 0;
+  Eigen::Array<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm;
+};
+
+FitsCubeReader::FitsCubeReader(const std::string& path) : impl_(std::make_unique<Impl>()) {
+  FitsHandle opened = open_for_reading(path);
+  impl_->h.f = opened.f;  // the reader owns the file from here
+  opened.f = nullptr;
+  impl_->path = path;
+  move_to_image(impl_->h.f, path);
+  const ImageParams ip = image_params(impl_->h.f, path);
+  if (ip.naxes.size() != 3)
+    throw IoError(expected_got(path, "a 3-D cube (NAXIS = 3)",
+                               "NAXIS = " + std::to_string(ip.naxes.size()) + " (" + naxes_text(ip.naxes) + ")"));
+  impl_->cols = ip.naxes[0], impl_->rows = ip.naxes[1], impl_->n = ip.naxes[2];
+  impl_->rm.resize(impl_->rows, impl_->cols);
+}
+FitsCubeReader::~FitsCubeReader() = default;
+FitsCubeReader::FitsCubeReader(FitsCubeReader&&) noexcept = default;
+FitsCubeReader& FitsCubeReader::operator=(FitsCubeReader&&) noexcept = default;
+long FitsCubeReader::n_frames() const { return impl_->n; }
+long FitsCubeReader::rows() const { return impl_->rows; }
+long FitsCubeReader::cols() const { return impl_->cols; }
+
+void FitsCubeReader::read(long k, Eigen::ArrayXXd& frame) {
+  auto& m = *impl_;
+  if (k < 0 || k >= m.n)
+    throw InvalidArgument(expected_got(m.path + " frame index", "0 .. " + std::to_string(m.n - 1), std::to_string(k)));
+  const LONGLONG frame_size = static_cast<LONGLONG>(m.rows) * m.cols;
+  if (frame_size > 0) read_pixels(m.h.f, m.path, 1 + k * frame_size, frame_size, m.rm.data());
+  frame = m.rm;
+}
+
 std::vector<FitsHduInfo> list_fits_hdus(const std::string& path) {
   FitsHandle h = open_for_reading(path);
   int status = 0, n = 0;

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <optional>
+#include <memory>
 #include <string>
 #include <variant>
 #include <vector>
@@ -111,6 +112,25 @@ void write_fits_cube(const std::string& path, const std::vector<Eigen::ArrayXXd>
                      FitsPixel pixel = FitsPixel::kFloat64);
 /// Reads a 3-D primary HDU.
 FitsCube read_fits_cube(const std::string& path);
+
+/// Reads a 3-D image HDU (the first with data) frame by frame: one frame in memory at a time
+/// (streaming analysis of cubes larger than memory). Throws IoError as read_fits_cube does.
+class FitsCubeReader {
+ public:
+  explicit FitsCubeReader(const std::string& path);
+  ~FitsCubeReader();
+  FitsCubeReader(FitsCubeReader&&) noexcept;
+  FitsCubeReader& operator=(FitsCubeReader&&) noexcept;
+  long n_frames() const;  ///< NAXIS3
+  long rows() const;      ///< NAXIS2
+  long cols() const;      ///< NAXIS1
+  /// Frame k (0 <= k < n_frames) into `frame` (resized to rows x cols); InvalidArgument out of range.
+  void read(long k, Eigen::ArrayXXd& frame);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 /// One HDU, for inspect.
 struct FitsHduInfo {
