@@ -290,6 +290,16 @@ TEST(AosatMetrics, MetricsAccumulatorCarriesTheBlock) {
   EXPECT_EQ(s.aosat.n_frames, 1);
   EXPECT_EQ(s.aosat.modes_mean_nm.size(), 6u);
   EXPECT_NEAR(s.aosat.unbiased.ttjit_wf_grad_mas, 1e-8 * kRadToMas, 1e-9);
+  // psf_size 0: AOSAT's sdim is the grid's side, so a 30-px grid (< the 32-px fit crop) has no block.
+  o.psf_size = 0;
+  const geometry::SquareGrid small{30, kPixel_m};
+  MetricsAccumulator none(o, small, geometry::Map::Ones(30, 30));
+  none.add(geometry::Map::Zero(30, 30));
+  EXPECT_FALSE(none.summary().has_aosat);
+  MetricsAccumulator own(o, kGrid, pupil(true));
+  own.add(tilt(1e-8, 0.0));
+  ASSERT_TRUE(own.summary().has_aosat);
+  EXPECT_EQ(own.summary().aosat.sdim, kN);
 }
 
 }  // namespace

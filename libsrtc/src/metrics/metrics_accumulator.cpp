@@ -244,7 +244,9 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
         m.ring[iy + Eigen::Index(m.N) * ix] = r < m.n_rings ? static_cast<int>(r) : -1;
       }
   }
-  if (options.aosat) {
+  // AOSAT's Gaussian fit needs an even sdim >= 32 (its 32 x 32 crop): otherwise no aosat block.
+  const int sdim = options.psf_size > 0 ? options.psf_size : grid.n;
+  if (options.aosat && sdim >= 32 && sdim % 2 == 0) {
     AosatOptions ao;
     ao.wavelength_m = options.wavelength_m;
     ao.psf_size = options.psf_size;

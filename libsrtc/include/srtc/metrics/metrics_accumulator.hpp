@@ -36,7 +36,8 @@ struct MetricsOptions {
   /// (an allocation) inside add() when its pool is still busy; 1 makes add() allocation-free.
   int fft_threads = 0;
   /// Also compute the AOSAT parity block (metrics/aosat_metrics.hpp) at wavelength_m, psf_size
-  /// and n_zernike: a second (double) FFT per frame, and add() then allocates.
+  /// and n_zernike: a second (double) FFT per frame, and add() then allocates. Skipped (no
+  /// block, has_aosat false) when AOSAT's sdim (psf_size, or the grid's n when 0) is odd or < 32.
   bool aosat = false;
   /// Frame rate of the residuals [Hz] (AOSAT loopfreq: its correlation time in ms).
   double loop_hz = 1000.0;
