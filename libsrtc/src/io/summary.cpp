@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "srtc/io/aosat_json.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/fits.hpp"
 #include "io/summary_plots.hpp"
@@ -141,6 +142,7 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   icor.set("mean", vec(r.metrics.tvc.icor_mean)).set("min", vec(r.metrics.tvc.icor_min)).set("max", vec(r.metrics.tvc.icor_max));
   tvc.set("nocor", nocor).set("icor", icor).set("raw_contrast", vec(r.metrics.tvc.raw_contrast));
   j.set("tvc", tvc);
+  if (r.metrics.has_aosat) j.set("aosat", aosat_json(r.metrics.aosat)).set("unbiased", aosat_unbiased_json(r.metrics.aosat));
   j.set("modal_variance_nm2", vec(r.modal_variance_nm2));
   Json ccs = Json::object();
   ccs.set("frames", r.ccs.frames).set("scaled_frames", r.ccs.scaled_frames).set("cut_frames", r.ccs.cut_frames);
@@ -226,6 +228,17 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
       os << (best < r.metrics.tvc.nocor_mean.size() ? r.metrics.tvc.nocor_mean[best] : NAN) << " / "
          << (best < r.metrics.tvc.icor_mean.size() ? r.metrics.tvc.icor_mean[best] : NAN) << "\n";
     }
+  }
+  if (r.metrics.has_aosat) {  // AOSAT's definitions (summary.json `aosat`, `unbiased`; doc/metrics.md)
+    const auto& a = r.metrics.aosat;
+    os << "\nAOSAT definitions (summary.json aosat / unbiased)\n"
+       << line("s_psf", a.s_psf) << line("s_wf", a.s_wf) << line("std_wf_nm", a.std_wf_nm)
+       << line("ttjit_psf_mas (Gaussian fit)", a.ttjit_psf_mas) << line("ttq90_psf_mas", a.ttq90_psf_mas)
+       << line("ttjit_wf_mas (plane P-V)", a.ttjit_wf_mas) << line("ttq90_wf_mas", a.ttq90_wf_mas)
+       << line("ttjit_wf_grad_mas", a.unbiased.ttjit_wf_grad_mas)
+       << line("ttjit_wf_pistfree_mas", a.unbiased.ttjit_wf_pistfree_mas)
+       << line("ttjit_psf_circ_mas", a.unbiased.ttjit_psf_circ_mas)
+       << line("estim_corr_time_ms", a.tvc_nocor.estim_corr_time_ms);
   }
   os << "\nCCS\n"
      << line("frames", r.ccs.frames) << line("scaled_frames", r.ccs.scaled_frames) << line("cut_frames", r.ccs.cut_frames)
