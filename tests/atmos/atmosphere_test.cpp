@@ -127,6 +127,7 @@ TEST(Atmosphere, OpdStatisticsFollowLineOfSightR0) {
 }
 
 TEST(Atmosphere, AdvanceAndOpdDoNotAllocate) {
+  SRTC_REQUIRE_ALLOCATION_COUNTER();
   AtmosphereOptions o;
   o.n_layers = 4;
   o.stencil_depth_m = 4.0;

@@ -280,6 +280,7 @@ TEST(Ccs, DisabledPassesThrough) {
 }
 
 TEST(Ccs, ApplyDoesNotAllocate) {
+  SRTC_REQUIRE_ALLOCATION_COUNTER();
   Shell shell;
   Ccs ccs;
   ccs.prepare(shell.m2c, shell.k, kPeriodS);

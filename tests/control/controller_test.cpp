@@ -224,6 +224,7 @@ TEST(ModalController, AntiWindupLimitsTheIntegratorWhenTheCcsClips) {
 }
 
 TEST(ModalController, RealTimePathDoesNotAllocate) {
+  SRTC_REQUIRE_ALLOCATION_COUNTER();
   const int n_modes = 300, n_act = 200;
   Eigen::MatrixXf m2c = Eigen::MatrixXf::Random(n_act, n_modes) * 1e-7f;
   Eigen::SparseMatrix<double> k(n_act, n_act);

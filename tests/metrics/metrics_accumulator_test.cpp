@@ -190,6 +190,7 @@ TEST(MetricsAccumulator, RejectsBadInputs) {
 // thread (10 or 20 over 10 frames), also with single-threaded FFTs and serial ctest; the cause is
 // not found yet (noted on issue 5). Run with --gtest_also_run_disabled_tests to reproduce.
 TEST(MetricsAccumulator, DISABLED_AddDoesNotAllocateAfterReserve) {
+  SRTC_REQUIRE_ALLOCATION_COUNTER();
   MetricsOptions o = small_options();
   o.fft_threads = 1;  // threaded FFTW may start a pool worker (an allocation) under load
   MetricsAccumulator acc(o, kGrid, test_pupil());

@@ -3,6 +3,12 @@
 
 #include <cstddef>
 
+namespace srtc::testing {
+std::atomic<long> g_allocations{0};
+thread_local bool g_counting = false;
+}  // namespace srtc::testing
+
+#if SRTC_ALLOCATION_COUNTER_AVAILABLE
 extern "C" {
 void* __libc_malloc(size_t);
 void* __libc_calloc(size_t, size_t);
@@ -11,10 +17,6 @@ void* __libc_memalign(size_t, size_t);
 void __libc_free(void*);
 }
 
-namespace srtc::testing {
-std::atomic<long> g_allocations{0};
-thread_local bool g_counting = false;
-}  // namespace srtc::testing
 
 namespace {
 inline void count_allocation() {
@@ -50,3 +52,4 @@ int posix_memalign(void** p, size_t a, size_t n) {
   return *p ? 0 : 12;  // ENOMEM
 }
 }
+#endif  // SRTC_ALLOCATION_COUNTER_AVAILABLE

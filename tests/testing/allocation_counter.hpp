@@ -7,6 +7,25 @@
 // soon as it uses AllocationWindow.
 #include <atomic>
 
+// Under AddressSanitizer malloc and free belong to ASan: replacing them with glibc's would mix two
+// heaps (glibc aborts at exit: "munmap_chunk(): invalid pointer"), so the counter is not built
+// and the allocation tests skip themselves (they run in the normal build).
+#if defined(__SANITIZE_ADDRESS__)
+#define SRTC_ALLOCATION_COUNTER_AVAILABLE 0
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define SRTC_ALLOCATION_COUNTER_AVAILABLE 0
+#endif
+#endif
+#ifndef SRTC_ALLOCATION_COUNTER_AVAILABLE
+#define SRTC_ALLOCATION_COUNTER_AVAILABLE 1
+#endif
+/// First line of a test that counts allocations: skips it where the counter is not available.
+#define SRTC_REQUIRE_ALLOCATION_COUNTER()                                                       \
+  do {                                                                                          \
+    if (!SRTC_ALLOCATION_COUNTER_AVAILABLE) GTEST_SKIP() << "no allocation counter under ASan"; \
+  } while (0)
+
 namespace srtc::testing {
 
 extern std::atomic<long> g_allocations;
