@@ -167,8 +167,16 @@ TEST(CliTable, TwoMpiRanksWriteTheSameEntriesAsTheSerialBuild) {
   if (std::system("command -v mpirun > /dev/null 2>&1") != 0) GTEST_SKIP() << "mpirun not installed";
   if (t.run("info") != 0 || t.output().find("MPI: yes") == std::string::npos) GTEST_SKIP() << "srtc built without MPI";
   const fs::path mpi = t.dir / "mpi";
+  // Under AddressSanitizer the ranks run without leak detection: Open MPI 4.1 leaves ~120 KB of
+  // its runtime allocated at MPI_Finalize in components it has already dlclose()d, whose frames
+  // LeakSanitizer cannot name, so no suppression matches them (memory errors are still fatal).
+#if defined(__SANITIZE_ADDRESS__)
+  const std::string no_leaks = "ASAN_OPTIONS=${ASAN_OPTIONS}:detect_leaks=0 ";
+#else
+  const std::string no_leaks;
+#endif
   ASSERT_EQ(t.run("calibrate " + t.cfg.string() + " --angle-table 0:30:10 --out " + mpi.string(),
-                  "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np 2 "),
+                  no_leaks + "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np 2 "),
             0)
       << t.output();
   EXPECT_NE(t.output().find("rank 0 of 2"), std::string::npos) << t.output();
