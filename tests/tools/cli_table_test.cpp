@@ -196,7 +196,8 @@ TEST(CliTable, TwoMpiRanksWriteTheSameEntriesAsTheSerialBuild) {
     const Eigen::MatrixXf gs = rs.read_matrix_f32("v2s"), gm = rm.read_matrix_f32("v2s");
     EXPECT_LT((gs - gm).norm() / gs.norm(), 1e-6) << a;
     const Eigen::VectorXd ns = rs.read_vector("noise_variance"), nm = rm.read_vector("noise_variance");
-    EXPECT_LT((ns - nm).norm() / ns.norm(), 1e-9) << a;
+    // float32 FFTs of other plans: measured 1e-11 idle, 2.5e-8 in the -O1 sanitizer build.
+    EXPECT_LT((ns - nm).norm() / ns.norm(), 1e-7) << a;
   }
 }
 
