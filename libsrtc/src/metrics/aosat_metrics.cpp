@@ -15,6 +15,7 @@
 #include "srtc/linalg/fft.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/metrics/zernike.hpp"
+#include "welford.hpp"
 
 namespace srtc::metrics {
 namespace {
@@ -27,17 +28,7 @@ constexpr int kMaxLags = 500; // tvc_analyzer: nlags = min(500, N - 1)
 /// scipy.stats.norm.ppf(1 - 0.05 / 2): statsmodels acf(alpha=0.05) confidence half-width factor.
 constexpr double kZ975 = 1.959963984540054;
 
-struct Welford {
-  long n = 0;
-  double mean = 0, m2 = 0;
-  void add(double x) {
-    ++n;
-    const double d = x - mean;
-    mean += d / static_cast<double>(n);
-    m2 += d * (x - mean);
-  }
-  double std() const { return n > 0 ? std::sqrt(std::max(0.0, m2 / static_cast<double>(n))) : 0.0; }
-};
+using detail::Welford;
 
 /// AOSAT's statistics of a per-frame magnitude v_t: sqrt(mean v^2) and sort(v)[int(0.9 N)].
 std::pair<double, double> jit_q90(std::vector<double> v) {

@@ -12,23 +12,13 @@
 #include "srtc/core/units.hpp"
 #include "srtc/linalg/fft.hpp"
 #include "srtc/metrics/zernike.hpp"
+#include "welford.hpp"
 
 namespace srtc::metrics {
 namespace {
 constexpr double kNmPerM = 1e9;
 
-/// Welford accumulator of a scalar (population variance).
-struct Welford {
-  long n = 0;
-  double mean = 0.0, m2 = 0.0;
-  void add(double x) {
-    ++n;
-    const double d = x - mean;
-    mean += d / n;
-    m2 += d * (x - mean);
-  }
-  double std() const { return n > 0 ? std::sqrt(std::max(0.0, m2 / n)) : 0.0; }
-};
+using detail::Welford;
 
 /// sqrt(mean |t - <t>|^2) and the nearest-rank quantile q of |t - <t>|.
 std::pair<double, double> jitter(const std::vector<double>& x, const std::vector<double>& y, double q) {
