@@ -51,12 +51,45 @@ Eigen::MatrixXd m4_actuator_map(const dm::M4& m4) {
   return map;
 }
 
+/// What a geometry map shows: its title, the quantity of its values (the colour bar's label) and
+/// their FITS BUNIT ('1' a dimensionless fraction; empty: labels, no BUNIT).
+struct MapMeaning {
+  std::string title, colour_label, bunit;
+};
+
+// One map as FITS and PNG. The map is map(iy, ix) on a grid of square pixels of pixel_m centred on
+// the optical axis (pixel centres at (i - (n - 1) / 2) pixel_m, as geometry::SquareGrid), so both
+// files carry metric axes: the FITS header a linear world coordinate per axis (CTYPEi 'X'/'Y',
+// CUNITi 'm', CRPIXi the centre of the grid, CRVALi 0, CDELTi the pixel) beside PIXSIZE, and the
+// PNG axes in metres with a colour bar naming the quantity.
 void write_map(const std::filesystem::path& dir, const std::string& name, const Eigen::MatrixXd& map, io::FitsHeader header,
-               double pixel_m, const std::string& title) {
+               double pixel_m, const MapMeaning& meaning) {
   header.set("PIXSIZE", pixel_m, "pixel size [m in the pupil]");
   header.set("MAPNAME", name, "srtc geometry map");
+  const char* axis[2] = {"X", "Y"};
+  const Eigen::Index n[2] = {map.cols(), map.rows()};
+  for (int i = 0; i < 2; ++i) {
+    const std::string k = std::to_string(i + 1);
+    header.set("CTYPE" + k, std::string(axis[i]), std::string(axis[i]) + " in the pupil (M1) frame");
+    header.set("CUNIT" + k, std::string("m"), "unit of CRVAL and CDELT");
+    header.set("CRPIX" + k, 0.5 * double(n[i] + 1), "reference pixel: the optical axis (1-based)");
+    header.set("CRVAL" + k, 0.0, "coordinate at CRPIX [m]");
+    header.set("CDELT" + k, pixel_m, "pixel size [m]");
+  }
+  if (!meaning.bunit.empty()) header.set("BUNIT", meaning.bunit, "unit of the values");
+  header.set("MAPQUANT", meaning.colour_label, "quantity of the values");
   io::write_fits_image((dir / (name + ".fits")).string(), map, header);
-  io::write_png_map((dir / (name + ".png")).string(), map.array(), title, false);
+  io::MapPanel panel;
+  panel.map = map.array();
+  panel.title = meaning.title;
+  panel.xlabel = "x [m]";
+  panel.ylabel = "y [m]";
+  panel.colour_label = meaning.colour_label;
+  panel.x_max = 0.5 * double(map.cols()) * pixel_m;
+  panel.x_min = -panel.x_max;
+  panel.y_max = 0.5 * double(map.rows()) * pixel_m;
+  panel.y_min = -panel.y_max;
+  io::write_plot((dir / (name + ".png")).string(), panel);
 }
 
 int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
@@ -86,15 +119,21 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
     std::filesystem::create_directories(dir);
     const io::FitsHeader prov = io::provenance_header(io::make_provenance(hash));
     io::CommitGroup maps;  // all maps or none: a failed write leaves every previous map
-    write_map(dir, "pupil", pupil_map.matrix(), prov, grid.pixel_m, "ELT pupil transmission");
-    write_map(dir, "pupil_envelope", pupil.sample_envelope(grid).matrix(), prov, grid.pixel_m, "Pupil envelope");
-    write_map(dir, "petals", pupil.petal_labels(grid).cast<double>().matrix(), prov, grid.pixel_m, "Petal labels");
-    write_map(dir, "valid_subapertures", valid.cast<double>().matrix(), prov, wfs.subaperture_m(), "Valid subapertures");
+    write_map(dir, "pupil", pupil_map.matrix(), prov, grid.pixel_m,
+              {"ELT pupil transmission", "transmission", "1"});
+    write_map(dir, "pupil_envelope", pupil.sample_envelope(grid).matrix(), prov, grid.pixel_m,
+              {"Pupil envelope (calibration pupil without gaps and spiders)", "transmission", "1"});
+    write_map(dir, "petals", pupil.petal_labels(grid).cast<double>().matrix(), prov, grid.pixel_m,
+              {"Petal labels", "petal (0 outside, 1-6)", ""});
+    write_map(dir, "valid_subapertures", valid.cast<double>().matrix(), prov, wfs.subaperture_m(),
+              {"Valid subapertures", "1 valid, 0 not", ""});
     // VDM: 2 = valid, 1 = rejected by the overlap threshold, on the (n+1)^2 actuator grid.
     Eigen::MatrixXd vmap = Eigen::MatrixXd::Ones(vdm.n_side(), vdm.n_side());
     for (int j = 0; j < vdm.n_valid(); ++j) vmap(vdm.grid_position(j).y(), vdm.grid_position(j).x()) = 2.0;
-    write_map(dir, "vdm_actuators", vmap, prov, wfs.subaperture_m(), "VDM actuators (2 valid, 1 rejected)");
-    write_map(dir, "m4_actuators", m4_actuator_map(m4), prov, m4.pitch_m() / kM4MapPixelsPerPitch, "M4 actuators (value 1 + petal)");
+    write_map(dir, "vdm_actuators", vmap, prov, wfs.subaperture_m(),
+              {"VDM actuators", "2 valid, 1 rejected", ""});
+    write_map(dir, "m4_actuators", m4_actuator_map(m4), prov, m4.pitch_m() / kM4MapPixelsPerPitch,
+              {"M4 actuators", "1 + petal index (1-6; 0 no actuator)", ""});
     Eigen::MatrixXd pos(m4.n_actuators(), 2);
     pos = m4.positions_m();
     io::FitsHeader ph = prov;

@@ -112,6 +112,26 @@ TEST(Config, SyntaxErrorNamesTheLine) {
   EXPECT_NE(msg.find("test.yaml: invalid YAML at line"), std::string::npos) << msg;
   EXPECT_NE(error_of("- 1\n- 2\n").find("must be a mapping of sections"), std::string::npos);
   EXPECT_NE(error_of("a: 1\n---\nb: 2\n").find("one YAML document"), std::string::npos);
+  EXPECT_NE(error_of("a: 1\n---\nb: 2\n---\nc: 3\n").find("3 documents"), std::string::npos);
+}
+
+// yaml-cpp 0.7's LoadAll never returns on a ',' outside a flow collection (it reports an empty
+// document at the same place for ever, growing without bound): found by the config fuzzer. Each
+// of these must be refused at once, naming the position of the comma.
+TEST(Config, StrayCommaIsRefusedNotAHang) {
+  const std::string fuzz_finding = ", 0.5, 0.5,\n  iderdh_itws_: null\n\x8a\x9e\x93\x98" "dation: {}\n";
+  for (const auto& [text, where] : std::vector<std::pair<std::string, std::string>>{
+           {",", "line 1, column 1"},
+           {fuzz_finding, "line 1, column 1"},
+           {"\"x\",\n", "line 1, column 4"},
+           {"  , a\n", "line 1, column 3"}}) {
+    const std::string msg = error_of(text);
+    EXPECT_NE(msg.find("test.yaml: invalid YAML at " + where), std::string::npos) << msg;
+    EXPECT_NE(msg.find("outside a flow collection"), std::string::npos) << msg;
+  }
+  // Commas inside flow collections and inside plain scalars stay valid.
+  EXPECT_EQ(parse_config("pupil:\n  spider_widths_m: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]\n").pupil.spider_widths_m.size(), 6u);
+  EXPECT_EQ(parse_config("m4:\n  positions_fits: a,b.fits\n").m4.positions_fits, "a,b.fits");
 }
 
 TEST(Config, MissingFileIsAnIoError) {

@@ -5,11 +5,14 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <cmath>
 #include <fstream>
+#include <regex>
 #include <sstream>
 #include <string>
 
 #include "srtc/io/config.hpp"
+#include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
 
 namespace {
@@ -100,6 +103,59 @@ TEST_F(CliConfig, BrokenFileListsEveryProblemAndWritesNothing) {
   const Result g = run("geometry " + cfg + " --out " + out_dir.string());
   EXPECT_EQ(g.code, kExitConfig) << g.err;
   EXPECT_FALSE(fs::exists(out_dir));
+}
+
+// The maps of `srtc geometry --out` carry metric axes: a linear world coordinate per axis whose
+// pixel centres put the pupil's outer rim at the outer radius the report states, the optical axis
+// inside the central obstruction, and the VDM grid (n + 1 actuators of one subaperture) centred.
+TEST_F(CliConfig, GeometryMapsHaveMetricAxes) {
+  const std::string cfg = file("g.yaml", "name: g\nwfs:\n  n_subapertures: 16\nm4:\n  pitch_m: 2.8125\n"
+                                         "  actuators_per_petal: 28\n");
+  const fs::path out = dir_ / "geo";
+  const Result r = run("--json geometry " + cfg + " --out " + out.string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("\"outer_diameter_m\": ([-0-9.eE+]+)"))) << r.out;
+  const double r_outer_m = 0.5 * std::stod(m[1]);
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("\"central_obstruction_m\": ([-0-9.eE+]+)"))) << r.out;
+  const double r_inner_m = 0.5 * std::stod(m[1]);
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("\"subaperture_m\": ([-0-9.eE+]+)"))) << r.out;
+  const double sub_m = std::stod(m[1]);
+
+  const srtc::io::FitsImage pupil = srtc::io::read_fits_matrix((out / "pupil.fits").string());
+  const double dx = pupil.header.get_double("CDELT1"), dy = pupil.header.get_double("CDELT2");
+  EXPECT_EQ(pupil.header.get_string("CUNIT1"), "m");
+  EXPECT_EQ(pupil.header.get_string("CTYPE2"), "Y");
+  EXPECT_EQ(pupil.header.get_string("BUNIT"), "1");
+  EXPECT_DOUBLE_EQ(dx, pupil.header.get_double("PIXSIZE"));
+  EXPECT_DOUBLE_EQ(pupil.header.get_double("CRPIX1"), 0.5 * double(pupil.data.cols() + 1));
+  // World coordinate of pixel (ix, iy), 0-based: (ix + 1 - CRPIX) CDELT + CRVAL.
+  const auto x_m = [&](Eigen::Index ix) {
+    return (double(ix) + 1 - pupil.header.get_double("CRPIX1")) * dx + pupil.header.get_double("CRVAL1");
+  };
+  const auto y_m = [&](Eigen::Index iy) {
+    return (double(iy) + 1 - pupil.header.get_double("CRPIX2")) * dy + pupil.header.get_double("CRVAL2");
+  };
+  double r_max = 0, r_min = 1e9;
+  for (Eigen::Index iy = 0; iy < pupil.data.rows(); ++iy)
+    for (Eigen::Index ix = 0; ix < pupil.data.cols(); ++ix)
+      if (pupil.data(iy, ix) > 0.5) {
+        const double rr = std::hypot(x_m(ix), y_m(iy));
+        r_max = std::max(r_max, rr);
+        r_min = std::min(r_min, rr);
+      }
+  const double half_diag = dx / std::sqrt(2.0);
+  EXPECT_LE(r_max, r_outer_m + half_diag);
+  EXPECT_GE(r_max, r_outer_m - 2 * dx);
+  EXPECT_GE(r_min, r_inner_m - half_diag);
+  EXPECT_LE(r_min, r_inner_m + 2 * dx);
+
+  const srtc::io::FitsImage vdm = srtc::io::read_fits_matrix((out / "vdm_actuators.fits").string());
+  EXPECT_EQ(vdm.data.cols(), 17);
+  EXPECT_DOUBLE_EQ(vdm.header.get_double("CDELT1"), sub_m);
+  EXPECT_DOUBLE_EQ(vdm.header.get_double("CRPIX2"), 9.0);  // the middle actuator sits on the axis
+  EXPECT_FALSE(vdm.header.find_string("BUNIT").has_value());
+  EXPECT_TRUE(fs::exists(out / "pupil.png"));
 }
 
 TEST_F(CliConfig, WritesResolvedFileWhenValid) {

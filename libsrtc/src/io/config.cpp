@@ -22,6 +22,8 @@
 #include "srtc/io/json.hpp"
 #include "config_visitors.hpp"
 
+#include <yaml-cpp/eventhandler.h>
+
 namespace srtc::io {
 namespace {
 
@@ -138,21 +140,73 @@ void Config::validate(Problems& problems) const {
   }
 }
 
+namespace {
+
+// Counts the documents of a YAML stream without building them, and notices a parser that stops
+// making progress. yaml-cpp 0.7's YAML::LoadAll loops for ever (and grows without bound) on a
+// stream with a ',' outside a flow collection: HandleNextDocument then reports a new, empty
+// document at the same position on every call. A document that starts where the previous one
+// started is therefore refused as invalid YAML instead of being counted.
+class DocumentCounter final : public YAML::EventHandler {
+ public:
+  void OnDocumentStart(const YAML::Mark& mark) override { start = mark; }
+  void OnDocumentEnd() override {}
+  void OnNull(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnAlias(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnScalar(const YAML::Mark&, const std::string&, YAML::anchor_t, const std::string&) override {}
+  void OnSequenceStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnSequenceEnd() override {}
+  void OnMapStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnMapEnd() override {}
+  YAML::Mark start = YAML::Mark::null_mark();
+};
+
+std::string yaml_position(const YAML::Mark& mark) {
+  return "line " + std::to_string(mark.line + 1) + ", column " + std::to_string(mark.column + 1);
+}
+
+// The single document of `yaml_text` (a null node when there is none), or a ConfigError: invalid
+// YAML (with its position), more than one document, or a stream the parser cannot get past.
+YAML::Node load_single_document(const std::string& yaml_text, const std::string& source_name) {
+  std::size_t documents = 0;
+  try {
+    std::istringstream stream(yaml_text);
+    YAML::Parser parser(stream);
+    DocumentCounter counter;
+    int previous_pos = -1;
+    while (parser.HandleNextDocument(counter)) {
+      if (counter.start.pos <= previous_pos) {
+        const auto at = static_cast<std::size_t>(std::max(counter.start.pos, 0));
+        const std::string what =
+            at < yaml_text.size() && yaml_text[at] == ','
+                ? "a ',' outside a flow collection (a comma separates items only inside [ ] or { })"
+                : "the YAML parser cannot read past this point";
+        throw ConfigError(source_name + ": invalid YAML at " + yaml_position(counter.start) + ": " + what);
+      }
+      previous_pos = counter.start.pos;
+      ++documents;
+    }
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(source_name + ": invalid YAML at " + yaml_position(e.mark) + ": " + e.msg);
+  }
+  if (documents > 1)
+    throw ConfigError(expected_got(source_name, "one YAML document", std::to_string(documents) + " documents",
+                                   "remove the '---' separators"));
+  if (documents == 0) return YAML::Node();
+  try {
+    return YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(source_name + ": invalid YAML at " + yaml_position(e.mark) + ": " + e.msg);
+  }
+}
+
+}  // namespace
+
 Config parse_config(const std::string& raw_yaml_text, const std::string& source_name) {
   const std::string yaml_text = normalise_line_breaks(raw_yaml_text);
-  std::vector<YAML::Node> docs;
-  try {
-    docs = YAML::LoadAll(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(source_name + ": invalid YAML at line " + std::to_string(e.mark.line + 1) + ", column " +
-                      std::to_string(e.mark.column + 1) + ": " + e.msg);
-  }
-  if (docs.size() > 1)
-    throw ConfigError(expected_got(source_name, "one YAML document", std::to_string(docs.size()) + " documents",
-                                   "remove the '---' separators"));
   Config config;
   Problems problems;
-  const YAML::Node root = docs.empty() ? YAML::Node() : docs.front();
+  const YAML::Node root = load_single_document(yaml_text, source_name);
   if (root.IsDefined() && !root.IsNull()) {
     if (!root.IsMap()) {
       problems.add("<top level>", render(root), "must be a mapping of sections (pupil:, wfs:, ...)");
