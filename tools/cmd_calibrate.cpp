@@ -196,9 +196,8 @@ int run_calibrate_table(const CalibrateArgs& args, cli::GlobalOptions& global, i
     h = fnv1a(grid_indices.data(), grid_indices.size() * sizeof(int), h);
   }
   const std::string table_hash = hex16(h);
-  const io::Provenance entry_prov = io::make_provenance(hash, {{"table_hash", table_hash},
-                                                               {"calibration_pupil", "table"},
-                                                               {"full_config_hash", io::config_hash(config)}});
+  const io::Provenance entry_prov = io::make_provenance(io::config_hash(config), {{"table_hash", table_hash},
+                                                                                {"calibration_pupil", "table"}});
   if (ranks.root() && !global.json)
     std::cout << "angle table: " << angles.size() << " entries " << angles.front() << ":" << angles.back() << ":"
               << config.calibration.table_step_deg << " deg (" << symmetry.message << "), " << vdm.n_valid()
@@ -292,18 +291,18 @@ int run_calibrate_table(const CalibrateArgs& args, cli::GlobalOptions& global, i
   tb.im_mirror_relative = symmetry.mirror ? check.mirror_relative : -1.0;
   extras.table = tb;
   const io::Provenance prov = io::make_provenance(
-      hash, {{"alpha", io::option_text(cal.alpha)},
+      io::config_hash(config), {{"alpha", io::option_text(cal.alpha)},
              {"alpha_f", io::option_text(config.fitting.alpha_f)},
              {"calibration_pupil", "table"},
              {"table_hash", table_hash},
-             {"fitting_symmetrised", af.symmetrised ? "yes" : "no"},
-             {"full_config_hash", io::config_hash(config)}});
+             {"fitting_symmetrised", af.symmetrised ? "yes" : "no"}});
   io::write_calibration(args.out_dir, cal, prov, extras);
 
   const double per_entry = done > 0 ? t_entries / done : 0.0;
   if (global.json) {
     io::Json j = io::Json::object();
-    j.set("calibration", args.out_dir).set("config_hash", hash).set("calibration_pupil", "table");
+    j.set("calibration", args.out_dir).set("config_hash", io::config_hash(config)).set("calibration_hash", hash);
+    j.set("calibration_pupil", "table");
     j.set("table_hash", table_hash).set("n_entries", static_cast<double>(angles.size()));
     j.set("entries_built_rank0", done).set("entries_resumed_rank0", skipped).set("ranks", ranks.size());
     j.set("time_per_entry_s", per_entry).set("period_deg", symmetry.period_deg).set("mirror", symmetry.mirror);
@@ -338,7 +337,7 @@ std::optional<calibration::ImResult> cached_im(const std::string& dir, const io:
   if (!std::filesystem::exists(path)) return std::nullopt;
   try {
     io::Hdf5Reader r(path);
-    if (r.provenance().config_hash != hash) return std::nullopt;
+    if (io::stored_section_hash(r, "imat_hash") != hash) return std::nullopt;
     calibration::ImResult im;
     im.v2s = r.read_matrix("v2s");
     const Eigen::VectorXi kept = r.read_vector_int("kept");
@@ -420,16 +419,16 @@ int run_calibrate(const CalibrateArgs& args, cli::GlobalOptions& global) {
   extras.valid_subapertures = wfs.valid_subapertures().cast<double>();
   extras.reference = im.reference;
   const io::Provenance prov = io::make_provenance(
-      hash, {{"alpha", io::option_text(cal.alpha)},
+      io::config_hash(config), {{"alpha", io::option_text(cal.alpha)},
              {"alpha_f", io::option_text(config.fitting.alpha_f)},
              {"calibration_pupil", cal.calibration_pupil},
              {"calibration_rotation_deg", io::option_text(cal.calibration_rotation_deg)},
-             {"fitting_symmetrised", symmetrised ? "yes" : "no"},
-             {"full_config_hash", io::config_hash(config)}});
+             {"fitting_symmetrised", symmetrised ? "yes" : "no"}});
   io::write_calibration(args.out_dir, cal, prov, extras);
 
   if (global.json) {
-    std::cout << "{\"calibration\": \"" << cli::json_escape(args.out_dir) << "\", \"config_hash\": \"" << hash
+    std::cout << "{\"calibration\": \"" << cli::json_escape(args.out_dir) << "\", \"config_hash\": \""
+              << io::config_hash(config) << "\", \"calibration_hash\": \"" << hash
               << "\", \"n_signals\": " << cal.n_signals() << ", \"n_vdm\": " << cal.n_vdm()
               << ", \"n_act\": " << cal.n_act() << ", \"n_modes\": " << cal.n_modes()
               << ", \"rcond_g\": " << fit_report.rcond << ", \"time_im_s\": " << t_im

@@ -10,6 +10,7 @@
 #include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/dm/virtual_dm.hpp"
+#include "srtc/io/calibration_files.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/hdf5.hpp"
@@ -39,7 +40,7 @@ bool read_cached(const std::string& path, const std::string& hash, ImatSummary& 
   if (!std::filesystem::exists(path)) return false;
   try {
     io::Hdf5Reader r(path);
-    if (r.provenance().config_hash != hash || !r.has("v2s") || !r.has("kept")) return false;
+    if (io::stored_section_hash(r, "imat_hash") != hash || !r.has("v2s") || !r.has("kept")) return false;
     const Eigen::MatrixXd v2s = r.read_matrix("v2s");
     const Eigen::VectorXi kept = r.read_vector_int("kept");
     if (kept.size() != v2s.cols()) return false;
@@ -98,8 +99,9 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
     w.set_attribute("", "time_s", s.time_s);
     w.set_attribute("", "fft_size", static_cast<std::int64_t>(wfs.layout().n_fft));
     w.set_attribute("", "n_modulation_points", static_cast<std::int64_t>(wfs.n_modulation_points()));
+    w.set_attribute("", "imat_hash", hash);
     w.set_provenance(io::make_provenance(
-        hash, {{"method", s.method},
+        io::config_hash(config), {{"method", s.method},
                {"norm_threshold", io::option_text(config.calibration.norm_threshold)},
                {"push_amplitude_m", io::option_text(config.vdm.push_amplitude_m)},
                {"calibration_pupil", std::string(calibration::to_string(config.calibration.pupil))},
@@ -109,7 +111,7 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
   }
   if (global.json) {
     io::Json j = io::Json::object();
-    j.set("file", s.file).set("cached", s.cached).set("hash", hash);
+    j.set("file", s.file).set("cached", s.cached).set("imat_hash", hash).set("config_hash", io::config_hash(config));
     j.set("shape", io::Json::array().push(static_cast<long long>(s.rows)).push(static_cast<long long>(s.cols)));
     j.set("n_valid_subapertures", static_cast<long long>(s.n_valid_subapertures))
         .set("n_signals", static_cast<long long>(s.n_signals))

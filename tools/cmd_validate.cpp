@@ -224,7 +224,8 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     const std::string cal_file = (fs::path(args.calibration_dir) / io::kCalibrationFile).string();
     if (fs::exists(cal_file))
       cli::check_input_provenance("--calibration " + args.calibration_dir, expected_hash,
-                                  io::Hdf5Reader(cal_file).provenance().config_hash, args.force_foreign, &foreign);
+                                  io::stored_section_hash(io::Hdf5Reader(cal_file), "calibration_hash"), args.force_foreign,
+                                  &foreign);
   }
   sim::LoopInputs in;
   in.pupil = config.pupil;

@@ -91,6 +91,25 @@ TEST(CalibrationFiles, CalibrationRoundTripIsExact) {
   EXPECT_THROW(read_calibration((dir.path / "missing").string()), IoError);
 }
 
+// Files written before 2026-12-21 held the calibration hash as their provenance config_hash and
+// had no calibration_hash attribute: they still read with the same calibration hash.
+TEST(CalibrationFiles, OldFilesWithTheSectionHashAsConfigHashStillRead) {
+  TempDir dir;
+  const cm::Calibration c = small_calibration();
+  write_calibration(dir.path.string(), c, make_provenance("0123456789abcdef"));
+  EXPECT_EQ(read_calibration(dir.path.string()).config_hash, c.config_hash);  // the attribute wins
+  const std::string path = (dir.path / kCalibrationFile).string();
+  {
+    Hdf5Writer w((dir.path / "old.h5").string());
+    w.write("x", Eigen::VectorXd(Eigen::VectorXd::Ones(2)));
+    w.set_provenance(make_provenance(c.config_hash));
+    w.commit();
+  }
+  EXPECT_EQ(stored_section_hash(Hdf5Reader((dir.path / "old.h5").string()), "calibration_hash"), c.config_hash);
+  EXPECT_EQ(stored_section_hash(Hdf5Reader(path), "calibration_hash"), c.config_hash);
+  EXPECT_EQ(Hdf5Reader(path).provenance().config_hash, "0123456789abcdef");
+}
+
 TEST(CalibrationFiles, MismatchedCalibrationProvenanceIsRefused) {
   TempDir dir;
   const cm::Calibration c = small_calibration();

@@ -61,7 +61,14 @@ TEST(CliCm, CalibrateWritesTheAngleFreeCalibration) {
   ASSERT_EQ(t.calibrate_rc, 0) << t.output();
   srtc::io::CalibrationExtras extras;
   const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
-  EXPECT_EQ(cal.config_hash, srtc::io::calibration_hash(srtc::io::load_config(t.cfg.string())));
+  const srtc::io::Config config = srtc::io::load_config(t.cfg.string());
+  EXPECT_EQ(cal.config_hash, srtc::io::calibration_hash(config));
+  // One hash name: the file's provenance config_hash is the full configuration hash (the one of
+  // `srtc config` and of the output folder), the calibration hash is under its own name.
+  const srtc::io::Hdf5Reader r((t.cal / srtc::io::kCalibrationFile).string());
+  EXPECT_EQ(r.provenance().config_hash, srtc::io::config_hash(config));
+  EXPECT_EQ(r.string_attribute("/", "calibration_hash"), srtc::io::calibration_hash(config));
+  EXPECT_NE(srtc::io::config_hash(config), srtc::io::calibration_hash(config));
   EXPECT_EQ(cal.calibration_pupil, "envelope");
   EXPECT_TRUE(extras.v2s);
   EXPECT_EQ(extras.v2s->cols(), cal.n_vdm());
@@ -289,6 +296,7 @@ TEST(CliCm, CalibrateReusesTheImOfSrtcImat) {
     v2s = r.read_matrix("v2s");
     srtc::io::Hdf5Writer w(imat_file.string());
     w.set_provenance(r.provenance());
+    w.set_attribute("", "imat_hash", r.string_attribute("/", "imat_hash"));  // the cache key
     w.write("v2s", Eigen::MatrixXd(2.0 * v2s));
     w.write("kept", r.read_vector_int("kept"));
     w.write("column_norms", r.read_vector("column_norms"));

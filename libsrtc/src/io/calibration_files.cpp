@@ -300,6 +300,11 @@ cm::AngleTable angle_table(const std::string& dir, const cm::Calibration& cal, c
   return out;
 }
 
+std::string stored_section_hash(const Hdf5Reader& reader, const std::string& attribute) {
+  if (reader.has_attribute("/", attribute)) return reader.string_attribute("/", attribute);
+  return reader.provenance().config_hash;
+}
+
 std::string table_entry_path(const std::string& dir, double angle_deg) {
   char name[64];
   std::snprintf(name, sizeof name, "entry_%09.5f.h5", angle_deg);
@@ -375,6 +380,7 @@ void write_calibration(const std::string& dir, const cm::Calibration& c, const P
   fs::create_directories(dir, ec);
   if (ec) throw IoError("cannot create calibration directory " + dir + ": " + ec.message());
   Hdf5Writer w((fs::path(dir) / kCalibrationFile).string());
+  w.set_attribute("/", "calibration_hash", c.config_hash);
   w.write("s2v", c.s2v);
   w.write("m2c", c.m2c);
   w.write("lambda", c.lambda);
@@ -443,7 +449,7 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
   c.pupil_grid.n = static_cast<int>(r.int_attribute("/", "pupil_grid_n"));
   c.pupil_grid.pixel_m = r.double_attribute("/", "pupil_grid_pixel_m");
   const Provenance p = r.provenance();
-  c.config_hash = p.config_hash;
+  c.config_hash = stored_section_hash(r, "calibration_hash");
   if (provenance) *provenance = p;
   if (extras) {
     *extras = {};

@@ -80,10 +80,18 @@ std::string calibration_hash(const Config& config);
 /// Name of the HDF5 file inside a calibration directory.
 inline constexpr const char* kCalibrationFile = "calibration.h5";
 
-/// Writes DIR/calibration.h5 (creates DIR; atomic). provenance.config_hash should equal
-/// calibration.config_hash.
+/// Writes DIR/calibration.h5 (creates DIR; atomic). provenance.config_hash is the full
+/// configuration hash (io::config_hash); the calibration hash (calibration.config_hash, the hash of
+/// the sections the calibration depends on: io::calibration_hash) goes into the root attribute
+/// `calibration_hash`.
 void write_calibration(const std::string& dir, const cm::Calibration& calibration, const Provenance& provenance,
                        const CalibrationExtras& extras = {});
+class Hdf5Reader;
+/// The section hash a file of `srtc calibrate` or `srtc imat` was made for: its root attribute
+/// `attribute` ("calibration_hash" in calibration.h5 and table entries, "imat_hash" in imat-*.h5),
+/// or, in files written before 2026-12-21 (which stored it as the provenance's config_hash), that.
+std::string stored_section_hash(const Hdf5Reader& reader, const std::string& attribute);
+
 /// Reads DIR/calibration.h5 (IoError naming the file and dataset when anything is missing).
 /// read_im = false skips the largest optional dataset, the IM v2s (n_signals x n_vdm float64: 0.6 GB at
 /// full scale), which only the petal correction of envelope calibrations uses.
