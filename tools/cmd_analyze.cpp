@@ -137,6 +137,10 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   o.n_zernike = a.n_zernike;
   o.aosat = true;
   o.loop_hz = a.loop_hz;
+  // Two cores per frame: the AOSAT block (double FFT, Gaussian fit) on a second thread while the
+  // rest of the metrics (float FFT) runs here, each FFT single-threaded (bit-identical results).
+  o.aosat_concurrent = true;
+  o.fft_threads = 1;
   metrics::MetricsAccumulator acc(o, geometry::SquareGrid{n, a.pixel_scale_m}, pupil.data.array());
   acc.reserve(cube.n_frames());
   const auto progress = cli::make_progress(global);
@@ -144,10 +148,12 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
     throw IoError(expected_got("--phase frame size", std::to_string(n) + " x " + std::to_string(n) + " (the pupil's)",
                                std::to_string(cube.cols()) + " x " + std::to_string(cube.rows())));
   Eigen::ArrayXXd f;
+  // Progress on stderr (a terminal or --progress): fraction, elapsed and ETA of the N frames.
+  const std::string stage = "analyze " + std::to_string(cube.n_frames()) + " frames";
   for (long k = 0; k < cube.n_frames(); ++k) {
     cube.read(k, f);
     acc.add(f * to_m);
-    if (progress) progress("analyze", static_cast<double>(k + 1) / static_cast<double>(cube.n_frames()));
+    if (progress) progress(stage, static_cast<double>(k + 1) / static_cast<double>(cube.n_frames()));
   }
   if (acc.n_frames() == 0) throw IoError(expected_got("--phase " + a.phase_path, "at least one frame", "0"));
   const auto s = acc.summary();

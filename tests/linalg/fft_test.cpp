@@ -8,6 +8,7 @@
 #include <limits>
 #include <numbers>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "srtc/core/error.hpp"
@@ -121,6 +122,54 @@ TEST(Fft2d, MatchesNaiveDftAndRoundTrips) {
   EXPECT_LE(std::sqrt((y - x).abs2().sum() / x.abs2().sum()), fft_tolerance<double>(n) * 100);
   Eigen::ArrayXXcd wrong(n, n + 1);
   EXPECT_THROW(forward.execute(wrong), DimensionMismatch);
+}
+
+// The pruned transform of a zero-padded pupil (srtc analyze's PSFs) against the naive DFT and the
+// full 2-D FFTs, float and double, both planner modes; the block may touch either edge.
+TEST(PaddedFft2, EqualsTheFullTransformOfTheZeroPaddedArray) {
+  const int n = 24;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> g;
+  for (const auto& [first, count] : {std::pair{7, 10}, std::pair{0, 5}, std::pair{20, 4}, std::pair{0, 24}}) {
+    Eigen::ArrayXXcd x = Eigen::ArrayXXcd::Zero(n, n);
+    for (int c = first; c < first + count; ++c)
+      for (int r = 3; r < 19; ++r) x(r, c) = {g(rng), g(rng)};
+    const auto ref = naive_dft(x.data(), n, -1);
+    const Eigen::Map<const Eigen::ArrayXXcd> r(ref.data(), n, n);
+    Eigen::ArrayXXcd full = x;
+    Fft2d(n, FftDirection::kForward, FftPlanning::kEstimate, 1).execute(full);
+    for (const auto planning : {FftPlanning::kEstimate, FftPlanning::kMeasure}) {
+      PaddedFft2<double> d(n, first, count, planning, 1);
+      for (int pass = 0; pass < 2; ++pass) {  // a second frame: zero() clears the first's output
+        d.zero();
+        for (int c = first; c < first + count; ++c)
+          for (int rr = 0; rr < n; ++rr) d.data()[rr + n * c] = x(rr, c);
+        d.execute();
+        const Eigen::Map<const Eigen::ArrayXXcd> y(d.data(), n, n);
+        EXPECT_LE(std::sqrt((y - r).abs2().sum() / r.abs2().sum()), fft_tolerance<double>(n) * 100) << first << " " << count;
+        EXPECT_LE(std::sqrt((y - full).abs2().sum() / r.abs2().sum()), fft_tolerance<double>(n) * 100);
+      }
+      PaddedFft2<float> f(n, first, count, planning, 1);
+      std::complex<float>* xf = Fft2f::allocate(std::size_t(n) * n);
+      for (int i = 0; i < n * n; ++i) xf[i] = std::complex<float>(x.data()[i]);
+      Fft2f(n, 1, FftDirection::kForward, planning, 1).execute(xf);
+      f.zero();
+      for (int c = first; c < first + count; ++c)
+        for (int rr = 0; rr < n; ++rr) f.data()[rr + n * c] = std::complex<float>(x(rr, c));
+      f.execute();
+      double e2 = 0, e2full = 0;
+      for (int i = 0; i < n * n; ++i) {
+        e2 += std::norm(std::complex<double>(f.data()[i]) - ref[static_cast<std::size_t>(i)]);
+        e2full += std::norm(std::complex<double>(f.data()[i]) - std::complex<double>(xf[i]));
+      }
+      Fft2f::release(xf);
+      EXPECT_LE(std::sqrt(e2 / r.abs2().sum()), fft_tolerance<float>(n) * 10);
+      EXPECT_LE(std::sqrt(e2full / r.abs2().sum()), fft_tolerance<float>(n) * 10);
+    }
+  }
+  EXPECT_THROW(PaddedFft2<double>(8, 5, 4), InvalidArgument);
+  EXPECT_THROW(PaddedFft2<float>(8, -1, 2), InvalidArgument);
+  EXPECT_THROW(PaddedFft2<float>(8, 0, 0), InvalidArgument);
 }
 
 TEST(Fft, ShiftMovesZeroFrequencyToTheCentreAndBack) {

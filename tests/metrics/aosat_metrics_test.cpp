@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <random>
 #include <vector>
 
 #include "srtc/core/error.hpp"
@@ -300,6 +301,59 @@ TEST(AosatMetrics, MetricsAccumulatorCarriesTheBlock) {
   own.add(tilt(1e-8, 0.0));
   ASSERT_TRUE(own.summary().has_aosat);
   EXPECT_EQ(own.summary().aosat.sdim, kN);
+}
+
+// srtc analyze runs the AOSAT block on a second thread (MetricsOptions::aosat_concurrent): each
+// accumulator sees the same operations in the same order, so every figure equals the serial
+// run's exactly, over frames of random tilt and pixel noise.
+/// Element-wise equality, NaN equal to NaN (the TVC curves start with NaN inside the window).
+bool identical(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (!(a[i] == b[i] || (std::isnan(a[i]) && std::isnan(b[i])))) return false;
+  return true;
+}
+
+TEST(AosatMetrics, ConcurrentBlockEqualsTheSerialOneExactly) {
+  MetricsOptions o;
+  o.psf_size = 128;
+  o.n_zernike = 6;
+  o.aosat = true;
+  o.fft_threads = 1;
+  MetricsAccumulator serial(o, kGrid, pupil(true));
+  o.aosat_concurrent = true;
+  MetricsAccumulator concurrent(o, kGrid, pupil(true));
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g;
+  for (int k = 0; k < 40; ++k) {
+    geometry::Map w = tilt(2e-8 * g(rng), 2e-8 * g(rng));
+    for (Eigen::Index i = 0; i < w.size(); ++i) w.data()[i] += 30e-9 * g(rng);
+    serial.add(w);
+    concurrent.add(w);
+  }
+  EXPECT_THROW(concurrent.add(geometry::Map::Zero(3, 3)), DimensionMismatch);
+  const auto a = serial.summary(), b = concurrent.summary();
+  ASSERT_TRUE(a.has_aosat && b.has_aosat);
+  EXPECT_EQ(b.n_frames, 40);
+  EXPECT_EQ(b.aosat.n_frames, 40);
+  EXPECT_EQ(a.strehl_peak, b.strehl_peak);
+  EXPECT_EQ(a.tt_jitter_psf_mas, b.tt_jitter_psf_mas);
+  EXPECT_TRUE(identical(a.tvc.nocor_mean, b.tvc.nocor_mean));
+  EXPECT_TRUE(identical(a.zernike_rms_nm, b.zernike_rms_nm));
+  EXPECT_EQ(a.aosat.s_psf, b.aosat.s_psf);
+  EXPECT_EQ(a.aosat.s_wf, b.aosat.s_wf);
+  EXPECT_EQ(a.aosat.ttjit_psf_mas, b.aosat.ttjit_psf_mas);
+  EXPECT_EQ(a.aosat.ttq90_wf_mas, b.aosat.ttq90_wf_mas);
+  EXPECT_EQ(a.aosat.unbiased.ttjit_psf_circ_mas, b.aosat.unbiased.ttjit_psf_circ_mas);
+  EXPECT_TRUE(identical(a.aosat.modes_std_nm, b.aosat.modes_std_nm));
+  EXPECT_TRUE(identical(a.aosat.tvc_nocor.tvc_ctrstmean, b.aosat.tvc_nocor.tvc_ctrstmean));
+  EXPECT_TRUE(identical(a.aosat.tvc_icor.raw_ctrstmean, b.aosat.tvc_icor.raw_ctrstmean));
+  EXPECT_EQ(a.aosat.gauss_fit_failures, b.aosat.gauss_fit_failures);
+  ASSERT_EQ(a.aosat.frg.size(), b.aosat.frg.size());
+  for (std::size_t f = 0; f < a.aosat.frg.size(); ++f) EXPECT_EQ(a.aosat.frg[f].pist_std_nm, b.aosat.frg[f].pist_std_nm);
+  EXPECT_GT(a.aosat.s_psf, 0.5);  // a non-trivial cube: Strehl below 1, jitter above 0
+  EXPECT_LT(a.aosat.s_psf, 0.999);
+  EXPECT_GT(a.aosat.ttjit_psf_mas, 0.0);
 }
 
 }  // namespace

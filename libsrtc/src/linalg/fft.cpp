@@ -154,3 +154,99 @@ void Fft2d::execute(Eigen::ArrayXXcd& data) const {
 }
 
 }  // namespace srtc::linalg
+
+namespace srtc::linalg {
+namespace {
+template <class T>
+struct Fftw;
+template <>
+struct Fftw<float> {
+  using plan = fftwf_plan;
+  using cplx = fftwf_complex;
+  static plan many(int n, int howmany, cplx* p, int stride, int dist, unsigned flags) {
+    return fftwf_plan_many_dft(1, &n, howmany, p, nullptr, stride, dist, p, nullptr, stride, dist, FFTW_FORWARD, flags);
+  }
+  static void execute(plan pl, cplx* p) { fftwf_execute_dft(pl, p, p); }
+  static void destroy(plan pl) { fftwf_destroy_plan(pl); }
+  static void threads(int n) { fftwf_plan_with_nthreads(n); }
+};
+template <>
+struct Fftw<double> {
+  using plan = fftw_plan;
+  using cplx = fftw_complex;
+  static plan many(int n, int howmany, cplx* p, int stride, int dist, unsigned flags) {
+    return fftw_plan_many_dft(1, &n, howmany, p, nullptr, stride, dist, p, nullptr, stride, dist, FFTW_FORWARD, flags);
+  }
+  static void execute(plan pl, cplx* p) { fftw_execute_dft(pl, p, p); }
+  static void destroy(plan pl) { fftw_destroy_plan(pl); }
+  static void threads(int n) { fftw_plan_with_nthreads(n); }
+};
+}  // namespace
+
+template <class T>
+struct PaddedFft2<T>::Impl {
+  typename Fftw<T>::plan columns = nullptr, rows = nullptr;
+  std::complex<T>* buffer = nullptr;
+  std::size_t count = 0;
+  std::complex<T>* block = nullptr;  // first non-zero column
+  ~Impl() {
+    {
+      std::lock_guard<std::mutex> lock(planner_mutex());
+      if (columns) Fftw<T>::destroy(columns);
+      if (rows) Fftw<T>::destroy(rows);
+    }
+    std::free(buffer);
+  }
+};
+
+template <class T>
+PaddedFft2<T>::PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning, int n_threads)
+    : impl_(std::make_unique<Impl>()), n_(n) {
+  check_size(n, 1);
+  if (first_col < 0 || n_cols < 1 || first_col + n_cols > n)
+    throw InvalidArgument(expected_got("PaddedFft2 column block", "0 <= first_col, 1 <= n_cols, first_col + n_cols <= n = " + std::to_string(n),
+                                       "first_col = " + std::to_string(first_col) + ", n_cols = " + std::to_string(n_cols)));
+  auto& m = *impl_;
+  m.count = static_cast<std::size_t>(n) * n;
+  const std::size_t bytes = ((m.count * sizeof(std::complex<T>) + kAlignment - 1) / kAlignment) * kAlignment;
+  m.buffer = static_cast<std::complex<T>*>(std::aligned_alloc(kAlignment, bytes));
+  if (!m.buffer) throw std::bad_alloc();
+  data_ = m.buffer;
+  m.block = m.buffer + static_cast<std::size_t>(first_col) * n;
+  {
+    std::lock_guard<std::mutex> lock(planner_mutex());
+    init_threads_locked();
+    Fftw<T>::threads(resolve_threads(n_threads));
+    const unsigned flags = planner_flags(planning);
+    // Pass 1: the block's columns (contiguous, one after the other); pass 2: every row
+    // (stride n, rows one element apart). Planned on the buffer itself (MEASURE overwrites it).
+    m.columns = Fftw<T>::many(n, n_cols, reinterpret_cast<typename Fftw<T>::cplx*>(m.block), 1, n, flags);
+    m.rows = Fftw<T>::many(n, n, reinterpret_cast<typename Fftw<T>::cplx*>(m.buffer), n, 1, flags);
+  }
+  if (!m.columns || !m.rows)
+    throw NumericalError(expected_got("fftw(f)_plan_many_dft (PaddedFft2)", "two plans", "null", "n = " + std::to_string(n)));
+  zero();
+}
+
+template <class T>
+PaddedFft2<T>::~PaddedFft2() = default;
+template <class T>
+PaddedFft2<T>::PaddedFft2(PaddedFft2&&) noexcept = default;
+template <class T>
+PaddedFft2<T>& PaddedFft2<T>::operator=(PaddedFft2&&) noexcept = default;
+
+template <class T>
+void PaddedFft2<T>::zero() noexcept {
+  std::memset(static_cast<void*>(impl_->buffer), 0, impl_->count * sizeof(std::complex<T>));
+}
+
+template <class T>
+void PaddedFft2<T>::execute() noexcept {
+  Fftw<T>::execute(impl_->columns, reinterpret_cast<typename Fftw<T>::cplx*>(impl_->block));
+  Fftw<T>::execute(impl_->rows, reinterpret_cast<typename Fftw<T>::cplx*>(impl_->buffer));
+}
+
+template class PaddedFft2<float>;
+template class PaddedFft2<double>;
+
+}  // namespace srtc::linalg

@@ -25,6 +25,9 @@ constexpr int kCrop = 32;     // psf_analyzer: 32 x 32 crop at the centre
 constexpr int kWindow = 50;   // tvc_analyzer: pandas rolling(window=50)
 constexpr int kNSep = 50;     // tvc_analyzer make_report: arange(50) aspp
 constexpr int kMaxLags = 500; // tvc_analyzer: nlags = min(500, N - 1)
+/// Squared radius [PSF px^2] of the disc of per-pixel variances: kNSep^2 > (kNSep - 1)^2 + 1,
+/// the first radius beyond the last separation.
+constexpr long kDiscR2 = static_cast<long>(kNSep) * kNSep;
 /// scipy.stats.norm.ppf(1 - 0.05 / 2): statsmodels acf(alpha=0.05) confidence half-width factor.
 constexpr double kZ975 = 1.959963984540054;
 
@@ -159,7 +162,7 @@ struct AosatAccumulator::Impl {
   std::vector<Eigen::Index> pix;  // srtc index iy + n ix
   std::vector<int> prow, pcol;    // row (iy) and column (ix) in the padded array
   Eigen::VectorXd amp;            // transmission
-  Eigen::MatrixXd plane;          // 3 x n_pix: lstsq of [x, y, 1] (x rows, y columns [m])
+  Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> plane;  // 3 x n_pix: lstsq of [x, y, 1] (x rows, y columns [m])
   // Piston-free tilt: least squares of phi = g . (x, y) + one piston per group (each fragment,
   // and the pupil pixels in no fragment): g = M^-1 sum_groups sum d phi, d = coordinates about
   // the group's mean; M = sum_groups sum d d^T.
@@ -178,6 +181,8 @@ struct AosatAccumulator::Impl {
   // ZRN.
   std::vector<int> zidx;   // into pix: the aperture pixels of the centred pupildiam crop
   Eigen::MatrixXd zbasis;  // zterms x n_ap, unit rms
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> zrows;  // zbasis, rows contiguous
+  Eigen::VectorXd zphi, zc;  // phi on the aperture pixels; zrows * zphi
   std::vector<Welford> z_w;
   // Per frame.
   std::vector<double> ttilt, ttgrad, ttfree, ttpsf, ttcirc;
@@ -187,12 +192,20 @@ struct AosatAccumulator::Impl {
   std::vector<std::vector<double>> tracks;
   Eigen::VectorXd phi;
   // PSF.
-  std::unique_ptr<linalg::Fft2d> fft;
-  Eigen::ArrayXXcd field, field0;
+  std::unique_ptr<linalg::PaddedFft2<double>> fft;  // the pupil's columns, then every row
+  Eigen::ArrayXXcd field0;
   double peak0 = 0, amp_start = 0;
-  Eigen::ArrayXXd i_mean, i_m2, c_mean, c_m2;
+  // Welford mean of |E|^2 on every pixel (s_psf, the raw contrast); the temporal variance and
+  // the coronagraphic terms only where the TVC curves read them: the disc u^2 + v^2 <=
+  // kDiscR2 of the (signed) frequencies, which holds every pixel of the sorted-radius window
+  // (separations up to kNSep - 1 pixels and the one pixel after them). Disc pixels in
+  // column-major order; d_mean etc. indexed like disc.
+  Eigen::ArrayXXd i_mean;
+  std::vector<Eigen::Index> disc;
+  std::vector<double> i_m2, c_mean, c_m2;
   std::vector<std::complex<double>> circ;  // exp(2 pi i u / N), u = unshifted frequency index
   std::vector<double> crop;
+  std::vector<double> col_in;  // |E|^2 of one column (the reductions after the Welford pass)
   int fit_failures = 0;
 
   double to_mas() const { return o.wavelength_m / (2 * kPi) / kPi * 180.0 * 3600.0 * 1000.0; }
@@ -313,6 +326,8 @@ AosatAccumulator::AosatAccumulator(const AosatOptions& options, const geometry::
       m.zbasis.row(k) /= rms;
     }
     m.z_w.resize(static_cast<std::size_t>(options.zterms));
+    m.zrows = m.zbasis;
+    m.zphi.resize(na), m.zc.resize(options.zterms);
   }
   // Correlation-time tracks: pixels int((t + 1/2) / ntracks * n_pupil) of the pupil's row-major
   // pixel list (AOSAT: int(random * n_pupil) with numpy's unseeded random).
@@ -320,12 +335,23 @@ AosatAccumulator::AosatAccumulator(const AosatOptions& options, const geometry::
     m.track_idx.push_back(static_cast<int>((t + 0.5) / options.ntracks * static_cast<double>(np)));
   m.tracks.resize(m.track_idx.size());
   // PSF.
-  m.fft = std::make_unique<linalg::Fft2d>(m.N, linalg::FftDirection::kForward, linalg::FftPlanning::kEstimate, 1);
-  m.field0 = Eigen::ArrayXXcd::Zero(m.N, m.N);
-  for (Eigen::Index i = 0; i < np; ++i) m.field0(m.prow[i], m.pcol[i]) = m.amp[i];
-  m.fft->execute(m.field0);
+  // FFTW_MEASURE (SRTC_FFT_PLANNING=estimate: FFTW_ESTIMATE, bit-reproducible runs).
+  m.fft = std::make_unique<linalg::PaddedFft2<double>>(m.N, cmin, cmax - cmin + 1, linalg::FftPlanning::kMeasure, 1);
+  {
+    std::complex<double>* F = m.fft->data();
+    for (Eigen::Index i = 0; i < np; ++i) F[m.prow[i] + static_cast<Eigen::Index>(m.N) * m.pcol[i]] = m.amp[i];
+    m.fft->execute();
+    m.field0 = Eigen::Map<const Eigen::ArrayXXcd>(F, m.N, m.N);
+  }
   m.peak0 = m.field0.abs2().maxCoeff();
-  m.i_mean = m.i_m2 = m.c_mean = m.c_m2 = Eigen::ArrayXXd::Zero(m.N, m.N);
+  m.col_in.resize(static_cast<std::size_t>(m.N));
+  m.i_mean = Eigen::ArrayXXd::Zero(m.N, m.N);
+  for (int c = 0; c < m.N; ++c)
+    for (int r = 0; r < m.N; ++r) {
+      const long u = r < m.N / 2 ? r : r - m.N, v = c < m.N / 2 ? c : c - m.N;
+      if (u * u + v * v <= kDiscR2) m.disc.push_back(r + static_cast<Eigen::Index>(m.N) * c);
+    }
+  m.i_m2.assign(m.disc.size(), 0.0), m.c_mean.assign(m.disc.size(), 0.0), m.c_m2.assign(m.disc.size(), 0.0);
   m.circ.resize(static_cast<std::size_t>(m.N));
   for (int u = 0; u < m.N; ++u) m.circ[u] = std::polar(1.0, 2.0 * kPi * u / m.N);
   m.crop.resize(kCrop * kCrop);
@@ -386,33 +412,61 @@ void AosatAccumulator::add(const geometry::Map& residual_m) {
   const Eigen::Vector2d gfree = m.pistfree_inv * bfree;
   m.ttfree.push_back(std::hypot(gfree[0], gfree[1]) * m.to_mas());
   // ZRN [nm].
-  for (std::size_t j = 0; j < m.z_w.size(); ++j) {
-    double s = 0;
-    for (std::size_t q = 0; q < m.zidx.size(); ++q) s += m.phi[m.zidx[q]] * m.zbasis(static_cast<Eigen::Index>(j), static_cast<Eigen::Index>(q));
-    m.z_w[j].add(s / static_cast<double>(m.zidx.size()) / k * 1e9);
+  if (!m.z_w.empty()) {
+    // One dot product per mode over contiguous rows (a strided row walk of zbasis was 40 % of add()).
+    for (std::size_t q = 0; q < m.zidx.size(); ++q) m.zphi[static_cast<Eigen::Index>(q)] = m.phi[m.zidx[q]];
+    m.zc.noalias() = m.zrows * m.zphi;
+    for (std::size_t j = 0; j < m.z_w.size(); ++j)
+      m.z_w[j].add(m.zc[static_cast<Eigen::Index>(j)] / static_cast<double>(m.zidx.size()) / k * 1e9);
   }
   for (std::size_t t = 0; t < m.track_idx.size(); ++t) m.tracks[t].push_back(m.phi[m.track_idx[t]]);
   // PSF (unshifted frequency layout; the centre of AOSAT's fftshifted image is frequency 0).
-  m.field.setZero(m.N, m.N);
-  for (Eigen::Index i = 0; i < np; ++i) m.field(m.prow[i], m.pcol[i]) = m.amp[i] * std::polar(1.0, m.phi[i]);
-  m.fft->execute(m.field);
+  m.fft->zero();
+  std::complex<double>* F = m.fft->data();
+  const Eigen::Index N = m.N;
+  for (Eigen::Index i = 0; i < np; ++i) F[m.prow[i] + N * m.pcol[i]] = m.amp[i] * std::polar(1.0, m.phi[i]);
+  m.fft->execute();
   const double nf = static_cast<double>(m.frames);
   std::complex<double> sr = 0, sc = 0;
   double imax = 0;
-  for (int c = 0; c < m.N; ++c)
-    for (int rr = 0; rr < m.N; ++rr) {
-      const std::complex<double> e = m.field(rr, c);
-      const double in = std::norm(e), ic = std::norm(e - m.field0(rr, c));
-      imax = std::max(imax, in);
-      double d = in - m.i_mean(rr, c);
-      m.i_mean(rr, c) += d / nf;
-      m.i_m2(rr, c) += d * (in - m.i_mean(rr, c));
-      d = ic - m.c_mean(rr, c);
-      m.c_mean(rr, c) += d / nf;
-      m.c_m2(rr, c) += d * (ic - m.c_mean(rr, c));
-      sr += in * m.circ[rr];
-      sc += in * m.circ[c];
+  // The disc's variances and coronagraphic terms first (they need the mean before this frame),
+  // then the mean of every pixel, column by column: the Welford update (element-wise,
+  // vectorised), then the reductions in the order of the pixel loop (rows within the column).
+  {
+    double* im = m.i_mean.data();
+    const std::complex<double>* e0 = m.field0.data();
+    for (std::size_t q = 0; q < m.disc.size(); ++q) {
+      const Eigen::Index p = m.disc[q];
+      const double in = std::norm(F[p]), ic = std::norm(F[p] - e0[p]);
+      double d = in - im[p];
+      m.i_m2[q] += d * (in - (im[p] + d / nf));  // the mean after this frame, as below
+      d = ic - m.c_mean[q];
+      m.c_mean[q] += d / nf;
+      m.c_m2[q] += d * (ic - m.c_mean[q]);
     }
+  }
+  double* __restrict__ in_c = m.col_in.data();
+  const double* __restrict__ circ = reinterpret_cast<const double*>(m.circ.data());  // re, im interleaved
+  double srr = 0, sri = 0, scr = 0, sci = 0;
+  for (Eigen::Index c = 0; c < N; ++c) {
+    const double* __restrict__ e = reinterpret_cast<const double*>(F + N * c);
+    double* __restrict__ im = m.i_mean.data() + N * c;
+    for (Eigen::Index rr = 0; rr < N; ++rr) {
+      const double in = e[2 * rr] * e[2 * rr] + e[2 * rr + 1] * e[2 * rr + 1];
+      in_c[rr] = in;
+      im[rr] += (in - im[rr]) / nf;
+    }
+    const double wr = circ[2 * c], wi = circ[2 * c + 1];
+    double mx = imax;
+    for (Eigen::Index rr = 0; rr < N; ++rr) {
+      const double in = in_c[rr];
+      mx = std::max(mx, in);
+      srr += in * circ[2 * rr], sri += in * circ[2 * rr + 1];
+      scr += in * wr, sci += in * wi;
+    }
+    imax = mx;
+  }
+  sr = {srr, sri}, sc = {scr, sci};
   {
     const double ur = std::arg(sr) * m.N / (2 * kPi), uc = std::arg(sc) * m.N / (2 * kPi);
     m.ttcirc.push_back(std::hypot(ur, uc) * m.aspp * 1000.0);
@@ -422,7 +476,7 @@ void AosatAccumulator::add(const geometry::Map& residual_m) {
   if (m.frames == 1) m.amp_start = imax;
   for (int i = 0; i < kCrop; ++i)
     for (int j = 0; j < kCrop; ++j)
-      m.crop[i * kCrop + j] = std::norm(m.field((i - kCrop / 2 + m.N) % m.N, (j - kCrop / 2 + m.N) % m.N));
+      m.crop[i * kCrop + j] = std::norm(F[(i - kCrop / 2 + N) % N + N * ((j - kCrop / 2 + N) % N)]);
   GaussFunctor fun;
   fun.data = m.crop.data();
   Eigen::VectorXd p(6);
@@ -482,13 +536,21 @@ AosatSummary AosatAccumulator::summary() const {
   std::stable_sort(order.begin(), order.end(), [&](int p, int q) { return r2(p) < r2(q); });
   std::vector<double> rvec(order.size());
   for (std::size_t i = 0; i < order.size(); ++i) rvec[i] = std::sqrt(static_cast<double>(r2(order[i]))) * m.aspp;
-  auto value = [&](const Eigen::ArrayXXd& M2, const Eigen::ArrayXXd& mean, bool tvc, int q) {
+  // Disc index of each (unshifted, column-major) pixel; -1 outside the disc.
+  std::vector<int> in_disc(static_cast<std::size_t>(N) * N, -1);
+  for (std::size_t q = 0; q < m.disc.size(); ++q) in_disc[static_cast<std::size_t>(m.disc[q])] = static_cast<int>(q);
+  // M2, mean: the disc's arrays; mean empty: the all-pixel mean i_mean.
+  auto value = [&](const std::vector<double>& M2, const std::vector<double>* mean, bool tvc, int q) {
     const int row = q / N, col = q % N;
     const int fr = (row + N / 2) % N, fc = (col + N / 2) % N;  // unshifted index of shifted (row, col)
-    return tvc ? 5.0 * std::sqrt(M2(fr, fc) / nf) / norm : mean(fr, fc) / norm;
+    const std::size_t p = static_cast<std::size_t>(fr) + static_cast<std::size_t>(N) * fc;
+    if (!tvc && !mean) return m.i_mean(fr, fc) / norm;
+    const int d = in_disc[p];
+    if (d < 0) throw NumericalError("AosatAccumulator::summary: TVC pixel outside the variance disc (internal)");
+    return tvc ? 5.0 * std::sqrt(M2[static_cast<std::size_t>(d)] / nf) / norm : (*mean)[static_cast<std::size_t>(d)] / norm;
   };
   // Trailing rolling window over the sorted pixels, evaluated where numpy.interp needs it.
-  auto curves = [&](const Eigen::ArrayXXd& M2, const Eigen::ArrayXXd& mean, AosatTvc& t) {
+  auto curves = [&](const std::vector<double>& M2, const std::vector<double>* mean, AosatTvc& t) {
     for (int k = 0; k < kNSep; ++k) t.sepvec_arcsec.push_back(k * m.aspp);
     const double xmax = t.sepvec_arcsec.back();
     const std::size_t last = std::min(order.size(), static_cast<std::size_t>(std::upper_bound(rvec.begin(), rvec.end(), xmax) - rvec.begin()) + 1);
@@ -513,8 +575,8 @@ AosatSummary AosatAccumulator::summary() const {
       }
     }
   };
-  curves(m.i_m2, m.i_mean, s.tvc_nocor);
-  curves(m.c_m2, m.c_mean, s.tvc_icor);
+  curves(m.i_m2, nullptr, s.tvc_nocor);
+  curves(m.c_m2, &m.c_mean, s.tvc_icor);
   int corrlen = 0;
   for (const auto& tr : m.tracks) corrlen = std::max(corrlen, first_uncorrelated_lag(tr));
   s.tvc_nocor.estim_corr_time_ms = s.tvc_icor.estim_corr_time_ms = 1000.0 * corrlen / m.o.loop_hz;

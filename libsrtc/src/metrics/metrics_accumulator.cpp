@@ -4,9 +4,14 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
+#include <exception>
 #include <limits>
+#include <mutex>
 #include <string>
+#include <thread>
+#include <utility>
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
@@ -63,6 +68,70 @@ struct PlaneFit {
     return inverse * b;
   }
 };
+/// One thread that runs AosatAccumulator::add(frame) while the caller does the rest of its frame
+/// (MetricsOptions::aosat_concurrent): start(frame), then wait() before the frame goes away
+/// (wait() rethrows what add() threw).
+class AosatWorker {
+ public:
+  explicit AosatWorker(AosatAccumulator& acc) : acc_(acc), thread_([this] { loop(); }) {}
+  ~AosatWorker() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    thread_.join();
+  }
+  AosatWorker(const AosatWorker&) = delete;
+  AosatWorker& operator=(const AosatWorker&) = delete;
+  void start(const geometry::Map& frame) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      frame_ = &frame;
+    }
+    cv_.notify_all();
+  }
+  void wait() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    cv_.wait(lock, [this] { return frame_ == nullptr && !running_; });
+    if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
+  }
+  /// wait() that drops the worker's error (add() is already unwinding with its own).
+  void wait_quietly() noexcept {
+    std::unique_lock<std::mutex> lock(mutex_);
+    cv_.wait(lock, [this] { return frame_ == nullptr && !running_; });
+    error_ = nullptr;
+  }
+
+ private:
+  void loop() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      cv_.wait(lock, [this] { return stop_ || frame_ != nullptr; });
+      if (stop_) return;
+      const geometry::Map* f = std::exchange(frame_, nullptr);
+      running_ = true;
+      lock.unlock();
+      std::exception_ptr e;
+      try {
+        acc_.add(*f);
+      } catch (...) {
+        e = std::current_exception();
+      }
+      lock.lock();
+      running_ = false;
+      error_ = e;
+      cv_.notify_all();
+    }
+  }
+  AosatAccumulator& acc_;
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  const geometry::Map* frame_ = nullptr;
+  bool running_ = false, stop_ = false;
+  std::exception_ptr error_;
+  std::thread thread_;  // last: starts once the members above exist
+};
 }  // namespace
 
 void MetricsOptions::validate(Problems& p, const std::string& path) const {
@@ -94,7 +163,7 @@ struct MetricsAccumulator::Impl {
   geometry::Map q;
   Eigen::VectorXd qp, zc;
   // Zernike projector (n_zernike x n_pupil).
-  Eigen::MatrixXd zproj;
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> zproj;  // rows contiguous: one dot product per mode
   // Accumulators.
   long n = 0;
   double sum_sr = 0, sum_rms = 0;
@@ -106,21 +175,20 @@ struct MetricsAccumulator::Impl {
   long n_mod = 0;
   // PSF.
   int N = 0, off = 0;
-  std::unique_ptr<linalg::Fft2f> fft;
-  std::complex<float>* field = nullptr;
+  std::unique_ptr<linalg::PaddedFft2<float>> fft;  // the pupil's columns, then every row
   std::vector<std::complex<float>> e0;
+  std::vector<double> col_in;  // |E|^2 / peak0 of one column
+  std::vector<double> freq;    // signed frequency of each row / column index (u < N/2 ? u : u - N)
   double peak0 = 1.0;
   Eigen::ArrayXd i_mean, i_m2, c_mean, c_m2;
   Eigen::ArrayXi ring;  // per PSF pixel (unshifted layout), -1 beyond the last ring
   int n_rings = 0;
   std::unique_ptr<AosatAccumulator> aosat;  // MetricsOptions::aosat
-
-  ~Impl() {
-    if (field) linalg::Fft2f::release(field);
-  }
+  std::unique_ptr<AosatWorker> worker;      // MetricsOptions::aosat_concurrent (after aosat: destroyed first)
 
   void fill_field(const double* qv, double amp_sign) {
-    std::memset(static_cast<void*>(field), 0, sizeof(std::complex<float>) * std::size_t(N) * N);
+    fft->zero();
+    std::complex<float>* field = fft->data();
     const double k = 2.0 * units::kPi / o.wavelength_m;
     for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(pupil.size()); ++i) {
       const Eigen::Index p = pupil[i];
@@ -223,13 +291,19 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
                                          std::to_string(options.psf_size)));
     m.N = options.psf_size;
     m.off = (m.N - grid.n) / 2;
-    m.fft = std::make_unique<linalg::Fft2f>(m.N, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure,
-                                             options.fft_threads);
-    m.field = linalg::Fft2f::allocate(std::size_t(m.N) * m.N);
+    int col_lo = grid.n, col_hi = -1;  // pupil columns (ix) of the padded array
+    for (const Eigen::Index p : m.pupil) {
+      const int ix = static_cast<int>(p / grid.n);
+      col_lo = std::min(col_lo, ix + m.off), col_hi = std::max(col_hi, ix + m.off);
+    }
+    m.fft = std::make_unique<linalg::PaddedFft2<float>>(m.N, col_lo, col_hi - col_lo + 1, linalg::FftPlanning::kMeasure,
+                                                         options.fft_threads);
     const geometry::Map flat = geometry::Map::Zero(grid.n, grid.n);
     m.fill_field(flat.data(), 1.0);
-    m.fft->execute(m.field);
-    m.e0.assign(m.field, m.field + std::size_t(m.N) * m.N);
+    m.fft->execute();
+    m.e0.assign(m.fft->data(), m.fft->data() + std::size_t(m.N) * m.N);
+    m.col_in.resize(static_cast<std::size_t>(m.N));
+    for (int u = 0; u < m.N; ++u) m.freq.push_back(u < m.N / 2 ? u : u - m.N);
     m.peak0 = std::norm(std::complex<double>(m.e0[0]));  // zero frequency: (sum w)^2
     const Eigen::Index nn = Eigen::Index(m.N) * m.N;
     m.i_mean = m.i_m2 = m.c_mean = m.c_m2 = Eigen::ArrayXd::Zero(nn);
@@ -251,6 +325,7 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
     ao.zterms = options.n_zernike;
     ao.loop_hz = options.loop_hz;
     m.aosat = std::make_unique<AosatAccumulator>(ao, grid, transmission);
+    if (options.aosat_concurrent) m.worker = std::make_unique<AosatWorker>(*m.aosat);
   }
 }
 
@@ -270,7 +345,16 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
     throw DimensionMismatch(expected_got("MetricsAccumulator::add residual", std::to_string(m.grid.n) + "x" + std::to_string(m.grid.n),
                                          std::to_string(residual_m.rows()) + "x" + std::to_string(residual_m.cols())));
   ++m.n;
-  if (m.aosat) m.aosat->add(residual_m);
+  // The AOSAT block on the worker (concurrent) or here; the guard waits for the worker before
+  // residual_m can go away, also when the rest of add() throws.
+  struct WaitOnThrow {
+    AosatWorker* w;
+    ~WaitOnThrow() {
+      if (w) w->wait_quietly();
+    }
+  } guard{m.worker.get()};
+  if (m.worker) m.worker->start(residual_m);
+  else if (m.aosat) m.aosat->add(residual_m);
   // Global piston removed (transmission-weighted); sigma over the pupil.
   const double* r = residual_m.data();
   double s = 0.0;
@@ -308,29 +392,57 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
   }
   if (m.N > 0) {
     m.fill_field(q, 1.0);
-    m.fft->execute(m.field);
+    m.fft->execute();
+    const std::complex<float>* field = m.fft->data();
     const double a0 = std::sqrt(sr);
+    const double nf = static_cast<double>(m.n);
     double si = 0, sx = 0, sy = 0;
-    const Eigen::Index nn = Eigen::Index(m.N) * m.N;
-    for (Eigen::Index p = 0; p < nn; ++p) {
-      const std::complex<double> e(m.field[p]);
-      const double in = std::norm(e) / m.peak0;
-      const double ic = std::norm(e - a0 * std::complex<double>(m.e0[static_cast<std::size_t>(p)])) / m.peak0;
-      const Eigen::Index iy = p % m.N, ix = p / m.N;
-      si += in;
-      sx += in * static_cast<double>(ix < m.N / 2 ? ix : ix - m.N);
-      sy += in * static_cast<double>(iy < m.N / 2 ? iy : iy - m.N);
-      double d = in - m.i_mean[p];
-      m.i_mean[p] += d / m.n;
-      m.i_m2[p] += d * (in - m.i_mean[p]);
-      d = ic - m.c_mean[p];
-      m.c_mean[p] += d / m.n;
-      m.c_m2[p] += d * (ic - m.c_mean[p]);
+    const Eigen::Index N = m.N;
+    double* __restrict__ in_c = m.col_in.data();
+    const double* __restrict__ freq = m.freq.data();
+    const double peak0 = m.peak0;
+    for (Eigen::Index ix = 0; ix < N; ++ix) {
+      // Per column: the Welford updates (element-wise, vectorised), then the sums in the order
+      // of the pixel loop.
+      const float* __restrict__ e = reinterpret_cast<const float*>(field + N * ix);  // re, im interleaved
+      const float* __restrict__ e0 = reinterpret_cast<const float*>(m.e0.data() + N * ix);
+      double* __restrict__ im = m.i_mean.data() + N * ix;
+      double* __restrict__ i2 = m.i_m2.data() + N * ix;
+      double* __restrict__ cm = m.c_mean.data() + N * ix;
+      double* __restrict__ c2 = m.c_m2.data() + N * ix;
+      for (Eigen::Index iy = 0; iy < N; ++iy) {
+        const double er = e[2 * iy], ei = e[2 * iy + 1];
+        const double dr = er - a0 * static_cast<double>(e0[2 * iy]), di = ei - a0 * static_cast<double>(e0[2 * iy + 1]);
+        const double in = (er * er + ei * ei) / peak0;
+        const double ic = (dr * dr + di * di) / peak0;
+        in_c[iy] = in;
+        const double d = in - im[iy];
+        const double mi = im[iy] + d / nf;
+        im[iy] = mi;
+        i2[iy] += d * (in - mi);
+        const double dc = ic - cm[iy];
+        const double mc = cm[iy] + dc / nf;
+        cm[iy] = mc;
+        c2[iy] += dc * (ic - mc);
+      }
+      const double fx = freq[ix];
+      double a = si, b = sx, c = sy;
+      for (Eigen::Index iy = 0; iy < N; ++iy) {
+        const double in = in_c[iy];
+        a += in;
+        b += in * fx;
+        c += in * freq[iy];
+      }
+      si = a, sx = b, sy = c;
     }
     // Centroid [PSF pixels] -> angle: one pixel is lambda / (N pixel_m) rad.
     const double px = m.o.wavelength_m / (m.N * m.grid.pixel_m);
     m.ttp_x.push_back(sx / si * px);
     m.ttp_y.push_back(sy / si * px);
+  }
+  if (m.worker) {
+    guard.w = nullptr;
+    m.worker->wait();
   }
 }
 

@@ -52,6 +52,37 @@ class Fft2d {
   int n_ = 0;
 };
 
+/// Forward 2-D transform of a zero-padded n x n array (column-major) whose non-zero entries all
+/// lie in the columns [first_col, first_col + n_cols) (a pupil embedded in a larger PSF array):
+///   E(u, v) = sum_y sum_x e(y, x) exp(-2 pi i (u y + v x) / n)
+/// computed as n_cols 1-D transforms of the non-zero columns (along y), then n 1-D transforms
+/// of the rows (along x): (n_cols + n) / (2 n) of the full row-column work, the same transform
+/// up to round-off. The object owns its buffer (64-byte aligned, the layout the plans were made
+/// on): zero() it, fill the block of data(), execute() (in place; the whole array is overwritten,
+/// so zero() again before the next fill). Planned once: FFTW_MEASURE unless planning is kEstimate
+/// or SRTC_FFT_PLANNING=estimate. T = float or double.
+template <class T>
+class PaddedFft2 {
+ public:
+  PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning = FftPlanning::kMeasure, int n_threads = 1);
+  ~PaddedFft2();
+  PaddedFft2(PaddedFft2&&) noexcept;
+  PaddedFft2& operator=(PaddedFft2&&) noexcept;
+  int n() const { return n_; }
+  std::complex<T>* data() { return data_; }
+  const std::complex<T>* data() const { return data_; }
+  void zero() noexcept;
+  void execute() noexcept;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::complex<T>* data_ = nullptr;
+  int n_ = 0;
+};
+extern template class PaddedFft2<float>;
+extern template class PaddedFft2<double>;
+
 /// Swaps quadrants so that the zero frequency moves to the centre (n even) or back.
 template <class Derived>
 void fftshift_in_place(Eigen::DenseBase<Derived>& a) {

@@ -45,6 +45,10 @@ struct MetricsOptions {
   /// and n_zernike: a second (double) FFT per frame, and add() then allocates. Skipped (no
   /// block, has_aosat false) when AOSAT's sdim (psf_size, or the grid's n when 0) is odd or < 32.
   bool aosat = false;
+  /// Run the AOSAT block's add() on a second thread, concurrently with the rest of add() (two
+  /// cores per frame; each accumulator sees the same operations in the same order, so the
+  /// results are bit-identical to the serial run). add() then waits on a condition variable.
+  bool aosat_concurrent = false;
   /// Frame rate of the residuals [Hz] (AOSAT loopfreq: its correlation time in ms).
   double loop_hz = 1000.0;
 
