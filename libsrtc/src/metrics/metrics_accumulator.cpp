@@ -6,6 +6,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstring>
+#include <array>
 #include <exception>
 #include <limits>
 #include <mutex>
@@ -68,11 +69,14 @@ struct PlaneFit {
     return inverse * b;
   }
 };
-/// One thread that runs AosatAccumulator::add(frame) while the caller does the rest of its frame
-/// (MetricsOptions::aosat_concurrent): start(frame), then wait() before the frame goes away
-/// (wait() rethrows what add() threw).
+/// One thread that runs AosatAccumulator::add on copies of the frames, in order, while the caller
+/// goes on with its own work (MetricsOptions::aosat_concurrent). A ring of kDepth frames
+/// decouples the two threads, so that neither waits on the other's scheduling every frame (on a
+/// loaded machine a lock-step hand-off cost a wake-up per frame): push() blocks only when the
+/// ring is full; drain() waits until every pushed frame is added and rethrows what add() threw.
 class AosatWorker {
  public:
+  static constexpr int kDepth = 8;
   explicit AosatWorker(AosatAccumulator& acc) : acc_(acc), thread_([this] { loop(); }) {}
   ~AosatWorker() {
     {
@@ -84,51 +88,51 @@ class AosatWorker {
   }
   AosatWorker(const AosatWorker&) = delete;
   AosatWorker& operator=(const AosatWorker&) = delete;
-  void start(const geometry::Map& frame) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      frame_ = &frame;
-    }
+  void push(const geometry::Map& frame) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    cv_.wait(lock, [this] { return count_ < kDepth; });
+    if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
+    geometry::Map& slot = ring_[static_cast<std::size_t>((head_ + count_) % kDepth)];
+    lock.unlock();  // the worker never reads a slot beyond head_ + count_
+    slot = frame;
+    lock.lock();
+    ++count_;
+    lock.unlock();
     cv_.notify_all();
   }
-  void wait() {
+  void drain() {
     std::unique_lock<std::mutex> lock(mutex_);
-    cv_.wait(lock, [this] { return frame_ == nullptr && !running_; });
+    cv_.wait(lock, [this] { return count_ == 0; });
     if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
-  }
-  /// wait() that drops the worker's error (add() is already unwinding with its own).
-  void wait_quietly() noexcept {
-    std::unique_lock<std::mutex> lock(mutex_);
-    cv_.wait(lock, [this] { return frame_ == nullptr && !running_; });
-    error_ = nullptr;
   }
 
  private:
   void loop() {
     std::unique_lock<std::mutex> lock(mutex_);
     for (;;) {
-      cv_.wait(lock, [this] { return stop_ || frame_ != nullptr; });
+      cv_.wait(lock, [this] { return stop_ || count_ > 0; });
       if (stop_) return;
-      const geometry::Map* f = std::exchange(frame_, nullptr);
-      running_ = true;
+      const geometry::Map& f = ring_[static_cast<std::size_t>(head_)];
       lock.unlock();
       std::exception_ptr e;
       try {
-        acc_.add(*f);
+        acc_.add(f);
       } catch (...) {
         e = std::current_exception();
       }
       lock.lock();
-      running_ = false;
-      error_ = e;
+      head_ = (head_ + 1) % kDepth;
+      --count_;
+      if (e && !error_) error_ = e;
       cv_.notify_all();
     }
   }
   AosatAccumulator& acc_;
+  std::array<geometry::Map, kDepth> ring_;
   std::mutex mutex_;
   std::condition_variable cv_;
-  const geometry::Map* frame_ = nullptr;
-  bool running_ = false, stop_ = false;
+  int head_ = 0, count_ = 0;
+  bool stop_ = false;
   std::exception_ptr error_;
   std::thread thread_;  // last: starts once the members above exist
 };
@@ -345,15 +349,8 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
     throw DimensionMismatch(expected_got("MetricsAccumulator::add residual", std::to_string(m.grid.n) + "x" + std::to_string(m.grid.n),
                                          std::to_string(residual_m.rows()) + "x" + std::to_string(residual_m.cols())));
   ++m.n;
-  // The AOSAT block on the worker (concurrent) or here; the guard waits for the worker before
-  // residual_m can go away, also when the rest of add() throws.
-  struct WaitOnThrow {
-    AosatWorker* w;
-    ~WaitOnThrow() {
-      if (w) w->wait_quietly();
-    }
-  } guard{m.worker.get()};
-  if (m.worker) m.worker->start(residual_m);
+  // The AOSAT block on the worker (a copy of the frame, queued) or here.
+  if (m.worker) m.worker->push(residual_m);
   else if (m.aosat) m.aosat->add(residual_m);
   // Global piston removed (transmission-weighted); sigma over the pupil.
   const double* r = residual_m.data();
@@ -440,10 +437,6 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
     m.ttp_x.push_back(sx / si * px);
     m.ttp_y.push_back(sy / si * px);
   }
-  if (m.worker) {
-    guard.w = nullptr;
-    m.worker->wait();
-  }
 }
 
 void MetricsAccumulator::add_modal(const Eigen::Ref<const Eigen::VectorXd>& c) {
@@ -470,6 +463,7 @@ MetricsSummary MetricsAccumulator::summary() const {
     s.modal_variance = m.mod_m2 / static_cast<double>(m.n_mod);
     s.modal_mean_square = m.mod_sq;
   }
+  if (m.worker) m.worker->drain();  // every frame pushed so far is in the AOSAT block
   if (m.aosat) s.has_aosat = true, s.aosat = m.aosat->summary();
   if (m.n == 0) return s;
   const double n = static_cast<double>(m.n);

@@ -45,9 +45,11 @@ struct MetricsOptions {
   /// and n_zernike: a second (double) FFT per frame, and add() then allocates. Skipped (no
   /// block, has_aosat false) when AOSAT's sdim (psf_size, or the grid's n when 0) is odd or < 32.
   bool aosat = false;
-  /// Run the AOSAT block's add() on a second thread, concurrently with the rest of add() (two
-  /// cores per frame; each accumulator sees the same operations in the same order, so the
-  /// results are bit-identical to the serial run). add() then waits on a condition variable.
+  /// Run the AOSAT block on a second thread (two cores): add() queues a copy of the frame (a ring
+  /// of 8; add() blocks while it is full) and goes on with the rest; summary() waits for the
+  /// queue. Each accumulator sees the same operations in the same order, so the results are
+  /// bit-identical to the serial run. An error of the block's add() is thrown by a later add()
+  /// or summary().
   bool aosat_concurrent = false;
   /// Frame rate of the residuals [Hz] (AOSAT loopfreq: its correlation time in ms).
   double loop_hz = 1000.0;
