@@ -147,12 +147,13 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   if (cube.rows() != n || cube.cols() != n)
     throw IoError(expected_got("--phase frame size", std::to_string(n) + " x " + std::to_string(n) + " (the pupil's)",
                                std::to_string(cube.cols()) + " x " + std::to_string(cube.rows())));
-  Eigen::ArrayXXd f;
+  Eigen::ArrayXXd f, f_m;  // the frame as read, in metres (reused: no allocation per frame)
   // Progress on stderr (a terminal or --progress): fraction, elapsed and ETA of the N frames.
   const std::string stage = "analyze " + std::to_string(cube.n_frames()) + " frames";
   for (long k = 0; k < cube.n_frames(); ++k) {
     cube.read(k, f);
-    acc.add(f * to_m);
+    f_m = f * to_m;
+    acc.add(f_m);
     if (progress) progress(stage, static_cast<double>(k + 1) / static_cast<double>(cube.n_frames()));
   }
   if (acc.n_frames() == 0) throw IoError(expected_got("--phase " + a.phase_path, "at least one frame", "0"));
