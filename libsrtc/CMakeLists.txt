@@ -18,6 +18,7 @@ srtc_add_module(calibration DEPS basis)
 srtc_add_module(reconstruction DEPS calibration)
 srtc_add_module(fitting DEPS reconstruction)
 srtc_add_module(cm DEPS fitting)
+srtc_add_module(misreg DEPS cm)  # mis-registration identification (SPRINT-style), after the CM it updates
 srtc_add_module(metrics DEPS cm)
 srtc_add_module(control DEPS metrics)
 srtc_add_module(sim DEPS control)

@@ -1,0 +1,258 @@
+// Tests of the mis-registration identification (srtc/misreg/misreg_identification.hpp) on the
+// 16 x 16 small ELT: recovery of each parameter alone and of all together from the model's own IM
+// (the Gauss-Newton must return the injected point to its tolerance), from the physical push-pull
+// through the PWFS (model error: the VDM fit), with noise (the error within the reported
+// covariance), with an optical gain; and the clear errors.
+#include "srtc/misreg/misreg_identification.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <iostream>
+#include <random>
+
+#include "misreg_system.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/misreg/modal_im_measurement.hpp"
+
+namespace srtc::misreg {
+namespace {
+
+using testing_misreg::MisregSystem;
+using Vec5 = Eigen::Matrix<double, kNumParameters, 1>;
+
+const MisregSystem& system() {
+  static const MisregSystem s;
+  return s;
+}
+
+/// Error of the estimate in edge units (one unit = one subaperture at the pupil edge).
+Vec5 edge_error(const ParameterScale& sc, const geometry::Misregistration& est, const geometry::Misregistration& truth) {
+  return sc.to_edge_units(est) - sc.to_edge_units(truth);
+}
+
+/// The injected mis-registrations: each parameter alone, then all together (edge units).
+std::vector<Vec5> injections() {
+  std::vector<Vec5> out;
+  const double a[kNumParameters] = {0.4, -0.3, 0.35, 0.3, -0.25};
+  for (int i = 0; i < kNumParameters; ++i) {
+    Vec5 x = Vec5::Zero();
+    x(i) = a[i];
+    out.push_back(x);
+  }
+  Vec5 all;
+  all << 0.4, -0.3, 0.35, 0.3, -0.25;
+  out.push_back(all);
+  return out;
+}
+
+TEST(MisregIdentification, RecoversEachParameterAndAllTogetherFromTheModelIm) {
+  Identifier id(system().model_inputs(), IdentificationOptions{});
+  const std::vector<int> modes = select_modes(id.model(), id.options());
+  ASSERT_EQ(modes.size(), 30u);
+  const ParameterScale& sc = id.model().scale();
+  for (const Vec5& x : injections()) {
+    const geometry::Misregistration truth = sc.to_misregistration(x);
+    const MeasuredIm m{id.model().im(truth, modes), modes, {}};
+    const IdentificationResult r = id.identify(m);
+    ASSERT_TRUE(r.report.converged) << r.report.message;
+    const Vec5 e = edge_error(sc, r.misregistration, truth);
+    // The model's own IM: the residual vanishes at the truth, so GN returns it to well within
+    // 10 x its step tolerance.
+    EXPECT_LT(e.cwiseAbs().maxCoeff(), 10 * id.options().tolerance_edge_subapertures) << x.transpose() << " -> " << e.transpose();
+    EXPECT_NEAR(r.gains(0), 1.0, 1e-4);
+    EXPECT_LT(r.report.residual_rel, 1e-4);
+    EXPECT_GT(r.report.rcond, 0.0);
+  }
+  EXPECT_TRUE(id.cached(modes));
+}
+
+TEST(MisregIdentification, RecoversAPhysicalPushPullMeasurement) {
+  const MisregSystem& s = system();
+  Identifier id(s.model_inputs(), IdentificationOptions{});
+  const std::vector<int> modes = select_modes(id.model(), id.options());
+  const ParameterScale& sc = id.model().scale();
+  std::mt19937_64 rng(1);
+  for (const Vec5& x : injections()) {
+    const geometry::Misregistration truth = sc.to_misregistration(x);
+    wfs::PyramidWfs pwfs = s.true_wfs(false, 0.0);
+    const MeasuredIm m = measure_modal_im(pwfs, s.m4->c2p(s.grid, 0.0, truth), s.basis.m2c, modes, {}, rng);
+    const IdentificationResult r = id.identify(m);
+    ASSERT_TRUE(r.report.converged) << r.report.message;
+    const Vec5 e = edge_error(sc, r.misregistration, truth);
+    std::cout << "physical, injected " << x.transpose() << ": error [edge subap] " << e.transpose() << ", gain "
+              << r.gains(0) << ", residual " << r.report.residual_rel << "\n";
+    // Model error (VDM fit of M4 vs the PWFS's own propagation) at 16 x 16: the 0.05
+    // subaperture with noise holds noise-free here.
+    EXPECT_LT(e.cwiseAbs().maxCoeff(), 0.05) << x.transpose();
+  }
+  // Photon and read noise of a magnitude-8 star, one push-pull per mode, and an optical gain 0.7
+  // in the measurement: within 0.05 edge subaperture still (the noisy target).
+  const Vec5 x = injections().back();
+  const geometry::Misregistration truth = sc.to_misregistration(x);
+  wfs::PyramidWfs noisy = s.true_wfs(true, 8.0);
+  MeasuredIm m = measure_modal_im(noisy, s.m4->c2p(s.grid, 0.0, truth), s.basis.m2c, modes, {}, rng);
+  m.d *= 0.7;
+  m.noise_variance *= 0.49;
+  const IdentificationResult r = id.identify(m);
+  ASSERT_TRUE(r.report.converged) << r.report.message;
+  const Vec5 e = edge_error(sc, r.misregistration, truth);
+  std::cout << "physical, mK 8, gain 0.7: error [edge subap] " << e.transpose() << ", gain " << r.gains(0)
+            << ", 1-sigma shift x " << r.std_dev[0] / sc.subaperture_m << " subap\n";
+  EXPECT_LT(e.cwiseAbs().maxCoeff(), 0.05);
+  EXPECT_NEAR(r.gains(0), 0.7, 0.02);
+}
+
+// Noise of known variance on the model's IM: the error stays within the reported covariance
+// (|e_i| < 4 sigma_i for every parameter of every draw) and sigma scales with the noise.
+TEST(MisregIdentification, ErrorWithNoiseIsWithinTheReportedCovariance) {
+  Identifier id(system().model_inputs(), IdentificationOptions{});
+  const std::vector<int> modes = select_modes(id.model(), id.options());
+  const ParameterScale& sc = id.model().scale();
+  Vec5 x;
+  x << 0.4, -0.3, 0.35, 0.3, -0.25;
+  const geometry::Misregistration truth = sc.to_misregistration(x);
+  const Eigen::MatrixXd d = id.model().im(truth, modes);
+  const double sigma = 0.05 * d.cwiseAbs().maxCoeff();  // 5 % of the largest entry: a faint star
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> n01;
+  double sd_shift = 0;
+  for (int draw = 0; draw < 4; ++draw) {
+    MeasuredIm m{d, modes, Eigen::MatrixXd::Constant(d.rows(), d.cols(), sigma * sigma)};
+    for (Eigen::Index j = 0; j < m.d.cols(); ++j)
+      for (Eigen::Index i = 0; i < m.d.rows(); ++i) m.d(i, j) += sigma * n01(rng);
+    const IdentificationResult r = id.identify(m);
+    ASSERT_TRUE(r.report.converged) << r.report.message;
+    EXPECT_TRUE(r.report.noise_given);
+    const geometry::Misregistration& e = r.misregistration;
+    const double err[kNumParameters] = {e.shift_x_m - truth.shift_x_m, e.shift_y_m - truth.shift_y_m,
+                                        e.rotation_deg - truth.rotation_deg, e.magnification_x - truth.magnification_x,
+                                        e.magnification_y - truth.magnification_y};
+    for (int i = 0; i < kNumParameters; ++i) {
+      EXPECT_GT(r.std_dev[i], 0.0) << parameter_name(i);
+      EXPECT_LT(std::abs(err[i]), 4 * r.std_dev[i]) << parameter_name(i) << " draw " << draw;
+    }
+    // The residual-based noise estimate finds the injected sigma.
+    EXPECT_NEAR(r.report.noise_sigma, sigma, 0.1 * sigma);
+    sd_shift = r.std_dev[0];
+  }
+  std::cout << "noise sigma " << sigma << ": 1-sigma shift " << sd_shift / sc.subaperture_m << " subaperture\n";
+  // The same fit without the variances: the covariance from the residual agrees within 10 %.
+  MeasuredIm m{d, modes, {}};
+  for (Eigen::Index j = 0; j < m.d.cols(); ++j)
+    for (Eigen::Index i = 0; i < m.d.rows(); ++i) m.d(i, j) += sigma * n01(rng);
+  const IdentificationResult r = id.identify(m);
+  EXPECT_FALSE(r.report.noise_given);
+  EXPECT_NEAR(r.std_dev[0], sd_shift, 0.1 * sd_shift);
+}
+
+// An optical gain 0.7 in the measurement (scalar or per mode) leaves the estimate unchanged.
+TEST(MisregIdentification, OpticalGainOfTheMeasurementDoesNotBiasTheEstimate) {
+  const MisregSystem& s = system();
+  IdentificationOptions scalar, per_mode, none;
+  per_mode.gain = GainModel::kPerMode;
+  none.gain = GainModel::kNone;
+  Identifier id(s.model_inputs(), scalar), idm(s.model_inputs(), per_mode), id0(s.model_inputs(), none);
+  const std::vector<int> modes = select_modes(id.model(), id.options());
+  const ParameterScale& sc = id.model().scale();
+  Vec5 x;
+  x << 0.4, -0.3, 0.35, 0.3, -0.25;
+  const geometry::Misregistration truth = sc.to_misregistration(x);
+  const Eigen::MatrixXd d = id.model().im(truth, modes);
+  const IdentificationResult r1 = id.identify({0.7 * d, modes, {}});
+  ASSERT_TRUE(r1.report.converged);
+  EXPECT_NEAR(r1.gains(0), 0.7, 1e-4);
+  EXPECT_LT(edge_error(sc, r1.misregistration, truth).cwiseAbs().maxCoeff(), 10 * scalar.tolerance_edge_subapertures);
+  // Per-mode gains between 0.5 and 0.9.
+  Eigen::VectorXd g(modes.size());
+  for (Eigen::Index k = 0; k < g.size(); ++k) g(k) = 0.5 + 0.4 * double(k) / double(g.size() - 1);
+  const IdentificationResult r2 = idm.identify({d * g.asDiagonal(), modes, {}});
+  ASSERT_TRUE(r2.report.converged);
+  EXPECT_LT((r2.gains - g).cwiseAbs().maxCoeff(), 1e-3);
+  EXPECT_LT(edge_error(sc, r2.misregistration, truth).cwiseAbs().maxCoeff(), 10 * per_mode.tolerance_edge_subapertures);
+  // Without the gain in the model, a gain 0.7 biases the magnification (it mimics a demagnified
+  // M4): the joint gain is what removes that bias.
+  bool biased = false;
+  try {
+    const IdentificationResult r0 = id0.identify({0.7 * d, modes, {}});
+    biased = !r0.report.converged ||
+             edge_error(sc, r0.misregistration, truth).cwiseAbs().maxCoeff() > 100 * none.tolerance_edge_subapertures;
+  } catch (const NumericalError&) {
+    biased = true;
+  }
+  EXPECT_TRUE(biased);
+}
+
+TEST(MisregIdentification, RejectsWrongSizeNanAndModeSetsBlindToAParameter) {
+  const MisregSystem& s = system();
+  Identifier id(s.model_inputs(), IdentificationOptions{});
+  const std::vector<int> modes = select_modes(id.model(), id.options());
+  const Eigen::MatrixXd d = id.model().im({}, modes);
+  EXPECT_THROW(id.identify({d.leftCols(d.cols() - 1), modes, {}}), DimensionMismatch);
+  EXPECT_THROW(id.identify({d.topRows(d.rows() - 2), modes, {}}), DimensionMismatch);
+  Eigen::MatrixXd bad = d;
+  bad(3, 2) = std::nan("");
+  try {
+    id.identify({bad, modes, {}});
+    ADD_FAILURE() << "NaN accepted";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("(3, 2)"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(id.identify({Eigen::MatrixXd::Zero(d.rows(), d.cols()), modes, {}}), InvalidArgument);
+  std::vector<int> repeated = modes;
+  repeated[1] = repeated[0];
+  EXPECT_THROW(id.identify({d, repeated, {}}), InvalidArgument);
+  EXPECT_THROW(id.identify({d, modes, Eigen::MatrixXd::Ones(2, 2)}), DimensionMismatch);
+  // A mode set that cannot see a rotation of M4: the model of a mirror on which a rotation
+  // changes nothing (c2p ignores rotation_deg; on the real coarse M4 even a focus-like mode sees
+  // a rotation through its discrete actuator edge). The error names rotation_deg, and only it.
+  ModelInputs in = s.model_inputs();
+  const dm::M4* m4 = s.m4.get();
+  const geometry::SquareGrid grid = s.grid;
+  in.c2p = [m4, grid](const geometry::Misregistration& p) {
+    geometry::Misregistration q = p;
+    q.rotation_deg = 0;
+    return m4->c2p(grid, 0.0, q);
+  };
+  Identifier blind(in, IdentificationOptions{});
+  try {
+    const IdentificationResult r = blind.identify({blind.model().im({}, modes), modes, {}});
+    ADD_FAILURE() << "a mode set blind to rotation was accepted, rotation visibility " << r.report.visibility[2];
+  } catch (const InvalidArgument& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("rotation_deg"), std::string::npos) << w;
+    EXPECT_EQ(w.find("shift_x_m"), std::string::npos) << w;
+    EXPECT_EQ(w.find("magnification_x"), std::string::npos) << w;
+  }
+  // Options out of range name the field.
+  IdentificationOptions wrong;
+  wrong.step_edge_subapertures = 0;
+  try {
+    Identifier bad_options(s.model_inputs(), wrong);
+    ADD_FAILURE();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("step_edge_subapertures"), std::string::npos) << e.what();
+  }
+}
+
+TEST(MisregIdentification, ParameterScaleRoundTripsAndModeSelectionCoversEveryParameter) {
+  const ParameterScale sc{2.5, 19.0};
+  Vec5 x;
+  x << 0.1, -0.2, 0.3, -0.4, 0.5;
+  EXPECT_LT((sc.to_edge_units(sc.to_misregistration(x)) - x).cwiseAbs().maxCoeff(), 1e-12);
+  // One edge unit of rotation moves the pupil edge by one subaperture.
+  const geometry::Misregistration r = sc.to_misregistration((Vec5() << 0, 0, 1, 0, 0).finished());
+  EXPECT_NEAR(r.rotation_deg * M_PI / 180 * 19.0, 2.5, 1e-12);
+  Identifier id(system().model_inputs(), IdentificationOptions{});
+  IdentificationOptions o;
+  o.n_modes = 10;
+  const std::vector<int> modes = select_modes(id.model(), o);
+  EXPECT_EQ(modes.size(), 10u);
+  EXPECT_TRUE(std::is_sorted(modes.begin(), modes.end()));
+  o.n_modes = 5000;
+  o.n_candidate_modes = 5000;
+  EXPECT_THROW(select_modes(id.model(), o), InvalidArgument);
+}
+
+}  // namespace
+}  // namespace srtc::misreg
