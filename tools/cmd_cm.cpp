@@ -45,6 +45,7 @@ struct CmArgs {
   bool zonal = false;
   bool nearest_first = false;  ///< Angle tables: write the nearest entry's CM first (fallback).
   std::string fitting_mode;
+  std::string misregistration_file;  ///< A YAML file whose m4_misregistration section is used (`srtc misreg --out`).
   bool force_foreign = false;  ///< Use a calibration of another configuration (recorded in the CM).
 };
 
@@ -155,6 +156,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const std::string batch_what = "--rotation-deg " + args.rotation + " (" + std::to_string(angles.size()) + " angles)";
 
   geometry::Misregistration misreg = config.m4_misregistration;
+  if (!args.misregistration_file.empty()) misreg = io::load_config(args.misregistration_file).m4_misregistration;
   if (args.shift_x_m) misreg.shift_x_m = *args.shift_x_m;
   if (args.shift_y_m) misreg.shift_y_m = *args.shift_y_m;
   if (args.magnification) misreg.magnification_x = misreg.magnification_y = *args.magnification;
@@ -326,6 +328,9 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
                   "Most files one run may write (a FITS CM is 2 files: the CM and its _m2c); a larger batch is refused "
                   "before anything is written, as is one larger than the free disk space")
       ->check(srtc::cli::positive_number());
+  cmd->add_option("--misregistration", args->misregistration_file,
+                  "YAML file whose m4_misregistration section replaces the configuration's (`srtc misreg --out`); "
+                  "the flags below override it");
   cmd->add_option("--shift-x-m", args->shift_x_m, "M4 shift along x [m] (default: the configuration's m4_misregistration)");
   cmd->add_option("--shift-y-m", args->shift_y_m, "M4 shift along y [m] (default: the configuration's)");
   cmd->add_option("--magnification", args->magnification, "M4 magnification, both axes (default: the configuration's)");

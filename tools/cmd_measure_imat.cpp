@@ -1,0 +1,135 @@
+// `srtc measure-imat CONFIG --calibration DIR --modes N --out IM.fits`: a simulated measurement
+// of the modal IM of N M4 modes (the identification's automatic selection), push-pull through the
+// simulator's true system: the PWFS of the simulated pupil at validation.rotation_deg (or
+// --rotation-deg) with the configuration's magnitude and noise, the true M4 (validation.
+// true_m4_coupling) mis-registered by the validation's mis-registration (or the --shift-x-m ...
+// flags). libsrtc/doc/misregistration.md; file format in libsrtc/doc/file_formats.md.
+#include <filesystem>
+#include <iostream>
+#include <optional>
+
+#include "cli_common.hpp"
+#include "misreg_common.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/core/timer.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/json.hpp"
+#include "srtc/io/m4_files.hpp"
+#include "srtc/misreg/modal_im_measurement.hpp"
+#include "srtc/sim/closed_loop.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
+
+namespace {
+using namespace srtc;
+
+struct MeasureArgs {
+  std::string config_path, calibration_dir, out;
+  int n_modes = 30;
+  std::optional<double> rotation_deg, shift_x_m, shift_y_m, rotation_misreg_deg, magnification_x, magnification_y;
+  double opd_rms_nm = 20.0;
+  int n_average = 1;
+  bool no_noise = false;
+  int seed = 1234;
+  bool force_foreign = false;
+};
+
+int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
+  if (std::filesystem::path(args.out).extension() != ".fits")
+    throw InvalidArgument("--out " + args.out + ": expected a .fits file name");
+  const io::Config config0 = io::load_config(args.config_path);
+  const sim::SimOptions& v = config0.validation;
+  const double rotation = args.rotation_deg ? *args.rotation_deg : v.rotation_deg;
+  misreg::IdentificationOptions io_opts;
+  io_opts.n_modes = args.n_modes;
+  io_opts.n_candidate_modes = std::max(io_opts.n_candidate_modes, args.n_modes);
+  Timer timer;
+  cli::MisregModel model = cli::load_misreg_model(args.config_path, args.calibration_dir, rotation, io_opts, args.force_foreign);
+  const std::vector<int> modes = misreg::select_modes(model.identifier->model(), io_opts);
+  const double t_select = timer.elapsed_s();
+
+  // The true system (as `srtc validate` simulates it).
+  geometry::Misregistration truth = v.use_config_misregistration ? config0.m4_misregistration : v.m4_misregistration;
+  if (args.shift_x_m) truth.shift_x_m = *args.shift_x_m;
+  if (args.shift_y_m) truth.shift_y_m = *args.shift_y_m;
+  if (args.rotation_misreg_deg) truth.rotation_deg = *args.rotation_misreg_deg;
+  if (args.magnification_x) truth.magnification_x = *args.magnification_x;
+  if (args.magnification_y) truth.magnification_y = *args.magnification_y;
+  Problems problems;
+  truth.validate(problems, "true mis-registration");
+  problems.throw_if_any("measure-imat");
+  dm::M4Options m4o = config0.m4;
+  if (v.true_m4_coupling > 0) m4o.coupling = v.true_m4_coupling;
+  const dm::M4 m4_true = io::load_m4(m4o, std::filesystem::path(args.config_path).parent_path().string());
+  const geometry::SquareGrid grid = geometry::WfsGrid(config0.wfs.grid).pupil_grid();
+  const geometry::Map pupil = sim::simulated_pupil(config0.pupil, rotation, grid);
+  wfs::PyramidOptions wo = config0.wfs;
+  if (args.no_noise) wo.noise.enabled = false;
+  wfs::PyramidWfs pwfs(pupil, wo);
+  if (model.extras.valid_subapertures) pwfs.set_valid_subapertures(model.extras.valid_subapertures->array() > 0.5);
+  if (pwfs.n_signals() != model.identifier->model().n_signals())
+    throw IoError(expected_got("--calibration " + args.calibration_dir + " signals", std::to_string(pwfs.n_signals()) +
+                                                                                      " (the PWFS of this configuration)",
+                               std::to_string(model.identifier->model().n_signals())));
+  const Eigen::SparseMatrix<double> c2p = m4_true.c2p(grid, config0.pupil.rotation_deg + rotation, truth);
+  misreg::MeasurementOptions mo;
+  mo.opd_rms_m = args.opd_rms_nm * 1e-9;
+  mo.n_average = args.n_average;
+  std::mt19937_64 rng(static_cast<std::uint64_t>(args.seed));
+  Timer tm;
+  const misreg::MeasuredIm im = misreg::measure_modal_im(pwfs, c2p, model.calibration.m2c, modes, mo, rng,
+                                                         cli::make_progress(global));
+  const double t_measure = tm.elapsed_s();
+
+  io::FitsHeader h;
+  h.set("NOISE", wo.noise.enabled, "photon and read noise in the push-pull frames");
+  h.set("MAGNITUD", wo.noise.magnitude, "guide-star magnitude");
+  h.set("OPDRMS", mo.opd_rms_m, "rms OPD of each push [m]");
+  h.set("NAVERAGE", mo.n_average, "push-pull pairs per mode");
+  h.set("TSHIFTX", truth.shift_x_m, "true M4 shift x [m] (simulation)");
+  h.set("TSHIFTY", truth.shift_y_m, "true M4 shift y [m] (simulation)");
+  h.set("TROTDEG", truth.rotation_deg, "true M4 rotation [deg] (simulation)");
+  h.set("TMAGX", truth.magnification_x, "true M4 magnification x (simulation)");
+  h.set("TMAGY", truth.magnification_y, "true M4 magnification y (simulation)");
+  if (const auto parent = std::filesystem::path(args.out).parent_path(); !parent.empty())
+    std::filesystem::create_directories(parent);
+  cli::write_measured_im(args.out, im, rotation, h, io::config_hash(config0));
+  if (global.json) {
+    io::Json j = io::Json::object();
+    j.set("file", args.out).set("n_signals", static_cast<long long>(im.d.rows())).set("n_modes", static_cast<long long>(im.d.cols()));
+    j.set("modes", io::Json::array_of(modes)).set("rotation_deg", rotation).set("noise", wo.noise.enabled);
+    j.set("time_select_s", t_select).set("time_measure_s", t_measure);
+    std::cout << j.dump(0) << "\n";
+  } else {
+    std::cout << "wrote " << args.out << ": modal IM " << im.d.rows() << " x " << im.d.cols() << " at pupil angle "
+              << rotation << " deg (" << (wo.noise.enabled ? "noisy" : "noise-free") << ", magnitude "
+              << wo.noise.magnitude << "), modes selected in " << t_select << " s, measured in " << t_measure << " s\n";
+  }
+  return cli::kExitOk;
+}
+
+cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
+  auto args = std::make_shared<MeasureArgs>();
+  auto* cmd = app.add_subcommand("measure-imat",
+                                 "Simulated push-pull measurement of a modal IM through the true system (for srtc misreg)");
+  cmd->add_option("config", args->config_path, "Configuration (YAML)")->required();
+  cmd->add_option("--calibration", args->calibration_dir, "Calibration directory of `srtc calibrate`")->required();
+  cmd->add_option("--out", args->out, "Output IM.fits")->required();
+  cmd->add_option("--modes", args->n_modes, "Modes measured (the identification's automatic selection)")
+      ->check(CLI::Range(1, misreg::kMaxIdentificationModes));
+  cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil angle of the measurement, extra to pupil.rotation_deg [deg] "
+                                                        "(default: validation.rotation_deg)");
+  cmd->add_option("--shift-x-m", args->shift_x_m, "True M4 shift x [m] (default: the validation's mis-registration)");
+  cmd->add_option("--shift-y-m", args->shift_y_m, "True M4 shift y [m]");
+  cmd->add_option("--rotation-misreg-deg", args->rotation_misreg_deg, "True M4 rotation [deg]");
+  cmd->add_option("--magnification-x", args->magnification_x, "True M4 magnification x");
+  cmd->add_option("--magnification-y", args->magnification_y, "True M4 magnification y");
+  cmd->add_option("--opd-rms-nm", args->opd_rms_nm, "rms OPD of each push [nm]")->check(CLI::Range(1e-3, 1000.0));
+  cmd->add_option("--average", args->n_average, "Push-pull pairs averaged per mode")->check(CLI::Range(1, 100000));
+  cmd->add_flag("--no-noise", args->no_noise, "Noise-free frames (default: the configuration's wfs.noise)");
+  cmd->add_option("--seed", args->seed, "Seed of the frame noise");
+  cmd->add_flag("--force-foreign", args->force_foreign, "Use a calibration made for another configuration");
+  cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_measure(*args, global); }); });
+});
+
+}  // namespace
