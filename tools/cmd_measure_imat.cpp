@@ -27,9 +27,11 @@ struct MeasureArgs {
   std::string config_path, calibration_dir, out;
   int n_modes = 30;
   std::optional<double> rotation_deg, shift_x_m, shift_y_m, rotation_misreg_deg, magnification_x, magnification_y;
-  double opd_rms_nm = 20.0;
+  double opd_rms_nm = misreg::MeasurementOptions{}.opd_rms_m * 1e9;
   int n_average = 1;
   bool no_noise = false;
+  std::optional<double> magnitude;
+  double optical_gain = 1.0;
   int seed = 1234;
   bool force_foreign = false;
 };
@@ -65,6 +67,7 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   const geometry::Map pupil = sim::simulated_pupil(config0.pupil, rotation, grid);
   wfs::PyramidOptions wo = config0.wfs;
   if (args.no_noise) wo.noise.enabled = false;
+  if (args.magnitude) wo.noise.magnitude = *args.magnitude;
   wfs::PyramidWfs pwfs(pupil, wo);
   if (model.extras.valid_subapertures) pwfs.set_valid_subapertures(model.extras.valid_subapertures->array() > 0.5);
   if (pwfs.n_signals() != model.identifier->model().n_signals())
@@ -77,6 +80,7 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   mo.n_average = args.n_average;
   std::mt19937_64 rng(static_cast<std::uint64_t>(args.seed));
   Timer tm;
+  mo.optical_gain = args.optical_gain;
   const misreg::MeasuredIm im = misreg::measure_modal_im(pwfs, c2p, model.calibration.m2c, modes, mo, rng,
                                                          cli::make_progress(global));
   const double t_measure = tm.elapsed_s();
@@ -86,6 +90,7 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   h.set("MAGNITUD", wo.noise.magnitude, "guide-star magnitude");
   h.set("OPDRMS", mo.opd_rms_m, "rms OPD of each push [m]");
   h.set("NAVERAGE", mo.n_average, "push-pull pairs per mode");
+  h.set("OPTGAIN", args.optical_gain, "optical gain applied to the measured signals");
   h.set("TSHIFTX", truth.shift_x_m, "true M4 shift x [m] (simulation)");
   h.set("TSHIFTY", truth.shift_y_m, "true M4 shift y [m] (simulation)");
   h.set("TROTDEG", truth.rotation_deg, "true M4 rotation [deg] (simulation)");
@@ -126,6 +131,10 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--magnification-y", args->magnification_y, "True M4 magnification y");
   cmd->add_option("--opd-rms-nm", args->opd_rms_nm, "rms OPD of each push [nm]")->check(CLI::Range(1e-3, 1000.0));
   cmd->add_option("--average", args->n_average, "Push-pull pairs averaged per mode")->check(CLI::Range(1, 100000));
+  cmd->add_option("--magnitude", args->magnitude, "Guide-star magnitude (default: wfs.noise.magnitude)");
+  cmd->add_option("--optical-gain", args->optical_gain,
+                  "Optical gain of the simulated PWFS relative to the model (signals x G, noise unchanged), as on residual turbulence")
+      ->check(CLI::Range(0.01, 10.0));
   cmd->add_flag("--no-noise", args->no_noise, "Noise-free frames (default: the configuration's wfs.noise)");
   cmd->add_option("--seed", args->seed, "Seed of the frame noise");
   cmd->add_flag("--force-foreign", args->force_foreign, "Use a calibration made for another configuration");

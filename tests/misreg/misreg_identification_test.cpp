@@ -91,9 +91,9 @@ TEST(MisregIdentification, RecoversAPhysicalPushPullMeasurement) {
   const Vec5 x = injections().back();
   const geometry::Misregistration truth = sc.to_misregistration(x);
   wfs::PyramidWfs noisy = s.true_wfs(true, 8.0);
-  MeasuredIm m = measure_modal_im(noisy, s.m4->c2p(s.grid, 0.0, truth), s.basis.m2c, modes, {}, rng);
-  m.d *= 0.7;
-  m.noise_variance *= 0.49;
+  MeasurementOptions mo;
+  mo.optical_gain = 0.7;
+  const MeasuredIm m = measure_modal_im(noisy, s.m4->c2p(s.grid, 0.0, truth), s.basis.m2c, modes, mo, rng);
   const IdentificationResult r = id.identify(m);
   ASSERT_TRUE(r.report.converged) << r.report.message;
   const Vec5 e = edge_error(sc, r.misregistration, truth);

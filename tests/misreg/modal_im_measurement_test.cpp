@@ -38,10 +38,17 @@ TEST(ModalImMeasurement, NoiseFreePushPullAgreesWithTheSyntheticModel) {
     std::cout << "mode " << modes[k] << ": |measured - model| / |model| = " << rel << "\n";
     EXPECT_LT(rel, 0.15) << "mode " << modes[k];  // the VDM model of M4 at 16 x 16 (coarse Fried grid)
   }
-  // Linear in the amplitude: 10 nm and 20 nm pushes agree far better than the model error.
-  o.opd_rms_m = 10e-9;
-  const MeasuredIm half = measure_modal_im(pwfs, s.m4->c2p(s.grid, 0.0, p), s.basis.m2c, modes, o, rng);
+  // Linear in the amplitude: half-amplitude pushes agree far better than the model error.
+  MeasurementOptions half_o = o;
+  half_o.opd_rms_m = o.opd_rms_m / 2;
+  const MeasuredIm half = measure_modal_im(pwfs, s.m4->c2p(s.grid, 0.0, p), s.basis.m2c, modes, half_o, rng);
+  std::cout << "|IM(a/2) - IM(a)| / |IM(a)| = " << (half.d - m.d).norm() / m.d.norm() << "\n";
   EXPECT_LT((half.d - m.d).norm() / m.d.norm(), 1e-2);
+  // An optical gain G scales the signals by G (to the same linearity).
+  MeasurementOptions og = half_o;
+  og.optical_gain = 0.7;
+  const MeasuredIm g = measure_modal_im(pwfs, s.m4->c2p(s.grid, 0.0, p), s.basis.m2c, modes, og, rng);
+  EXPECT_LT((g.d - 0.7 * half.d).norm() / (0.7 * half.d.norm()), 1e-2);
   EXPECT_THROW(measure_modal_im(pwfs, s.m4->c2p(s.grid, 0.0, p), s.basis.m2c, {100000}, o, rng), InvalidArgument);
   o.n_average = 0;
   EXPECT_THROW(measure_modal_im(pwfs, s.m4->c2p(s.grid, 0.0, p), s.basis.m2c, modes, o, rng), ConfigError);

@@ -14,6 +14,7 @@ constexpr int kMaxAverage = 100000;
 void MeasurementOptions::validate(Problems& problems, const std::string& path) const {
   check_range(problems, join_path(path, "opd_rms_m"), opd_rms_m, 1e-12, 1e-6);
   check_range(problems, join_path(path, "n_average"), n_average, 1, kMaxAverage);
+  check_range(problems, join_path(path, "optical_gain"), optical_gain, 0.01, 10.0);
 }
 
 MeasuredIm measure_modal_im(wfs::PyramidWfs& wfs, const Eigen::SparseMatrix<double>& c2p_true,
@@ -53,7 +54,7 @@ MeasuredIm measure_modal_im(wfs::PyramidWfs& wfs, const Eigen::SparseMatrix<doub
     Eigen::VectorXd acc = Eigen::VectorXd::Zero(wfs.n_signals());
     for (int r = 0; r < options.n_average; ++r) {
       for (const double sign : {+1.0, -1.0}) {
-        Eigen::Map<Eigen::VectorXd>(opd.data(), n_pix) = sign * a * b;
+        Eigen::Map<Eigen::VectorXd>(opd.data(), n_pix) = sign * options.optical_gain * a * b;
         Eigen::ArrayXXd image = wfs.detector_image(opd);
         if (noisy) wfs.add_noise(image, rng);
         acc += sign * wfs.signals(image);

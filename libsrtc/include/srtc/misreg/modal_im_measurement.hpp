@@ -2,7 +2,9 @@
 // A simulated measurement of the modal interaction matrix of M4 modes, push-pull through the
 // physical PWFS model of the true system (libsrtc/doc/misregistration.md):
 //   a_k      = opd_rms_m / rms_w(c2p_true m2c(:, k))       amplitude of mode k [mode units]
-//   M(:, k)  = mean over n_average of (s(+a_k B_k) - s(-a_k B_k)) / (2 a_k),  B_k = c2p_true m2c(:, k)
+//   M(:, k)  = mean over n_average of (s(+G a_k B_k) - s(-G a_k B_k)) / (2 a_k),  B_k = c2p_true m2c(:, k)
+// (G = optical_gain: a PWFS whose small-signal response is G times the model's, e.g. on residual
+// turbulence, simulated by pushing G a_k; the noise stays that of the frames)
 // s(.): PyramidWfs signals of a detector image, with photon and read noise when the PWFS's
 // options enable it (one noisy frame per push, independent draws). Noise variance of an entry:
 //   var M(i, k) = 2 var_s(i) / (2 a_k)^2 / n_average      var_s = PyramidWfs::noise_variance()
@@ -22,9 +24,12 @@
 namespace srtc::misreg {
 
 struct MeasurementOptions {
-  /// Pupil-weighted rms OPD of each push [m]. 20 nm is 0.06 rad at the 2.2 um PWFS wavelength:
-  /// well inside the PWFS's linear range, with a push-pull signal well above round-off.
-  double opd_rms_m = 20e-9;
+  /// Pupil-weighted rms OPD of each push [m]. 50 nm is 0.14 rad at the 2.2 um PWFS wavelength:
+  /// inside the PWFS's linear range (at METIS-lite the noise-free estimate moved by < 0.02 % of
+  /// magnification from 20 nm to 50 nm) with 2.5 x the signal-to-noise of 20 nm.
+  double opd_rms_m = 50e-9;
+  /// Optical gain G of the simulated PWFS relative to the model (1 = the model's regime).
+  double optical_gain = 1.0;
   /// Push-pull pairs averaged per mode (1 = one measurement per mode).
   int n_average = 1;
 
@@ -32,6 +37,7 @@ struct MeasurementOptions {
   void visit_fields(V& v) {
     v.field("opd_rms_m", opd_rms_m, "Pupil-weighted rms OPD of each push [m].");
     v.field("n_average", n_average, "Push-pull pairs averaged per mode.");
+    v.field("optical_gain", optical_gain, "Optical gain of the simulated PWFS relative to the model.");
   }
   void validate(Problems& problems, const std::string& path) const;
 };
