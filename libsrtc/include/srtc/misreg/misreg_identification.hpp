@@ -91,8 +91,10 @@ struct IdentificationOptions {
   double tolerance_edge_subapertures = 1e-4;
   /// Largest step of one iteration, per parameter [edge units] (a simple trust region).
   double max_step_edge_subapertures = 1.0;
-  /// Recompute the sensitivities at every iterate (exact Gauss-Newton) instead of keeping the
-  /// cached ones at the linearisation point (SPRINT's default; D itself is always re-evaluated).
+  /// Recompute the sensitivities at every iterate (exact Gauss-Newton, 11 model evaluations per
+  /// iteration). false keeps those cached at the start point and re-evaluates only D (SPRINT's
+  /// quasi-Newton): cheaper, but on the 16 x 16 test system it did not converge with all five
+  /// parameters at 0.25-0.4 edge subaperture together (misregistration.md), hence true.
   bool relinearise = true;
   /// A parameter whose sensitivity orthogonal to the other parameters and the gains is below this
   /// fraction of the strongest parameter's is "not seen" by the mode set: identify() refuses.
