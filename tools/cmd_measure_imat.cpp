@@ -26,6 +26,7 @@ using namespace srtc;
 struct MeasureArgs {
   std::string config_path, calibration_dir, out;
   int n_modes = 30;
+  int n_candidates = misreg::IdentificationOptions{}.n_candidate_modes;
   std::optional<double> rotation_deg, shift_x_m, shift_y_m, rotation_misreg_deg, magnification_x, magnification_y;
   double opd_rms_nm = misreg::MeasurementOptions{}.opd_rms_m * 1e9;
   int n_average = 1;
@@ -44,7 +45,7 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   const double rotation = args.rotation_deg ? *args.rotation_deg : v.rotation_deg;
   misreg::IdentificationOptions io_opts;
   io_opts.n_modes = args.n_modes;
-  io_opts.n_candidate_modes = std::max(io_opts.n_candidate_modes, args.n_modes);
+  io_opts.n_candidate_modes = std::max(args.n_candidates, args.n_modes);
   Timer timer;
   cli::MisregModel model = cli::load_misreg_model(args.config_path, args.calibration_dir, rotation, io_opts, args.force_foreign);
   const std::vector<int> modes = misreg::select_modes(model.identifier->model(), io_opts);
@@ -122,6 +123,8 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--out", args->out, "Output IM.fits")->required();
   cmd->add_option("--modes", args->n_modes, "Modes measured (the identification's automatic selection)")
       ->check(CLI::Range(1, misreg::kMaxIdentificationModes));
+  cmd->add_option("--candidates", args->n_candidates, "Modes 0 .. N-1 are the candidates of the automatic selection")
+      ->check(CLI::Range(1, 100 * misreg::kMaxIdentificationModes));
   cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil angle of the measurement, extra to pupil.rotation_deg [deg] "
                                                         "(default: validation.rotation_deg)");
   cmd->add_option("--shift-x-m", args->shift_x_m, "True M4 shift x [m] (default: the validation's mis-registration)");

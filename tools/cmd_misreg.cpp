@@ -21,7 +21,7 @@ using namespace srtc;
 struct MisregArgs {
   std::string config_path, calibration_dir, measured, out, gain = "scalar";
   std::optional<double> rotation_deg;
-  bool relinearise = false, force_foreign = false;
+  bool fixed_sensitivities = false, force_foreign = false;
   int max_iterations = misreg::IdentificationOptions{}.max_iterations;
 };
 
@@ -44,7 +44,7 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
   misreg::IdentificationOptions o;
   if (!misreg::parse(args.gain, o.gain))
     throw InvalidArgument("--gain: expected none, scalar or per_mode, got '" + args.gain + "'");
-  o.relinearise = args.relinearise;
+  o.relinearise = !args.fixed_sensitivities;
   o.max_iterations = args.max_iterations;
   o.n_modes = std::max<int>(1, static_cast<int>(file.im.modes.size()));
   o.n_candidate_modes = std::max(o.n_candidate_modes, o.n_modes);
@@ -110,7 +110,9 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--gain", args->gain, "Optical gain of the measurement: none, scalar or per_mode");
   cmd->add_option("--max-iterations", args->max_iterations, "Gauss-Newton iterations at most")
       ->check(CLI::Range(1, misreg::kMaxIterations));
-  cmd->add_flag("--relinearise", args->relinearise, "Recompute the sensitivities at every iterate");
+  cmd->add_flag("--fixed-sensitivities", args->fixed_sensitivities,
+                "Keep the sensitivities of the start point (quasi-Newton, faster; may not converge for large "
+                "mis-registrations) instead of recomputing them at every iterate");
   cmd->add_flag("--force-foreign", args->force_foreign, "Use a calibration made for another configuration");
   cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_misreg(*args, global); }); });
 });
