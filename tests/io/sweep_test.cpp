@@ -1,0 +1,181 @@
+// srtc/io/sweep.hpp: sweep files, case enumeration, the KPPs of a summary.json, the table.
+#include "srtc/io/sweep.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "io/temp_dir.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/io/atomic_file.hpp"
+#include "srtc/io/json.hpp"
+
+namespace srtc::io {
+namespace {
+
+const char* kTwoAxes = R"(base:
+  name: tiny
+  wfs: {n_subapertures: 16}
+set: {validation.use_config_misregistration: false, validation.n_frames: 30, validation.warmup_frames: 5}
+vary:
+  - {key: validation.m4_misregistration.rotation_deg, range: "0:0.5:0.25", unit: deg}
+  - {key: atmosphere.r0_m, values: [0.1, 0.2]}
+repetitions: 2
+)";
+
+std::vector<std::string> lines_of(const std::string& text) {
+  std::vector<std::string> out;
+  std::istringstream in(text);
+  for (std::string l; std::getline(in, l);) out.push_back(l);
+  return out;
+}
+
+TEST(Sweep, RangeIncludesItsStopAndRefusesBadRanges) {
+  const auto v = expand_range("0:0.5:0.25", "r");
+  ASSERT_EQ(v.size(), 3u);
+  EXPECT_DOUBLE_EQ(v[2], 0.5);
+  EXPECT_EQ(expand_range("0:1:0.1", "r").size(), 11u) << "0.1 steps reach 1 despite round-off";
+  EXPECT_EQ(expand_range("2:2:1", "r").size(), 1u);
+  EXPECT_THROW(expand_range("0:1", "r"), InvalidArgument);
+  EXPECT_THROW(expand_range("0:1:0", "r"), InvalidArgument);
+  EXPECT_THROW(expand_range("1:0:0.1", "r"), InvalidArgument);
+  EXPECT_THROW(expand_range("0:1:nan", "r"), InvalidArgument);
+  EXPECT_THROW(expand_range("0:1e9:1", "r"), InvalidArgument);
+}
+
+TEST(Sweep, CasesAreTheProductOfTheAxesAndTheSeeds) {
+  const SweepSpec spec = parse_sweep(kTwoAxes, ".", "two.yaml");
+  ASSERT_EQ(spec.vary.size(), 2u);
+  EXPECT_FALSE(spec.base.validation.use_config_misregistration);
+  EXPECT_EQ(spec.base.validation.n_frames, 30);
+  const auto cases = enumerate_cases(spec);
+  ASSERT_EQ(cases.size(), 3u * 2u * 2u);
+  const Config base = spec.base;
+  std::set<std::string> hashes;
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    const SweepCase& c = cases[i];
+    EXPECT_EQ(c.index, static_cast<int>(i));
+    const std::size_t a = i / 4, b = (i / 2) % 2, k = i % 2;  // the last varies fastest
+    EXPECT_DOUBLE_EQ(c.config.validation.m4_misregistration.rotation_deg, 0.25 * a) << c.id;
+    EXPECT_DOUBLE_EQ(c.config.atmosphere.r0_m, b == 0 ? 0.1 : 0.2) << c.id;
+    EXPECT_EQ(c.repetition, static_cast<int>(k));
+    EXPECT_EQ(c.config.atmosphere.seed, base.atmosphere.seed + static_cast<int>(k));
+    EXPECT_EQ(c.config.validation.noise_seed, base.validation.noise_seed + static_cast<int>(k));
+    EXPECT_EQ(c.config.wfs.grid.n_subapertures, 16);
+    hashes.insert(config_hash(c.config));
+  }
+  EXPECT_EQ(hashes.size(), cases.size()) << "every case is another configuration";
+  EXPECT_EQ(cases[5].id, "case-0005");
+}
+
+TEST(Sweep, AnOverrideChangesExactlyItsKey) {
+  const Config base;
+  const Config c = with_override(base, "validation.m4_misregistration.rotation_deg", "0.375");
+  const auto a = lines_of(canonical_text(base)), b = lines_of(canonical_text(c));
+  ASSERT_EQ(a.size(), b.size());
+  int changed = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (a[i] != b[i]) {
+      ++changed;
+      EXPECT_EQ(b[i].rfind("validation.m4_misregistration.rotation_deg = ", 0), 0u) << b[i];
+    }
+  EXPECT_EQ(changed, 1);
+  EXPECT_EQ(with_override(base, "validation.ncpa_zernike_nm", "[0, 0, 0, 30]").validation.ncpa_zernike_nm.size(), 4u);
+  // A value that breaks its rule is the configuration's own error.
+  EXPECT_THROW(with_override(base, "wfs.n_subapertures", "-3"), ConfigError);
+}
+
+TEST(Sweep, UnknownKeysAndFieldsAreNamed) {
+  try {
+    parse_sweep("base: {name: x}\nvary:\n  - {key: validation.rotaton_deg, values: [0]}\n", ".", "s.yaml");
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("vary[0].key"), std::string::npos) << m;
+    EXPECT_NE(m.find("did you mean validation.rotation_deg"), std::string::npos) << m;
+  }
+  EXPECT_THROW(parse_sweep("base: {name: x}\nvary: [{key: name, values: [a]}]\nrepetiton: 2\n", ".", "s"), ConfigError);
+  EXPECT_THROW(parse_sweep("base: {name: x}\nvary: []\n", ".", "s"), ConfigError);
+  EXPECT_THROW(parse_sweep("base: {name: x}\nvary: [{key: atmosphere.seed, values: [1, 2]}]\nrepetitions: 2\n", ".", "s"),
+               ConfigError);
+  EXPECT_THROW(parse_sweep("base: {name: x}\nset: {wfs.n_subaperture: 8}\nvary: [{key: name, values: [a]}]\n", ".", "s"),
+               ConfigError);
+  EXPECT_THROW(parse_sweep("vary: [{key: name, values: [a]}]\n", ".", "s"), ConfigError) << "base is required";
+}
+
+TEST(Sweep, BaseFileIsRelativeToTheSweepFile) {
+  testing::TempDir dir;
+  write_text_file(dir.file("base.yaml"), "name: fromfile\nwfs:\n  n_subapertures: 16\n");
+  write_text_file(dir.file("s.yaml"), "base: base.yaml\nvary: [{key: validation.rotation_deg, values: [0, 1]}]\n");
+  const SweepSpec spec = load_sweep(dir.file("s.yaml"));
+  EXPECT_EQ(spec.base.name, "fromfile");
+  EXPECT_EQ(enumerate_cases(spec).size(), 2u);
+}
+
+TEST(Sweep, KppsOfASummaryIncludingTheTvcInterpolation) {
+  testing::TempDir dir;
+  // TVC linear in separation: the interpolated value at n lambda/D is the line's value there.
+  const double lambda = 3.7e-6, diameter = 38.5, ld = lambda / diameter * 206264.80624709636;
+  std::vector<double> sep, icor;
+  for (int i = 0; i <= 100; ++i) {
+    sep.push_back(0.1 * ld * i);
+    icor.push_back(1e-3 - 5e-5 * (0.1 * i));
+  }
+  Json s = Json::object();
+  s.set("strehl_peak", 0.8).set("tt_jitter_psf_mas", 1.5).set("max_petal_piston_rms_nm", 7.0);
+  s.set("science_wavelength_m", lambda).set("lambda_over_d_diameter_m", diameter);
+  s.set("tvc", Json::object().set("separation_arcsec", Json::array_of(sep))
+                   .set("icor", Json::object().set("mean", Json::array_of(icor))));
+  s.set("ccs", Json::object().set("frames", 15).set("cut_frames", 7).set("max_force_n", 1.25));
+  write_text_file(dir.file("summary.json"), s.dump());
+  const auto k = read_case_kpps(dir.file("summary.json"));
+  EXPECT_DOUBLE_EQ(k.at("strehl_peak"), 0.8);
+  EXPECT_DOUBLE_EQ(k.at("ccs_cut_frames"), 7);
+  EXPECT_DOUBLE_EQ(k.at("ccs_max_force_n"), 1.25);
+  for (int n : {2, 4, 8}) EXPECT_NEAR(k.at("tvc_icor_" + std::to_string(n) + "ld"), 1e-3 - 5e-5 * n, 1e-12) << n;
+  EXPECT_EQ(k.count("strehl_wavefront"), 0u) << "absent: left out";
+  EXPECT_THROW(read_case_kpps(dir.file("missing.json")), IoError);
+}
+
+TEST(Sweep, ResultFilesRoundTripAndTheTableHasOneRowPerCase) {
+  testing::TempDir dir;
+  const SweepSpec spec = parse_sweep(kTwoAxes, ".", "two.yaml");
+  CaseResult a;
+  a.id = "case-0000";
+  a.values = {"0", "0.1"};
+  a.status = "passed";
+  a.config_hash = "abc";
+  a.kpps = {{"strehl_peak", 0.91}, {"tvc_icor_4ld", 2.5e-4}};
+  write_case_result(dir.file("r.json"), a);
+  const auto b = read_case_result(dir.file("r.json"));
+  ASSERT_TRUE(b.has_value());
+  EXPECT_EQ(b->values, a.values);
+  EXPECT_EQ(b->status, "passed");
+  EXPECT_EQ(b->kpps, a.kpps);
+  EXPECT_FALSE(read_case_result(dir.file("none.json")).has_value());
+  write_text_file(dir.file("bad.json"), "{\"id\": ");
+  EXPECT_FALSE(read_case_result(dir.file("bad.json")).has_value()) << "a damaged file: the case runs again";
+  CaseResult e = a;
+  e.id = "case-0001";
+  e.status = "error";
+  e.detail = "validate exited 5, see x";
+  e.kpps.clear();
+  const auto csv = lines_of(sweep_table_csv(spec, {a, e}));
+  ASSERT_EQ(csv.size(), 3u);
+  EXPECT_EQ(csv[0].rfind("case,validation.m4_misregistration.rotation_deg,atmosphere.r0_m,repetition", 0), 0u) << csv[0];
+  EXPECT_NE(csv[1].find(",passed,0.91,"), std::string::npos) << csv[1];
+  EXPECT_NE(csv[2].find(",error,,"), std::string::npos) << csv[2];
+  EXPECT_NE(csv[2].find("\"validate exited 5, see x\""), std::string::npos) << "a comma is quoted";
+  const std::string json = sweep_table_json(spec, {a, e});
+  EXPECT_NE(json.find("\"strehl_peak\": 0.91"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"strehl_peak\": null"), std::string::npos) << json;
+  write_sweep_figure(dir.file("sweep.png"), spec, {a, e});
+  EXPECT_TRUE(path_exists(dir.file("sweep.png")));
+}
+
+}  // namespace
+}  // namespace srtc::io
