@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <set>
 #include <sstream>
 #include <string>
@@ -175,6 +176,17 @@ TEST(Sweep, ResultFilesRoundTripAndTheTableHasOneRowPerCase) {
   EXPECT_NE(json.find("\"strehl_peak\": null"), std::string::npos) << json;
   write_sweep_figure(dir.file("sweep.png"), spec, {a, e});
   EXPECT_TRUE(path_exists(dir.file("sweep.png")));
+}
+
+TEST(Sweep, EveryExampleSweepParses) {
+  int n = 0;
+  for (const auto& e : std::filesystem::directory_iterator(std::string(SRTC_SOURCE_DIR) + "/examples/sweeps")) {
+    if (e.path().extension() != ".yaml") continue;
+    const SweepSpec spec = load_sweep(e.path().string());
+    EXPECT_FALSE(enumerate_cases(spec).empty()) << e.path();
+    ++n;
+  }
+  EXPECT_GE(n, 2);
 }
 
 }  // namespace
