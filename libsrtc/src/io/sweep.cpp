@@ -7,9 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <limits>
-#include <set>
 #include <sstream>
 
 #include "srtc/core/error.hpp"
@@ -83,11 +81,10 @@ std::vector<double> expand_range(const std::string& text, const std::string& wha
   std::stringstream in(text);
   for (std::string part; std::getline(in, part, ':');) {
     double v = 0.0;
-    if (!is_number(part, &v)) p.clear(), p.push_back(std::numeric_limits<double>::quiet_NaN());
+    if (!is_number(part, &v)) p.push_back(std::numeric_limits<double>::quiet_NaN());
     else p.push_back(v);
-    if (!std::isfinite(p.back())) break;
   }
-  if (p.size() != 3 || !std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
+  if (p.size() != 3 || !std::all_of(p.begin(), p.end(), [](double v) { return std::isfinite(v); }))
     throw InvalidArgument(what + " = \"" + text + "\": must be START:STOP:STEP (three finite numbers)");
   if (p[2] <= 0.0) throw InvalidArgument(what + " = \"" + text + "\": STEP must be > 0");
   if (p[1] < p[0]) throw InvalidArgument(what + " = \"" + text + "\": STOP must be >= START");
