@@ -15,6 +15,7 @@
 
 #include "srtc/io/sweep.hpp"
 #include "testing/cli_runner.hpp"
+#include "testing/json_parse.hpp"
 
 namespace {
 namespace fs = std::filesystem;
@@ -126,6 +127,21 @@ TEST(CliSweep, ASecondRunResumesAndRerunsOnlyTheMissingCase) {
       EXPECT_EQ(cells[c], a[r][c]) << "row " << r << " column " << a[0][c];
     }
   }
+}
+
+TEST(CliSweep, JsonIsOneDocumentOnStdout) {
+  const TinySweep& t = tiny();
+  ASSERT_EQ(t.rc, 0) << t.output();
+  // Every case is done: this run only writes the table (the stages' text would go to their logs).
+  const fs::path out = t.dir / "json_out.txt", err = t.dir / "json_err.txt";
+  const std::string cmd = "SRTC_FFT_PLANNING=estimate " + std::string(SRTC_CLI) + " --json sweep " + t.sweep.string() +
+                          " --out " + (t.dir / "serial").string() + " > " + out.string() + " 2> " + err.string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << read_text(err);
+  const auto doc = srtc::testing::parse_json(read_text(out));
+  ASSERT_NE(doc.find("ok"), nullptr) << read_text(out);
+  EXPECT_TRUE(doc.find("ok")->boolean);
+  EXPECT_EQ(doc.find("cases")->number, 4);
+  EXPECT_NE(read_text(err).find("already done"), std::string::npos) << "progress on stderr";
 }
 
 TEST(CliSweep, AFailedCaseIsARowAndBadKeysAreRefused) {
