@@ -18,7 +18,7 @@ option(SRTC_BUILD_BENCHMARKS "Build srtc_bench (Google Benchmark)" ON)
 if(SRTC_NATIVE)
   add_compile_options(-march=native)
 endif()
-add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# Warnings: per target (srtc_warnings, cmake/SrtcModule.cmake), -DSRTC_WERROR=ON makes them errors.
 
 # Sanitizer build (CI gate, tools/ci_extra.sh): every target of the build folder is compiled and
 # linked with -fsanitize=<list>, e.g. -DSRTC_SANITIZE=address,undefined with Debian's gcc. UB is

@@ -1,8 +1,14 @@
 # cmake -DSOURCE_DIR=... -DDEPS_FILE=... -P check_layering.cmake
 #
-# Fails when a libsrtc file includes a header of a module it does not depend on
-# (transitively), or when a public header includes a third-party library header
-# other than Eigen and the standard library.
+# Checks the module table of libsrtc/CMakeLists.txt (DEPS_FILE: "module:dep,dep" lines) against
+# the #include "srtc/<module>/..." lines of each module's public headers and sources. Fails when
+#   - a module includes a header of a module that is not in its DEPS (the table must name every
+#     module it uses directly, even one that a dependency already brings),
+#   - a module declares a DEPS entry it never includes (the table says what is really used),
+#   - a public header includes a third-party library header other than Eigen and the std library.
+# The build enforces the transitive part on its own (cmake/SrtcModule.cmake: per-module include
+# roots); this check keeps the declared table exact.
+cmake_policy(VERSION 3.20)  # script mode: the policies of the project (CMP0007: empty list elements)
 file(STRINGS ${DEPS_FILE} lines)
 set(modules "")
 foreach(line ${lines})
@@ -35,15 +41,22 @@ set(errors "")
 set(forbidden_public "cholmod|lapacke|cblas|fftw3|hdf5|H5Cpp|fitsio|yaml-cpp|CLI/|plplot|benchmark/|gtest")
 foreach(m ${modules})
   file(GLOB_RECURSE files ${SOURCE_DIR}/libsrtc/include/srtc/${m}/* ${SOURCE_DIR}/libsrtc/src/${m}/*)
+  set(used_${m} "")
   foreach(f ${files})
     file(STRINGS ${f} incs REGEX "^[ \t]*#[ \t]*include")
     foreach(inc ${incs})
       if(inc MATCHES "srtc/([a-z_]+)/")
         set(target ${CMAKE_MATCH_1})
-        list(FIND closure_${m} ${target} ok)
         list(FIND modules ${target} is_module)
-        if(is_module GREATER -1 AND ok EQUAL -1)
-          list(APPEND errors "${f}: module '${m}' includes '${inc}' but does not depend on '${target}'")
+        if(is_module GREATER -1 AND NOT target STREQUAL m)
+          list(APPEND used_${m} ${target})
+          list(FIND direct_${m} ${target} declared)
+          list(FIND closure_${m} ${target} reachable)
+          if(reachable EQUAL -1)
+            list(APPEND errors "${f}: module '${m}' includes '${inc}' but does not depend on '${target}' (sideways or back-edge)")
+          elseif(declared EQUAL -1)
+            list(APPEND errors "${f}: module '${m}' includes '${inc}' but does not declare DEPS '${target}' (it only comes through another module)")
+          endif()
         endif()
       endif()
       if(f MATCHES "/libsrtc/include/" AND inc MATCHES "(${forbidden_public})")
@@ -51,10 +64,22 @@ foreach(m ${modules})
       endif()
     endforeach()
   endforeach()
+  if(files)
+    foreach(d ${direct_${m}})
+      list(FIND used_${m} ${d} used)
+      if(used EQUAL -1)
+        list(APPEND errors "module '${m}' declares DEPS '${d}' but none of its files includes srtc/${d}/")
+      endif()
+    endforeach()
+  endif()
 endforeach()
 
 if(errors)
-  string(REPLACE ";" "\n" msg "${errors}")
-  message(FATAL_ERROR "Layering violations:\n${msg}")
+  # One unwrapped line each (FATAL_ERROR text is re-wrapped, which tests could not match).
+  foreach(e ${errors})
+    message("layering: ${e}")
+  endforeach()
+  list(LENGTH errors n)
+  message(FATAL_ERROR "${n} layering violation(s), listed above")
 endif()
-message(STATUS "layering: ${CMAKE_CURRENT_LIST_FILE}: all includes follow the module order")
+message(STATUS "layering: ${CMAKE_CURRENT_LIST_FILE}: the includes match the declared module graph")

@@ -1,38 +1,60 @@
-# libsrtc modules, lowest first (STYLE.md). A module may include only its own headers and
-# those of the modules it depends on (transitively); the `layering` test enforces it.
+# libsrtc modules, one block each, in an order where every DEPS entry is declared above.
+# DEPS: the modules whose headers this module includes directly, no more and no less (the
+# `layering` test compares it with the #include "srtc/<module>/..." lines of the module's headers
+# and sources, and the build itself refuses a header of a module that is not in the transitive
+# DEPS: cmake/SrtcModule.cmake). Adding a module is one block here, e.g.
+#   srtc_add_module(misreg DEPS core linalg geometry)
+# plus, where its tests use the shared fixtures, one line in tests/CMakeLists.txt.
 configure_file(${PROJECT_SOURCE_DIR}/cmake/version.hpp.in
   ${PROJECT_BINARY_DIR}/generated/srtc/core/version_config.hpp @ONLY)
 
 srtc_add_module(core)
 target_include_directories(srtc_core PUBLIC ${PROJECT_BINARY_DIR}/generated)
+
 srtc_add_module(linalg DEPS core
   PRIVATE_LIBS ${OPENBLAS_LIB} ${LAPACKE_LIB} ${CHOLMOD_LIB} ${SUITESPARSECONFIG_LIB}
                ${FFTW3F_THREADS_LIB} ${FFTW3F_LIB} ${FFTW3_THREADS_LIB} ${FFTW3_LIB}
   PRIVATE_INCLUDES ${OPENBLAS_INCLUDE_DIR} ${LAPACKE_INCLUDE_DIR} ${CHOLMOD_INCLUDE_DIR} ${FFTW3_INCLUDE_DIR})
-srtc_add_module(geometry DEPS linalg)
-srtc_add_module(atmos DEPS geometry)
-srtc_add_module(dm DEPS geometry)
-srtc_add_module(wfs DEPS geometry)
-srtc_add_module(basis DEPS atmos dm wfs)
-srtc_add_module(calibration DEPS basis)
-srtc_add_module(reconstruction DEPS calibration)
-srtc_add_module(fitting DEPS reconstruction)
-srtc_add_module(cm DEPS fitting)
-srtc_add_module(metrics DEPS cm)
-srtc_add_module(control DEPS metrics)
-srtc_add_module(sim DEPS control)
-srtc_add_module(io DEPS sim
+
+srtc_add_module(geometry DEPS core)
+
+srtc_add_module(atmos DEPS core linalg geometry)
+
+srtc_add_module(dm DEPS core geometry)
+
+srtc_add_module(wfs DEPS core linalg geometry)
+
+srtc_add_module(basis DEPS core linalg geometry atmos dm)
+
+srtc_add_module(calibration DEPS core linalg geometry dm wfs)
+
+srtc_add_module(reconstruction DEPS core linalg atmos)
+
+srtc_add_module(fitting DEPS core linalg)
+
+srtc_add_module(cm DEPS core linalg geometry dm wfs calibration reconstruction fitting)
+
+srtc_add_module(metrics DEPS core linalg geometry)
+
+srtc_add_module(control DEPS core linalg)
+
+srtc_add_module(sim DEPS core linalg geometry atmos dm wfs fitting metrics control)
+
+srtc_add_module(io DEPS core linalg geometry atmos dm wfs basis calibration reconstruction fitting cm
+                        metrics control sim
   PRIVATE_LIBS HDF5::HDF5 PkgConfig::CFITSIO yaml-cpp PkgConfig::PLPLOT plplot)  # plplot: the C API (plplot-c++ links only the C++ wrapper)
+
 # The one MPI layer (ranks of a distributed run); serial when srtc is built without Open MPI.
 if(SRTC_HAVE_MPI)
-  srtc_add_module(parallel DEPS core PRIVATE_LIBS MPI::MPI_C)
+  srtc_add_module(parallel PRIVATE_LIBS MPI::MPI_C)
   target_compile_definitions(srtc_parallel PRIVATE SRTC_HAVE_MPI)
 else()
-  srtc_add_module(parallel DEPS core)
+  srtc_add_module(parallel)
 endif()
 
 # Every module, for the tools and tests.
 add_library(srtc INTERFACE)
+add_library(srtc::srtc ALIAS srtc)
 foreach(m ${SRTC_MODULES})
   target_link_libraries(srtc INTERFACE srtc_${m})
 endforeach()

@@ -1,25 +1,41 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# Shared test helpers (small sample systems, tolerances).
-file(GLOB testing_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/testing/*.cpp)
-if(testing_sources)
-  add_library(srtc_testing STATIC ${testing_sources})
-else()
-  add_library(srtc_testing STATIC ${PROJECT_SOURCE_DIR}/cmake/empty.cpp)
-endif()
+# Shared test helpers (tests/testing/), three libraries so that a module's tests link no module
+# above their own unless they say so:
+#   srtc_testing          allocation counter, tolerances, the JSON / CLI helpers (no module)
+#   srtc_testing_systems  the small sample systems (sample_systems.hpp: pupils, M4, virtual DM)
+#   srtc_testing_loop     the small closed loop (small_loop.hpp: KL basis, IM, MMSE, fitting, sim)
+add_library(srtc_testing STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/allocation_counter.cpp)
 target_include_directories(srtc_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(srtc_testing PUBLIC srtc GTest::gtest)
+target_link_libraries(srtc_testing PUBLIC GTest::gtest PRIVATE srtc_warnings)
 target_compile_definitions(srtc_testing PUBLIC SRTC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_library(srtc_testing_systems STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/sample_systems.cpp)
+target_link_libraries(srtc_testing_systems PUBLIC srtc_testing srtc_dm srtc_geometry PRIVATE srtc_warnings)
+add_library(srtc_testing_loop STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/small_loop.cpp)
+target_link_libraries(srtc_testing_loop
+  PUBLIC srtc_testing_systems srtc_core srtc_atmos srtc_wfs srtc_basis srtc_calibration
+         srtc_reconstruction srtc_fitting srtc_sim
+  PRIVATE srtc_warnings)
 
-# One test executable per module: tests/<module>/*_test.cpp (one file per source file).
+# One test executable per module: tests/<module>/*_test.cpp (one file per source file), linked
+# with its module alone (and srtc_testing), so that a test cannot hide a dependency the module
+# does not declare. The exceptions are the fixtures below: what a module's tests use beyond it.
+set(srtc_test_uses_basis srtc_testing_systems)
+set(srtc_test_uses_calibration srtc_testing_systems)
+set(srtc_test_uses_cm srtc_testing_systems srtc_basis)  # petal_correction_test: a KL basis
+set(srtc_test_uses_dm srtc_testing_systems)
+set(srtc_test_uses_fitting srtc_geometry)  # synthetic_system.hpp: grids and a misregistration
+set(srtc_test_uses_sim srtc_testing_loop)
+set(srtc_test_uses_wfs srtc_testing_systems)  # the sample systems' pupils (and their DMs)
 foreach(m ${SRTC_MODULES})
   file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${m}/*_test.cpp)
   if(test_sources)
     add_executable(srtc_${m}_test ${test_sources})
-    target_link_libraries(srtc_${m}_test PRIVATE srtc_testing srtc GTest::gtest_main)
-    # Tests that need a private header of a module (backend tests) may include libsrtc/src.
-    target_include_directories(srtc_${m}_test PRIVATE ${PROJECT_SOURCE_DIR}/libsrtc/src)
+    target_link_libraries(srtc_${m}_test PRIVATE srtc_${m} ${srtc_test_uses_${m}} srtc_testing GTest::gtest_main)
+    srtc_target_hygiene(srtc_${m}_test)
+    # Tests that need a private header of their module (backend tests) include "<module>/x.hpp".
+    target_include_directories(srtc_${m}_test PRIVATE ${PROJECT_BINARY_DIR}/module_src/${m})
     gtest_discover_tests(srtc_${m}_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${m})
   endif()
 endforeach()
@@ -48,7 +64,8 @@ file(GLOB tool_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.
 if(tool_tests)
   add_executable(srtc_tools_test ${tool_tests})
   # cfitsio: the CM-file tests read CMs as a user would, with the raw API.
-  target_link_libraries(srtc_tools_test PRIVATE srtc_testing srtc GTest::gtest_main PkgConfig::CFITSIO)
+  target_link_libraries(srtc_tools_test PRIVATE srtc_testing_loop srtc GTest::gtest_main PkgConfig::CFITSIO)
+  srtc_target_hygiene(srtc_tools_test)
   target_compile_definitions(srtc_tools_test PRIVATE SRTC_CLI="$<TARGET_FILE:srtc_cli>")
   add_dependencies(srtc_tools_test srtc_cli)
   gtest_discover_tests(srtc_tools_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS tools)
@@ -60,7 +77,8 @@ endif()
 file(GLOB reliability_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/reliability/*_test.cpp)
 if(reliability_tests)
   add_executable(srtc_reliability_test ${reliability_tests})
-  target_link_libraries(srtc_reliability_test PRIVATE srtc_testing srtc GTest::gtest_main HDF5::HDF5 PkgConfig::CFITSIO)
+  target_link_libraries(srtc_reliability_test PRIVATE srtc_testing_loop srtc GTest::gtest_main HDF5::HDF5 PkgConfig::CFITSIO)
+  srtc_target_hygiene(srtc_reliability_test)
   target_compile_definitions(srtc_reliability_test PRIVATE SRTC_CLI="$<TARGET_FILE:srtc_cli>")
   add_dependencies(srtc_reliability_test srtc_cli)
   gtest_discover_tests(srtc_reliability_test DISCOVERY_TIMEOUT 120 PROPERTIES LABELS reliability TIMEOUT 900)
@@ -111,7 +129,30 @@ add_test(NAME layering_detects_back_edge
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${bad}
           -DDEPS_FILE=${PROJECT_BINARY_DIR}/srtc_module_deps.txt
           -P ${PROJECT_SOURCE_DIR}/cmake/check_layering.cmake)
-set_tests_properties(layering_detects_back_edge PROPERTIES WILL_FAIL TRUE)
+# It must fail for that reason (the expression names the back-edge, not the tree's other errors).
+set_tests_properties(layering_detects_back_edge PROPERTIES
+  PASS_REGULAR_EXPRESSION "module 'core' includes '#include \"srtc/geometry/pupil.hpp\"' but does not depend on 'geometry'")
+
+# The build itself refuses a sideways include: a source of control (DEPS core linalg) that
+# includes a wfs header does not compile with control's include path, while one that includes
+# control, linalg and core headers does. Both probes are built by the tests only (EXCLUDE_FROM_ALL).
+set(probe ${PROJECT_BINARY_DIR}/layering_probe)
+file(WRITE ${probe}/control_declared.cpp
+  "#include \"srtc/control/controller.hpp\"\n#include \"srtc/linalg/blas.hpp\"\n#include \"srtc/core/error.hpp\"\n")
+file(WRITE ${probe}/control_sideways.cpp
+  "#include \"srtc/control/controller.hpp\"\n#include \"srtc/wfs/pyramid_options.hpp\"\n")
+foreach(p declared sideways)
+  add_library(srtc_layering_probe_${p} OBJECT EXCLUDE_FROM_ALL ${probe}/control_${p}.cpp)
+  target_link_libraries(srtc_layering_probe_${p} PRIVATE srtc_control)
+  target_include_directories(srtc_layering_probe_${p} PRIVATE ${PROJECT_BINARY_DIR}/module_src/control)
+  add_test(NAME layering_build_${p}_include
+           COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target srtc_layering_probe_${p})
+  # Two builds in one build folder at once could race on its bookkeeping files.
+  set_tests_properties(layering_build_${p}_include PROPERTIES LABELS layering RESOURCE_LOCK srtc_build_folder)
+endforeach()
+# gcc: "srtc/wfs/pyramid_options.hpp: No such file or directory"; clang: "'...' file not found".
+set_tests_properties(layering_build_sideways_include PROPERTIES
+  PASS_REGULAR_EXPRESSION "srtc/wfs/pyramid_options\\.hpp('? file not found|: No such file)")
 
 if(SRTC_BUILD_BENCHMARKS)
   add_subdirectory(bench)

@@ -4,6 +4,7 @@ add_executable(srtc_cli ${cli_sources})
 set_target_properties(srtc_cli PROPERTIES OUTPUT_NAME srtc)
 target_include_directories(srtc_cli PRIVATE ${CLI11_INCLUDE_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(srtc_cli PRIVATE srtc)
+srtc_target_hygiene(srtc_cli)
 target_compile_definitions(srtc_cli PRIVATE SRTC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The bash completion script, generated from the CLI itself after every link (it cannot drift).

@@ -38,7 +38,11 @@ srtc_install_packages() {
 
 srtc_jobs() { nproc 2>/dev/null || echo 2; }
 
+# SRTC_WERROR=ON in the environment (.ci/run sets it) makes every compiler warning an error
+# (-DSRTC_WERROR=ON) in build/ and in the builds of tools/ci_extra.sh; default OFF.
+srtc_werror() { echo "-DSRTC_WERROR=${SRTC_WERROR:-OFF}"; }
+
 srtc_build() {
-  cmake -S "$SRTC_ROOT" -B "$SRTC_ROOT/build" -DCMAKE_BUILD_TYPE=Release "$@" >/dev/null
+  cmake -S "$SRTC_ROOT" -B "$SRTC_ROOT/build" -DCMAKE_BUILD_TYPE=Release "$(srtc_werror)" "$@" >/dev/null
   cmake --build "$SRTC_ROOT/build" -j "$(srtc_jobs)"
 }

@@ -207,7 +207,9 @@ TEST_P(M4StiffnessModels, SymmetricPsdBlockDiagonalWithPetalRigidBodyNullSpace) 
   EXPECT_LT((k - k.transpose()).cwiseAbs().maxCoeff(), 10 * kEps * norm);
   for (int a = 0; a < m4.n_actuators(); ++a)
     for (int b = 0; b < m4.n_actuators(); ++b)
-      if (m4.petal()(a) != m4.petal()(b)) ASSERT_EQ(k(a, b), 0.0);
+      if (m4.petal()(a) != m4.petal()(b)) {
+        ASSERT_EQ(k(a, b), 0.0);
+      }
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(k);
   const double lmax = eig.eigenvalues().maxCoeff();
   EXPECT_GT(eig.eigenvalues().minCoeff(), -double(k.rows()) * 1e2 * kEps * lmax);
@@ -239,7 +241,9 @@ TEST_P(M4StiffnessModels, LongSinusoidNeedsTheThinPlateForce) {
       // Central strip of petal 0 (>= 2.3 m from every petal edge): the thin-plate-spline model
       // treats the petal as part of an unbounded plate, so edges perturb over a wavelength.
       if (m4.petal()(a) != 0 || std::abs(q.y()) > 2.0 || q.x() < 8.0 || q.x() > 14.0) continue;
-      if (period_pitches > 4) ASSERT_NEAR(f(a), peak * w(a) / amp, kh * kh * peak) << a;
+      if (period_pitches > 4) {
+        ASSERT_NEAR(f(a), peak * w(a) / amp, kh * kh * peak) << a;
+      }
       fmax = std::max(fmax, std::abs(f(a)));
       ++n;
     }

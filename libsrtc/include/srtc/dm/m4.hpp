@@ -88,7 +88,7 @@ struct M4Options {
 /// share the grid: pixel (iy, ix) has its centre at origin_m + pixel_m * (ix, iy) in the M4 frame.
 struct InfluenceCube {
   double pixel_m = 0.0;          ///< Pixel size in M1 coordinates [m].
-  Eigen::Vector2d origin_m;      ///< Position of pixel (0, 0)'s centre in the M4 frame [m].
+  Eigen::Vector2d origin_m = Eigen::Vector2d::Zero();  ///< Position of pixel (0, 0)'s centre in the M4 frame [m].
   std::vector<Eigen::ArrayXXd> maps;  ///< maps[a](iy, ix): surface [m] per metre of command.
 };
 
