@@ -40,6 +40,15 @@ foreach(m ${SRTC_MODULES})
   endif()
 endforeach()
 
+# gcc 12 with -fsanitize at -O1 reports -Wmaybe-uninitialized inside libstdc++'s <regex>
+# (std::function members of std::__detail::_State, bits/std_function.h:247/405), a false positive
+# of the compiler, not of these files; only the two tests that use std::regex, only in that build.
+if(SRTC_SANITIZE AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/io/provenance_test.cpp
+                              ${CMAKE_CURRENT_SOURCE_DIR}/io/summary_test.cpp
+                              PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+endif()
+
 # The io tests check the on-disk layout with the raw HDF5 / cfitsio APIs.
 if(TARGET srtc_io_test)
   target_link_libraries(srtc_io_test PRIVATE HDF5::HDF5 PkgConfig::CFITSIO)

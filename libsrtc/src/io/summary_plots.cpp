@@ -16,7 +16,6 @@
 namespace srtc::io {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 /// Dynamic range of the log-scale PSF image (decades below its peak).
 constexpr double kPsfDecades = 6.0;
 /// Half width of the PSF image in control radii (the whole array when the radius is unknown).
