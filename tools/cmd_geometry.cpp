@@ -133,7 +133,7 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
     write_map(dir, "vdm_actuators", vmap, prov, wfs.subaperture_m(),
               {"VDM actuators", "2 valid, 1 rejected", ""});
     write_map(dir, "m4_actuators", m4_actuator_map(m4), prov, m4.pitch_m() / kM4MapPixelsPerPitch,
-              {"M4 actuators", "1 + petal index (1-6; 0 no actuator)", ""});
+              {"M4 actuators", "1 + petal (0: none)", ""});
     Eigen::MatrixXd pos(m4.n_actuators(), 2);
     pos = m4.positions_m();
     io::FitsHeader ph = prov;
