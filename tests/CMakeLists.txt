@@ -52,7 +52,8 @@ endif()
 
 # The io tests check the on-disk layout with the raw HDF5 / cfitsio APIs.
 if(TARGET srtc_io_test)
-  target_link_libraries(srtc_io_test PRIVATE HDF5::HDF5 PkgConfig::CFITSIO)
+  find_package(ZLIB REQUIRED)  # plot_test decodes the PNGs it renders
+  target_link_libraries(srtc_io_test PRIVATE HDF5::HDF5 PkgConfig::CFITSIO ZLIB::ZLIB)
 endif()
 
 # A CM read by someone else's code: astropy and h5py open the CM files alone (issue 10). Skipped

@@ -11,6 +11,7 @@ SRTC_PACKAGES=(
   libeigen3-dev libsuitesparse-dev liblapacke-dev libopenblas-dev libopenblas0-pthread
   libhdf5-dev libcli11-dev libfftw3-dev libcfitsio-dev libyaml-cpp-dev
   libgtest-dev libgmock-dev libbenchmark-dev libplplot-dev plplot-driver-cairo
+  zlib1g-dev  # tests/io/plot_test.cpp decodes the PNGs it renders (also a dependency of libhdf5-dev)
   libopenmpi-dev openmpi-bin
   python3 python3-h5py python3-astropy  # tests/python: a CM read with h5py and astropy alone
 )

@@ -2,9 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <zlib.h>
+
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <vector>
 
 #include "srtc/core/error.hpp"
 #include "temp_dir.hpp"
@@ -19,6 +24,112 @@ bool is_png(const std::string& path) {
   char sig[8] = {};
   in.read(sig, 8);
   return in && std::string(sig, 8) == std::string("\x89PNG\r\n\x1a\n", 8);
+}
+
+// The pixels of an 8-bit RGB or RGBA PNG (what pngcairo writes), row by row, RGBA each; empty
+// when the file is not such a PNG. Enough of the format to look at what a map panel draws.
+struct Png {
+  int width = 0, height = 0;
+  std::vector<std::uint32_t> rgba;
+};
+Png decode_png(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const std::vector<unsigned char> f((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  Png png;
+  if (f.size() < 8) return png;
+  const auto be32 = [&](std::size_t i) {
+    return (std::uint32_t(f[i]) << 24) | (std::uint32_t(f[i + 1]) << 16) | (std::uint32_t(f[i + 2]) << 8) | f[i + 3];
+  };
+  std::vector<unsigned char> idat;
+  int channels = 0;
+  for (std::size_t i = 8; i + 8 <= f.size();) {
+    const std::size_t n = be32(i);
+    const std::string type(f.begin() + std::ptrdiff_t(i + 4), f.begin() + std::ptrdiff_t(i + 8));
+    if (i + 12 + n > f.size()) return {};
+    if (type == "IHDR") {
+      png.width = int(be32(i + 8));
+      png.height = int(be32(i + 12));
+      if (f[i + 16] != 8 || f[i + 20] != 0) return {};  // 8 bits, no interlace
+      channels = f[i + 17] == 6 ? 4 : f[i + 17] == 2 ? 3 : 0;
+    } else if (type == "IDAT") {
+      idat.insert(idat.end(), f.begin() + std::ptrdiff_t(i + 8), f.begin() + std::ptrdiff_t(i + 8 + n));
+    }
+    i += 12 + n;
+  }
+  if (channels == 0 || png.width <= 0 || png.height <= 0) return {};
+  const std::size_t stride = std::size_t(png.width) * channels;
+  std::vector<unsigned char> raw((stride + 1) * png.height);
+  uLongf raw_size = raw.size();
+  if (uncompress(raw.data(), &raw_size, idat.data(), idat.size()) != Z_OK || raw_size != raw.size()) return {};
+  std::vector<unsigned char> prev(stride, 0), cur(stride);
+  png.rgba.resize(std::size_t(png.width) * png.height);
+  for (int y = 0; y < png.height; ++y) {
+    const unsigned char* r = raw.data() + y * (stride + 1);
+    for (std::size_t x = 0; x < stride; ++x) {
+      const int a = x >= std::size_t(channels) ? cur[x - channels] : 0, b = prev[x],
+                c = x >= std::size_t(channels) ? prev[x - channels] : 0;
+      int p = r[1 + x];
+      switch (r[0]) {
+        case 1: p += a; break;
+        case 2: p += b; break;
+        case 3: p += (a + b) / 2; break;
+        case 4: {
+          const int q = a + b - c, pa = std::abs(q - a), pb = std::abs(q - b), pc = std::abs(q - c);
+          p += pa <= pb && pa <= pc ? a : pb <= pc ? b : c;
+          break;
+        }
+        default: break;
+      }
+      cur[x] = static_cast<unsigned char>(p);
+    }
+    for (int x = 0; x < png.width; ++x) {
+      std::uint32_t v = 0;
+      for (int k = 0; k < channels; ++k) v = (v << 8) | cur[std::size_t(x) * channels + k];
+      png.rgba[std::size_t(y) * png.width + x] = v;
+    }
+    prev = cur;
+  }
+  return png;
+}
+int differing_pixels(const Png& a, const Png& b) {
+  if (a.rgba.size() != b.rgba.size()) return -1;
+  int n = 0;
+  for (std::size_t i = 0; i < a.rgba.size(); ++i) n += a.rgba[i] != b.rgba[i];
+  return n;
+}
+
+// Every pixel of a map covers its own square of the axes: the first and the last column (and row)
+// of an 8 x 8 map are drawn with the same area. (PLplot's plimage stretches n cells over n - 1
+// steps: the first column was drawn 8/7 wide and the last one not at all, a shift of half a pixel.)
+TEST(Plot, EveryMapPixelIsDrawnWithTheSameArea) {
+  TempDir dir;
+  const auto render = [&](const std::string& name, const std::vector<std::pair<int, int>>& lit) {
+    MapPanel p;
+    p.map = Eigen::ArrayXXd::Zero(8, 8);
+    for (const auto& [iy, ix] : lit) p.map(iy, ix) = 1.0;
+    p.z_min = 0;
+    p.z_max = 1;
+    p.x_min = -4;
+    p.x_max = 4;
+    p.y_min = -4;
+    p.y_max = 4;
+    write_plot(dir.file(name), p);
+    const Png png = decode_png(dir.file(name));
+    EXPECT_GT(png.width, 0) << name << " is not an 8-bit PNG";
+    return png;
+  };
+  // Every map holds a lit centre pixel, so that all have the same colour range and bar.
+  const Png none = render("none.png", {{4, 4}});
+  const Png first = render("first.png", {{4, 4}, {3, 0}});
+  const Png both = render("both.png", {{4, 4}, {3, 0}, {3, 7}});
+  const Png bottom = render("bottom.png", {{4, 4}, {0, 3}});
+  const Png vertical = render("vertical.png", {{4, 4}, {0, 3}, {7, 3}});
+  const int a_first = differing_pixels(none, first), a_last = differing_pixels(first, both);
+  const int a_bottom = differing_pixels(none, bottom), a_top = differing_pixels(bottom, vertical);
+  ASSERT_GT(a_first, 100) << "a lit pixel must show";
+  EXPECT_NEAR(a_last, a_first, 0.05 * a_first) << "first column " << a_first << " px, last " << a_last;
+  EXPECT_NEAR(a_top, a_bottom, 0.05 * a_bottom) << "bottom row " << a_bottom << " px, top " << a_top;
+  EXPECT_NEAR(a_bottom, a_first, 0.05 * a_first) << "square pixels";
 }
 
 TEST(Plot, MapAndLinesArePngFiles) {

@@ -186,14 +186,19 @@ void draw_map(const Box& box, const MapPanel& p) {
   plvpas(box.x0 + 0.12 * (box.x1 - box.x0), box.x0 + 0.78 * (box.x1 - box.x0), box.y0 + 0.11 * (box.y1 - box.y0),
          box.y0 + 0.90 * (box.y1 - box.y0), (yb - ya) / (xb - xa));
   plwind(xa, xb, ya, yb);
-  // PLplot images are indexed [ix][iy] with iy = 0 at the bottom: origin lower-left.
-  std::vector<PLFLT> storage(static_cast<std::size_t>(nx) * ny);
-  std::vector<PLFLT*> columns(static_cast<std::size_t>(nx));
-  for (int ix = 0; ix < nx; ++ix) {
-    columns[ix] = storage.data() + static_cast<std::size_t>(ix) * ny;
-    for (int iy = 0; iy < ny; ++iy) columns[ix][iy] = map(iy, ix);
+  // PLplot images are indexed [ix][iy] with iy = 0 at the bottom: origin lower-left. plimage
+  // draws cell i of an n-cell image over [xmin + i dx, xmin + (i + 1) dx] with dx = (xmax - xmin) /
+  // (n - 1), so n cells over [xa, xb] would be stretched by n / (n - 1) and the last one clipped
+  // (half a pixel of shift at the centre: a 40-pixel map was drawn 0.5 pixel up and right). One
+  // padding column and row (copies of the last ones) give dx = (xb - xa) / nx exactly, and the
+  // padding cell falls outside [xa, xb], where the clip range removes it.
+  std::vector<PLFLT> storage(static_cast<std::size_t>(nx + 1) * (ny + 1));
+  std::vector<PLFLT*> columns(static_cast<std::size_t>(nx + 1));
+  for (int ix = 0; ix <= nx; ++ix) {
+    columns[ix] = storage.data() + static_cast<std::size_t>(ix) * (ny + 1);
+    for (int iy = 0; iy <= ny; ++iy) columns[ix][iy] = map(std::min(iy, ny - 1), std::min(ix, nx - 1));
   }
-  plimage(const_cast<const PLFLT* const*>(columns.data()), nx, ny, xa, xb, ya, yb, lo, hi, xa, xb, ya, yb);
+  plimage(const_cast<const PLFLT* const*>(columns.data()), nx + 1, ny + 1, xa, xb, ya, yb, lo, hi, xa, xb, ya, yb);
   plcol0(kInk);
   plbox("bcnst", 0.0, 0, "bcnstv", 0.0, 0);
   pllab(p.xlabel.c_str(), p.ylabel.c_str(), p.title.c_str());
