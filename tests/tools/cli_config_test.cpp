@@ -7,7 +7,6 @@
 #include <filesystem>
 #include <cmath>
 #include <fstream>
-#include <regex>
 #include <sstream>
 #include <string>
 
@@ -114,13 +113,16 @@ TEST_F(CliConfig, GeometryMapsHaveMetricAxes) {
   const fs::path out = dir_ / "geo";
   const Result r = run("--json geometry " + cfg + " --out " + out.string());
   ASSERT_EQ(r.code, 0) << r.err;
-  std::smatch m;
-  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("\"outer_diameter_m\": ([-0-9.eE+]+)"))) << r.out;
-  const double r_outer_m = 0.5 * std::stod(m[1]);
-  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("\"central_obstruction_m\": ([-0-9.eE+]+)"))) << r.out;
-  const double r_inner_m = 0.5 * std::stod(m[1]);
-  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("\"subaperture_m\": ([-0-9.eE+]+)"))) << r.out;
-  const double sub_m = std::stod(m[1]);
+  // The number after "key": in the report (no <regex>: gcc 12 warns inside it under -O1 + ASan).
+  const auto number = [&](const std::string& key) {
+    const std::size_t at = r.out.find("\"" + key + "\": ");
+    EXPECT_NE(at, std::string::npos) << key << " in " << r.out;
+    return at == std::string::npos ? std::nan("") : std::stod(r.out.substr(at + key.size() + 4));
+  };
+  const double r_outer_m = 0.5 * number("outer_diameter_m");
+  const double r_inner_m = 0.5 * number("central_obstruction_m");
+  const double sub_m = number("subaperture_m");
+  ASSERT_TRUE(std::isfinite(r_outer_m) && std::isfinite(r_inner_m) && std::isfinite(sub_m));
 
   const srtc::io::FitsImage pupil = srtc::io::read_fits_matrix((out / "pupil.fits").string());
   const double dx = pupil.header.get_double("CDELT1"), dy = pupil.header.get_double("CDELT2");
