@@ -35,7 +35,7 @@ srtc_add_module(fitting DEPS core linalg)
 srtc_add_module(cm DEPS core linalg geometry dm wfs calibration reconstruction fitting)
 
 # Mis-registration identification (SPRINT-style) of M4 against the PWFS.
-srtc_add_module(misreg DEPS core geometry wfs)
+srtc_add_module(misreg DEPS core linalg geometry wfs)
 
 srtc_add_module(metrics DEPS core linalg geometry)
 

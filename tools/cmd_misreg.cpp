@@ -19,7 +19,7 @@ namespace {
 using namespace srtc;
 
 struct MisregArgs {
-  std::string config_path, calibration_dir, measured, out, gain = "scalar";
+  std::string config_path, calibration_dir, measured, out, gain = "scalar", jacobian = "exact";
   std::optional<double> rotation_deg;
   bool fixed_sensitivities = false, force_foreign = false;
   int max_iterations = misreg::IdentificationOptions{}.max_iterations;
@@ -44,7 +44,13 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
   misreg::IdentificationOptions o;
   if (!misreg::parse(args.gain, o.gain))
     throw InvalidArgument("--gain: expected none, scalar or per_mode, got '" + args.gain + "'");
-  o.relinearise = !args.fixed_sensitivities;
+  if (!misreg::parse(args.jacobian, o.jacobian))
+    throw InvalidArgument("--jacobian: expected exact, broyden or fixed, got '" + args.jacobian + "'");
+  if (args.fixed_sensitivities) {
+    if (o.jacobian != misreg::Jacobian::kExact && o.jacobian != misreg::Jacobian::kFixed)
+      throw InvalidArgument("--fixed-sensitivities is --jacobian fixed; it contradicts --jacobian " + args.jacobian);
+    o.jacobian = misreg::Jacobian::kFixed;
+  }
   o.max_iterations = args.max_iterations;
   o.n_modes = std::max<int>(1, static_cast<int>(file.im.modes.size()));
   o.n_candidate_modes = std::max(o.n_candidate_modes, o.n_modes);
@@ -76,7 +82,7 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
     j.set("shift_x_subapertures", m.shift_x_m / d).set("shift_y_subapertures", m.shift_y_m / d);
     j.set("gains", io::Json::array_of(gains)).set("modes", io::Json::array_of(r.modes));
     j.set("status", std::string(to_string(rep.status))).set("message", rep.message);
-    j.set("converged", rep.converged).set("iterations", rep.iterations);
+    j.set("converged", rep.converged).set("iterations", rep.iterations).set("jacobian", std::string(to_string(o.jacobian)));
     j.set("initial_residual_rel", rep.initial_residual_rel).set("residual_rel", rep.residual_rel);
     j.set("rcond", rep.rcond).set("noise_sigma", rep.noise_sigma).set("noise_given", rep.noise_given);
     j.set("time_load_s", model.time_load_s).set("time_sensitivities_s", rep.time_sensitivities_s);
@@ -89,7 +95,8 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
               << r.std_dev[0] / d << ", " << r.std_dev[1] / d << "); rotation 1 sigma " << r.std_dev[2]
               << " deg; magnification 1 sigma " << r.std_dev[3] << ", " << r.std_dev[4] << "\n"
               << "# optical gain " << r.gains.mean() << (r.gains.size() > 1 ? " (mean of per-mode gains)" : "") << "; "
-              << r.modes.size() << " modes, " << rep.iterations << " iterations, residual " << rep.initial_residual_rel
+              << r.modes.size() << " modes, " << rep.iterations << " iterations (" << to_string(o.jacobian)
+              << " jacobian), residual " << rep.initial_residual_rel
               << " -> " << rep.residual_rel << ", rcond " << rep.rcond << "; sensitivities " << rep.time_sensitivities_s
               << " s, identification " << rep.time_s << " s\n";
     if (!rep.message.empty()) std::cout << "# " << rep.message << "\n";
@@ -110,9 +117,13 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--gain", args->gain, "Optical gain of the measurement: none, scalar or per_mode");
   cmd->add_option("--max-iterations", args->max_iterations, "Gauss-Newton iterations at most")
       ->check(CLI::Range(1, misreg::kMaxIterations));
+  cmd->add_option("--jacobian", args->jacobian,
+                  "Sensitivities per iteration: exact (recomputed at every iterate, 11 model evaluations), broyden "
+                  "(start point's, secant-updated, 1 evaluation) or fixed (start point's, 1 evaluation)")
+      ->check(CLI::IsMember({"exact", "broyden", "fixed"}));
   cmd->add_flag("--fixed-sensitivities", args->fixed_sensitivities,
-                "Keep the sensitivities of the start point (quasi-Newton, faster; may not converge for large "
-                "mis-registrations) instead of recomputing them at every iterate");
+                "Same as --jacobian fixed (quasi-Newton on the start point's sensitivities; may not converge for "
+                "large mis-registrations)");
   cmd->add_flag("--force-foreign", args->force_foreign, "Use a calibration made for another configuration");
   cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_misreg(*args, global); }); });
 });

@@ -67,6 +67,43 @@ TEST(MisregIdentification, RecoversEachParameterAndAllTogetherFromTheModelIm) {
   EXPECT_TRUE(id.cached(modes));
 }
 
+// The three ways the sensitivities follow the iterate, on the model's own IM: exact and broyden
+// reach the truth for every injection; broyden with one evaluation of D per iteration, and in no
+// more iterations than the fixed start-point sensitivities wherever those converge (the secant
+// update can only add the curvature the fixed ones ignore).
+TEST(MisregIdentification, BroydenUpdateConvergesWithOneEvaluationPerIteration) {
+  IdentificationOptions fixed_o, broyden_o;
+  fixed_o.jacobian = Jacobian::kFixed;
+  broyden_o.jacobian = Jacobian::kBroyden;
+  Identifier fixed(system().model_inputs(), fixed_o), broyden(system().model_inputs(), broyden_o);
+  const std::vector<int> modes = select_modes(broyden.model(), broyden.options());
+  const ParameterScale& sc = broyden.model().scale();
+  int fixed_total = 0, broyden_total = 0;
+  for (const Vec5& x : injections()) {
+    const geometry::Misregistration truth = sc.to_misregistration(x);
+    const MeasuredIm m{broyden.model().im(truth, modes), modes, {}};
+    const IdentificationResult rb = broyden.identify(m);
+    const IdentificationResult rf = fixed.identify(m);
+    std::cout << "injected " << x.transpose() << ": broyden " << rb.report.iterations << " iterations"
+              << (rb.report.converged ? "" : " (not converged)") << ", fixed " << rf.report.iterations
+              << (rf.report.converged ? "" : " (not converged)") << "\n";
+    ASSERT_TRUE(rb.report.converged) << x.transpose() << ": " << rb.report.message;
+    const Vec5 e = edge_error(sc, rb.misregistration, truth);
+    EXPECT_LT(e.cwiseAbs().maxCoeff(), 10 * broyden.options().tolerance_edge_subapertures) << x.transpose();
+    EXPECT_NEAR(rb.gains(0), 1.0, 1e-4);
+    if (rf.report.converged) {
+      EXPECT_LE(rb.report.iterations, rf.report.iterations) << x.transpose();
+      fixed_total += rf.report.iterations;
+      broyden_total += rb.report.iterations;
+    }
+  }
+  EXPECT_LT(broyden_total, fixed_total);
+  Jacobian j;
+  EXPECT_TRUE(parse("broyden", j));
+  EXPECT_EQ(j, Jacobian::kBroyden);
+  EXPECT_FALSE(parse("newton", j));
+}
+
 TEST(MisregIdentification, RecoversAPhysicalPushPullMeasurement) {
   const MisregSystem& s = system();
   Identifier id(s.model_inputs(), IdentificationOptions{});

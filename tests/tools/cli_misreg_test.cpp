@@ -58,6 +58,22 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
   EXPECT_NEAR(m->find("rotation_deg")->number, 0.5, 0.1);
   EXPECT_EQ(j.find("modes")->items.size(), 20u);
   EXPECT_TRUE(j.find("converged")->boolean);
+  EXPECT_EQ(j.find("jacobian")->string, "exact");
+  // The Broyden variant (one model evaluation per iteration) finds the same mis-registration;
+  // --fixed-sensitivities contradicts it and is refused as a usage error.
+  ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
+                  " --jacobian broyden"),
+            0)
+      << t.output();
+  const auto jb = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(jb.find("jacobian")->string, "broyden");
+  EXPECT_TRUE(jb.find("converged")->boolean);
+  EXPECT_NEAR(jb.find("m4_misregistration")->find("shift_x_m")->number, m->find("shift_x_m")->number, 0.01 * 2.5);
+  EXPECT_NEAR(jb.find("m4_misregistration")->find("rotation_deg")->number, m->find("rotation_deg")->number, 0.01);
+  EXPECT_NE(t.run("misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
+                  " --jacobian broyden --fixed-sensitivities"),
+            0)
+      << t.output();
   // The section is what `srtc cm --misregistration` reads; the CM records it.
   const fs::path cm = t.dir / "cm.h5";
   ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 0 --misregistration " +

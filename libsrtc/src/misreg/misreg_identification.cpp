@@ -10,6 +10,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
+#include "srtc/linalg/blas.hpp"
 
 namespace srtc::misreg {
 
@@ -21,6 +22,8 @@ constexpr std::string_view kParameterNames[kNumParameters] = {"shift_x_m", "shif
                                                                "magnification_x", "magnification_y"};
 constexpr EnumName<GainModel> kGainNames[] = {
     {GainModel::kNone, "none"}, {GainModel::kScalar, "scalar"}, {GainModel::kPerMode, "per_mode"}};
+constexpr EnumName<Jacobian> kJacobianNames[] = {
+    {Jacobian::kExact, "exact"}, {Jacobian::kBroyden, "broyden"}, {Jacobian::kFixed, "fixed"}};
 
 /// Eigenvalues of the scaled normal matrix below this fraction of the largest are dropped from
 /// the pseudo-inverse (the rank of a Jacobian in double precision).
@@ -139,6 +142,9 @@ std::string_view parameter_name(int i) {
 std::string_view to_string(GainModel g) { return enum_to_string(g, kGainNames); }
 bool parse(std::string_view text, GainModel& out) { return enum_parse(text, out, kGainNames); }
 std::vector<std::string_view> enum_names(GainModel) { return enum_names_of(kGainNames); }
+std::string_view to_string(Jacobian j) { return enum_to_string(j, kJacobianNames); }
+bool parse(std::string_view text, Jacobian& out) { return enum_parse(text, out, kJacobianNames); }
+std::vector<std::string_view> enum_names(Jacobian) { return enum_names_of(kJacobianNames); }
 
 geometry::Misregistration ParameterScale::to_misregistration(const Vec5& x) const {
   geometry::Misregistration m;
@@ -220,7 +226,7 @@ SyntheticModalIm::~SyntheticModalIm() = default;
 SyntheticModalIm::SyntheticModalIm(SyntheticModalIm&&) noexcept = default;
 SyntheticModalIm& SyntheticModalIm::operator=(SyntheticModalIm&&) noexcept = default;
 
-Eigen::MatrixXd SyntheticModalIm::im(const geometry::Misregistration& p, const std::vector<int>& modes) const {
+Eigen::MatrixXd SyntheticModalIm::vdm_coefficients(const geometry::Misregistration& p, const std::vector<int>& modes) const {
   const Eigen::SparseMatrix<double> c2p = in_.c2p(p);
   if (c2p.rows() != in_.v2p.rows() || c2p.cols() != in_.m2c.rows())
     throw DimensionMismatch(expected_got("mis-registration model: c2p", size_text(in_.v2p.rows(), in_.m2c.rows()) +
@@ -230,8 +236,14 @@ Eigen::MatrixXd SyntheticModalIm::im(const geometry::Misregistration& p, const s
   for (size_t k = 0; k < modes.size(); ++k) m2c_k.col(k) = in_.m2c.col(modes[k]);
   const Eigen::MatrixXd b = c2p * m2c_k;            // N_pix x k OPD of the modes
   const Eigen::MatrixXd rhs = impl_->wv2p_t * b;    // v2p^T W B
-  const Eigen::MatrixXd v = impl_->ldlt.solve(rhs); // VDM coefficients
-  return in_.v2s * v;
+  return impl_->ldlt.solve(rhs);                    // VDM coefficients
+}
+
+Eigen::MatrixXd SyntheticModalIm::im(const geometry::Misregistration& p, const std::vector<int>& modes) const {
+  const Eigen::MatrixXd v = vdm_coefficients(p, modes);
+  Eigen::MatrixXd d(in_.v2s.rows(), v.cols());
+  linalg::gemm(1.0, in_.v2s, false, v, false, 0.0, d);  // OpenBLAS dgemm (threaded): the largest product
+  return d;
 }
 
 Sensitivities SyntheticModalIm::sensitivities(const geometry::Misregistration& p, const std::vector<int>& modes,
@@ -241,14 +253,24 @@ Sensitivities SyntheticModalIm::sensitivities(const geometry::Misregistration& p
   s.at = p;
   s.modes = modes;
   s.step_edge_subapertures = step;
-  s.d0 = im(p, modes);
+  // The VDM coefficients of the 11 points side by side, then one v2s product for all of them
+  // (one large GEMM instead of 11 thin ones).
+  const Eigen::Index nk = static_cast<Eigen::Index>(modes.size());
+  Eigen::MatrixXd v(in_.v2s.cols(), (2 * kNumParameters + 1) * nk);
+  v.leftCols(nk) = vdm_coefficients(p, modes);
   const Vec5 x = in_.scale.to_edge_units(p);
   for (int i = 0; i < kNumParameters; ++i) {
     Vec5 xp = x, xm = x;
     xp(i) += step;
     xm(i) -= step;
-    s.d[i] = (im(in_.scale.to_misregistration(xp), modes) - im(in_.scale.to_misregistration(xm), modes)) / (2.0 * step);
+    v.middleCols((1 + 2 * i) * nk, nk) = vdm_coefficients(in_.scale.to_misregistration(xp), modes);
+    v.middleCols((2 + 2 * i) * nk, nk) = vdm_coefficients(in_.scale.to_misregistration(xm), modes);
   }
+  Eigen::MatrixXd d(in_.v2s.rows(), v.cols());
+  linalg::gemm(1.0, in_.v2s, false, v, false, 0.0, d);
+  s.d0 = d.leftCols(nk);
+  for (int i = 0; i < kNumParameters; ++i)
+    s.d[i] = (d.middleCols((1 + 2 * i) * nk, nk) - d.middleCols((2 + 2 * i) * nk, nk)) / (2.0 * step);
   s.time_s = timer.elapsed_s();
   return s;
 }
@@ -397,17 +419,31 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
   // ---- Gauss-Newton
   Eigen::MatrixXd d = sens.d0;
   std::array<Eigen::MatrixXd, kNumParameters> s = sens.d;
+  Vec5 x_prev = x;
+  Eigen::MatrixXd d_prev;
   for (int it = 0; it < options_.max_iterations; ++it) {
     if (it > 0) {
       const geometry::Misregistration p = sc.to_misregistration(x);
-      if (options_.relinearise) {
+      if (options_.jacobian == Jacobian::kExact) {
         Sensitivities si = model_.sensitivities(p, measured.modes, options_.step_edge_subapertures);
         d = std::move(si.d0);
         s = std::move(si.d);
       } else {
+        d_prev = std::move(d);
         d = model_.im(p, measured.modes);
+        if (options_.jacobian == Jacobian::kBroyden) {
+          // Broyden's secant update: the new S maps the step just taken onto the change of D it made.
+          const Vec5 dx = x - x_prev;
+          const double dx2 = dx.squaredNorm();
+          if (dx2 > 0) {
+            Eigen::MatrixXd r = d - d_prev;
+            for (int i = 0; i < kNumParameters; ++i) r -= dx(i) * s[i];
+            for (int i = 0; i < kNumParameters; ++i) s[i] += (dx(i) / dx2) * r;
+          }
+        }
       }
     }
+    x_prev = x;
     const Normal ne = assemble(measured.d, d, s, g, options_.gain, w);
     if (it == 0) rep.initial_residual_rel = std::sqrt(ne.r2_plain) / m_norm;
     const Eigen::VectorXd delta = scaled_pinv(ne.n, nullptr) * ne.b;
@@ -431,7 +467,7 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
   res.misregistration = sc.to_misregistration(x);
   {
     Sensitivities fin;
-    if (options_.relinearise) {
+    if (options_.jacobian == Jacobian::kExact) {
       fin = model_.sensitivities(res.misregistration, measured.modes, options_.step_edge_subapertures);
     } else {
       fin.d0 = model_.im(res.misregistration, measured.modes);
@@ -455,7 +491,7 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
     rep.status = Status::kNoConvergence;
     rep.message = "no convergence in " + std::to_string(rep.iterations) + " iterations (last step " +
                   value_text(rep.history.back().step_edge_subapertures) + " edge subapertures); the mis-registration may "
-                  "be beyond the capture range: start closer (initial estimate) or set relinearise";
+                  "be beyond the capture range: start closer (initial estimate) or use the exact jacobian";
   } else if (rep.rcond < kIllConditionedRcond) {
     rep.status = Status::kIllConditioned;
     rep.message = "the Jacobian's reciprocal condition " + value_text(rep.rcond) + " is below " +

@@ -16,10 +16,15 @@
 //   S_i = (D(x + h e_i) - D(x - h e_i)) / (2 h)       h = options.step_edge_subapertures
 // Model of the measurement M (n_signals x n_modes) with optical gains g (one, or one per mode):
 //   M = D(x) diag(g) + noise
-// Gauss-Newton on (x, g): per iteration, with D re-evaluated at the current x (and S too when
-// options.relinearise), J = [S_i diag(g) | D], solve (J^T Wn J) [dx; dg] = J^T Wn vec(M - D diag(g))
+// Gauss-Newton on (x, g): per iteration, with D re-evaluated at the current x, J = [S_i diag(g) | D],
+// solve (J^T Wn J) [dx; dg] = J^T Wn vec(M - D diag(g))
 // (Wn = inverse noise variance of each entry, or the identity), the step dx limited to
 // options.max_step_edge_subapertures, until |dx|_inf < options.tolerance_edge_subapertures.
+// The sensitivities S of each iteration (options.jacobian):
+//   exact:   S recomputed by central differences at every iterate (11 evaluations of D per iteration)
+//   broyden: S of the start point, then Broyden's rank-one secant update after each step
+//            S_i += (dD - sum_j S_j dx_j) dx_i / |dx|^2   (dD = D(x_new) - D(x_old); 1 evaluation)
+//   fixed:   S of the start point throughout (SPRINT's quasi-Newton; 1 evaluation)
 // Covariance of the estimate: cov = (J^T Wn J)^-1 with the given noise variances, or
 // sigma^2 (J^T J)^-1 with sigma^2 = |r|^2 / (n_entries - n_unknowns) estimated from the residual.
 //
@@ -65,6 +70,16 @@ std::string_view to_string(GainModel g);
 bool parse(std::string_view text, GainModel& out);
 std::vector<std::string_view> enum_names(GainModel);
 
+/// How the sensitivities follow the iterate (see the formulas at the top).
+enum class Jacobian {
+  kExact,    ///< Central differences at every iterate: 11 evaluations of D per iteration.
+  kBroyden,  ///< Start-point sensitivities with Broyden's secant update: 1 evaluation per iteration.
+  kFixed,    ///< Start-point sensitivities throughout (SPRINT): 1 evaluation per iteration.
+};
+std::string_view to_string(Jacobian j);
+bool parse(std::string_view text, Jacobian& out);
+std::vector<std::string_view> enum_names(Jacobian);
+
 /// Bounds of the options (validate()).
 inline constexpr int kMaxIdentificationModes = 1000;
 inline constexpr int kMaxIterations = 1000;
@@ -91,11 +106,11 @@ struct IdentificationOptions {
   double tolerance_edge_subapertures = 1e-4;
   /// Largest step of one iteration, per parameter [edge units] (a simple trust region).
   double max_step_edge_subapertures = 1.0;
-  /// Recompute the sensitivities at every iterate (exact Gauss-Newton, 11 model evaluations per
-  /// iteration). false keeps those cached at the start point and re-evaluates only D (SPRINT's
-  /// quasi-Newton): cheaper, but on the 16 x 16 test system it did not converge with all five
-  /// parameters at 0.25-0.4 edge subaperture together (misregistration.md), hence true.
-  bool relinearise = true;
+  /// Sensitivities per iteration: exact (default), broyden or fixed (formulas at the top).
+  /// fixed: on the 16 x 16 test system it did not converge with all five parameters at 0.25-0.4
+  /// edge subaperture together; broyden did, with 1 evaluation of D per iteration instead of 11
+  /// (misregistration.md).
+  Jacobian jacobian = Jacobian::kExact;
   /// A parameter whose sensitivity orthogonal to the other parameters and the gains is below this
   /// fraction of the strongest parameter's is "not seen" by the mode set: identify() refuses.
   double min_visibility = 1e-3;
@@ -112,7 +127,7 @@ struct IdentificationOptions {
     v.field("max_iterations", max_iterations, "Gauss-Newton iterations at most.");
     v.field("tolerance_edge_subapertures", tolerance_edge_subapertures, "Convergence: largest step [edge subapertures].");
     v.field("max_step_edge_subapertures", max_step_edge_subapertures, "Largest step per iteration [edge subapertures].");
-    v.field("relinearise", relinearise, "Recompute the sensitivities at every iterate.");
+    v.field("jacobian", jacobian, "Sensitivities per iteration: exact, broyden or fixed.");
     v.field("min_visibility", min_visibility, "Refuse parameters seen less than this fraction of the strongest.");
     v.field("vdm_fit_ridge", vdm_fit_ridge, "Ridge of the M4 -> VDM fit, relative to the mean normal diagonal.");
   }
@@ -160,6 +175,9 @@ class SyntheticModalIm {
   Sensitivities sensitivities(const geometry::Misregistration& p, const std::vector<int>& modes, double step) const;
 
  private:
+  /// C(p) m2c(:, modes): the VDM coefficients of the modes (n_vdm x |modes|); D = v2s times this.
+  Eigen::MatrixXd vdm_coefficients(const geometry::Misregistration& p, const std::vector<int>& modes) const;
+
   ModelInputs in_;
   struct Impl;
   std::unique_ptr<Impl> impl_;
