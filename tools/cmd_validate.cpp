@@ -23,8 +23,8 @@
 #include "srtc/io/hdf5.hpp"
 #include "srtc/io/summary.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
-#include "srtc/metrics/zernike.hpp"
 #include "srtc/sim/closed_loop.hpp"
+#include "srtc/sim/scenarios.hpp"
 #include "srtc/sim/validation.hpp"
 
 namespace {
@@ -144,21 +144,6 @@ void apply_loop_sections(const srtc::io::Config& config, srtc::sim::LoopInputs& 
   in.ccs = config.ccs;
 }
 
-/// OPD [m] of Zernike coefficients [nm rms, Noll from j = 1] over the disk of the nominal diameter.
-srtc::geometry::Map zernike_opd_m(const std::vector<double>& coefficients_nm, const srtc::geometry::SquareGrid& grid,
-                                  double diameter_m) {
-  srtc::geometry::Map opd = srtc::geometry::Map::Zero(grid.n, grid.n);
-  for (int ix = 0; ix < grid.n; ++ix)
-    for (int iy = 0; iy < grid.n; ++iy) {
-      const double x = grid.x_m(ix) / (0.5 * diameter_m), y = grid.y_m(iy) / (0.5 * diameter_m);
-      const double rho = std::hypot(x, y);
-      if (rho > 1.0) continue;
-      for (std::size_t j = 0; j < coefficients_nm.size(); ++j)
-        opd(iy, ix) += coefficients_nm[j] / kNmPerM * srtc::metrics::zernike(static_cast<int>(j) + 1, rho, std::atan2(y, x));
-    }
-  return opd;
-}
-
 /// The metrics options of the configuration (the metrics module's defaults when it has none).
 srtc::metrics::MetricsOptions metrics_options(const srtc::io::Config& config) {
   (void)config;
@@ -272,10 +257,8 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
                                            "the NCPA map must be on the PWFS pupil grid (nm)"));
     in.ncpa_opd_m = img.data.array() / kNmPerM;
   }
-  if (!opts.ncpa_zernike_nm.empty()) {
-    const geometry::Map z = zernike_opd_m(opts.ncpa_zernike_nm, grid, config.pupil.nominal_diameter_m);
-    in.ncpa_opd_m = in.ncpa_opd_m.size() > 0 ? geometry::Map(in.ncpa_opd_m + z) : z;
-  }
+  // The scenarios (Zernike and water-vapour NCPA, initial petal error, vibrations): sim module.
+  sim::apply_scenarios(opts, in);
 
   // What every sheet records of the run (the single-seed one adds the loop's sizes and the dump).
   io::Json base = io::Json::object();

@@ -119,6 +119,10 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   j.set("wavefront_rms_nm", r.metrics.wavefront_rms_nm);
   j.set("open_loop_rms_nm", r.open_loop_rms_nm);
   j.set("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm());
+  // Petal pistons at the start (the injected initial petal error) and the end (sim/validation.hpp).
+  j.set("initial_petal_piston_nm", vec(r.initial_petal_piston_nm)).set("final_petal_piston_nm", vec(r.final_petal_piston_nm));
+  j.set("driven_petal", r.driven_petal).set("driven_petal_initial_nm", r.driven_petal_initial_nm);
+  j.set("driven_petal_final_nm", r.driven_petal_final_nm);
   // Fragments in sheet order (by petal label, as petals.fits and time_series.petal_piston_nm);
   // "fragment" is the metrics' own 1-based raster-order number (AOSAT's).
   Json frg = Json::array();

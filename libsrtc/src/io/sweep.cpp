@@ -278,7 +278,8 @@ std::vector<SweepCase> enumerate_cases(const SweepSpec& spec) {
 const std::vector<std::string>& kpp_names() {
   static const std::vector<std::string> names = [] {
     std::vector<std::string> n = {"strehl_peak", "strehl_wavefront", "tt_jitter_psf_mas", "tt_jitter_wf_mas",
-                                  "wavefront_rms_nm", "max_petal_piston_rms_nm"};
+                                  "wavefront_rms_nm", "max_petal_piston_rms_nm", "driven_petal_initial_nm",
+                                  "driven_petal_final_nm"};
     for (int s : kTvcSeparationsLd) n.push_back("tvc_icor_" + std::to_string(s) + "ld");
     for (const char* c : {"ccs_frames", "ccs_cut_frames", "ccs_scaled_frames", "ccs_dropped_frames", "ccs_max_force_n",
                           "warmup_max_residual_ratio"})
@@ -308,7 +309,8 @@ std::map<std::string, double> read_case_kpps(const std::string& summary_json_pat
     if (const auto v = number_of(n)) k[name] = *v;
   };
   for (const char* f : {"strehl_peak", "strehl_wavefront", "tt_jitter_psf_mas", "tt_jitter_wf_mas", "wavefront_rms_nm",
-                        "max_petal_piston_rms_nm", "warmup_max_residual_ratio"})
+                        "max_petal_piston_rms_nm", "warmup_max_residual_ratio", "driven_petal_initial_nm",
+                        "driven_petal_final_nm"})
     put(f, s[f]);
   if (const YAML::Node c = s["ccs"]) {
     put("ccs_frames", c["frames"]);

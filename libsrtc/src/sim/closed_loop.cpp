@@ -48,7 +48,60 @@ void SimOptions::validate(Problems& problems, const std::string& path) const {
   check_min(problems, join_path(path, "open_loop_frames"), open_loop_frames, 0);
   check_min(problems, join_path(path, "initial_cm_frames"), initial_cm_frames, 0);
   check_range(problems, join_path(path, "n_seeds"), n_seeds, 1, 1000);
+  validate_scenarios(problems, path);
   thresholds.validate(problems, join_path(path, "thresholds"));
+}
+
+void SimOptions::validate_scenarios(Problems& problems, const std::string& path) const {
+  const auto item = [&](const char* key, std::size_t i) { return join_path(path, key) + "[" + std::to_string(i) + "]"; };
+  // Water-vapour NCPA.
+  check_min(problems, join_path(path, "ncpa_water_vapour_rms_nm"), ncpa_water_vapour_rms_nm, 0.0);
+  check_range(problems, join_path(path, "ncpa_water_vapour_n_zernike"), ncpa_water_vapour_n_zernike, 1,
+              kMaxWaterVapourZernike);
+  // Initial petal error (the petal count is checked against the pupil where it is known:
+  // sim::apply_scenarios, ClosedLoop).
+  if (initial_petal_piston_nm.size() > static_cast<std::size_t>(kMaxPetals))
+    problems.add(join_path(path, "initial_petal_piston_nm"), std::to_string(initial_petal_piston_nm.size()) + " values",
+                 "must hold at most one piston per petal (" + std::to_string(kMaxPetals) + ")");
+  for (std::size_t i = 0; i < initial_petal_piston_nm.size(); ++i)
+    if (!std::isfinite(initial_petal_piston_nm[i]))
+      problems.add(item("initial_petal_piston_nm", i), value_text(initial_petal_piston_nm[i]), "must be finite [nm]");
+  if (initial_petal_pattern != "none" && initial_petal_pattern != "single" && initial_petal_pattern != "vortex")
+    problems.add(join_path(path, "initial_petal_pattern"), "\"" + initial_petal_pattern + "\"",
+                 "must be none, single or vortex");
+  if (!std::isfinite(initial_petal_amplitude_nm))
+    problems.add(join_path(path, "initial_petal_amplitude_nm"), value_text(initial_petal_amplitude_nm), "must be finite [nm]");
+  check_range(problems, join_path(path, "initial_petal"), initial_petal, 1, kMaxPetals);
+  // Vibration lines: parallel lists.
+  const std::size_t n = vibration_frequency_hz.size();
+  if (n > static_cast<std::size_t>(kMaxVibrationLines))
+    problems.add(join_path(path, "vibration_frequency_hz"), std::to_string(n) + " lines",
+                 "must hold at most " + std::to_string(kMaxVibrationLines) + " lines");
+  const auto same_size = [&](const char* key, std::size_t size, bool may_be_empty) {
+    if (size != n && !(may_be_empty && size == 0))
+      problems.add(join_path(path, key), std::to_string(size) + " values",
+                   std::string("must have one value per line of ") + join_path(path, "vibration_frequency_hz") + " (" +
+                       std::to_string(n) + ")" + (may_be_empty ? " or be empty" : ""));
+  };
+  same_size("vibration_amplitude_mas", vibration_amplitude_mas.size(), false);
+  same_size("vibration_axis", vibration_axis.size(), true);
+  same_size("vibration_damping", vibration_damping.size(), true);
+  for (std::size_t i = 0; i < n; ++i)
+    if (!std::isfinite(vibration_frequency_hz[i]) || !(vibration_frequency_hz[i] > 0))
+      problems.add(item("vibration_frequency_hz", i), value_text(vibration_frequency_hz[i]), "must be a finite number > 0 [Hz]");
+  for (std::size_t i = 0; i < vibration_amplitude_mas.size(); ++i)
+    if (!std::isfinite(vibration_amplitude_mas[i]) || !(vibration_amplitude_mas[i] >= 0))
+      problems.add(item("vibration_amplitude_mas", i), value_text(vibration_amplitude_mas[i]),
+                   "must be a finite number >= 0 [mas rms]");
+  for (std::size_t i = 0; i < vibration_axis.size(); ++i) {
+    VibrationAxis a{};
+    if (!parse_vibration_axis(vibration_axis[i], a))
+      problems.add(item("vibration_axis", i), "\"" + vibration_axis[i] + "\"", "must be x, y or both");
+  }
+  for (std::size_t i = 0; i < vibration_damping.size(); ++i)
+    if (!(vibration_damping[i] >= 0 && vibration_damping[i] < 1))
+      problems.add(item("vibration_damping", i), value_text(vibration_damping[i]),
+                   "must be in [0, 1) (0 = pure sine, else the damping ratio of the resonance)");
 }
 
 geometry::Map simulated_pupil(const geometry::PupilOptions& pupil, double rotation_deg,
@@ -132,6 +185,33 @@ ClosedLoop::ClosedLoop(LoopInputs inputs)
     q_ = cache.q;
   }
 
+  // Initial petal pistons on the simulated pupil's petal labels.
+  if (!in_.initial_petal_piston_m.empty()) {
+    const int n_petals = pupil.n_petals();
+    if (in_.initial_petal_piston_m.size() > static_cast<std::size_t>(n_petals))
+      throw ConfigError(expected_got("initial petal pistons (validation.initial_petal_piston_nm)",
+                                     "at most one per petal of the pupil (" + std::to_string(n_petals) + ")",
+                                     std::to_string(in_.initial_petal_piston_m.size()) + " values"));
+    for (double v : in_.initial_petal_piston_m)
+      if (!std::isfinite(v))
+        throw ConfigError("initial petal pistons (validation.initial_petal_piston_nm): " + value_text(v) + " (must be finite)");
+    petal_opd_ = geometry::Map::Zero(grid_.n, grid_.n);
+    for (Eigen::Index i = 0; i < petal_opd_.size(); ++i)
+      if (petals_(i) > 0 && petals_(i) <= static_cast<int>(in_.initial_petal_piston_m.size()))
+        petal_opd_(i) = in_.initial_petal_piston_m[static_cast<std::size_t>(petals_(i) - 1)];
+  }
+  // Vibration tilt planes and their generator.
+  if (!in_.vibrations.empty()) {
+    vibrations_ = Vibrations(in_.vibrations, frame_period_s(), static_cast<std::uint64_t>(in_.vibration_seed));
+    x_map_.resize(grid_.n, grid_.n);
+    y_map_.resize(grid_.n, grid_.n);
+    for (int ix = 0; ix < grid_.n; ++ix)
+      for (int iy = 0; iy < grid_.n; ++iy) {
+        x_map_(iy, ix) = grid_.x_m(ix);
+        y_map_(iy, ix) = grid_.y_m(iy);
+      }
+  }
+
   turb_ = geometry::Map::Zero(grid_.n, grid_.n);
   wfs_res_ = turb_;
   sci_res_ = turb_;
@@ -160,6 +240,11 @@ void ClosedLoop::step() {
     turb_.setZero();
   }
   if (in_.static_opd_m.size() > 0) turb_ += in_.static_opd_m;
+  if (petal_opd_.size() > 0) turb_ += petal_opd_;
+  if (!vibrations_.empty()) {
+    vibrations_.next(vib_x_, vib_y_);
+    turb_ += vib_x_ * x_map_ + vib_y_ * y_map_;
+  }
   profile_.atmosphere_s += t.elapsed_s();
   t.reset();
 

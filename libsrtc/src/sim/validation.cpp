@@ -79,6 +79,30 @@ class TimeSeries {
   long frames_ = 0;
 };
 
+/// Per-petal mean of `opd` minus the pupil mean, weights w [same unit as opd], n_petals values.
+std::vector<double> petal_pistons(const geometry::Map& opd, const geometry::Map& w, const Eigen::ArrayXXi& petals,
+                                  int n_petals) {
+  std::vector<double> sum(static_cast<std::size_t>(n_petals), 0.0), weight(sum);
+  const double sw = w.sum();
+  const double mean = sw > 0 ? (w * opd).sum() / sw : 0.0;
+  for (Eigen::Index i = 0; i < opd.size(); ++i)
+    if (petals(i) > 0 && petals(i) <= n_petals) {
+      sum[static_cast<std::size_t>(petals(i) - 1)] += w(i) * opd(i);
+      weight[static_cast<std::size_t>(petals(i) - 1)] += w(i);
+    }
+  for (int p = 0; p < n_petals; ++p)
+    sum[static_cast<std::size_t>(p)] = weight[static_cast<std::size_t>(p)] > 0 ? sum[static_cast<std::size_t>(p)] / weight[static_cast<std::size_t>(p)] - mean : 0.0;
+  return sum;
+}
+
+/// Petal p's piston minus the weight-averaged piston of the other petals.
+double against_others(const std::vector<double>& piston, const std::vector<double>& weight, int p) {
+  double s = 0, sw = 0;
+  for (std::size_t k = 0; k < piston.size(); ++k)
+    if (static_cast<int>(k) != p) s += weight[k] * piston[k], sw += weight[k];
+  return piston[static_cast<std::size_t>(p)] - (sw > 0 ? s / sw : 0.0);
+}
+
 std::string fmt(double v) {
   std::ostringstream os;
   os.precision(4);
@@ -226,6 +250,34 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.tip_mas_t = std::move(series.tip);
   r.tilt_mas_t = std::move(series.tilt);
   r.petal_piston_nm_t = std::move(series.petal);
+  // Initial and final petal pistons (validation.hpp).
+  {
+    const geometry::Map zero = geometry::Map::Zero(loop.grid().n, loop.grid().n);
+    const geometry::Map& initial = loop.initial_petal_opd_m().size() > 0 ? loop.initial_petal_opd_m() : zero;
+    r.initial_petal_piston_nm = petal_pistons(initial, loop.pupil(), loop.petal_labels(), n_petals);
+    for (double& v : r.initial_petal_piston_nm) v *= kNmPerM;
+    r.final_petal_piston_nm.assign(static_cast<std::size_t>(n_petals), 0.0);
+    std::vector<double> weight(static_cast<std::size_t>(n_petals), 0.0);
+    for (Eigen::Index i = 0; i < loop.pupil().size(); ++i)
+      if (loop.petal_labels()(i) > 0) weight[static_cast<std::size_t>(loop.petal_labels()(i) - 1)] += loop.pupil()(i);
+    for (int p = 0; p < n_petals; ++p) {
+      const auto& t = r.petal_piston_nm_t[static_cast<std::size_t>(p)];
+      const std::size_t n_last =
+          std::max<std::size_t>(1, static_cast<std::size_t>(std::ceil(kFinalPetalFraction * static_cast<double>(t.size()))));
+      if (t.empty()) continue;
+      double s = 0;
+      for (std::size_t k = t.size() - std::min(n_last, t.size()); k < t.size(); ++k) s += t[k];
+      r.final_petal_piston_nm[static_cast<std::size_t>(p)] = s / static_cast<double>(std::min(n_last, t.size()));
+    }
+    double largest = 0;
+    for (int p = 0; p < n_petals; ++p)
+      if (std::abs(r.initial_petal_piston_nm[static_cast<std::size_t>(p)]) > largest)
+        largest = std::abs(r.initial_petal_piston_nm[static_cast<std::size_t>(p)]), r.driven_petal = p + 1;
+    if (r.driven_petal > 0) {
+      r.driven_petal_initial_nm = against_others(r.initial_petal_piston_nm, weight, r.driven_petal - 1);
+      r.driven_petal_final_nm = against_others(r.final_petal_piston_nm, weight, r.driven_petal - 1);
+    }
+  }
   r.open_loop_rms_nm = series.open_loop_rms_nm();
   r.modal_variance_nm2 = modal_frames > 0 ? Eigen::VectorXd(modal_sum / modal_frames * kNmPerM * kNmPerM)
                                           : Eigen::VectorXd();
@@ -270,6 +322,7 @@ MultiSeedValidation run_validation_seeds(const LoopInputs& inputs, const SimOpti
     LoopInputs in = inputs;
     in.atmosphere.seed = inputs.atmosphere.seed + k;
     in.noise_seed = options.noise_seed + k;
+    in.vibration_seed = inputs.vibration_seed + k;
     SimOptions o = options;
     o.noise_seed = in.noise_seed;
     ClosedLoop loop(in);

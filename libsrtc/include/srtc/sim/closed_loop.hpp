@@ -4,6 +4,8 @@
 //
 // Per frame k (all OPDs in metres on the PWFS pupil grid, which is also the science grid):
 //   phi_k   = atmosphere OPD (frozen flow, advanced by one frame period) + static aberration
+//             + initial petal pistons (static, from frame 0: inputs.initial_petal_piston_m)
+//             + vibration tilt theta_x(k) x + theta_y(k) y (vibrations.hpp)
 //   x_k     = m2c y_{k-1}                         M4 surface [m], y the controller's mirror command
 //             (formed from the CCS's applied shapes, which are m2c a: the delay line is linear,
 //             so no n_act x n_modes product is needed here)
@@ -35,6 +37,7 @@
 #include "srtc/dm/m4.hpp"
 #include "srtc/geometry/misregistration.hpp"
 #include "srtc/geometry/pupil.hpp"
+#include "srtc/sim/vibrations.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
 namespace srtc::sim {
@@ -76,6 +79,9 @@ struct ThresholdOptions {
 /// Bounds of the validation run's counts (SimOptions::validate).
 inline constexpr int kMaxFrames = 10000000;    ///< 10^7 frames: ~3 hours of a 1 kHz loop.
 inline constexpr int kMaxNcpaZernike = 10000;  ///< Zernike coefficients of validation.ncpa_zernike_nm.
+inline constexpr int kMaxWaterVapourZernike = 2000;  ///< validation.ncpa_water_vapour_n_zernike.
+inline constexpr int kMaxVibrationLines = 100;       ///< Lines of validation.vibration_frequency_hz.
+inline constexpr int kMaxPetals = 64;                ///< Petal index bound of validation.initial_petal*.
 
 struct SimOptions {
   /// Frames simulated (at wfs.frame_rate_hz).
@@ -106,6 +112,32 @@ struct SimOptions {
   std::vector<double> ncpa_zernike_nm = {};
   /// Static NCPA OPD map (FITS, nm, on the PWFS pupil grid), read by the CLI (empty = none).
   std::string ncpa_fits = "";
+  /// Water-vapour seeing NCPA (the METIS study: 130 nm expected from optics, WV 300-400 nm): the
+  /// first ncpa_water_vapour_n_zernike Noll Zernikes (j = 2 .. N + 1) fitted to an open-loop von
+  /// Karman screen (atmosphere.L0_m, seed ncpa_water_vapour_seed), scaled to this piston-removed
+  /// rms over the simulated pupil [nm]; science path only, added to the other NCPA (0 = off).
+  double ncpa_water_vapour_rms_nm = 0.0;
+  int ncpa_water_vapour_n_zernike = 100;
+  int ncpa_water_vapour_seed = 1357;
+  /// Initial petal error (the study's LWE approximation): a static piston per petal [nm of OPD]
+  /// in the common path from frame 0, label order of the sheet's petals (petals.fits: 1..n, index
+  /// 0 = petal 1); shorter lists leave the other petals at 0; empty = none. The pattern adds:
+  /// "single" gives petal initial_petal the amplitude, "vortex" gives petal k (1..n) k/n x the
+  /// amplitude (pistons increasing around the pupil); "none" adds nothing.
+  std::vector<double> initial_petal_piston_nm = {};
+  std::string initial_petal_pattern = "none";
+  double initial_petal_amplitude_nm = 0.0;
+  int initial_petal = 1;
+  /// Tip-tilt vibration lines (vibrations.hpp), one entry per line in each list: frequency [Hz],
+  /// amplitude = rms of the tilt angle (image motion on sky) on each axis it drives [mas], axis
+  /// "x", "y" or "both" (empty list = both for every line), damping ratio (0 = pure sine, else a
+  /// white-noise-driven resonance; empty list = 0 for every line). Common path, every frame.
+  std::vector<double> vibration_frequency_hz = {};
+  std::vector<double> vibration_amplitude_mas = {};
+  std::vector<std::string> vibration_axis = {};
+  std::vector<double> vibration_damping = {};
+  /// Seed of the vibration phases and noise (run k of n_seeds: vibration_seed + k).
+  int vibration_seed = 2468;
   /// Project the residual on the modes every frame (residual modal variance vs mode index).
   bool modal_residuals = true;
   /// Random seed of the WFS noise of the loop (the atmosphere has its own seed).
@@ -130,6 +162,24 @@ struct SimOptions {
     v.field("initial_cm_frames", initial_cm_frames, "Frames using the initial (more regularised) CM.");
     v.field("ncpa_zernike_nm", ncpa_zernike_nm, "Static NCPA, Zernike coefficients [nm rms], Noll order from j = 1.");
     v.field("ncpa_fits", ncpa_fits, "Static NCPA OPD map (FITS, nm, PWFS pupil grid; empty = none).");
+    v.field("ncpa_water_vapour_rms_nm", ncpa_water_vapour_rms_nm,
+            "Water-vapour NCPA: Zernike fit of a phase screen scaled to this rms over the pupil [nm] (0 = off).");
+    v.field("ncpa_water_vapour_n_zernike", ncpa_water_vapour_n_zernike,
+            "Zernikes of the water-vapour NCPA fit (Noll j = 2 .. N + 1).");
+    v.field("ncpa_water_vapour_seed", ncpa_water_vapour_seed, "Seed of the water-vapour NCPA's phase screen.");
+    v.field("initial_petal_piston_nm", initial_petal_piston_nm,
+            "Initial petal error: static piston per petal from frame 0 [nm OPD], petal 1 first (empty = none).");
+    v.field("initial_petal_pattern", initial_petal_pattern,
+            "Initial petal pattern added: none, single (petal initial_petal) or vortex (petal k: k/n x amplitude).");
+    v.field("initial_petal_amplitude_nm", initial_petal_amplitude_nm, "Amplitude of initial_petal_pattern [nm OPD].");
+    v.field("initial_petal", initial_petal, "Petal (1..n, petals.fits labels) of the single pattern.");
+    v.field("vibration_frequency_hz", vibration_frequency_hz, "Tip-tilt vibration lines: frequency of each [Hz].");
+    v.field("vibration_amplitude_mas", vibration_amplitude_mas,
+            "Vibration lines: rms tilt (image motion on sky) on each driven axis [mas].");
+    v.field("vibration_axis", vibration_axis, "Vibration lines: axis x, y or both (empty = both).");
+    v.field("vibration_damping", vibration_damping,
+            "Vibration lines: damping ratio in [0, 1) (0 = pure sine; empty = 0).");
+    v.field("vibration_seed", vibration_seed, "Seed of the vibration phases and noise.");
     v.field("modal_residuals", modal_residuals, "Project the residual on the modes every frame.");
     v.field("noise_seed", noise_seed, "Seed of the loop's WFS noise.");
     v.field("n_seeds", n_seeds,
@@ -137,6 +187,8 @@ struct SimOptions {
     v.section("thresholds", thresholds, "Pass/fail thresholds.");
   }
   void validate(Problems& problems, const std::string& path) const;
+  /// The rules of the scenario keys (water-vapour NCPA, initial petal error, vibrations).
+  void validate_scenarios(Problems& problems, const std::string& path) const;
 };
 
 /// Everything the loop needs (assembled by the CLI from the configuration, the CM file and the
@@ -170,6 +222,12 @@ struct LoopInputs {
   /// Project residuals on the modes (least squares on the true B = c2p_true m2c).
   bool modal_residuals = true;
   int noise_seed = 4321;
+  /// Static piston per petal label (index 0 = petal 1) [m of OPD] in the common path from frame
+  /// 0 (initial petal error); empty = none; at most the pupil's petals.
+  std::vector<double> initial_petal_piston_m;
+  /// Tip-tilt vibration lines added to the open-loop phase (vibrations.hpp); empty = none.
+  std::vector<VibrationLine> vibrations;
+  int vibration_seed = 2468;
 };
 
 /// Per-frame timings accumulated by step() [s] (profile of the frame).
@@ -234,6 +292,11 @@ class ClosedLoop {
   double last_residual_rms_m() const { return last_res_rms_; }
   double last_turbulence_rms_m() const { return last_turb_rms_; }
   const FrameProfile& profile() const { return profile_; }
+  /// The static initial-petal OPD on the grid [m] (empty when none).
+  const geometry::Map& initial_petal_opd_m() const { return petal_opd_; }
+  /// Vibration tilt angles of the last frame [rad] (0 without vibrations).
+  double vibration_x_rad() const { return vib_x_; }
+  double vibration_y_rad() const { return vib_y_; }
 
   /// Piston-removed rms of an OPD map over a transmission map (weights) [same unit as opd].
   static double weighted_rms(const geometry::Map& opd, const geometry::Map& weight);
@@ -253,6 +316,10 @@ class ClosedLoop {
   Eigen::VectorXf w_;                       // pupil weights w / sum(w), N_pix
   // Work buffers.
   geometry::Map turb_, wfs_res_, sci_res_;
+  geometry::Map petal_opd_;                 // initial petal pistons [m] (empty = none)
+  geometry::Map x_map_, y_map_;             // pupil-grid coordinates [m] (vibration tilt planes)
+  Vibrations vibrations_;
+  double vib_x_ = 0, vib_y_ = 0;
   std::vector<Eigen::VectorXf> shape_line_;  // applied shapes m2c a_k ... a_{k-n-1} (ring)
   int shape_head_ = 0;
   Eigen::VectorXf x_, opd_m4_, signals_, error_, applied_, zero_modes_, u_, modal_, r_f_;

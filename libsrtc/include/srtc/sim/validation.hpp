@@ -9,6 +9,11 @@
 //   tip/tilt(k)    = slope of the weighted least-squares plane q ~ c + t_x x + t_y y, as the
 //                    angle of the wavefront [mas]: t [m/m] x 206264806 mas/rad
 //   petal(k, p)    = mean of q over petal p minus the mean over the pupil [nm]
+// Initial petal error (validation.initial_petal_*): the per-petal piston of the injected map and
+// of the residual at the end (mean of petal(k, p) over the last kFinalPetalFraction of the
+// measured frames, at least one frame), both relative to the pupil mean as petal(k, p); the
+// driven petal (largest |initial piston|) is also given against the area-weighted mean of the
+// other petals (= the amplitude A of a single-petal error; -> 0 or a multiple of lambda_WFS).
 // The summary statistics (Strehl from the long-exposure PSF, TVC, fragments, Zernike) come from
 // the metrics module (metrics::MetricsAccumulator) with AOSAT's definitions.
 #include <Eigen/Core>
@@ -55,6 +60,13 @@ struct ValidationResult {
   /// Mean open-loop (turbulence) rms over the measured frames [nm].
   double open_loop_rms_nm = 0;
 
+  // ---- Petal pistons at the start and the end (see the top of this file; n_petals values)
+  std::vector<double> initial_petal_piston_nm;  ///< Of the injected initial petal error (0 without one).
+  std::vector<double> final_petal_piston_nm;    ///< Of the science residual over the last frames.
+  int driven_petal = 0;                  ///< Petal label with the largest |initial piston| (0 = none).
+  double driven_petal_initial_nm = 0.0;  ///< Its initial piston minus the mean of the other petals [nm].
+  double driven_petal_final_nm = 0.0;    ///< Its final piston minus the mean of the other petals [nm].
+
   // ---- CCS
   control::CcsCounters ccs;
 
@@ -83,6 +95,8 @@ struct ValidationResult {
 /// Warm-up frames after the closure (validation.open_loop_frames) not checked for divergence:
 /// the loop has not acted yet (delay) or is closing.
 inline constexpr int kWarmupGraceFrames = 10;
+/// Fraction of the measured frames, at the end, over which final_petal_piston_nm is averaged.
+inline constexpr double kFinalPetalFraction = 0.1;
 
 /// For each fragment label f = 1..n_fragments of `fragments` (metrics::label_fragments), the petal
 /// label (0 outside, 1..n) that most of its pixels carry in `petals` (same size), 0 when none (or
