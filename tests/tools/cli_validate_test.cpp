@@ -13,6 +13,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "srtc/io/config.hpp"
@@ -216,6 +217,41 @@ TEST(CliValidate, SeveralSeedsWriteEveryRunAndGateOnAll) {
   EXPECT_NE(run("validate " + cfg.string() + " --cm " + t.cm + " --out " + (t.dir / "seeds3").string() +
                 " --seeds 2 --dump-residuals " + (t.dir / "r.fits").string()),
             0);
+}
+
+TEST(CliValidate, ScenarioKeysReachTheLoopAndTheSheet) {
+  // The issue-15 scenarios through the CLI: an initial petal error (recorded at the start and the
+  // end in summary.json), a vibration line and a water-vapour NCPA; a petal the pupil has not
+  // and a line above the Nyquist frequency are refused with the key named (exit 3).
+  constexpr int kExitConfig = 3;
+  const Tiny& t = tiny();
+  const fs::path cfg = t.dir / "scenarios.yaml";
+  std::ofstream(cfg) << config_text(0.0) << "  initial_petal_pattern: single\n  initial_petal: 3\n"
+                     << "  initial_petal_amplitude_nm: 200\n  vibration_frequency_hz: [40]\n"
+                     << "  vibration_amplitude_mas: [2]\n  ncpa_water_vapour_rms_nm: 50\n"
+                     << "  ncpa_water_vapour_n_zernike: 20\n";
+  const fs::path out = t.dir / "scenarios";
+  ASSERT_EQ(run("validate " + cfg.string() + " --cm " + t.cm + " --out " + out.string() + " --frames 40"), 0)
+      << read(t.dir / "out.txt");
+  const std::string json = read(out / "summary.json");
+  EXPECT_EQ(number(json, "driven_petal"), 3.0);
+  EXPECT_NEAR(number(json, "driven_petal_initial_nm"), 200.0, 1e-6);
+  const double final_nm = number(json, "driven_petal_final_nm");
+  EXPECT_TRUE(std::isfinite(final_nm));
+  EXPECT_LT(std::abs(final_nm), 200.0);
+  EXPECT_NE(json.find("\"final_petal_piston_nm\""), std::string::npos);
+  for (const auto& [bad, key] : std::vector<std::pair<std::string, std::string>>{
+           {"  initial_petal_pattern: single\n  initial_petal: 9\n  initial_petal_amplitude_nm: 100\n",
+            "validation.initial_petal"},
+           {"  vibration_frequency_hz: [600]\n  vibration_amplitude_mas: [1]\n", "validation.vibration_frequency_hz[0]"}}) {
+    const fs::path b = t.dir / "scenario_bad.yaml";
+    std::ofstream(b) << config_text(0.0) << bad;
+    EXPECT_EQ(run("validate " + b.string() + " --cm " + t.cm + " --out " + (t.dir / "scenario_bad").string() +
+                  " --frames 20"),
+              kExitConfig)
+        << read(t.dir / "out.txt");
+    EXPECT_NE(read(t.dir / "out.txt").find(key), std::string::npos) << read(t.dir / "out.txt");
+  }
 }
 
 TEST(CliValidate, ACmOfAnotherSystemIsRejected) {

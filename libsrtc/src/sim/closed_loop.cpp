@@ -80,8 +80,8 @@ void SimOptions::validate_scenarios(Problems& problems, const std::string& path)
   const auto same_size = [&](const char* key, std::size_t size, bool may_be_empty) {
     if (size != n && !(may_be_empty && size == 0))
       problems.add(join_path(path, key), std::to_string(size) + " values",
-                   std::string("must have one value per line of ") + join_path(path, "vibration_frequency_hz") + " (" +
-                       std::to_string(n) + ")" + (may_be_empty ? " or be empty" : ""));
+                   std::string("must have one value per vibration line (") + std::to_string(n) +
+                       " in vibration_frequency_hz)" + (may_be_empty ? " or be empty" : ""));
   };
   same_size("vibration_amplitude_mas", vibration_amplitude_mas.size(), false);
   same_size("vibration_axis", vibration_axis.size(), true);
