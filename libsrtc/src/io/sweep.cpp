@@ -466,6 +466,19 @@ void write_sweep_figure(const std::string& path, const SweepSpec& spec, const st
   LinePanel tt{series("tt_jitter_psf_mas", "PSF "), {}, "Tip-tilt jitter", xlabel, "jitter [mas]"};
   for (auto& s : series("tt_jitter_wf_mas", "wavefront ")) tt.series.push_back(std::move(s));
   LinePanel petal{series("max_petal_piston_rms_nm", ""), {}, "Worst petal piston rms", xlabel, "piston rms [nm]"};
+  // A sweep with an initial petal error (validation.initial_petal_*): the study's "final vs
+  // initial petal piston" in the same panel (the driven petal against the others).
+  const bool initial_petal = std::any_of(rows.begin(), rows.end(), [](const CaseResult& r) {
+    const auto it = r.kpps.find("driven_petal_initial_nm");
+    return it != r.kpps.end() && it->second != 0.0;
+  });
+  if (initial_petal) {
+    petal.title = "Petal piston: worst rms, driven petal initial and final";
+    petal.ylabel = "piston [nm]";
+    for (auto& s : petal.series) s.label = "worst rms " + s.label;
+    for (auto& s : series("driven_petal_initial_nm", "initial ")) petal.series.push_back(std::move(s));
+    for (auto& s : series("driven_petal_final_nm", "final ")) petal.series.push_back(std::move(s));
+  }
   LinePanel tvc{{}, {}, "TVC 5#gs, ideal coronagraph", xlabel, "contrast [I / I#dpeak#u]"};
   tvc.log_y = true;
   for (int n : kTvcSeparationsLd)
