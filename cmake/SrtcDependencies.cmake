@@ -21,7 +21,7 @@ find_library(FFTW3_LIB NAMES fftw3 REQUIRED)
 find_library(FFTW3_THREADS_LIB NAMES fftw3_threads REQUIRED)
 find_path(FFTW3_INCLUDE_DIR NAMES fftw3.h REQUIRED)
 
-# HDF5 (C API), cfitsio, yaml-cpp, CLI11, PLplot.
+# HDF5 (C API), cfitsio, yaml-cpp, CLI11, PLplot, nlohmann-json (header-only: the JSON value of io).
 set(HDF5_PREFER_PARALLEL FALSE)
 find_package(HDF5 REQUIRED COMPONENTS C)
 pkg_check_modules(CFITSIO REQUIRED IMPORTED_TARGET cfitsio)
@@ -29,6 +29,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(CLI11 CONFIG QUIET)
 find_path(CLI11_INCLUDE_DIR NAMES CLI/CLI.hpp REQUIRED)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot-c++)
+find_package(nlohmann_json 3 REQUIRED)
 
 # Open MPI (optional, libopenmpi-dev): the distributed angle-table build and sweeps
 # (srtc/parallel/ranks.hpp). Without it srtc runs serially; SRTC_WITH_MPI=OFF forces that.

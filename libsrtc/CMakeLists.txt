@@ -46,6 +46,9 @@ srtc_add_module(sim DEPS core linalg geometry atmos dm wfs fitting metrics contr
 srtc_add_module(io DEPS core linalg geometry atmos dm wfs basis calibration reconstruction fitting cm
                         metrics control sim
   PRIVATE_LIBS HDF5::HDF5 PkgConfig::CFITSIO yaml-cpp PkgConfig::PLPLOT plplot)  # plplot: the C API (plplot-c++ links only the C++ wrapper)
+# nlohmann-json is io's one public third-party type (srtc/io/json.hpp: io::Json, header-only), so
+# the tools and tests that use the JSON documents of io get it through srtc::io.
+target_link_libraries(srtc_io PUBLIC nlohmann_json::nlohmann_json)
 
 # The one MPI layer (ranks of a distributed run); serial when srtc is built without Open MPI.
 if(SRTC_HAVE_MPI)

@@ -8,7 +8,7 @@ include(GoogleTest)
 #   srtc_testing_loop     the small closed loop (small_loop.hpp: KL basis, IM, MMSE, fitting, sim)
 add_library(srtc_testing STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/allocation_counter.cpp)
 target_include_directories(srtc_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(srtc_testing PUBLIC GTest::gtest PRIVATE srtc_warnings)
+target_link_libraries(srtc_testing PUBLIC GTest::gtest nlohmann_json::nlohmann_json PRIVATE srtc_warnings)  # json_parse.hpp
 target_compile_definitions(srtc_testing PUBLIC SRTC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_library(srtc_testing_systems STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/sample_systems.cpp)
 target_link_libraries(srtc_testing_systems PUBLIC srtc_testing srtc_dm srtc_geometry PRIVATE srtc_warnings)

@@ -77,8 +77,11 @@ namespace {
 /// With --json, the one JSON document on stdout of a run that failed.
 void print_json_error(int code, const std::string& message) {
   io::Json j = io::Json::object();
-  j.set("ok", false).set("exit_code", code).set("error_class", error_class_name(code)).set("error", message);
-  std::cout << j.dump(0) << "\n";
+  j["ok"] = false;
+  j["exit_code"] = code;
+  j["error_class"] = error_class_name(code);
+  j["error"] = message;
+  std::cout << srtc::io::json_text(j) << "\n";
 }
 
 /// Long option names ("--out") of app, help included.
@@ -441,27 +444,6 @@ std::string version_text() {
      << ", CPU: " << info.cpu << ", threads: " << info.n_threads
      << (info.verified ? ", verified against a reference product" : "");
   return os.str();
-}
-
-std::string json_escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          char buf[8];
-          std::snprintf(buf, sizeof buf, "\\u%04x", c);
-          out += buf;
-        } else {
-          out += c;
-        }
-    }
-  }
-  return out;
 }
 
 bool check_input_provenance(const std::string& what, const std::string& expected_hash, const std::string& got_hash,

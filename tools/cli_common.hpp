@@ -127,7 +127,4 @@ ProgressFn make_progress(const GlobalOptions& global);
 /// `srtc --version` text: version, git revision, BLAS kernel.
 std::string version_text();
 
-/// Minimal JSON writing helpers.
-std::string json_escape(const std::string& s);
-
 }  // namespace srtc::cli

@@ -62,48 +62,54 @@ double metres_per_unit(const std::string& unit, double wavelength_m) {
 srtc::io::Json curves(const std::vector<double>& mean, const std::vector<double>& mn, const std::vector<double>& mx) {
   using srtc::io::Json;
   Json j = Json::object();
-  j.set("mean", Json::array_of(mean)).set("min", Json::array_of(mn)).set("max", Json::array_of(mx));
+  j["mean"] = Json(mean);
+  j["min"] = Json(mn);
+  j["max"] = Json(mx);
   return j;
 }
 
 srtc::io::Json to_json(const srtc::metrics::MetricsSummary& s, const AnalyzeArgs& a) {
   using srtc::io::Json;
   Json j = Json::object();
-  j.set("n_frames", Json(s.n_frames))
-      .set("wavelength_m", Json(s.wavelength_m))
-      .set("pixel_scale_m", Json(a.pixel_scale_m))
-      .set("loop_hz", Json(a.loop_hz))
-      .set("duration_s", Json(static_cast<double>(s.n_frames) / a.loop_hz))
-      .set("psf_pixel_mas", Json(s.psf_pixel_mas))
-      .set("strehl_peak", Json(s.strehl_peak))
-      .set("strehl_wavefront", Json(s.strehl_wavefront))
-      .set("tt_jitter_psf_mas", Json(s.tt_jitter_psf_mas))
-      .set("tt_q90_psf_mas", Json(s.tt_q90_psf_mas))
-      .set("tt_jitter_wf_mas", Json(s.tt_jitter_wf_mas))
-      .set("tt_q90_wf_mas", Json(s.tt_q90_wf_mas))
-      .set("wavefront_rms_nm", Json(s.wavefront_rms_nm));
+  j["n_frames"] = Json(s.n_frames);
+  j["wavelength_m"] = Json(s.wavelength_m);
+  j["pixel_scale_m"] = Json(a.pixel_scale_m);
+  j["loop_hz"] = Json(a.loop_hz);
+  j["duration_s"] = Json(static_cast<double>(s.n_frames) / a.loop_hz);
+  j["psf_pixel_mas"] = Json(s.psf_pixel_mas);
+  j["strehl_peak"] = Json(s.strehl_peak);
+  j["strehl_wavefront"] = Json(s.strehl_wavefront);
+  j["tt_jitter_psf_mas"] = Json(s.tt_jitter_psf_mas);
+  j["tt_q90_psf_mas"] = Json(s.tt_q90_psf_mas);
+  j["tt_jitter_wf_mas"] = Json(s.tt_jitter_wf_mas);
+  j["tt_q90_wf_mas"] = Json(s.tt_q90_wf_mas);
+  j["wavefront_rms_nm"] = Json(s.wavefront_rms_nm);
   Json frags = Json::array();
   for (const auto& f : s.fragments) {
     Json o = Json::object();
-    o.set("piston_mean_nm", Json(f.piston_mean_nm))
-        .set("piston_rms_nm", Json(f.piston_rms_nm))
-        .set("tip_mean_mas", Json(f.tip_mean_mas))
-        .set("tip_rms_mas", Json(f.tip_rms_mas))
-        .set("tilt_mean_mas", Json(f.tilt_mean_mas))
-        .set("tilt_rms_mas", Json(f.tilt_rms_mas))
-        .set("n_pixels", Json(f.n_pixels));
-    frags.push(std::move(o));
+    o["piston_mean_nm"] = Json(f.piston_mean_nm);
+    o["piston_rms_nm"] = Json(f.piston_rms_nm);
+    o["tip_mean_mas"] = Json(f.tip_mean_mas);
+    o["tip_rms_mas"] = Json(f.tip_rms_mas);
+    o["tilt_mean_mas"] = Json(f.tilt_mean_mas);
+    o["tilt_rms_mas"] = Json(f.tilt_rms_mas);
+    o["n_pixels"] = Json(f.n_pixels);
+    frags.push_back(std::move(o));
   }
-  j.set("fragments", std::move(frags));
-  j.set("zernike_mean_nm", Json::array_of(s.zernike_mean_nm)).set("zernike_rms_nm", Json::array_of(s.zernike_rms_nm));
+  j["fragments"] = std::move(frags);
+  j["zernike_mean_nm"] = Json(s.zernike_mean_nm);
+  j["zernike_rms_nm"] = Json(s.zernike_rms_nm);
   Json tvc = Json::object();
-  tvc.set("separation_arcsec", Json::array_of(s.tvc.separation_arcsec))
-      .set("nocor", curves(s.tvc.nocor_mean, s.tvc.nocor_min, s.tvc.nocor_max))
-      .set("icor", curves(s.tvc.icor_mean, s.tvc.icor_min, s.tvc.icor_max))
-      .set("raw_contrast", Json::array_of(s.tvc.raw_contrast))
-      .set("raw_contrast_icor", Json::array_of(s.tvc.raw_contrast_icor));
-  j.set("tvc", std::move(tvc));
-  if (s.has_aosat) j.set("aosat", srtc::io::aosat_json(s.aosat)).set("unbiased", srtc::io::aosat_unbiased_json(s.aosat));
+  tvc["separation_arcsec"] = Json(s.tvc.separation_arcsec);
+  tvc["nocor"] = curves(s.tvc.nocor_mean, s.tvc.nocor_min, s.tvc.nocor_max);
+  tvc["icor"] = curves(s.tvc.icor_mean, s.tvc.icor_min, s.tvc.icor_max);
+  tvc["raw_contrast"] = Json(s.tvc.raw_contrast);
+  tvc["raw_contrast_icor"] = Json(s.tvc.raw_contrast_icor);
+  j["tvc"] = std::move(tvc);
+  if (s.has_aosat) {
+    j["aosat"] = srtc::io::aosat_json(s.aosat);
+    j["unbiased"] = srtc::io::aosat_unbiased_json(s.aosat);
+  }
   return j;
 }
 
@@ -158,7 +164,7 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   }
   if (acc.n_frames() == 0) throw IoError(expected_got("--phase " + a.phase_path, "at least one frame", "0"));
   const auto s = acc.summary();
-  const std::string text = to_json(s, a).dump(2) + "\n";
+  const std::string text = srtc::io::json_text(to_json(s, a), 2) + "\n";
   if (!a.json_path.empty()) {
     io::write_text_file(a.json_path, text);  // atomic, every step checked; the error names the file
   }

@@ -55,7 +55,7 @@ int run_apply(const ApplyArgs& args, cli::GlobalOptions& global) {
     std::filesystem::create_directories(parent);
   io::write_fits_image(args.out, Eigen::MatrixXd(command.transpose()), h);
   if (global.json)
-    std::cout << io::Json::object().set("out", args.out).set("rows", static_cast<long long>(command.size())).dump(0)
+    std::cout << srtc::io::json_text(io::Json{{"out", args.out}, {"rows", static_cast<long long>(command.size())}})
               << "\n";
   else
     std::cout << args.out << ": command of " << command.size() << " rows\n";

@@ -301,16 +301,28 @@ int run_calibrate_table(const CalibrateArgs& args, cli::GlobalOptions& global, i
   const double per_entry = done > 0 ? t_entries / done : 0.0;
   if (global.json) {
     io::Json j = io::Json::object();
-    j.set("calibration", args.out_dir).set("config_hash", io::config_hash(config)).set("calibration_hash", hash);
-    j.set("calibration_pupil", "table");
-    j.set("table_hash", table_hash).set("n_entries", static_cast<double>(angles.size()));
-    j.set("entries_built_rank0", done).set("entries_resumed_rank0", skipped).set("ranks", ranks.size());
-    j.set("time_per_entry_s", per_entry).set("period_deg", symmetry.period_deg).set("mirror", symmetry.mirror);
-    j.set("im_periodic_relative", tb.im_periodic_relative).set("im_mirror_relative", tb.im_mirror_relative);
-    j.set("n_signals", static_cast<double>(cal.n_signals())).set("n_vdm", static_cast<double>(cal.n_vdm()));
-    j.set("n_modes", static_cast<double>(cal.n_modes())).set("time_prior_and_first_reconstructor_s", t_rec);
-    j.set("time_basis_s", af.t_basis).set("time_fitting_s", af.t_fit).set("time_total_s", total.elapsed_s());
-    std::cout << j.dump() << "\n";
+    j["calibration"] = args.out_dir;
+    j["config_hash"] = io::config_hash(config);
+    j["calibration_hash"] = hash;
+    j["calibration_pupil"] = "table";
+    j["table_hash"] = table_hash;
+    j["n_entries"] = static_cast<double>(angles.size());
+    j["entries_built_rank0"] = done;
+    j["entries_resumed_rank0"] = skipped;
+    j["ranks"] = ranks.size();
+    j["time_per_entry_s"] = per_entry;
+    j["period_deg"] = symmetry.period_deg;
+    j["mirror"] = symmetry.mirror;
+    j["im_periodic_relative"] = tb.im_periodic_relative;
+    j["im_mirror_relative"] = tb.im_mirror_relative;
+    j["n_signals"] = static_cast<double>(cal.n_signals());
+    j["n_vdm"] = static_cast<double>(cal.n_vdm());
+    j["n_modes"] = static_cast<double>(cal.n_modes());
+    j["time_prior_and_first_reconstructor_s"] = t_rec;
+    j["time_basis_s"] = af.t_basis;
+    j["time_fitting_s"] = af.t_fit;
+    j["time_total_s"] = total.elapsed_s();
+    std::cout << srtc::io::json_text(j, 2) << "\n";
   } else {
     std::cout << "angle-table calibration written to " << args.out_dir << " (config hash " << hash << ", table "
               << table_hash << ")\n"
@@ -427,13 +439,21 @@ int run_calibrate(const CalibrateArgs& args, cli::GlobalOptions& global) {
   io::write_calibration(args.out_dir, cal, prov, extras);
 
   if (global.json) {
-    std::cout << "{\"calibration\": \"" << cli::json_escape(args.out_dir) << "\", \"config_hash\": \""
-              << io::config_hash(config) << "\", \"calibration_hash\": \"" << hash
-              << "\", \"n_signals\": " << cal.n_signals() << ", \"n_vdm\": " << cal.n_vdm()
-              << ", \"n_act\": " << cal.n_act() << ", \"n_modes\": " << cal.n_modes()
-              << ", \"rcond_g\": " << fit_report.rcond << ", \"time_im_s\": " << t_im
-              << ", \"time_reconstructor_s\": " << t_rec << ", \"time_basis_s\": " << t_basis
-              << ", \"time_fitting_s\": " << t_fit << ", \"time_total_s\": " << total.elapsed_s() << "}\n";
+    io::Json j = io::Json::object();
+    j["calibration"] = args.out_dir;
+    j["config_hash"] = io::config_hash(config);
+    j["calibration_hash"] = hash;
+    j["n_signals"] = cal.n_signals();
+    j["n_vdm"] = cal.n_vdm();
+    j["n_act"] = cal.n_act();
+    j["n_modes"] = cal.n_modes();
+    j["rcond_g"] = fit_report.rcond;
+    j["time_im_s"] = t_im;
+    j["time_reconstructor_s"] = t_rec;
+    j["time_basis_s"] = t_basis;
+    j["time_fitting_s"] = t_fit;
+    j["time_total_s"] = total.elapsed_s();
+    std::cout << io::json_text(j) << "\n";
   } else {
     std::cout << "calibration written to " << args.out_dir << " (config hash " << hash << ")\n"
               << "  IM " << im.v2s.rows() << " signals x " << im.v2s.cols() << " VDM actuators, pupil "

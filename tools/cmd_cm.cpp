@@ -219,7 +219,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   }
   if (args.nearest_first && !table) throw InvalidArgument("--nearest-first: the calibration is not an angle table");
 
-  std::string json = "[";
+  io::Json json = io::Json::array();  // --json: one object per CM written
   std::vector<std::pair<double, bool>> jobs;  // (angle, nearest-entry fallback)
   for (double deg : angles) {
     if (args.nearest_first) jobs.emplace_back(deg, true);
@@ -278,24 +278,35 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), contents);
     const auto& tm = updater.last_timing();
     if (global.json) {
-      if (json.size() > 1) json += ", ";
-      std::ostringstream os;
-      os << "{\"file\": \"" << cli::json_escape(path) << "\", \"rotation_deg\": " << deg << ", \"kind\": \""
-         << cm::to_string(cm.kind) << "\", \"n_modes\": " << cm.n_modes << ", \"rows\": " << cm.rows();
-      if (table)
-        os << ", \"table_lo_deg\": " << use.lo_deg << ", \"table_hi_deg\": " << use.hi_deg << ", \"table_weight\": "
-           << use.weight << ", \"table_mirrored\": " << (use.mirrored ? "true" : "false")
-           << ", \"nearest_entry_only\": " << (nearest_only ? "true" : "false") << ", \"time_table_s\": " << t_table
-           << ", \"time_table_load_s\": " << t_split[0] << ", \"time_table_interpolation_s\": " << t_split[1]
-           << ", \"time_table_normal_s\": " << t_split[2] << ", \"time_table_cholesky_s\": " << t_split[3]
-           << ", \"time_solve_s\": " << tm.solve_s;
-      os
-         << ", \"petal_correction\": \"" << (updater.petal_correction() ? fitting::to_string(fo.petal_correction) : "none") << "\""
-         << ", \"time_petal_s\": " << tm.petal_s
-         << ", \"n_signals\": " << cm.n_signals() << ", \"fitting_mode\": \"" << cm.fitting_mode
-         << "\", \"time_projector_s\": " << tm.projector_s << ", \"time_sparse_s\": " << tm.sparse_s
-         << ", \"time_gemm_s\": " << tm.gemm_s << ", \"time_total_s\": " << tm.total_s << "}";
-      json += os.str();
+      io::Json o = io::Json::object();
+      o["file"] = path;
+      o["rotation_deg"] = deg;
+      o["kind"] = std::string(cm::to_string(cm.kind));
+      o["n_modes"] = cm.n_modes;
+      o["rows"] = cm.rows();
+      if (table) {
+        o["table_lo_deg"] = use.lo_deg;
+        o["table_hi_deg"] = use.hi_deg;
+        o["table_weight"] = use.weight;
+        o["table_mirrored"] = use.mirrored;
+        o["nearest_entry_only"] = nearest_only;
+        o["time_table_s"] = t_table;
+        o["time_table_load_s"] = t_split[0];
+        o["time_table_interpolation_s"] = t_split[1];
+        o["time_table_normal_s"] = t_split[2];
+        o["time_table_cholesky_s"] = t_split[3];
+        o["time_solve_s"] = tm.solve_s;
+      }
+      o["petal_correction"] =
+          updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : std::string("none");
+      o["time_petal_s"] = tm.petal_s;
+      o["n_signals"] = cm.n_signals();
+      o["fitting_mode"] = cm.fitting_mode;
+      o["time_projector_s"] = tm.projector_s;
+      o["time_sparse_s"] = tm.sparse_s;
+      o["time_gemm_s"] = tm.gemm_s;
+      o["time_total_s"] = tm.total_s;
+      json.push_back(std::move(o));
     } else {
       std::cout << path << ": " << cm::to_string(cm.kind) << " CM " << cm.rows() << " x " << cm.n_signals()
                 << " at " << deg << " deg (" << cm.fitting_mode << " fit) in " << tm.total_s << " s (projector "
@@ -309,7 +320,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       std::cout << "\n";
     }
   }
-  if (global.json) std::cout << json << "]\n";
+  if (global.json) std::cout << io::json_text(json) << "\n";
   return cli::kExitOk;
 }
 

@@ -18,7 +18,7 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
     srtc::cli::run_guarded(global, [&] {
       const std::string script = srtc::cli::bash_completion(app);
       if (global.json)
-        std::cout << srtc::io::Json::object().set("shell", *shell).set("script", script).dump(0) << "\n";
+        std::cout << srtc::io::json_text(srtc::io::Json{{"shell", *shell}, {"script", script}}) << "\n";
       else
         std::cout << script;
       return srtc::cli::kExitOk;

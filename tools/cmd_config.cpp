@@ -30,7 +30,7 @@ int run_config(const ConfigArgs& args, const srtc::cli::GlobalOptions& global) {
                                   ": takes no CONFIG or --out (redirect stdout to a file)");
     const std::string text = args.reference ? srtc::io::config_reference_markdown() : srtc::io::config_template_yaml();
     if (global.json)
-      std::cout << srtc::io::Json::object().set(args.reference ? "reference" : "template", text).dump(0) << "\n";
+      std::cout << srtc::io::json_text(srtc::io::Json{{args.reference ? "reference" : "template", text}}) << "\n";
     else
       std::cout << text;
     return srtc::cli::kExitOk;

@@ -144,46 +144,52 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
 
   if (global.json) {
     io::Json j = io::Json::object();
-    j.set("config", args.config_path).set("config_hash", hash);
+    j["config"] = args.config_path;
+    j["config_hash"] = hash;
     io::Json p = io::Json::object();
-    p.set("n_segments", pupil.n_segments())
-        .set("n_petals", pupil.n_petals())
-        .set("area_m2", pupil.area_m2())
-        .set("sampled_area_m2", sampled_area)
-        .set("petal_areas_m2", io::Json::array_of(pupil.petal_areas_m2()))
-        .set("outer_diameter_m", pupil.outer_diameter_m())
-        .set("central_obstruction_m", pupil.central_obstruction_diameter_m())
-        .set("nominal_diameter_m", cfg.pupil.nominal_diameter_m)
-        .set("segment_pitch_m", cfg.pupil.segment_pitch_m)
-        .set("rotation_deg", cfg.pupil.rotation_deg);
+    p["n_segments"] = pupil.n_segments();
+    p["n_petals"] = pupil.n_petals();
+    p["area_m2"] = pupil.area_m2();
+    p["sampled_area_m2"] = sampled_area;
+    p["petal_areas_m2"] = io::Json(pupil.petal_areas_m2());
+    p["outer_diameter_m"] = pupil.outer_diameter_m();
+    p["central_obstruction_m"] = pupil.central_obstruction_diameter_m();
+    p["nominal_diameter_m"] = cfg.pupil.nominal_diameter_m;
+    p["segment_pitch_m"] = cfg.pupil.segment_pitch_m;
+    p["rotation_deg"] = cfg.pupil.rotation_deg;
     io::Json w = io::Json::object();
-    w.set("n_subapertures", wfs.n_subapertures())
-        .set("grid_span_m", cfg.wfs.grid.grid_span_m)
-        .set("subaperture_m", wfs.subaperture_m())
-        .set("valid_subaperture_threshold", cfg.wfs.grid.valid_subaperture_threshold)
-        .set("n_valid_subapertures", n_valid_sub)
-        .set("n_slopes", 2 * n_valid_sub)
-        .set("n_signals", n_signals)
-        .set("n_valid_subapertures_illumination", n_valid_illumination)
-        .set("calibration_pupil", std::string(to_string(cfg.calibration.pupil)))
-        .set("fft_size", pwfs.layout().n_fft)
-        .set("n_modulation_points", pwfs.n_modulation_points())
-        .set("pupil_grid_pixels", grid.n)
-        .set("pupil_pixel_m", grid.pixel_m);
+    w["n_subapertures"] = wfs.n_subapertures();
+    w["grid_span_m"] = cfg.wfs.grid.grid_span_m;
+    w["subaperture_m"] = wfs.subaperture_m();
+    w["valid_subaperture_threshold"] = cfg.wfs.grid.valid_subaperture_threshold;
+    w["n_valid_subapertures"] = n_valid_sub;
+    w["n_slopes"] = 2 * n_valid_sub;
+    w["n_signals"] = n_signals;
+    w["n_valid_subapertures_illumination"] = n_valid_illumination;
+    w["calibration_pupil"] = std::string(to_string(cfg.calibration.pupil));
+    w["fft_size"] = pwfs.layout().n_fft;
+    w["n_modulation_points"] = pwfs.n_modulation_points();
+    w["pupil_grid_pixels"] = grid.n;
+    w["pupil_pixel_m"] = grid.pixel_m;
     io::Json v = io::Json::object();
-    v.set("n_actuators", vdm.n_valid()).set("n_actuators_total", vdm.n_actuators_total()).set("valid_threshold", cfg.vdm.valid_threshold);
+    v["n_actuators"] = vdm.n_valid();
+    v["n_actuators_total"] = vdm.n_actuators_total();
+    v["valid_threshold"] = cfg.vdm.valid_threshold;
     io::Json m = io::Json::object();
-    m.set("n_actuators", m4.n_actuators())
-        .set("n_petals", m4.n_petals())
-        .set("pitch_m", m4.pitch_m())
-        .set("outer_actuator_radius_m", r_out_m4)
-        .set("coupling", cfg.m4.coupling)
-        .set("plate_rigidity_n_m", m4.plate_rigidity_n_m())
-        .set("stiffness_nnz", static_cast<long long>(m4.stiffness_n_per_m().nonZeros()))
-        .set("layout", m4.generated_layout() ? "generated" : "data");
-    j.set("pupil", std::move(p)).set("wfs", std::move(w)).set("vdm", std::move(v)).set("m4", std::move(m));
-    if (!args.out_dir.empty()) j.set("out_dir", args.out_dir);
-    std::cout << j.dump(2) << "\n";
+    m["n_actuators"] = m4.n_actuators();
+    m["n_petals"] = m4.n_petals();
+    m["pitch_m"] = m4.pitch_m();
+    m["outer_actuator_radius_m"] = r_out_m4;
+    m["coupling"] = cfg.m4.coupling;
+    m["plate_rigidity_n_m"] = m4.plate_rigidity_n_m();
+    m["stiffness_nnz"] = static_cast<long long>(m4.stiffness_n_per_m().nonZeros());
+    m["layout"] = m4.generated_layout() ? "generated" : "data";
+    j["pupil"] = std::move(p);
+    j["wfs"] = std::move(w);
+    j["vdm"] = std::move(v);
+    j["m4"] = std::move(m);
+    if (!args.out_dir.empty()) j["out_dir"] = args.out_dir;
+    std::cout << srtc::io::json_text(j, 2) << "\n";
   } else {
     std::ostringstream os;
     os << std::fixed << std::setprecision(3);

@@ -111,15 +111,18 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
   }
   if (global.json) {
     io::Json j = io::Json::object();
-    j.set("file", s.file).set("cached", s.cached).set("imat_hash", hash).set("config_hash", io::config_hash(config));
-    j.set("shape", io::Json::array().push(static_cast<long long>(s.rows)).push(static_cast<long long>(s.cols)));
-    j.set("n_valid_subapertures", static_cast<long long>(s.n_valid_subapertures))
-        .set("n_signals", static_cast<long long>(s.n_signals))
-        .set("n_valid_actuators", static_cast<long long>(s.n_valid_actuators))
-        .set("n_kept", static_cast<long long>(s.cols))
-        .set("method", s.method)
-        .set("time_s", s.time_s);
-    std::cout << j.dump(0) << "\n";
+    j["file"] = s.file;
+    j["cached"] = s.cached;
+    j["imat_hash"] = hash;
+    j["config_hash"] = io::config_hash(config);
+    j["shape"] = io::Json::array({static_cast<long long>(s.rows), static_cast<long long>(s.cols)});
+    j["n_valid_subapertures"] = static_cast<long long>(s.n_valid_subapertures);
+    j["n_signals"] = static_cast<long long>(s.n_signals);
+    j["n_valid_actuators"] = static_cast<long long>(s.n_valid_actuators);
+    j["n_kept"] = static_cast<long long>(s.cols);
+    j["method"] = s.method;
+    j["time_s"] = s.time_s;
+    std::cout << srtc::io::json_text(j) << "\n";
   } else {
     std::cout << (s.cached ? "reused " : "wrote ") << s.file << "\n"
               << "  v2s " << s.rows << " x " << s.cols << " (" << s.n_signals << " signals of "

@@ -28,8 +28,9 @@ Json keyword_value(const srtc::io::FitsKeyword& kw) {
 }
 
 std::string keyword_text(const srtc::io::FitsKeyword& kw) {
-  const Json v = keyword_value(kw);
-  return v.kind() == Json::Kind::kString ? *std::get_if<std::string>(&kw.value) : v.dump(0);
+  if (const auto* s = std::get_if<std::string>(&kw.value)) return *s;
+  if (const auto* d = std::get_if<double>(&kw.value)) return srtc::io::format_double(*d);  // "40", not "40.0"
+  return srtc::io::json_text(keyword_value(kw));
 }
 
 int inspect_hdf5(const std::string& path, bool json) {
@@ -38,23 +39,28 @@ int inspect_hdf5(const std::string& path, bool json) {
   const auto datasets = r.list_datasets();
   if (json) {
     Json doc = Json::object();
-    doc.set("file", path).set("format", "hdf5");
+    doc["file"] = path;
+    doc["format"] = "hdf5";
     Json attrs = Json::object();
-    for (const auto& [k, v] : root) attrs.set(k, v);
-    doc.set("attributes", attrs);
+    for (const auto& [k, v] : root) attrs[k] = v;
+    doc["attributes"] = attrs;
     Json list = Json::array();
     for (const auto& d : datasets) {
       Json e = Json::object();
-      e.set("name", d.name).set("kind", d.kind);
-      if (d.kind != "group") e.set("type", d.type).set("shape", Json::array_of(d.shape));
-      if (d.nnz >= 0) e.set("nnz", static_cast<long long>(d.nnz));
+      e["name"] = d.name;
+      e["kind"] = d.kind;
+      if (d.kind != "group") {
+        e["type"] = d.type;
+        e["shape"] = Json(d.shape);
+      }
+      if (d.nnz >= 0) e["nnz"] = static_cast<long long>(d.nnz);
       Json a = Json::object();
-      for (const auto& [k, v] : d.attributes) a.set(k, v);
-      e.set("attributes", a);
-      list.push(e);
+      for (const auto& [k, v] : d.attributes) a[k] = v;
+      e["attributes"] = a;
+      list.push_back(e);
     }
-    doc.set("datasets", list);
-    std::cout << doc.dump() << "\n";
+    doc["datasets"] = list;
+    std::cout << srtc::io::json_text(doc, 2) << "\n";
     return srtc::cli::kExitOk;
   }
   std::cout << path << " (HDF5)\n";
@@ -74,20 +80,24 @@ int inspect_fits(const std::string& path, bool json) {
   const auto hdus = srtc::io::list_fits_hdus(path);
   if (json) {
     Json doc = Json::object();
-    doc.set("file", path).set("format", "fits");
+    doc["file"] = path;
+    doc["format"] = "fits";
     Json list = Json::array();
     for (const auto& h : hdus) {
       Json e = Json::object();
-      e.set("index", h.index).set("type", h.type).set("extname", h.extname).set("bitpix", h.bitpix);
-      e.set("naxes", Json::array_of(h.naxes));
+      e["index"] = h.index;
+      e["type"] = h.type;
+      e["extname"] = h.extname;
+      e["bitpix"] = h.bitpix;
+      e["naxes"] = Json(h.naxes);
       Json kws = Json::object();
       for (const auto& kw : h.header.keywords)
-        if (kw.key != "COMMENT" && kw.key != "HISTORY") kws.set(kw.key, keyword_value(kw));
-      e.set("keywords", kws);
-      list.push(e);
+        if (kw.key != "COMMENT" && kw.key != "HISTORY") kws[kw.key] = keyword_value(kw);
+      e["keywords"] = kws;
+      list.push_back(e);
     }
-    doc.set("hdus", list);
-    std::cout << doc.dump() << "\n";
+    doc["hdus"] = list;
+    std::cout << srtc::io::json_text(doc, 2) << "\n";
     return srtc::cli::kExitOk;
   }
   std::cout << path << " (FITS)\n";

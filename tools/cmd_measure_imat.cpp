@@ -12,6 +12,7 @@
 #include "misreg_common.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
+#include "srtc/core/units.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
@@ -28,7 +29,7 @@ struct MeasureArgs {
   int n_modes = 30;
   int n_candidates = misreg::IdentificationOptions{}.n_candidate_modes;
   std::optional<double> rotation_deg, shift_x_m, shift_y_m, rotation_misreg_deg, magnification_x, magnification_y;
-  double opd_rms_nm = misreg::MeasurementOptions{}.opd_rms_m * 1e9;
+  double opd_rms_nm = misreg::MeasurementOptions{}.opd_rms_m / units::kNanometre;
   int n_average = 1;
   bool no_noise = false;
   std::optional<double> magnitude;
@@ -102,10 +103,15 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   cli::write_measured_im(args.out, im, rotation, h, io::config_hash(config0));
   if (global.json) {
     io::Json j = io::Json::object();
-    j.set("file", args.out).set("n_signals", static_cast<long long>(im.d.rows())).set("n_modes", static_cast<long long>(im.d.cols()));
-    j.set("modes", io::Json::array_of(modes)).set("rotation_deg", rotation).set("noise", wo.noise.enabled);
-    j.set("time_select_s", t_select).set("time_measure_s", t_measure);
-    std::cout << j.dump(0) << "\n";
+    j["file"] = args.out;
+    j["n_signals"] = static_cast<long long>(im.d.rows());
+    j["n_modes"] = static_cast<long long>(im.d.cols());
+    j["modes"] = io::Json(modes);
+    j["rotation_deg"] = rotation;
+    j["noise"] = wo.noise.enabled;
+    j["time_select_s"] = t_select;
+    j["time_measure_s"] = t_measure;
+    std::cout << srtc::io::json_text(j) << "\n";
   } else {
     std::cout << "wrote " << args.out << ": modal IM " << im.d.rows() << " x " << im.d.cols() << " at pupil angle "
               << rotation << " deg (" << (wo.noise.enabled ? "noisy" : "noise-free") << ", magnitude "

@@ -64,25 +64,39 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
   if (global.json) {
     io::Json j = io::Json::object();
     io::Json mis = io::Json::object();
-    mis.set("shift_x_m", m.shift_x_m).set("shift_y_m", m.shift_y_m).set("rotation_deg", m.rotation_deg)
-        .set("magnification_x", m.magnification_x).set("magnification_y", m.magnification_y);
+    mis["shift_x_m"] = m.shift_x_m;
+    mis["shift_y_m"] = m.shift_y_m;
+    mis["rotation_deg"] = m.rotation_deg;
+    mis["magnification_x"] = m.magnification_x;
+    mis["magnification_y"] = m.magnification_y;
     io::Json sd = io::Json::object(), vis = io::Json::object();
     for (int i = 0; i < misreg::kNumParameters; ++i) {
-      sd.set(std::string(misreg::parameter_name(i)), r.std_dev[i]);
-      vis.set(std::string(misreg::parameter_name(i)), rep.visibility[i]);
+      sd[std::string(misreg::parameter_name(i))] = r.std_dev[i];
+      vis[std::string(misreg::parameter_name(i))] = rep.visibility[i];
     }
     std::vector<double> gains(r.gains.data(), r.gains.data() + r.gains.size());
-    j.set("m4_misregistration", mis).set("std_dev", sd).set("visibility", vis);
-    j.set("shift_x_subapertures", m.shift_x_m / d).set("shift_y_subapertures", m.shift_y_m / d);
-    j.set("gains", io::Json::array_of(gains)).set("modes", io::Json::array_of(r.modes));
-    j.set("status", std::string(to_string(rep.status))).set("message", rep.message);
-    j.set("converged", rep.converged).set("iterations", rep.iterations);
-    j.set("initial_residual_rel", rep.initial_residual_rel).set("residual_rel", rep.residual_rel);
-    j.set("rcond", rep.rcond).set("noise_sigma", rep.noise_sigma).set("noise_given", rep.noise_given);
-    j.set("time_load_s", model.time_load_s).set("time_sensitivities_s", rep.time_sensitivities_s);
-    j.set("time_identify_s", rep.time_s).set("rotation_deg", rotation);
-    if (!args.out.empty()) j.set("file", args.out);
-    std::cout << j.dump(0) << "\n";
+    j["m4_misregistration"] = mis;
+    j["std_dev"] = sd;
+    j["visibility"] = vis;
+    j["shift_x_subapertures"] = m.shift_x_m / d;
+    j["shift_y_subapertures"] = m.shift_y_m / d;
+    j["gains"] = io::Json(gains);
+    j["modes"] = io::Json(r.modes);
+    j["status"] = std::string(to_string(rep.status));
+    j["message"] = rep.message;
+    j["converged"] = rep.converged;
+    j["iterations"] = rep.iterations;
+    j["initial_residual_rel"] = rep.initial_residual_rel;
+    j["residual_rel"] = rep.residual_rel;
+    j["rcond"] = rep.rcond;
+    j["noise_sigma"] = rep.noise_sigma;
+    j["noise_given"] = rep.noise_given;
+    j["time_load_s"] = model.time_load_s;
+    j["time_sensitivities_s"] = rep.time_sensitivities_s;
+    j["time_identify_s"] = rep.time_s;
+    j["rotation_deg"] = rotation;
+    if (!args.out.empty()) j["file"] = args.out;
+    std::cout << srtc::io::json_text(j) << "\n";
   } else {
     std::cout << section_yaml(m, "identified mis-registration (status " + std::string(to_string(rep.status)) + ")");
     std::cout << "# shift " << m.shift_x_m / d << ", " << m.shift_y_m / d << " subapertures (1 sigma "

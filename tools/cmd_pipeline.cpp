@@ -127,9 +127,13 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
   fs::create_directories(root / "cm");
 
   srtc::io::Json report = srtc::io::Json::object();
-  report.set("config", args.config_path).set("config_hash", hash).set("output", root.string());
-  report.set("rotation_deg", args.rotation_deg).set("cm_fits", cm_base + ".fits").set("cm_h5", cm_base + ".h5");
-  if (!args.skip_validation) report.set("validation", (root / "validation").string());
+  report["config"] = args.config_path;
+  report["config_hash"] = hash;
+  report["output"] = root.string();
+  report["rotation_deg"] = args.rotation_deg;
+  report["cm_fits"] = cm_base + ".fits";
+  report["cm_h5"] = cm_base + ".h5";
+  if (!args.skip_validation) report["validation"] = (root / "validation").string();
   srtc::io::Json stage_reports = srtc::io::Json::array();
   srtc::Timer total;
   for (auto& stage : stages) {
@@ -143,18 +147,20 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
     srtc::Timer t;
     std::fflush(stderr);
     const int rc = run_stage(argv, global.json);
-    stage_reports.push(srtc::io::Json::object().set("stage", stage.name).set("exit_code", rc).set("wall_time_s",
-                                                                                                t.elapsed_s()));
+    stage_reports.push_back(srtc::io::Json{{"stage", stage.name}, {"exit_code", rc}, {"wall_time_s", t.elapsed_s()}});
     if (rc != 0) {
       std::fprintf(stderr, "srtc pipeline: stage '%s' failed with exit code %d\n", stage.name.c_str(), rc);
-      report.set("stages", stage_reports).set("ok", false);
-      if (global.json) std::cout << report.dump() << "\n";
+      report["stages"] = stage_reports;
+      report["ok"] = false;
+      if (global.json) std::cout << srtc::io::json_text(report, 2) << "\n";
       return rc;
     }
   }
-  report.set("stages", stage_reports).set("ok", true).set("wall_time_s", total.elapsed_s());
+  report["stages"] = stage_reports;
+  report["ok"] = true;
+  report["wall_time_s"] = total.elapsed_s();
   if (global.json)
-    std::cout << report.dump() << "\n";
+    std::cout << srtc::io::json_text(report, 2) << "\n";
   else
     std::cout << "srtc pipeline: all stages done in " << total.elapsed_s() << " s; results in " << root.string()
               << "\n";

@@ -283,10 +283,8 @@ int run_sweep(const SweepArgs& args, const cli::GlobalOptions& global) {
   const int n_errors = count("error") + count("missing");
   if (global.json) {
     io::Json st = io::Json::object();
-    for (const auto& [k, v] : counts) st.set(k, v);
-    std::cout << io::Json::object().set("ok", n_errors == 0).set("cases", static_cast<int>(cases.size()))
-                     .set("status", st).set("ranks", ranks.size()).set("table_csv", csv).set("table_json", json)
-                     .set("figure", png).set("wall_time_s", total.elapsed_s()).dump()
+    for (const auto& [k, v] : counts) st[k] = v;
+    std::cout << srtc::io::json_text(io::Json{{"ok", n_errors == 0}, {"cases", static_cast<int>(cases.size())}, {"status", st}, {"ranks", ranks.size()}, {"table_csv", csv}, {"table_json", json}, {"figure", png}, {"wall_time_s", total.elapsed_s()}}, 2)
               << "\n";
   } else {
     std::cout << "srtc sweep: " << cases.size() << " cases in " << total.elapsed_s() << " s (";

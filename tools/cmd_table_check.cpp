@@ -17,6 +17,7 @@
 #include "srtc/cm/table_reconstructor.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
+#include "srtc/core/units.hpp"
 #include "srtc/dm/virtual_dm.hpp"
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
@@ -106,30 +107,40 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const reconstruction::StaticError e_mixed = err(s2v_mixed);
     const bool float_used = rd.report.rcond >= reconstruction::kMinRcondSingleSolve;
     io::Json row = io::Json::object();
-    row.set("rotation_deg", deg).set("domain_deg", use.domain_angle_deg).set("mirrored", use.mirrored);
-    row.set("entry_lo_deg", use.lo_deg).set("entry_hi_deg", use.hi_deg).set("weight", use.weight);
-    row.set("nearest_deg", use_near.lo_deg).set("im_relative_interpolated", im_interp).set("im_relative_nearest", im_near);
-    row.set("static_error_exact_nm", e_exact.total_rms_m * 1e9).set("static_error_interpolated_nm", e_interp.total_rms_m * 1e9);
-    row.set("static_error_nearest_nm", e_near.total_rms_m * 1e9).set("noise_part_exact_nm", e_exact.noise_rms_m * 1e9);
-    row.set("interpolated_over_exact", e_interp.total_rms_m / e_exact.total_rms_m);
-    row.set("time_exact_im_s", t_exact);
-    row.set("rcond", rd.report.rcond).set("float_solves_used", float_used);
-    row.set("s2v_relative_float_vs_double_solves", (s2v_mixed - rd.s2v).norm() / rd.s2v.norm());
-    row.set("static_error_double_solves_nm", e_double.total_rms_m * 1e9);
-    row.set("static_error_float_solves_nm", e_mixed.total_rms_m * 1e9);
-    row.set("time_mmse_double_solves_s", t_double).set("time_mmse_float_solves_s", t_mixed);
-    rows.push(row);
+    row["rotation_deg"] = deg;
+    row["domain_deg"] = use.domain_angle_deg;
+    row["mirrored"] = use.mirrored;
+    row["entry_lo_deg"] = use.lo_deg;
+    row["entry_hi_deg"] = use.hi_deg;
+    row["weight"] = use.weight;
+    row["nearest_deg"] = use_near.lo_deg;
+    row["im_relative_interpolated"] = im_interp;
+    row["im_relative_nearest"] = im_near;
+    row["static_error_exact_nm"] = e_exact.total_rms_m / units::kNanometre;
+    row["static_error_interpolated_nm"] = e_interp.total_rms_m / units::kNanometre;
+    row["static_error_nearest_nm"] = e_near.total_rms_m / units::kNanometre;
+    row["noise_part_exact_nm"] = e_exact.noise_rms_m / units::kNanometre;
+    row["interpolated_over_exact"] = e_interp.total_rms_m / e_exact.total_rms_m;
+    row["time_exact_im_s"] = t_exact;
+    row["rcond"] = rd.report.rcond;
+    row["float_solves_used"] = float_used;
+    row["s2v_relative_float_vs_double_solves"] = (s2v_mixed - rd.s2v).norm() / rd.s2v.norm();
+    row["static_error_double_solves_nm"] = e_double.total_rms_m / units::kNanometre;
+    row["static_error_float_solves_nm"] = e_mixed.total_rms_m / units::kNanometre;
+    row["time_mmse_double_solves_s"] = t_double;
+    row["time_mmse_float_solves_s"] = t_mixed;
+    rows.push_back(row);
     if (!global.json)
       std::cout << "angle " << deg << " deg (domain " << use.domain_angle_deg << (use.mirrored ? ", mirrored" : "")
                 << ", entries " << use.lo_deg << "/" << use.hi_deg << " w " << use.weight << "): IM error interpolated "
-                << im_interp << ", nearest " << im_near << "; static error exact " << e_exact.total_rms_m * 1e9
-                << " nm, interpolated " << e_interp.total_rms_m * 1e9 << " nm (x"
-                << e_interp.total_rms_m / e_exact.total_rms_m << "), nearest " << e_near.total_rms_m * 1e9 << " nm; "
-                << "float solves " << e_mixed.total_rms_m * 1e9 << " nm vs double " << e_double.total_rms_m * 1e9
+                << im_interp << ", nearest " << im_near << "; static error exact " << e_exact.total_rms_m / units::kNanometre
+                << " nm, interpolated " << e_interp.total_rms_m / units::kNanometre << " nm (x"
+                << e_interp.total_rms_m / e_exact.total_rms_m << "), nearest " << e_near.total_rms_m / units::kNanometre << " nm; "
+                << "float solves " << e_mixed.total_rms_m / units::kNanometre << " nm vs double " << e_double.total_rms_m / units::kNanometre
                 << " nm (rcond " << rd.report.rcond << (float_used ? ": the table solves in float" : ": the table solves in double")
                 << ")\n";
   }
-  if (global.json) std::cout << io::Json::object().set("calibration", args.calibration_dir).set("angles", rows).dump() << "\n";
+  if (global.json) std::cout << srtc::io::json_text(io::Json{{"calibration", args.calibration_dir}, {"angles", rows}}, 2) << "\n";
   return cli::kExitOk;
 }
 

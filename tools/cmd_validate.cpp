@@ -179,15 +179,20 @@ struct ValidateArgs {
 srtc::io::Json seed_row(const srtc::sim::SeedRun& run, const std::string& dir) {
   const srtc::sim::ValidationResult& r = run.result;
   srtc::io::Json o = srtc::io::Json::object();
-  o.set("atmosphere_seed", run.atmosphere_seed).set("noise_seed", run.noise_seed);
-  o.set("strehl_peak", r.metrics.strehl_peak).set("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm());
-  o.set("tt_jitter_wf_mas", r.metrics.tt_jitter_wf_mas).set("wavefront_rms_nm", r.metrics.wavefront_rms_nm);
-  o.set("warmup_max_residual_ratio", r.warmup_max_residual_ratio).set("passed", r.passed).set("summary_dir", dir);
+  o["atmosphere_seed"] = run.atmosphere_seed;
+  o["noise_seed"] = run.noise_seed;
+  o["strehl_peak"] = r.metrics.strehl_peak;
+  o["max_petal_piston_rms_nm"] = r.max_petal_piston_rms_nm();
+  o["tt_jitter_wf_mas"] = r.metrics.tt_jitter_wf_mas;
+  o["wavefront_rms_nm"] = r.metrics.wavefront_rms_nm;
+  o["warmup_max_residual_ratio"] = r.warmup_max_residual_ratio;
+  o["passed"] = r.passed;
+  o["summary_dir"] = dir;
   return o;
 }
 
 srtc::io::Json spread_json(const srtc::sim::Spread& s) {
-  return srtc::io::Json::object().set("min", s.min).set("max", s.max).set("mean", s.mean).set("std", s.std);
+  return srtc::io::Json{{"min", s.min}, {"max", s.max}, {"mean", s.mean}, {"std", s.std}};
 }
 
 int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& global) {
@@ -279,18 +284,22 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
 
   // What every sheet records of the run (the single-seed one adds the loop's sizes and the dump).
   io::Json base = io::Json::object();
-  base.set("config", args.config_path).set("config_hash", io::config_hash(config)).set("cm", args.cm_path);
-  base.set("magnitude", config.wfs.noise.magnitude).set("noise", config.wfs.noise.enabled);
-  base.set("frame_rate_hz", config.wfs.frame_rate_hz);
-  base.set("rotation_deg", in.rotation_deg).set("rotation_source", rotation_source);
-  base.set("cm_kind", cm.zonal_residual ? "zonal" : "modal");
-  if (cm.zonal_residual) base.set("zonal_span_residual", *cm.zonal_residual);
-  base.set("out_dir", args.out_dir);
-  base.set("calibration_hash", expected_hash);
+  base["config"] = args.config_path;
+  base["config_hash"] = io::config_hash(config);
+  base["cm"] = args.cm_path;
+  base["magnitude"] = config.wfs.noise.magnitude;
+  base["noise"] = config.wfs.noise.enabled;
+  base["frame_rate_hz"] = config.wfs.frame_rate_hz;
+  base["rotation_deg"] = in.rotation_deg;
+  base["rotation_source"] = rotation_source;
+  base["cm_kind"] = cm.zonal_residual ? "zonal" : "modal";
+  if (cm.zonal_residual) base["zonal_span_residual"] = *cm.zonal_residual;
+  base["out_dir"] = args.out_dir;
+  base["calibration_hash"] = expected_hash;
   if (!foreign.empty()) {
     io::Json notes = io::Json::array();
-    for (const auto& f : foreign) notes.push(f);
-    base.set("foreign_inputs", notes);
+    for (const auto& f : foreign) notes.push_back(f);
+    base["foreign_inputs"] = notes;
   }
   const ProgressFn progress = cli::make_progress(global);
   const std::string label = opts.n_seeds > 1 ? "validate (" + std::to_string(opts.n_seeds) + " seeds)" : "validate";
@@ -311,25 +320,31 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
         in, opts, metrics_options(config),
         [&](const sim::SeedRun& run) {
           io::Json r = base;
-          r.set("atmosphere_seed", run.atmosphere_seed).set("noise_seed", run.noise_seed);
+          r["atmosphere_seed"] = run.atmosphere_seed;
+          r["noise_seed"] = run.noise_seed;
           io::write_summary(dir_of(run), run.result, r);
         },
         fp);
     io::Json rows = io::Json::array();
-    for (const auto& run : mv.runs) rows.push(seed_row(run, dir_of(run)));
+    for (const auto& run : mv.runs) rows.push_back(seed_row(run, dir_of(run)));
     io::Json sp = io::Json::object();
-    sp.set("strehl_peak", spread_json(mv.strehl_peak)).set("max_petal_piston_rms_nm", spread_json(mv.max_petal_piston_rms_nm));
-    sp.set("tt_jitter_wf_mas", spread_json(mv.tt_jitter_wf_mas)).set("wavefront_rms_nm", spread_json(mv.wavefront_rms_nm));
+    sp["strehl_peak"] = spread_json(mv.strehl_peak);
+    sp["max_petal_piston_rms_nm"] = spread_json(mv.max_petal_piston_rms_nm);
+    sp["tt_jitter_wf_mas"] = spread_json(mv.tt_jitter_wf_mas);
+    sp["wavefront_rms_nm"] = spread_json(mv.wavefront_rms_nm);
     io::Json run = base;
     const sim::SeedRun& worst = mv.runs[static_cast<std::size_t>(mv.worst)];
-    run.set("n_seeds", opts.n_seeds).set("seeds", rows).set("spread", sp);
-    run.set("worst_atmosphere_seed", worst.atmosphere_seed).set("worst_noise_seed", worst.noise_seed);
+    run["n_seeds"] = opts.n_seeds;
+    run["seeds"] = rows;
+    run["spread"] = sp;
+    run["worst_atmosphere_seed"] = worst.atmosphere_seed;
+    run["worst_noise_seed"] = worst.noise_seed;
     sim::ValidationResult sheet = worst.result;  // the worst run's figures, the verdict of all runs
     sheet.passed = mv.passed;
     sheet.failures = mv.failures;
     io::write_summary(args.out_dir, sheet, run);
     if (global.json) {
-      std::cout << io::summary_json(sheet, run).dump(0) << "\n";
+      std::cout << srtc::io::json_text(io::summary_json(sheet, run)) << "\n";
     } else {
       for (const auto& r : mv.runs)
         std::cout << "seeds " << r.atmosphere_seed << "/" << r.noise_seed << ": strehl_peak " << r.result.metrics.strehl_peak
@@ -356,7 +371,9 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
 
   io::Json run = base;
   io::CommitGroup outputs;  // the dump and the whole sheet, or none: a failure leaves every previous file
-  run.set("n_modes", loop.n_modes()).set("n_signals", loop.n_signals()).set("n_actuators", loop.n_actuators());
+  run["n_modes"] = loop.n_modes();
+  run["n_signals"] = loop.n_signals();
+  run["n_actuators"] = loop.n_actuators();
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
     // Provenance and what `srtc analyze` needs to read it back: unit, pixel scale, wavelength, rate.
@@ -374,13 +391,15 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     io::write_fits_cube(args.dump_path, cube, header, io::FitsPixel::kFloat32);
     const std::string pupil_path = fs::path(args.dump_path).replace_extension("").string() + "_pupil.fits";
     io::write_fits_image(pupil_path, Eigen::MatrixXd(loop.pupil().matrix()), pupil_header);
-    run.set("dump_residuals", args.dump_path).set("dump_pupil", pupil_path).set("pixel_scale_m", grid.pixel_m);
+    run["dump_residuals"] = args.dump_path;
+    run["dump_pupil"] = pupil_path;
+    run["pixel_scale_m"] = grid.pixel_m;
   }
   const std::vector<std::string> files = io::write_summary(args.out_dir, result, run);
   outputs.commit();
 
   if (global.json) {
-    std::cout << io::summary_json(result, run).dump(0) << "\n";
+    std::cout << srtc::io::json_text(io::summary_json(result, run)) << "\n";
   } else {
     std::cout << "strehl_peak " << result.metrics.strehl_peak << " at " << opts.science_wavelength_m * 1e6
               << " um, wavefront rms " << result.metrics.wavefront_rms_nm << " nm, max petal piston rms "

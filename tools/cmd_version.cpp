@@ -16,10 +16,14 @@ srtc::cli::Registrar reg([](CLI::App& app, srtc::cli::GlobalOptions& global) {
       const auto info = srtc::linalg::blas_info();
       if (global.json) {
         srtc::io::Json j = srtc::io::Json::object();
-        j.set("version", srtc::version()).set("git_revision", srtc::git_revision()).set("blas_kernel", info.kernel);
-        j.set("cpu", info.cpu).set("blas_threads", info.n_threads).set("kernel_verified", ok);
-        j.set("mpi", srtc::parallel::Ranks::built_with_mpi());
-        std::cout << j.dump(0) << "\n";
+        j["version"] = srtc::version();
+        j["git_revision"] = srtc::git_revision();
+        j["blas_kernel"] = info.kernel;
+        j["cpu"] = info.cpu;
+        j["blas_threads"] = info.n_threads;
+        j["kernel_verified"] = ok;
+        j["mpi"] = srtc::parallel::Ranks::built_with_mpi();
+        std::cout << srtc::io::json_text(j) << "\n";
       } else {
         std::cout << srtc::cli::version_text() << "\n"
                   << "MPI: " << (srtc::parallel::Ranks::built_with_mpi() ? "yes (Open MPI; mpirun -np N spreads angle-table builds)" : "no (serial only)")

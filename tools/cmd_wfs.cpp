@@ -60,10 +60,13 @@ int run_wfs(const WfsArgs& args, cli::GlobalOptions& global) {
   io::write_fits_image(signals_path, Eigen::MatrixXd(s), hs);
   if (global.json) {
     io::Json j = io::Json::object();
-    j.set("image", image_path).set("signals", signals_path).set("n_signals", static_cast<long long>(s.size()));
-    j.set("n_valid_subapertures", wfs.n_valid_subapertures()).set("photons", image.sum());
-    j.set("signal_rms", std::sqrt(s.squaredNorm() / std::max<Eigen::Index>(s.size(), 1)));
-    std::cout << j.dump(0) << "\n";
+    j["image"] = image_path;
+    j["signals"] = signals_path;
+    j["n_signals"] = static_cast<long long>(s.size());
+    j["n_valid_subapertures"] = wfs.n_valid_subapertures();
+    j["photons"] = image.sum();
+    j["signal_rms"] = std::sqrt(s.squaredNorm() / std::max<Eigen::Index>(s.size(), 1));
+    std::cout << srtc::io::json_text(j) << "\n";
   } else {
     std::cout << "wrote " << image_path << " (" << image.rows() << " x " << image.cols() << ", " << image.sum()
               << " photons) and " << signals_path << " (" << s.size() << " signals, "

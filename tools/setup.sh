@@ -9,7 +9,7 @@ SRTC_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SRTC_PACKAGES=(
   build-essential cmake pkg-config git
   libeigen3-dev libsuitesparse-dev liblapacke-dev libopenblas-dev libopenblas0-pthread
-  libhdf5-dev libcli11-dev libfftw3-dev libcfitsio-dev libyaml-cpp-dev
+  libhdf5-dev libcli11-dev libfftw3-dev libcfitsio-dev libyaml-cpp-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev libplplot-dev plplot-driver-cairo
   zlib1g-dev  # tests/io/plot_test.cpp decodes the PNGs it renders (also a dependency of libhdf5-dev)
   libopenmpi-dev openmpi-bin

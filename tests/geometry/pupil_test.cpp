@@ -8,6 +8,7 @@
 #include <set>
 
 #include "srtc/core/error.hpp"
+#include "srtc/geometry/fragments.hpp"
 
 namespace srtc::geometry {
 namespace {
@@ -151,7 +152,7 @@ TEST(ElPupil, PetalsAreTheFourConnectedFragments) {
     const SquareGrid g = covering_grid(pixel);
     const Map t = pupil.sample(g);
     int n_frag = 0;
-    const Eigen::ArrayXXi frag = label_fragments(t >= 0.5, n_frag);
+    const Eigen::ArrayXXi frag = label_fragments(t, 0.5, &n_frag);
     EXPECT_EQ(n_frag, 6) << "pixel " << pixel;
     const Eigen::ArrayXXi labels = pupil.petal_labels(g, 0.5);
     // One petal label per fragment, all six used.

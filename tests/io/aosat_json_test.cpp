@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "srtc/core/units.hpp"
+#include "srtc/geometry/fragments.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/metrics/zernike.hpp"
@@ -51,7 +52,7 @@ geometry::Map elt_pupil() {
 /// "petal" (0.3 ao plus a time-varying piston on fragment 2), "tt" (pure tip-tilt, 3 and 2 mas
 /// per axis), "z6" (static 100 nm Noll Z6).
 std::vector<Eigen::ArrayXXd> cube(const std::string& name, const geometry::Map& pupil, int n_frames = kFrames) {
-  const Eigen::ArrayXXi labels = metrics::label_fragments(pupil, 0.5);
+  const Eigen::ArrayXXi labels = geometry::label_fragments(pupil, 0.5);
   const geometry::Map z6 = metrics::zernike_map(6, kGrid, 0.5 * kN * kPixel_m, false);
   std::vector<Eigen::ArrayXXd> frames;
   for (int t = 0; t < n_frames; ++t) {
@@ -86,10 +87,10 @@ std::string read_text(const fs::path& p) {
 
 std::vector<double> numbers(const JsonValue& v) {
   std::vector<double> out;
-  if (v.kind == JsonValue::Kind::kArray) {
-    for (const auto& i : v.items) out.push_back(i.kind == JsonValue::Kind::kNumber ? i.number : NAN);
+  if (v.is_array()) {
+    for (const auto& i : v) out.push_back(i.is_number() ? i.get<double>() : NAN);
   } else {
-    out.push_back(v.kind == JsonValue::Kind::kNumber ? v.number : NAN);
+    out.push_back(v.is_number() ? v.get<double>() : NAN);
   }
   return out;
 }
@@ -127,18 +128,18 @@ TEST(AosatJson, BlockCarriesAosatsKeyNamesAndNulls) {
   metrics::AosatAccumulator acc(o, kGrid, pupil);
   const auto frames = cube("ao", pupil, 3);
   for (int t = 0; t < 3; ++t) acc.add(frames[t] * 1e-9);
-  const JsonValue j = testing::parse_json(aosat_json(acc.summary()).dump(1));
+  const JsonValue j = testing::parse_json(json_text(aosat_json(acc.summary()), 1));
   for (const char* k : {"s_psf", "s_wf", "ttjit_psf_mas", "ttq90_psf_mas", "ttjit_wf_mas", "ttq90_wf_mas", "std_wf_nm"})
-    ASSERT_NE(j.find(k), nullptr) << k;
-  ASSERT_EQ(j.find("frg")->find("pist_mean_nm")->items.size(), 6u);
-  ASSERT_EQ(j.find("zrn")->find("modes_std_nm")->items.size(), 5u);
-  const JsonValue& tvc = *j.find("tvc_icor");
-  ASSERT_EQ(tvc.find("tvc_ctrstmean")->items.size(), 50u);
-  EXPECT_EQ(tvc.find("tvc_ctrstmean")->items[0].kind, JsonValue::Kind::kNull);
-  EXPECT_EQ(tvc.find("raw_ctrstmax")->items[5].kind, JsonValue::Kind::kNumber);
-  ASSERT_NE(tvc.find("estim_corr_time_ms"), nullptr);
-  const JsonValue u = testing::parse_json(aosat_unbiased_json(acc.summary()).dump(1));
-  EXPECT_GT(u.find("ttjit_wf_pistfree_mas")->number, 0.0);
+    ASSERT_TRUE(j.contains(k)) << k;
+  ASSERT_EQ(j.at("frg").at("pist_mean_nm").size(), 6u);
+  ASSERT_EQ(j.at("zrn").at("modes_std_nm").size(), 5u);
+  const JsonValue& tvc = j.at("tvc_icor");
+  ASSERT_EQ(tvc.at("tvc_ctrstmean").size(), 50u);
+  EXPECT_TRUE(tvc.at("tvc_ctrstmean")[0].is_null());
+  EXPECT_TRUE(tvc.at("raw_ctrstmax")[5].is_number());
+  ASSERT_TRUE(tvc.contains("estim_corr_time_ms"));
+  const JsonValue u = testing::parse_json(json_text(aosat_unbiased_json(acc.summary()), 1));
+  EXPECT_GT(u.at("ttjit_wf_pistfree_mas").get<double>(), 0.0);
 }
 
 // AOSAT's numbers on the same cubes (50 frames, 128 px pupil, sdim 512, 1 and 3.7 um): 1e-5
@@ -158,9 +159,9 @@ TEST(AosatParity, MatchesAosatOnTheGeneratedCubes) {
   const fs::path ref_path = fs::path(SRTC_SOURCE_DIR) / "tests/io/data/aosat/aosat_reference.json";
   ASSERT_TRUE(fs::exists(ref_path)) << ref_path;
   const JsonValue ref = testing::parse_json(read_text(ref_path));
-  const JsonValue& runs = *ref.find("runs");
-  ASSERT_EQ(runs.members.size(), 8u);
-  for (const auto& [run, r] : runs.members) {
+  const JsonValue& runs = ref.at("runs");
+  ASSERT_EQ(runs.size(), 8u);
+  for (const auto& [run, r] : runs.items()) {
     const std::string name = run.substr(0, run.find('_'));
     const double lambda_m = run.find("3.7um") != std::string::npos ? 3.7e-6 : 1e-6;
     g_worst_rel = 0;
@@ -171,22 +172,22 @@ TEST(AosatParity, MatchesAosatOnTheGeneratedCubes) {
     o.loop_hz = 1000.0;
     metrics::AosatAccumulator acc(o, kGrid, pupil);
     for (const auto& f : cube(name, pupil)) acc.add(f * 1e-9);
-    const JsonValue j = testing::parse_json(aosat_json(acc.summary()).dump(1));
-    EXPECT_EQ(j.find("pupildiam_px")->number, r.find("pupildiam_px")->number) << run;
-    for (const char* k : {"s_psf", "s_wf", "std_wf_nm", "aspp_arcsec"}) expect_close(*j.find(k), *r.find(k), k, 1e-5, 0.0, run);
+    const JsonValue j = testing::parse_json(json_text(aosat_json(acc.summary()), 1));
+    EXPECT_EQ(j.at("pupildiam_px").get<double>(), r.at("pupildiam_px").get<double>()) << run;
+    for (const char* k : {"s_psf", "s_wf", "std_wf_nm", "aspp_arcsec"}) expect_close(j.at(k), r.at(k), k, 1e-5, 0.0, run);
     // The static Z6 has a tilt of ~1e-15 mas (round-off) in both.
-    for (const char* k : {"ttjit_wf_mas", "ttq90_wf_mas"}) expect_close(*j.find(k), *r.find(k), k, 1e-5, 1e-9, run);
-    for (const char* k : {"ttjit_psf_mas", "ttq90_psf_mas"}) expect_close(*j.find(k), *r.find(k), k, 0.0, 1e-3, run);
+    for (const char* k : {"ttjit_wf_mas", "ttq90_wf_mas"}) expect_close(j.at(k), r.at(k), k, 1e-5, 1e-9, run);
+    for (const char* k : {"ttjit_psf_mas", "ttq90_psf_mas"}) expect_close(j.at(k), r.at(k), k, 0.0, 1e-3, run);
     for (const char* k : {"pist_mean_nm", "pist_std_nm", "ttx_mean_mas", "ttx_std_mas", "tty_mean_mas", "tty_std_mas"})
-      expect_close(*j.find("frg")->find(k), *r.find("frg")->find(k), std::string("frg.") + k, 1e-5, 1e-6, run);
+      expect_close(j.at("frg").at(k), r.at("frg").at(k), std::string("frg.") + k, 1e-5, 1e-6, run);
     for (const char* k : {"modes_mean_nm", "modes_std_nm"})
-      expect_close(*j.find("zrn")->find(k), *r.find("zrn")->find(k), std::string("zrn.") + k, 1e-5, 1e-5, run);
+      expect_close(j.at("zrn").at(k), r.at("zrn").at(k), std::string("zrn.") + k, 1e-5, 1e-5, run);
     for (const char* t : {"tvc_nocor", "tvc_icor"})
       for (const char* k : {"sepvec_arcsec", "tvc_ctrstmean", "tvc_ctrstmin", "tvc_ctrstmax", "raw_ctrstmean", "raw_ctrstmin",
                             "raw_ctrstmax", "estim_corr_time_ms"})
-        expect_close(*j.find(t)->find(k), *r.find(t)->find(k), std::string(t) + "." + k, 1e-5, 1e-12, run, true);
+        expect_close(j.at(t).at(k), r.at(t).at(k), std::string(t) + "." + k, 1e-5, 1e-12, run, true);
     std::printf("%-11s worst relative difference to AOSAT %.2e (%s); Gaussian-fit TT jitter %.7f vs %.7f mas\n", run.c_str(),
-                g_worst_rel, g_worst_key.c_str(), j.find("ttjit_psf_mas")->number, r.find("ttjit_psf_mas")->number);
+                g_worst_rel, g_worst_key.c_str(), j.at("ttjit_psf_mas").get<double>(), r.at("ttjit_psf_mas").get<double>());
   }
 }
 

@@ -10,6 +10,7 @@
 #include <regex>
 #include <sstream>
 
+#include "srtc/geometry/fragments.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "temp_dir.hpp"
@@ -40,9 +41,9 @@ sim::ValidationResult synthetic_result() {
       }
     }
   int n_frag = 0;
-  const Eigen::ArrayXXi frag = metrics::label_fragments(r.pupil, 0.5, &n_frag);
+  const Eigen::ArrayXXi frag = geometry::label_fragments(r.pupil, 0.5, &n_frag);
   EXPECT_EQ(n_frag, 4);
-  r.fragment_petal = sim::fragment_petals(frag, n_frag, r.petal_labels);
+  r.fragment_petal = geometry::fragment_petals(frag, n_frag, r.petal_labels);
   // Each fragment's piston mean is 10 x its petal label (read from the map, not the mapping).
   for (int f = 1; f <= n_frag; ++f) {
     metrics::FragmentStats s;
@@ -111,8 +112,8 @@ TEST(Summary, FragmentMappingFollowsThePetalLabels) {
   const sim::ValidationResult r = synthetic_result();
   EXPECT_EQ(r.fragment_petal, (std::vector<int>{3, 4, 2, 1}));
   // Wrong sizes or no petals: unknown (0), not a guess.
-  EXPECT_EQ(sim::fragment_petals(Eigen::ArrayXXi::Ones(3, 3), 1, Eigen::ArrayXXi::Ones(2, 2)), std::vector<int>{0});
-  EXPECT_EQ(sim::fragment_petals(Eigen::ArrayXXi::Ones(2, 2), 1, Eigen::ArrayXXi::Zero(2, 2)), std::vector<int>{0});
+  EXPECT_EQ(geometry::fragment_petals(Eigen::ArrayXXi::Ones(3, 3), 1, Eigen::ArrayXXi::Ones(2, 2)), std::vector<int>{0});
+  EXPECT_EQ(geometry::fragment_petals(Eigen::ArrayXXi::Ones(2, 2), 1, Eigen::ArrayXXi::Zero(2, 2)), std::vector<int>{0});
 }
 
 TEST(Summary, NumberingIsTheSameInTextJsonAndPetalsFits) {
@@ -131,22 +132,22 @@ TEST(Summary, NumberingIsTheSameInTextJsonAndPetalsFits) {
   // summary.json: fragments in petal order; each entry's centroid lies on its petal in petals.fits
   // and carries that petal's numbers.
   const auto json = srtc::testing::parse_json(read_text(dir.file("summary.json")));
-  const auto* frags = json.find("fragments");
+  const auto* frags = json.contains("fragments") ? &json.at("fragments") : nullptr;
   ASSERT_NE(frags, nullptr);
-  ASSERT_EQ(frags->items.size(), 4u);
+  ASSERT_EQ(frags->size(), 4u);
   for (std::size_t k = 0; k < 4; ++k) {
-    const auto& f = frags->items[k];
-    const int petal = static_cast<int>(f.find("petal")->number);
+    const auto& f = frags->at(k);
+    const int petal = f.at("petal").get<int>();
     EXPECT_EQ(petal, static_cast<int>(k) + 1);
-    EXPECT_EQ(f.find("name")->string, "petal " + std::to_string(petal));
-    EXPECT_EQ(label_at(f.find("centroid_x_m")->number, f.find("centroid_y_m")->number), petal);
-    EXPECT_DOUBLE_EQ(f.find("piston_mean_nm")->number, 10.0 * petal);
+    EXPECT_EQ(f.at("name").get<std::string>(), "petal " + std::to_string(petal));
+    EXPECT_EQ(label_at(f.at("centroid_x_m").get<double>(), f.at("centroid_y_m").get<double>()), petal);
+    EXPECT_DOUBLE_EQ(f.at("piston_mean_nm").get<double>(), 10.0 * petal);
   }
-  EXPECT_EQ(frags->items[0].find("fragment")->number, 4.0);  // petal 1 is the last fragment in raster order
+  EXPECT_EQ(frags->at(0).at("fragment").get<int>(), 4);  // petal 1 is the last fragment in raster order
   // The petal time series: series p is petal p + 1 (its mean is 10 (p + 1) here).
-  const auto& series = json.find("time_series")->find("petal_piston_nm")->items;
+  const auto& series = json.at("time_series").at("petal_piston_nm");
   ASSERT_EQ(series.size(), 4u);
-  EXPECT_NEAR(series[2].items[0].number, 30.0, 1.0);
+  EXPECT_NEAR(series[2][0].get<double>(), 30.0, 1.0);
   // summary.txt: "petal P piston mean/rms nm  10P / ...", in petal order.
   const std::string text = read_text(dir.file("summary.txt"));
   std::size_t last = 0;

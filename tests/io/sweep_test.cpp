@@ -127,12 +127,14 @@ TEST(Sweep, KppsOfASummaryIncludingTheTvcInterpolation) {
     icor.push_back(1e-3 - 5e-5 * (0.1 * i));
   }
   Json s = Json::object();
-  s.set("strehl_peak", 0.8).set("tt_jitter_psf_mas", 1.5).set("max_petal_piston_rms_nm", 7.0);
-  s.set("science_wavelength_m", lambda).set("lambda_over_d_diameter_m", diameter);
-  s.set("tvc", Json::object().set("separation_arcsec", Json::array_of(sep))
-                   .set("icor", Json::object().set("mean", Json::array_of(icor))));
-  s.set("ccs", Json::object().set("frames", 15).set("cut_frames", 7).set("max_force_n", 1.25));
-  write_text_file(dir.file("summary.json"), s.dump());
+  s["strehl_peak"] = 0.8;
+  s["tt_jitter_psf_mas"] = 1.5;
+  s["max_petal_piston_rms_nm"] = 7.0;
+  s["science_wavelength_m"] = lambda;
+  s["lambda_over_d_diameter_m"] = diameter;
+  s["tvc"] = Json{{"separation_arcsec", Json(sep)}, {"icor", Json{{"mean", Json(icor)}}}};
+  s["ccs"] = Json{{"frames", 15}, {"cut_frames", 7}, {"max_force_n", 1.25}};
+  write_text_file(dir.file("summary.json"), json_text(s, 2));
   const auto k = read_case_kpps(dir.file("summary.json"));
   EXPECT_DOUBLE_EQ(k.at("strehl_peak"), 0.8);
   EXPECT_DOUBLE_EQ(k.at("ccs_cut_frames"), 7);

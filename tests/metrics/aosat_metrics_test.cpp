@@ -12,6 +12,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/geometry/fragments.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/metrics/zernike.hpp"
 
@@ -126,7 +127,7 @@ TEST(AosatMetrics, AxisTiltGivesThePeakToValleyBiasExactly) {
 TEST(AosatMetrics, PetalStepMovesThePlaneFitNotThePistonFreeTilt) {
   const auto t = pupil(true);
   AosatAccumulator acc(options(), kGrid, t);
-  const Eigen::ArrayXXi labels = label_fragments(t, 0.5);
+  const Eigen::ArrayXXi labels = geometry::label_fragments(t, 0.5);
   const double step_m = 200e-9;
   const geometry::Map w = step_m * (labels == 1).cast<double>();
   for (int k = 0; k < 10; ++k) acc.add(w * (1.0 + 0.1 * k));

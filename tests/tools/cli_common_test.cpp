@@ -336,7 +336,7 @@ TEST(CliCommon, AZonalCmIsValidatedAsItsModalCm) {
     const Result r = t.run("--json validate " + t.cfg.string() + " --cm " + cm + " --frames 12 --out " + (t.dir / out).string());
     EXPECT_TRUE(r.code == 0 || r.code == 6) << r.err;
     const auto doc = parse_json(r.out);
-    return std::make_pair(doc.find("strehl_peak")->number, doc.find("wavefront_rms_nm")->number);
+    return std::make_pair(doc.at("strehl_peak").get<double>(), doc.at("wavefront_rms_nm").get<double>());
   };
   // FFTW plans chosen by timing round differently from run to run and the loops drift apart at
   // the 1e-3 level (seen under load): estimate plans make both runs reproducible.
@@ -391,7 +391,7 @@ TEST(CliCommon, JsonIsOneDocumentOnStdoutEverywhere) {
   // An OPD map on the pupil grid for `srtc wfs` (its size from `srtc --json geometry`).
   const Result g = t.run("--json geometry " + cfg);
   ASSERT_EQ(g.code, 0) << g.err;
-  const int n = static_cast<int>(parse_json(g.out).find("wfs")->find("pupil_grid_pixels")->number);
+  const int n = static_cast<int>(parse_json(g.out).at("wfs").at("pupil_grid_pixels").get<int>());
   const std::string phase = (t.dir / "phase.fits").string();
   srtc::io::write_fits_image(phase, Eigen::MatrixXd(Eigen::MatrixXd::Zero(n, n)));
   const std::vector<std::string> commands = {
@@ -419,10 +419,10 @@ TEST(CliCommon, JsonIsOneDocumentOnStdoutEverywhere) {
     try {
       const auto doc = parse_json(r.out);
       if (r.code != 0 && r.code != 6) {
-        ASSERT_NE(doc.find("exit_code"), nullptr) << c << "\n" << r.out;
-        EXPECT_EQ(doc.find("exit_code")->number, r.code) << c;
-        EXPECT_FALSE(doc.find("ok")->boolean) << c;
-        EXPECT_FALSE(doc.find("error")->string.empty()) << c;
+        ASSERT_TRUE(doc.contains("exit_code")) << c << "\n" << r.out;
+        EXPECT_EQ(doc.at("exit_code").get<int>(), r.code) << c;
+        EXPECT_FALSE(doc.at("ok").get<bool>()) << c;
+        EXPECT_FALSE(doc.at("error").get<std::string>().empty()) << c;
       }
     } catch (const std::exception& e) {
       ADD_FAILURE() << "srtc --json " << c << ": " << e.what() << "\nstdout:\n" << r.out << "\nstderr:\n" << r.err;

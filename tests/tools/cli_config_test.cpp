@@ -13,6 +13,7 @@
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
+#include "testing/json_parse.hpp"
 
 namespace {
 
@@ -205,7 +206,10 @@ TEST_F(CliConfig, InspectListsDatasetsAndProvenance) {
   EXPECT_NE(r.out.find("@config_hash = 0123456789abcdef"), std::string::npos) << r.out;
   const Result j = run("inspect " + h5 + " --json");
   ASSERT_EQ(j.code, 0) << j.err;
-  EXPECT_NE(j.out.find("\"shape\": [6, 4]"), std::string::npos) << j.out;
+  bool shape_found = false;  // the v2s dataset's shape, [6, 4]
+  for (const auto& d : srtc::testing::parse_json(j.out).at("datasets"))
+    if (d.at("name") == "v2s") shape_found = d.at("shape") == srtc::testing::JsonValue::array({6, 4});
+  EXPECT_TRUE(shape_found) << j.out;
   EXPECT_NE(j.out.find("\"option.alpha\": \"0.1\""), std::string::npos) << j.out;
 
   EXPECT_EQ(run("inspect " + (dir_ / "none.h5").string()).code, kExitIo);

@@ -51,13 +51,13 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
             0)
       << t.output();
   const auto j = srtc::testing::parse_json(t.output());
-  const auto* m = j.find("m4_misregistration");
+  const auto* m = j.contains("m4_misregistration") ? &j.at("m4_misregistration") : nullptr;
   ASSERT_NE(m, nullptr) << t.output();
-  EXPECT_NEAR(m->find("shift_x_m")->number, 0.5, 0.05 * 2.5) << t.output();
-  EXPECT_NEAR(m->find("shift_y_m")->number, 0.0, 0.05 * 2.5);
-  EXPECT_NEAR(m->find("rotation_deg")->number, 0.5, 0.1);
-  EXPECT_EQ(j.find("modes")->items.size(), 20u);
-  EXPECT_TRUE(j.find("converged")->boolean);
+  EXPECT_NEAR(m->at("shift_x_m").get<double>(), 0.5, 0.05 * 2.5) << t.output();
+  EXPECT_NEAR(m->at("shift_y_m").get<double>(), 0.0, 0.05 * 2.5);
+  EXPECT_NEAR(m->at("rotation_deg").get<double>(), 0.5, 0.1);
+  EXPECT_EQ(j.at("modes").size(), 20u);
+  EXPECT_TRUE(j.at("converged").get<bool>());
   // The section is what `srtc cm --misregistration` reads; the CM records it.
   const fs::path cm = t.dir / "cm.h5";
   ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 0 --misregistration " +
@@ -66,8 +66,8 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
       << t.output();
   const srtc::cm::CommandMatrix c = srtc::io::read_cm(cm.string());
   // (the YAML carries 12 significant digits)
-  EXPECT_NEAR(c.misregistration.shift_x_m, m->find("shift_x_m")->number, 1e-10);
-  EXPECT_NEAR(c.misregistration.rotation_deg, m->find("rotation_deg")->number, 1e-10);
+  EXPECT_NEAR(c.misregistration.shift_x_m, m->at("shift_x_m").get<double>(), 1e-10);
+  EXPECT_NEAR(c.misregistration.rotation_deg, m->at("rotation_deg").get<double>(), 1e-10);
   // A measurement file that is not one: an I/O error (exit 5) naming it.
   std::ofstream(t.dir / "bad.fits") << "not a FITS file";
   EXPECT_EQ(t.run("misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " +

@@ -38,14 +38,14 @@ TEST(CliPipeline, JsonIsOneParseableDocument) {
   } catch (const std::exception& e) {
     FAIL() << e.what() << "\nstdout:\n" << text;
   }
-  ASSERT_EQ(doc.kind, JsonValue::Kind::kObject);
-  ASSERT_NE(doc.find("ok"), nullptr);
-  EXPECT_TRUE(doc.find("ok")->boolean) << text;
-  ASSERT_NE(doc.find("stages"), nullptr);
-  EXPECT_EQ(doc.find("stages")->items.size(), 6u) << "geometry, imat, calibrate, cm, cm-h5, validate";
-  for (const auto& s : doc.find("stages")->items) EXPECT_EQ(s.find("exit_code")->number, 0) << s.find("stage")->string;
-  ASSERT_NE(doc.find("cm_h5"), nullptr);
-  EXPECT_TRUE(fs::exists(doc.find("cm_h5")->string));
+  ASSERT_TRUE(doc.is_object());
+  ASSERT_TRUE(doc.contains("ok"));
+  EXPECT_TRUE(doc.at("ok").get<bool>()) << text;
+  ASSERT_TRUE(doc.contains("stages"));
+  EXPECT_EQ(doc.at("stages").size(), 6u) << "geometry, imat, calibrate, cm, cm-h5, validate";
+  for (const auto& s : doc.at("stages")) EXPECT_EQ(s.at("exit_code").get<int>(), 0) << s.at("stage").get<std::string>();
+  ASSERT_TRUE(doc.contains("cm_h5"));
+  EXPECT_TRUE(fs::exists(doc.at("cm_h5").get<std::string>()));
   // The stages' human text went to stderr.
   EXPECT_NE(log.find("== srtc pipeline: validate"), std::string::npos) << log;
   EXPECT_NE(log.find("PASSED: summary in "), std::string::npos) << log;

@@ -138,9 +138,9 @@ TEST(CliSweep, JsonIsOneDocumentOnStdout) {
                           " --out " + (t.dir / "serial").string() + " > " + out.string() + " 2> " + err.string();
   ASSERT_EQ(std::system(cmd.c_str()), 0) << read_text(err);
   const auto doc = srtc::testing::parse_json(read_text(out));
-  ASSERT_NE(doc.find("ok"), nullptr) << read_text(out);
-  EXPECT_TRUE(doc.find("ok")->boolean);
-  EXPECT_EQ(doc.find("cases")->number, 4);
+  ASSERT_TRUE(doc.contains("ok")) << read_text(out);
+  EXPECT_TRUE(doc.at("ok").get<bool>());
+  EXPECT_EQ(doc.at("cases").get<int>(), 4);
   EXPECT_NE(read_text(err).find("already done"), std::string::npos) << "progress on stderr";
 }
 

@@ -2,27 +2,18 @@
 #include "srtc/cm/cm_updater.hpp"
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/shape.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/core/version.hpp"
 #include "srtc/linalg/blas.hpp"
 
 namespace srtc::cm {
-namespace {
-std::string shape(Eigen::Index r, Eigen::Index c) { return std::to_string(r) + " x " + std::to_string(c); }
-}  // namespace
-
 void Calibration::check() const {
   const Eigen::Index n_pix = pupil_grid.size();
-  if (v2p.cols() != n_vdm() || v2p.rows() != n_pix)
-    throw DimensionMismatch(expected_got("calibration v2p", shape(n_pix, n_vdm()) + " (N_pix x n_vdm of s2v)",
-                                         shape(v2p.rows(), v2p.cols())));
-  if (lambda.size() != n_modes())
-    throw DimensionMismatch(expected_got("calibration lambda", std::to_string(n_modes()) + " modal variances",
-                                         std::to_string(lambda.size())));
-  if (fitting.q.rows() != n_modes() || fitting.q.cols() != n_act())
-    throw DimensionMismatch(expected_got("calibration fitting cache Q", shape(n_modes(), n_act()) + " (n_modes x n_act)",
-                                         shape(fitting.q.rows(), fitting.q.cols()),
-                                         "the fitting cache was computed for another basis: rerun srtc calibrate"));
+  check_shape("calibration v2p", v2p.rows(), v2p.cols(), n_pix, n_vdm(), " (N_pix x n_vdm of s2v)");
+  check_size("calibration lambda", lambda.size(), n_modes(), " modal variances");
+  check_shape("calibration fitting cache Q", fitting.q.rows(), fitting.q.cols(), n_modes(), n_act(), " (n_modes x n_act)",
+              "the fitting cache was computed for another basis: rerun srtc calibrate");
 }
 
 CmUpdater::CmUpdater(const Calibration& calibration, AngleModel model, const fitting::FittingOptions& options)
@@ -39,12 +30,9 @@ void CmUpdater::set_petal_correction(std::shared_ptr<const PetalModel> model, co
                                      PetalPrior prior) {
   if (!model) throw InvalidArgument("CmUpdater::set_petal_correction: no petal model");
   if (factored_) throw InvalidArgument("CmUpdater: the petal correction cannot be combined with a factored reconstructor");
-  if (v2s.rows() != cal_.n_signals() || v2s.cols() != cal_.n_vdm())
-    throw DimensionMismatch(expected_got("petal correction v2s", shape(cal_.n_signals(), cal_.n_vdm()) + " (as s2v^T)",
-                                         shape(v2s.rows(), v2s.cols()), "use the IM of this calibration"));
-  if (prior.noise_variance.size() != cal_.n_signals())
-    throw DimensionMismatch(expected_got("petal correction noise variance", std::to_string(cal_.n_signals()),
-                                         std::to_string(prior.noise_variance.size())));
+  check_shape("petal correction v2s", v2s.rows(), v2s.cols(), cal_.n_signals(), cal_.n_vdm(), " (as s2v^T)",
+              "use the IM of this calibration");
+  check_size("petal correction noise variance", prior.noise_variance.size(), cal_.n_signals());
   petal_model_ = std::move(model);
   v2s_f_ = v2s.cast<float>();
   petal_prior_ = std::move(prior);
@@ -54,8 +42,8 @@ void CmUpdater::set_reconstructor(std::shared_ptr<const reconstruction::Factored
   if (!f) throw InvalidArgument("CmUpdater::set_reconstructor: no factored reconstructor");
   if (!f->report.ok()) throw InvalidArgument("CmUpdater::set_reconstructor: the MMSE factorisation failed: " + f->report.message);
   if (f->b.rows() != cal_.n_vdm() || f->b.cols() != cal_.n_signals() || f->cholesky.rows() != cal_.n_vdm())
-    throw DimensionMismatch(expected_got("factored reconstructor B", shape(cal_.n_vdm(), cal_.n_signals()) + " (n_vdm x n_signals)",
-                                         shape(f->b.rows(), f->b.cols())));
+    throw DimensionMismatch(expected_got("factored reconstructor B", shape_text(cal_.n_vdm(), cal_.n_signals()) + " (n_vdm x n_signals)",
+                                         shape_text(f->b.rows(), f->b.cols())));
   if (petal_model_) throw InvalidArgument("CmUpdater: a factored reconstructor cannot be combined with the petal correction");
   factored_ = std::move(f);
   s2v_t_.resize(0, 0);
@@ -65,9 +53,7 @@ void CmUpdater::set_reconstructor(std::shared_ptr<const reconstruction::Factored
 void CmUpdater::set_reconstructor(const Eigen::MatrixXd& s2v) { set_reconstructor(Eigen::MatrixXf(s2v.cast<float>())); }
 
 void CmUpdater::set_reconstructor(const Eigen::MatrixXf& s2v) {
-  if (s2v.rows() != cal_.n_vdm() || s2v.cols() != cal_.n_signals())
-    throw DimensionMismatch(expected_got("reconstructor s2v", shape(cal_.n_vdm(), cal_.n_signals()) + " (n_vdm x n_signals)",
-                                         shape(s2v.rows(), s2v.cols())));
+  check_shape("reconstructor s2v", s2v.rows(), s2v.cols(), cal_.n_vdm(), cal_.n_signals(), " (n_vdm x n_signals)");
   if (!s2v.allFinite()) throw InvalidArgument("reconstructor s2v: expected finite entries, got a NaN or Inf");
   s2v_t_ = s2v.transpose();
   factored_.reset();
@@ -79,9 +65,8 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   Timer t;
   const Eigen::SparseMatrix<double> c2p = model_.c2p(rotation_deg, misreg);
   const Eigen::VectorXd w = model_.pupil(rotation_deg);
-  if (c2p.rows() != cal_.pupil_grid.size() || c2p.cols() != cal_.n_act())
-    throw DimensionMismatch(expected_got("CmUpdater c2p", shape(cal_.pupil_grid.size(), cal_.n_act()),
-                                         shape(c2p.rows(), c2p.cols()), "the M4 model differs from the calibration's"));
+  check_shape("CmUpdater c2p", c2p.rows(), c2p.cols(), cal_.pupil_grid.size(), cal_.n_act(), "",
+              "the M4 model differs from the calibration's");
   const fitting::Projector p = fitting::make_projector(c2p, w, cal_.v2p, options_.projector_drop_tolerance);
   timing_.projector_s = t.elapsed_s();
   timing_.projector_nnz = p.s.nonZeros();
@@ -124,9 +109,7 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
     // Petal pistons sensed on the actual pupil at this angle (petal_correction.hpp).
     t.reset();
     const PetalSensing ps = petal_model_->sense(rotation_deg);
-    if (ps.im.rows() != cal_.n_signals())
-      throw DimensionMismatch(expected_got("petal IM rows", std::to_string(cal_.n_signals()), std::to_string(ps.im.rows()),
-                                           "the petal model must use the calibration's valid subapertures"));
+    check_size("petal IM rows", ps.im.rows(), cal_.n_signals(), "", "the petal model must use the calibration's valid subapertures");
     const fitting::Projector pp = fitting::make_projector(c2p, w, Eigen::SparseMatrix<double>(ps.maps.sparseView()));
     const Eigen::MatrixXd p2m = linalg::multiply(q, pp.dense().cast<float>()).cast<double>();  // Q c2p^T W maps
     const Eigen::MatrixXd s2p = petal_estimator(v2s_f_, s2v_t_, ps.im, petal_prior_);

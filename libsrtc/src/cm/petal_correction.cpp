@@ -6,13 +6,11 @@
 #include <string>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/shape.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/linalg/blas.hpp"
 
 namespace srtc::cm {
-namespace {
-std::string shape(Eigen::Index r, Eigen::Index c) { return std::to_string(r) + " x " + std::to_string(c); }
-}  // namespace
 
 PetalModel::PetalModel(const geometry::PupilOptions& pupil0, const wfs::PyramidOptions& wfs, wfs::BoolMap valid,
                        double push_m, PetalModes modes)
@@ -66,8 +64,7 @@ PetalSensing PetalModel::sense(double rotation_deg) const {
 Eigen::MatrixXd petal_estimator(const Eigen::MatrixXf& v2s, const Eigen::MatrixXf& s2v_t, const Eigen::MatrixXd& p,
                                 const PetalPrior& prior) {
   const Eigen::Index ns = v2s.rows(), nv = v2s.cols();
-  if (s2v_t.rows() != ns || s2v_t.cols() != nv)
-    throw DimensionMismatch(expected_got("petal_estimator s2v^T", shape(ns, nv) + " (as v2s)", shape(s2v_t.rows(), s2v_t.cols())));
+  check_shape("petal_estimator s2v^T", s2v_t.rows(), s2v_t.cols(), ns, nv, " (as v2s)");
   if (p.rows() != ns || prior.noise_variance.size() != ns)
     throw DimensionMismatch(expected_got("petal_estimator P rows and noise variance", std::to_string(ns) + " signals",
                                          std::to_string(p.rows()) + " and " + std::to_string(prior.noise_variance.size())));
@@ -96,9 +93,9 @@ void apply_petal_correction(const Eigen::MatrixXd& p2m, const Eigen::MatrixXd& p
   if (p2m.rows() != s2m.rows() || p.rows() != s2m.cols() || s2p.cols() != s2m.cols() || p2m.cols() != p.cols() ||
       s2p.rows() != p.cols())
     throw DimensionMismatch(expected_got("apply_petal_correction", "p2m n_modes x n_petals, P n_signals x n_petals, "
-                                         "s2p n_petals x n_signals for s2m " + shape(s2m.rows(), s2m.cols()),
-                                         shape(p2m.rows(), p2m.cols()) + ", " + shape(p.rows(), p.cols()) + ", " +
-                                             shape(s2p.rows(), s2p.cols())));
+                                         "s2p n_petals x n_signals for s2m " + shape_text(s2m.rows(), s2m.cols()),
+                                         shape_text(p2m.rows(), p2m.cols()) + ", " + shape_text(p.rows(), p.cols()) + ", " +
+                                             shape_text(s2p.rows(), s2p.cols())));
   const Eigen::MatrixXf u = (p2m - linalg::multiply(s2m, p.cast<float>()).cast<double>()).cast<float>();  // n_modes x n_petals
   const Eigen::MatrixXf sf = s2p.cast<float>();
   linalg::gemm(1.0f, u, false, sf, false, 1.0f, s2m);

@@ -170,33 +170,6 @@ void PupilOptions::validate(Problems& problems, const std::string& path) const {
     problems.add(join_path(path, "nominal_diameter_m"), value_text(nominal_diameter_m), "must be <= " + value_text(kMaxSizeM) + " m");
 }
 
-Eigen::ArrayXXi label_fragments(const Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic>& mask, int& n_fragments) {
-  const Eigen::Index ny = mask.rows(), nx = mask.cols();
-  Eigen::ArrayXXi label = Eigen::ArrayXXi::Zero(ny, nx);
-  n_fragments = 0;
-  std::vector<std::pair<Eigen::Index, Eigen::Index>> stack;
-  for (Eigen::Index ix = 0; ix < nx; ++ix) {
-    for (Eigen::Index iy = 0; iy < ny; ++iy) {
-      if (!mask(iy, ix) || label(iy, ix) != 0) continue;
-      ++n_fragments;
-      label(iy, ix) = n_fragments;
-      stack.assign(1, {iy, ix});
-      while (!stack.empty()) {
-        const auto [y, x] = stack.back();
-        stack.pop_back();
-        const Eigen::Index dy[4] = {1, -1, 0, 0}, dx[4] = {0, 0, 1, -1};
-        for (int k = 0; k < 4; ++k) {
-          const Eigen::Index yy = y + dy[k], xx = x + dx[k];
-          if (yy < 0 || yy >= ny || xx < 0 || xx >= nx || !mask(yy, xx) || label(yy, xx) != 0) continue;
-          label(yy, xx) = n_fragments;
-          stack.push_back({yy, xx});
-        }
-      }
-    }
-  }
-  return label;
-}
-
 ElPupil::ElPupil(const PupilOptions& options) : options_(options) {
   Problems problems;
   options_.validate(problems, "pupil");

@@ -10,6 +10,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/problems.hpp"
+#include "srtc/core/shape.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
@@ -20,7 +21,6 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string extension_of(const std::string& path) { return fs::path(path).extension().string(); }
-std::string shape(Eigen::Index r, Eigen::Index c) { return std::to_string(r) + " x " + std::to_string(c); }
 
 // Units of the matrices of a CM file (libsrtc/doc/conventions.md, section 3): signals are
 // dimensionless (normalised intensities), modal coefficients are metres rms of OPD over the pupil
@@ -61,7 +61,7 @@ SignalDescription describe_signals(const std::string& path, const cm::CommandMat
     const Eigen::MatrixXd& m = *c.valid_subapertures;
     if (m.rows() != m.cols() || m.rows() == 0)
       throw DimensionMismatch(expected_got("CM " + path + ": valid_subapertures", "a square n_sub x n_sub map",
-                                           std::to_string(m.rows()) + " x " + std::to_string(m.cols())));
+                                           shape_text(m.rows(), m.cols())));
     std::int64_t count = 0;
     for (Eigen::Index i = 0; i < m.size(); ++i) {
       if (m(i) != 0.0 && m(i) != 1.0)
@@ -74,9 +74,7 @@ SignalDescription describe_signals(const std::string& path, const cm::CommandMat
                                            std::to_string(count), "the mask must be the calibration's"));
     d.n_sub_side = m.rows();
   }
-  if (c.reference && c.reference->size() != d.n_signals)
-    throw DimensionMismatch(expected_got("CM " + path + ": reference signals", std::to_string(d.n_signals),
-                                         std::to_string(c.reference->size())));
+  if (c.reference) check_size("CM " + path + ": reference signals", c.reference->size(), d.n_signals);
   d.order = d.slopes ? "Sx of the NSUBAP valid subapertures, then Sy of the same subapertures"
                      : "I1, I2, I3, I4 blocks of the NSUBAP valid subapertures";
   d.numbering = "valid subapertures by increasing iy + NSUBSIDE * ix (column-major; numpy: np.flatnonzero(mask.T))";
@@ -165,7 +163,7 @@ void check_read_calibration(const std::string& path, const cm::Calibration& c, c
   if (c.calibration_pupil != "envelope" && c.calibration_pupil != "actual" && c.calibration_pupil != "table")
     p.add("calibration_pupil", "'" + c.calibration_pupil + "'", "must be one of envelope, actual, table");
   if (c.n_signals() == 0 || c.n_vdm() == 0 || c.n_modes() == 0 || c.n_act() == 0)
-    p.add("s2v / m2c", shape(c.n_vdm(), c.n_signals()) + " / " + shape(c.n_act(), c.n_modes()), "must not be empty");
+    p.add("s2v / m2c", shape_text(c.n_vdm(), c.n_signals()) + " / " + shape_text(c.n_act(), c.n_modes()), "must not be empty");
   if (c.fitting.penalty.size() != c.n_modes())
     p.add("penalty", std::to_string(c.fitting.penalty.size()) + " values",
           "must hold one value per mode (" + std::to_string(c.n_modes()) + ")");
@@ -176,7 +174,7 @@ void check_read_calibration(const std::string& path, const cm::Calibration& c, c
   if (extras) {
     const auto& e = *extras;
     if (e.v2s && (e.v2s->rows() != c.n_signals() || e.v2s->cols() != c.n_vdm()))
-      p.add("v2s", shape(e.v2s->rows(), e.v2s->cols()), "must be " + shape(c.n_signals(), c.n_vdm()) + " (n_signals x n_vdm of s2v)");
+      p.add("v2s", shape_text(e.v2s->rows(), e.v2s->cols()), "must be " + shape_text(c.n_signals(), c.n_vdm()) + " (n_signals x n_vdm of s2v)");
     if (e.reference && e.reference->size() != c.n_signals())
       p.add("reference", std::to_string(e.reference->size()) + " values",
             "must hold one value per signal (" + std::to_string(c.n_signals()) + ")");
@@ -196,7 +194,7 @@ void check_read_calibration(const std::string& path, const cm::Calibration& c, c
       const bool binary = ((m.array() == 0.0) || (m.array() == 1.0)).all();
       const Eigen::Index count = static_cast<Eigen::Index>((m.array() == 1.0).count());
       if (m.rows() != m.cols() || m.size() == 0 || !binary)
-        p.add("valid_subapertures", shape(m.rows(), m.cols()) + (binary ? "" : ", values other than 0 and 1"),
+        p.add("valid_subapertures", shape_text(m.rows(), m.cols()) + (binary ? "" : ", values other than 0 and 1"),
               "must be a square 0/1 map");
       else if (2 * count != c.n_signals() && 4 * count != c.n_signals())
         p.add("valid_subapertures", std::to_string(count) + " valid",
@@ -233,7 +231,7 @@ void check_read_calibration(const std::string& path, const cm::Calibration& c, c
 /// keywords, and every number in its range.
 void check_read_cm(const std::string& path, const cm::CommandMatrix& cm) {
   Problems p;
-  if (cm.data.size() == 0) p.add("CM", shape(cm.data.rows(), cm.data.cols()), "must not be empty");
+  if (cm.data.size() == 0) p.add("CM", shape_text(cm.data.rows(), cm.data.cols()), "must not be empty");
   if (!cm.data.allFinite()) p.add("CM", "a NaN or Inf", "every coefficient must be finite");
   if (cm.n_modes < 1) p.add("n_modes", std::to_string(cm.n_modes), "must be >= 1");
   if (cm.kind == cm::CmKind::kModal && cm.data.rows() != cm.n_modes)
@@ -500,7 +498,7 @@ void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen:
   const std::string ext = extension_of(path);
   if (m2c.cols() != cm.n_modes)
     throw DimensionMismatch(expected_got("write_cm m2c", "n_act x " + std::to_string(cm.n_modes),
-                                         std::to_string(m2c.rows()) + " x " + std::to_string(m2c.cols())));
+                                         shape_text(m2c.rows(), m2c.cols())));
   const bool modal = cm.kind == cm::CmKind::kModal;
   // Never a CM of NaNs on disk: a non-finite coefficient is a failed computation.
   if (!cm.data.allFinite() || !m2c.allFinite())
@@ -687,7 +685,7 @@ CmFileContents read_cm_contents(const std::string& path, const cm::CommandMatrix
       if (hdu.extname == "VALIDSUB") c.valid_subapertures = read_fits_extension(path, "VALIDSUB").data;
       if (hdu.extname == "REFSIG") {
         const Eigen::MatrixXd r = read_fits_extension(path, "REFSIG").data;
-        if (r.rows() != 1) throw IoError(expected_got(path + " REFSIG", "1 x NSLOPES", shape(r.rows(), r.cols())));
+        if (r.rows() != 1) throw IoError(expected_got(path + " REFSIG", "1 x NSLOPES", shape_text(r.rows(), r.cols())));
         c.reference = r.row(0).transpose();
       }
     }

@@ -266,7 +266,7 @@ std::string to_json(const Config& config) {
       auto [key, obj] = std::move(stack.back());
       stack.pop_back();
       depth_of_open.pop_back();
-      stack.back().second.set(key, std::move(obj));
+      stack.back().second[key] = std::move(obj);
     }
   };
   for (auto& e : flatten(config)) {
@@ -275,11 +275,11 @@ std::string to_json(const Config& config) {
       stack.emplace_back(e.key, Json::object());
       depth_of_open.push_back(e.depth);
     } else {
-      stack.back().second.set(e.key, std::move(e.json));
+      stack.back().second[e.key] = std::move(e.json);
     }
   }
   close_to(0);
-  return stack.front().second.dump(2) + "\n";
+  return json_text(stack.front().second, 2) + "\n";
 }
 
 std::string canonical_text(const Config& config) { return canonical_lines(flatten(config), nullptr); }

@@ -385,7 +385,7 @@ class Flattener {
         if (i > 0) e.yaml += ", ", e.canonical += ",";
         e.yaml += yaml_scalar(item);
         e.canonical += canonical_scalar(item);
-        e.json.push(json_scalar(item));
+        e.json.push_back(json_scalar(item));
       }
       e.yaml += "]";
       e.canonical += "]";

@@ -15,6 +15,7 @@
 #include <fstream>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/shape.hpp"
 #include "srtc/io/atomic_file.hpp"
 
 namespace srtc::io {
@@ -640,11 +641,8 @@ void write_fits_cube(const std::string& path, const std::vector<Eigen::ArrayXXd>
   const Eigen::Index rows = frames.empty() ? 0 : frames.front().rows();
   const Eigen::Index cols = frames.empty() ? 0 : frames.front().cols();
   for (std::size_t k = 0; k < frames.size(); ++k)
-    if (frames[k].rows() != rows || frames[k].cols() != cols)
-      throw DimensionMismatch(expected_got("write_fits_cube " + path + ": frame " + std::to_string(k),
-                                           std::to_string(rows) + " x " + std::to_string(cols),
-                                           std::to_string(frames[k].rows()) + " x " + std::to_string(frames[k].cols()),
-                                           "every frame of a cube has the same size"));
+    check_shape("write_fits_cube " + path + ": frame " + std::to_string(k), frames[k].rows(), frames[k].cols(), rows, cols, "",
+                "every frame of a cube has the same size");
   AtomicFile atomic(path);
   FitsHandle h = create_file(atomic);
   int status = 0;

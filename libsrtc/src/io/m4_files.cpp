@@ -5,6 +5,7 @@
 #include <optional>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/shape.hpp"
 #include "srtc/io/fits.hpp"
 
 namespace srtc::io {
@@ -27,14 +28,13 @@ std::string resolve(const std::string& path, const std::string& base_dir) {
   return (std::filesystem::path(base_dir) / path).string();
 }
 
-std::string dims(Eigen::Index r, Eigen::Index c) { return std::to_string(r) + " x " + std::to_string(c); }
 
 }  // namespace
 
 Eigen::MatrixX2d read_m4_positions(const std::string& path) {
   const FitsImage img = read_fits_image(path);
   if (img.data.cols() != 2)
-    throw IoError(expected_got(path, "an n_act x 2 image (NAXIS1 = 2: x, y; NAXIS2 = n_act)", dims(img.data.rows(), img.data.cols()),
+    throw IoError(expected_got(path, "an n_act x 2 image (NAXIS1 = 2: x, y; NAXIS2 = n_act)", shape_text(img.data.rows(), img.data.cols()),
                                img.data.rows() == 2 ? "the file looks transposed" : ""));
   const std::string unit = unit_of(img.header, "m");
   double scale = 1.0;
@@ -68,7 +68,7 @@ dm::InfluenceCube read_m4_influence(const std::string& path) {
 Eigen::SparseMatrix<double> read_m4_stiffness(const std::string& path) {
   const FitsImage img = read_fits_image(path);
   if (img.data.rows() != img.data.cols())
-    throw IoError(expected_got(path, "a square n_act x n_act stiffness image", dims(img.data.rows(), img.data.cols())));
+    throw IoError(expected_got(path, "a square n_act x n_act stiffness image", shape_text(img.data.rows(), img.data.cols())));
   const std::string unit = unit_of(img.header, "N/m");
   double scale = 1.0;
   if (unit == "N/um") scale = kNPerUmToNPerM;

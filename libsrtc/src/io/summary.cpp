@@ -13,19 +13,17 @@
 namespace srtc::io {
 namespace {
 
-/// A string member of the run object ("" when absent or not a string): its JSON text unquoted.
-/// Used for hashes and paths, which json_quote escapes only where they hold '"' or '\\'.
+/// A string member of the run object ("" when absent or not a string).
 std::string string_field(const Json& run, const std::string& key) {
-  const Json* v = run.find(key);
-  if (!v || v->kind() != Json::Kind::kString) return "";
-  const std::string text = v->dump(0);
-  return text.size() >= 2 ? text.substr(1, text.size() - 2) : std::string();
+  if (!run.is_object()) return "";
+  const auto it = run.find(key);
+  return it != run.end() && it->is_string() ? it->get<std::string>() : std::string();
 }
 
-Json vec(const std::vector<double>& v) { return Json::array_of(v); }
+Json vec(const std::vector<double>& v) { return Json(v); }
 Json vec(const Eigen::VectorXd& v) {
   Json a = Json::array();
-  for (Eigen::Index i = 0; i < v.size(); ++i) a.push(Json(v[i]));
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(Json(v[i]));
   return a;
 }
 
@@ -80,10 +78,13 @@ Json actuator_json(const sim::ValidationResult& r) {
   Json j = Json::object();
   if (r.actuator_force_rms_n.size() == 0) return j;
   const ActuatorSummary a = summarise_actuators(r);
-  j.set("position_rms_um_median", a.position_rms_um_median).set("position_rms_um_max", a.position_rms_um_max);
-  j.set("position_max_um", a.position_max_um).set("force_rms_n_median", a.force_rms_n_median);
-  j.set("force_rms_n_max", a.force_rms_n_max).set("force_max_n", a.force_max_n);
-  j.set("force_max_actuator", a.force_max_actuator);
+  j["position_rms_um_median"] = a.position_rms_um_median;
+  j["position_rms_um_max"] = a.position_rms_um_max;
+  j["position_max_um"] = a.position_max_um;
+  j["force_rms_n_median"] = a.force_rms_n_median;
+  j["force_rms_n_max"] = a.force_rms_n_max;
+  j["force_max_n"] = a.force_max_n;
+  j["force_max_actuator"] = a.force_max_actuator;
   return j;
 }
 
@@ -91,90 +92,123 @@ Json actuator_json(const sim::ValidationResult& r) {
 
 Json summary_json(const sim::ValidationResult& r, const Json& run) {
   Json j = Json::object();
-  j.set("passed", r.passed);
+  j["passed"] = r.passed;
   Json failures = Json::array();
-  for (const auto& f : r.failures) failures.push(Json(f));
-  j.set("failures", failures);
-  j.set("run", run);
+  for (const auto& f : r.failures) failures.push_back(Json(f));
+  j["failures"] = failures;
+  j["run"] = run;
   Json th = Json::object();
-  th.set("min_strehl", r.thresholds.min_strehl).set("max_petal_piston_nm", r.thresholds.max_petal_piston_nm);
-  th.set("max_wavefront_rms_nm", r.thresholds.max_wavefront_rms_nm).set("max_tt_jitter_mas", r.thresholds.max_tt_jitter_mas);
-  th.set("max_dropped_fraction", r.thresholds.max_dropped_fraction);
-  th.set("max_warmup_residual_ratio", r.thresholds.max_warmup_residual_ratio);
-  j.set("thresholds", th);
-  j.set("warmup_max_residual_ratio", r.warmup_max_residual_ratio).set("warmup_worst_frame", r.warmup_worst_frame);
-  j.set("n_frames", r.n_frames);
-  j.set("warmup_frames", r.warmup_frames);
-  j.set("science_wavelength_m", r.science_wavelength_m);
-  j.set("rotation_deg", r.rotation_deg);
-  j.set("frames_per_second", r.frames_per_second);
-  j.set("frame_period_s", r.frame_period_s).set("pupil_pixel_m", r.pupil_pixel_m);
-  j.set("lambda_over_d_diameter_m", r.lambda_over_d_diameter_m).set("control_radius_lambda_d", r.control_radius_lambda_d);
-  j.set("strehl_peak", r.metrics.strehl_peak);
-  j.set("strehl_wavefront", r.metrics.strehl_wavefront);
-  j.set("tt_jitter_psf_mas", r.metrics.tt_jitter_psf_mas);
-  j.set("tt_q90_psf_mas", r.metrics.tt_q90_psf_mas);
-  j.set("tt_jitter_wf_mas", r.metrics.tt_jitter_wf_mas);
-  j.set("tt_q90_wf_mas", r.metrics.tt_q90_wf_mas);
-  j.set("wavefront_rms_nm", r.metrics.wavefront_rms_nm);
-  j.set("open_loop_rms_nm", r.open_loop_rms_nm);
-  j.set("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm());
+  th["min_strehl"] = r.thresholds.min_strehl;
+  th["max_petal_piston_nm"] = r.thresholds.max_petal_piston_nm;
+  th["max_wavefront_rms_nm"] = r.thresholds.max_wavefront_rms_nm;
+  th["max_tt_jitter_mas"] = r.thresholds.max_tt_jitter_mas;
+  th["max_dropped_fraction"] = r.thresholds.max_dropped_fraction;
+  th["max_warmup_residual_ratio"] = r.thresholds.max_warmup_residual_ratio;
+  j["thresholds"] = th;
+  j["warmup_max_residual_ratio"] = r.warmup_max_residual_ratio;
+  j["warmup_worst_frame"] = r.warmup_worst_frame;
+  j["n_frames"] = r.n_frames;
+  j["warmup_frames"] = r.warmup_frames;
+  j["science_wavelength_m"] = r.science_wavelength_m;
+  j["rotation_deg"] = r.rotation_deg;
+  j["frames_per_second"] = r.frames_per_second;
+  j["frame_period_s"] = r.frame_period_s;
+  j["pupil_pixel_m"] = r.pupil_pixel_m;
+  j["lambda_over_d_diameter_m"] = r.lambda_over_d_diameter_m;
+  j["control_radius_lambda_d"] = r.control_radius_lambda_d;
+  j["strehl_peak"] = r.metrics.strehl_peak;
+  j["strehl_wavefront"] = r.metrics.strehl_wavefront;
+  j["tt_jitter_psf_mas"] = r.metrics.tt_jitter_psf_mas;
+  j["tt_q90_psf_mas"] = r.metrics.tt_q90_psf_mas;
+  j["tt_jitter_wf_mas"] = r.metrics.tt_jitter_wf_mas;
+  j["tt_q90_wf_mas"] = r.metrics.tt_q90_wf_mas;
+  j["wavefront_rms_nm"] = r.metrics.wavefront_rms_nm;
+  j["open_loop_rms_nm"] = r.open_loop_rms_nm;
+  j["max_petal_piston_rms_nm"] = r.max_petal_piston_rms_nm();
   // Fragments in sheet order (by petal label, as petals.fits and time_series.petal_piston_nm);
   // "fragment" is the metrics' own 1-based raster-order number (AOSAT's).
   Json frg = Json::array();
   for (const auto& sf : sheet_fragments(r)) {
     const auto& f = r.metrics.fragments[static_cast<std::size_t>(sf.index)];
     Json o = Json::object();
-    o.set("name", sf.name).set("petal", sf.petal).set("fragment", sf.index + 1);
-    o.set("piston_mean_nm", f.piston_mean_nm).set("piston_rms_nm", f.piston_rms_nm);
-    o.set("tip_mean_mas", f.tip_mean_mas).set("tip_rms_mas", f.tip_rms_mas);
-    o.set("tilt_mean_mas", f.tilt_mean_mas).set("tilt_rms_mas", f.tilt_rms_mas);
-    o.set("n_pixels", f.n_pixels).set("centroid_x_m", f.centroid_x_m).set("centroid_y_m", f.centroid_y_m);
-    frg.push(o);
+    o["name"] = sf.name;
+    o["petal"] = sf.petal;
+    o["fragment"] = sf.index + 1;
+    o["piston_mean_nm"] = f.piston_mean_nm;
+    o["piston_rms_nm"] = f.piston_rms_nm;
+    o["tip_mean_mas"] = f.tip_mean_mas;
+    o["tip_rms_mas"] = f.tip_rms_mas;
+    o["tilt_mean_mas"] = f.tilt_mean_mas;
+    o["tilt_rms_mas"] = f.tilt_rms_mas;
+    o["n_pixels"] = f.n_pixels;
+    o["centroid_x_m"] = f.centroid_x_m;
+    o["centroid_y_m"] = f.centroid_y_m;
+    frg.push_back(o);
   }
-  j.set("fragments", frg);
-  j.set("zernike_mean_nm", vec(r.metrics.zernike_mean_nm));
-  j.set("zernike_rms_nm", vec(r.metrics.zernike_rms_nm));
+  j["fragments"] = frg;
+  j["zernike_mean_nm"] = vec(r.metrics.zernike_mean_nm);
+  j["zernike_rms_nm"] = vec(r.metrics.zernike_rms_nm);
   Json tvc = Json::object();
-  tvc.set("separation_arcsec", vec(r.metrics.tvc.separation_arcsec));
+  tvc["separation_arcsec"] = vec(r.metrics.tvc.separation_arcsec);
   Json nocor = Json::object(), icor = Json::object();
-  nocor.set("mean", vec(r.metrics.tvc.nocor_mean)).set("min", vec(r.metrics.tvc.nocor_min)).set("max", vec(r.metrics.tvc.nocor_max));
-  icor.set("mean", vec(r.metrics.tvc.icor_mean)).set("min", vec(r.metrics.tvc.icor_min)).set("max", vec(r.metrics.tvc.icor_max));
-  tvc.set("nocor", nocor).set("icor", icor).set("raw_contrast", vec(r.metrics.tvc.raw_contrast));
-  j.set("tvc", tvc);
-  if (r.metrics.has_aosat) j.set("aosat", aosat_json(r.metrics.aosat)).set("unbiased", aosat_unbiased_json(r.metrics.aosat));
-  j.set("modal_variance_nm2", vec(r.modal_variance_nm2));
+  nocor["mean"] = vec(r.metrics.tvc.nocor_mean);
+  nocor["min"] = vec(r.metrics.tvc.nocor_min);
+  nocor["max"] = vec(r.metrics.tvc.nocor_max);
+  icor["mean"] = vec(r.metrics.tvc.icor_mean);
+  icor["min"] = vec(r.metrics.tvc.icor_min);
+  icor["max"] = vec(r.metrics.tvc.icor_max);
+  tvc["nocor"] = nocor;
+  tvc["icor"] = icor;
+  tvc["raw_contrast"] = vec(r.metrics.tvc.raw_contrast);
+  j["tvc"] = tvc;
+  if (r.metrics.has_aosat) {
+    j["aosat"] = aosat_json(r.metrics.aosat);
+    j["unbiased"] = aosat_unbiased_json(r.metrics.aosat);
+  }
+  j["modal_variance_nm2"] = vec(r.modal_variance_nm2);
   Json ccs = Json::object();
-  ccs.set("frames", r.ccs.frames).set("scaled_frames", r.ccs.scaled_frames).set("cut_frames", r.ccs.cut_frames);
-  ccs.set("dropped_frames", r.ccs.dropped_frames).set("max_modes_cut", r.ccs.max_modes_cut);
-  ccs.set("force_scaled_frames", r.ccs.force_scaled_frames);
-  ccs.set("max_force_n", r.ccs.max_force_n).set("max_requested_force_n", r.ccs.max_requested_force_n);
-  ccs.set("max_gap_m", r.ccs.max_gap_m).set("max_speed_m_per_s", r.ccs.max_speed_m_per_s);
-  j.set("ccs", ccs);
-  j.set("actuators", actuator_json(r));
+  ccs["frames"] = r.ccs.frames;
+  ccs["scaled_frames"] = r.ccs.scaled_frames;
+  ccs["cut_frames"] = r.ccs.cut_frames;
+  ccs["dropped_frames"] = r.ccs.dropped_frames;
+  ccs["max_modes_cut"] = r.ccs.max_modes_cut;
+  ccs["force_scaled_frames"] = r.ccs.force_scaled_frames;
+  ccs["max_force_n"] = r.ccs.max_force_n;
+  ccs["max_requested_force_n"] = r.ccs.max_requested_force_n;
+  ccs["max_gap_m"] = r.ccs.max_gap_m;
+  ccs["max_speed_m_per_s"] = r.ccs.max_speed_m_per_s;
+  j["ccs"] = ccs;
+  j["actuators"] = actuator_json(r);
   Json prof = Json::object();
   const double nf = std::max<long>(1, r.profile.frames);
-  prof.set("atmosphere_ms", 1e3 * r.profile.atmosphere_s / nf).set("mirror_ms", 1e3 * r.profile.mirror_s / nf);
-  prof.set("wfs_ms", 1e3 * r.profile.wfs_s / nf).set("cm_ms", 1e3 * r.profile.cm_s / nf);
-  prof.set("control_ms", 1e3 * r.profile.control_s / nf).set("ccs_ms", 1e3 * r.profile.ccs_s / nf);
-  prof.set("modal_ms", 1e3 * r.profile.modal_s / nf).set("metrics_ms", 1e3 * r.profile.observers_s / nf);
-  j.set("profile_per_frame", prof);
+  prof["atmosphere_ms"] = 1e3 * r.profile.atmosphere_s / nf;
+  prof["mirror_ms"] = 1e3 * r.profile.mirror_s / nf;
+  prof["wfs_ms"] = 1e3 * r.profile.wfs_s / nf;
+  prof["cm_ms"] = 1e3 * r.profile.cm_s / nf;
+  prof["control_ms"] = 1e3 * r.profile.control_s / nf;
+  prof["ccs_ms"] = 1e3 * r.profile.ccs_s / nf;
+  prof["modal_ms"] = 1e3 * r.profile.modal_s / nf;
+  prof["metrics_ms"] = 1e3 * r.profile.observers_s / nf;
+  j["profile_per_frame"] = prof;
   Json ts = Json::object();
-  ts.set("strehl", vec(r.strehl_t)).set("tip_mas", vec(r.tip_mas_t)).set("tilt_mas", vec(r.tilt_mas_t));
+  ts["strehl"] = vec(r.strehl_t);
+  ts["tip_mas"] = vec(r.tip_mas_t);
+  ts["tilt_mas"] = vec(r.tilt_mas_t);
   Json pp = Json::array();
-  for (const auto& p : r.petal_piston_nm_t) pp.push(vec(p));
-  ts.set("petal_piston_nm", pp);
-  ts.set("ccs_modes_cut", vec(r.ccs_modes_cut_t)).set("ccs_requested_force_n", vec(r.ccs_requested_force_n_t));
-  j.set("time_series", ts);
+  for (const auto& p : r.petal_piston_nm_t) pp.push_back(vec(p));
+  ts["petal_piston_nm"] = pp;
+  ts["ccs_modes_cut"] = vec(r.ccs_modes_cut_t);
+  ts["ccs_requested_force_n"] = vec(r.ccs_requested_force_n_t);
+  j["time_series"] = ts;
   return j;
 }
 
 std::string summary_text(const sim::ValidationResult& r, const Json& run) {
   std::ostringstream os;
   os << "srtc validation summary\n";
-  if (const Json* foreign = run.find("foreign_inputs"); foreign && foreign->size() > 0)
-    os << "WARNING: inputs of another configuration were used (--force-foreign): " << foreign->dump(0) << "\n";
-  if (run.kind() == Json::Kind::kObject && run.size() > 0) os << "run: " << run.dump(0) << "\n";
+  if (run.is_object() && run.contains("foreign_inputs") && !run["foreign_inputs"].empty())
+    os << "WARNING: inputs of another configuration were used (--force-foreign): " << json_text(run["foreign_inputs"]) << "\n";
+  if (run.is_object() && !run.empty()) os << "run: " << json_text(run) << "\n";
   // The gate this sheet applied (0 = that check disabled), so a PASSED sheet says against what.
   const sim::ThresholdOptions& t = r.thresholds;
   auto off = [](double v, double disabled_below) {
@@ -264,7 +298,7 @@ std::vector<std::string> write_summary(const std::string& dir, const sim::Valida
   const std::filesystem::path d(dir);
   write_text_file((d / "summary.txt").string(), summary_text(r, run));
   written.push_back((d / "summary.txt").string());
-  write_text_file((d / "summary.json").string(), summary_json(r, run).dump(2) + "\n");
+  write_text_file((d / "summary.json").string(), json_text(summary_json(r, run), 2) + "\n");
   written.push_back((d / "summary.json").string());
   if (r.actuator_force_rms_n.size() > 0) {
     // A binary table (extension ACTUATORS), one row per M4 actuator in the order of m2c's rows:

@@ -12,6 +12,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/suggest.hpp"
+#include "srtc/core/units.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/io/plot.hpp"
@@ -21,8 +22,6 @@ namespace {
 
 /// Most cases one sweep may have (a typo in a range should not start a million runs).
 constexpr std::size_t kMaxCases = 100000;
-/// Arcseconds per radian.
-constexpr double kArcsecPerRad = 206264.80624709636;
 /// Separations of the TVC columns [lambda/D of the science wavelength].
 constexpr int kTvcSeparationsLd[] = {2, 4, 8};
 
@@ -59,12 +58,18 @@ void check_key(const std::vector<std::string>& keys, const std::string& field, c
   problems.add(field, key, "is not a configuration key" + (near ? " (did you mean " + *near + "?)" : std::string()));
 }
 
-/// A number of a summary.json node; nullopt when absent, null or not a finite number.
-std::optional<double> number_of(const YAML::Node& n) {
-  if (!n || !n.IsScalar()) return std::nullopt;
-  double v = 0.0;
-  if (!is_number(n.Scalar(), &v)) return std::nullopt;
+/// A number of a summary.json node; nullopt when absent (nullptr), null or not a finite number.
+std::optional<double> number_of(const Json* n) {
+  if (!n || !n->is_number()) return std::nullopt;
+  const double v = n->get<double>();
+  if (!std::isfinite(v)) return std::nullopt;
   return v;
+}
+/// Member key of an object node (nullptr when n is null, not an object or has no such key).
+const Json* member(const Json* n, const char* key) {
+  if (!n || !n->is_object()) return nullptr;
+  const auto it = n->find(key);
+  return it != n->end() ? &*it : nullptr;
 }
 
 std::string csv_cell(const std::string& s) {
@@ -297,37 +302,35 @@ std::string kpp_unit(const std::string& name) {
 }
 
 std::map<std::string, double> read_case_kpps(const std::string& summary_json_path) {
-  YAML::Node s;
-  try {
-    s = YAML::Load(read_text_file(summary_json_path));
-  } catch (const YAML::Exception& e) {
-    throw IoError("cannot parse " + summary_json_path + ": " + e.what());
-  }
+  const Json doc = parse_json(read_text_file(summary_json_path), summary_json_path);
+  const Json* s = &doc;
   std::map<std::string, double> k;
-  const auto put = [&](const std::string& name, const YAML::Node& n) {
+  const auto put = [&](const std::string& name, const Json* n) {
     if (const auto v = number_of(n)) k[name] = *v;
   };
   for (const char* f : {"strehl_peak", "strehl_wavefront", "tt_jitter_psf_mas", "tt_jitter_wf_mas", "wavefront_rms_nm",
                         "max_petal_piston_rms_nm", "warmup_max_residual_ratio"})
-    put(f, s[f]);
-  if (const YAML::Node c = s["ccs"]) {
-    put("ccs_frames", c["frames"]);
-    put("ccs_cut_frames", c["cut_frames"]);
-    put("ccs_scaled_frames", c["scaled_frames"]);
-    put("ccs_dropped_frames", c["dropped_frames"]);
-    put("ccs_max_force_n", c["max_force_n"]);
+    put(f, member(s, f));
+  if (const Json* c = member(s, "ccs")) {
+    put("ccs_frames", member(c, "frames"));
+    put("ccs_cut_frames", member(c, "cut_frames"));
+    put("ccs_scaled_frames", member(c, "scaled_frames"));
+    put("ccs_dropped_frames", member(c, "dropped_frames"));
+    put("ccs_max_force_n", member(c, "max_force_n"));
   }
   // TVC (ideal coronagraph, mean over azimuth) at a few separations in lambda/D: lambda/D [arcsec]
-  // = science_wavelength_m / lambda_over_d_diameter_m * 206265; linear interpolation.
-  const auto lambda = number_of(s["science_wavelength_m"]), diameter = number_of(s["lambda_over_d_diameter_m"]);
-  const YAML::Node tvc = s["tvc"];
-  if (lambda && diameter && *diameter > 0 && tvc && tvc["separation_arcsec"] && tvc["icor"] && tvc["icor"]["mean"]) {
-    const YAML::Node sep = tvc["separation_arcsec"], val = tvc["icor"]["mean"];
-    const double ld_arcsec = *lambda / *diameter * kArcsecPerRad;
+  // = science_wavelength_m / lambda_over_d_diameter_m * units::kRadToArcsec; linear interpolation.
+  const auto lambda = number_of(member(s, "science_wavelength_m")), diameter = number_of(member(s, "lambda_over_d_diameter_m"));
+  const Json* tvc = member(s, "tvc");
+  const Json* sep_node = member(tvc, "separation_arcsec");
+  const Json* val_node = member(member(tvc, "icor"), "mean");
+  if (lambda && diameter && *diameter > 0 && sep_node && sep_node->is_array() && val_node && val_node->is_array()) {
+    const Json &sep = *sep_node, &val = *val_node;
+    const double ld_arcsec = *lambda / *diameter * units::kRadToArcsec;
     for (int n : kTvcSeparationsLd) {
       const double x = n * ld_arcsec;
       for (std::size_t i = 0; i + 1 < std::min(sep.size(), val.size()); ++i) {
-        const auto x0 = number_of(sep[i]), x1 = number_of(sep[i + 1]), y0 = number_of(val[i]), y1 = number_of(val[i + 1]);
+        const auto x0 = number_of(&sep[i]), x1 = number_of(&sep[i + 1]), y0 = number_of(&val[i]), y1 = number_of(&val[i + 1]);
         if (!x0 || !x1 || !y0 || !y1 || *x1 <= *x0) continue;
         if (x >= *x0 && x <= *x1) {
           k["tvc_icor_" + std::to_string(n) + "ld"] = *y0 + (*y1 - *y0) * (x - *x0) / (*x1 - *x0);
@@ -341,33 +344,39 @@ std::map<std::string, double> read_case_kpps(const std::string& summary_json_pat
 
 void write_case_result(const std::string& path, const CaseResult& r) {
   Json j = Json::object();
-  j.set("id", r.id).set("values", Json::array_of(r.values)).set("repetition", r.repetition);
-  j.set("atmosphere_seed", r.atmosphere_seed).set("noise_seed", r.noise_seed).set("status", r.status);
-  j.set("detail", r.detail).set("config_hash", r.config_hash).set("calibration_hash", r.calibration_hash);
-  j.set("wall_time_s", r.wall_time_s);
+  j["id"] = r.id;
+  j["values"] = Json(r.values);
+  j["repetition"] = r.repetition;
+  j["atmosphere_seed"] = r.atmosphere_seed;
+  j["noise_seed"] = r.noise_seed;
+  j["status"] = r.status;
+  j["detail"] = r.detail;
+  j["config_hash"] = r.config_hash;
+  j["calibration_hash"] = r.calibration_hash;
+  j["wall_time_s"] = r.wall_time_s;
   Json k = Json::object();
-  for (const auto& [name, v] : r.kpps) k.set(name, v);
-  j.set("kpps", k);
-  write_text_file(path, j.dump() + "\n");
+  for (const auto& [name, v] : r.kpps) k[name] = v;
+  j["kpps"] = k;
+  write_text_file(path, json_text(j, 2) + "\n");
 }
 
 std::optional<CaseResult> read_case_result(const std::string& path) {
   if (!path_exists(path)) return std::nullopt;
   try {
-    const YAML::Node j = YAML::Load(read_text_file(path));
+    const Json j = Json::parse(read_text_file(path));
     CaseResult r;
-    r.id = j["id"].as<std::string>();
-    for (const auto& v : j["values"]) r.values.push_back(v.as<std::string>());
-    r.repetition = j["repetition"].as<int>();
-    r.atmosphere_seed = j["atmosphere_seed"].as<int>();
-    r.noise_seed = j["noise_seed"].as<int>();
-    r.status = j["status"].as<std::string>();
-    r.detail = j["detail"].as<std::string>();
-    r.config_hash = j["config_hash"].as<std::string>();
-    r.calibration_hash = j["calibration_hash"].as<std::string>();
-    r.wall_time_s = j["wall_time_s"].as<double>();
-    for (const auto& kv : j["kpps"])
-      if (const auto v = number_of(kv.second)) r.kpps[kv.first.as<std::string>()] = *v;
+    r.id = j.at("id").get<std::string>();
+    for (const auto& v : j.at("values")) r.values.push_back(v.get<std::string>());
+    r.repetition = j.at("repetition").get<int>();
+    r.atmosphere_seed = j.at("atmosphere_seed").get<int>();
+    r.noise_seed = j.at("noise_seed").get<int>();
+    r.status = j.at("status").get<std::string>();
+    r.detail = j.at("detail").get<std::string>();
+    r.config_hash = j.at("config_hash").get<std::string>();
+    r.calibration_hash = j.at("calibration_hash").get<std::string>();
+    r.wall_time_s = j.at("wall_time_s").get<double>();
+    for (const auto& [key, value] : j.at("kpps").items())
+      if (const auto v = number_of(&value)) r.kpps[key] = *v;
     return r;
   } catch (const std::exception&) {
     return std::nullopt;
@@ -398,28 +407,31 @@ std::string sweep_table_csv(const SweepSpec& spec, const std::vector<CaseResult>
 std::string sweep_table_json(const SweepSpec& spec, const std::vector<CaseResult>& rows) {
   Json axes = Json::array();
   for (const auto& a : spec.vary)
-    axes.push(Json::object().set("key", a.key).set("unit", a.unit).set("values", Json::array_of(a.values)));
+    axes.push_back(Json{{"key", a.key}, {"unit", a.unit}, {"values", Json(a.values)}});
   Json cases = Json::array();
   for (const auto& r : rows) {
     Json c = Json::object();
-    c.set("case", r.id);
+    c["case"] = r.id;
     for (std::size_t a = 0; a < spec.vary.size() && a < r.values.size(); ++a) {
       double v = 0.0;
-      if (is_number(r.values[a], &v)) c.set(spec.vary[a].key, v);
-      else c.set(spec.vary[a].key, r.values[a]);
+      if (is_number(r.values[a], &v)) c[spec.vary[a].key] = v;
+      else c[spec.vary[a].key] = r.values[a];
     }
-    c.set("repetition", r.repetition).set("atmosphere_seed", r.atmosphere_seed).set("noise_seed", r.noise_seed);
-    c.set("status", r.status);
+    c["repetition"] = r.repetition;
+    c["atmosphere_seed"] = r.atmosphere_seed;
+    c["noise_seed"] = r.noise_seed;
+    c["status"] = r.status;
     for (const auto& k : kpp_names()) {
       const auto it = r.kpps.find(k);
-      c.set(k, it != r.kpps.end() ? Json(it->second) : Json());
+      c[k] = it != r.kpps.end() ? Json(it->second) : Json();
     }
-    c.set("wall_time_s", r.wall_time_s).set("config_hash", r.config_hash).set("calibration_hash", r.calibration_hash);
-    c.set("detail", r.detail);
-    cases.push(c);
+    c["wall_time_s"] = r.wall_time_s;
+    c["config_hash"] = r.config_hash;
+    c["calibration_hash"] = r.calibration_hash;
+    c["detail"] = r.detail;
+    cases.push_back(c);
   }
-  return Json::object().set("sweep", spec.source).set("repetitions", spec.repetitions).set("axes", axes)
-             .set("cases", cases).dump() + "\n";
+  return json_text(Json{{"sweep", spec.source}, {"repetitions", spec.repetitions}, {"axes", axes}, {"cases", cases}}, 2) + "\n";
 }
 
 void write_sweep_figure(const std::string& path, const SweepSpec& spec, const std::vector<CaseResult>& rows) {

@@ -12,6 +12,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/geometry/fragments.hpp"
 #include "srtc/linalg/fft.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/metrics/zernike.hpp"
@@ -208,7 +209,7 @@ struct AosatAccumulator::Impl {
   std::vector<double> col_in;  // |E|^2 of one column (the reductions after the Welford pass)
   int fit_failures = 0;
 
-  double to_mas() const { return o.wavelength_m / (2 * kPi) / kPi * 180.0 * 3600.0 * 1000.0; }
+  double to_mas() const { return o.wavelength_m / (2 * kPi) * units::kRadToMas; }
 };
 
 AosatAccumulator::AosatAccumulator(const AosatOptions& options, const geometry::SquareGrid& grid,
@@ -247,7 +248,7 @@ AosatAccumulator::AosatAccumulator(const AosatOptions& options, const geometry::
   if (np < 3) throw InvalidArgument("AosatAccumulator: the pupil has " + std::to_string(np) + " non-zero pixels; at least 3 are needed");
   m.amp = Eigen::Map<const Eigen::VectorXd>(a.data(), np);
   m.pupildiam = std::max(rmax - rmin + 1, cmax - cmin + 1);
-  m.aspp = m.ppm * 3600.0 / (kPi / 180.0) / m.N * options.wavelength_m;
+  m.aspp = m.ppm * units::kRadToArcsec / m.N * options.wavelength_m;
   m.xs.resize(np), m.ys.resize(np);
   for (Eigen::Index i = 0; i < np; ++i) {
     m.xs[i] = (m.prow[i] - half) / m.ppm;
@@ -263,7 +264,7 @@ AosatAccumulator::AosatAccumulator(const AosatOptions& options, const geometry::
   // Fragments: scipy.ndimage.label(tel_mirror > 1e-6), 4-connected, raster order.
   int nl = 0;
   const geometry::Map tclean = transmission.unaryExpr([](double v) { return std::isfinite(v) ? v : 0.0; });
-  const Eigen::ArrayXXi labels = label_fragments(tclean, std::nextafter(1e-6, 1.0), &nl);
+  const Eigen::ArrayXXi labels = geometry::label_fragments(tclean, std::nextafter(1e-6, 1.0), &nl);
   m.frags.resize(static_cast<std::size_t>(nl));
   for (Eigen::Index i = 0; i < np; ++i) {
     const int l = labels(m.prow[i] - m.off, m.pcol[i] - m.off);
@@ -380,7 +381,7 @@ void AosatAccumulator::add(const geometry::Map& residual_m) {
   // PHS and s_wf: numpy std over the pupil pixels.
   const double sd = std::sqrt((m.phi.array() - m.phi.mean()).square().mean());
   m.sum_sr += std::exp(-sd * sd);
-  m.sum_std_nm += sd / k * 1e9;
+  m.sum_std_nm += sd / k / units::kNanometre;
   // TT from the wavefront: plane fit, peak-to-valley / pupil diameter.
   const Eigen::Vector3d C = m.plane * m.phi;
   {
@@ -389,7 +390,7 @@ void AosatAccumulator::add(const geometry::Map& residual_m) {
       const double p = (C[0] * m.xs[i] + C[1] * m.ys[i] + C[2]) / 2.0 / kPi * m.o.wavelength_m;
       pmax = std::max(pmax, p), pmin = std::min(pmin, p);
     }
-    m.ttilt.push_back((pmax - pmin) / (m.pupildiam / m.ppm) / kPi * 180.0 * 3600.0 * 1000.0);
+    m.ttilt.push_back((pmax - pmin) / (m.pupildiam / m.ppm) * units::kRadToMas);
     m.ttgrad.push_back(std::hypot(C[0], C[1]) * m.to_mas());
   }
   // FRG, and the piston-free plane.
@@ -417,7 +418,7 @@ void AosatAccumulator::add(const geometry::Map& residual_m) {
     for (std::size_t q = 0; q < m.zidx.size(); ++q) m.zphi[static_cast<Eigen::Index>(q)] = m.phi[m.zidx[q]];
     m.zc.noalias() = m.zrows * m.zphi;
     for (std::size_t j = 0; j < m.z_w.size(); ++j)
-      m.z_w[j].add(m.zc[static_cast<Eigen::Index>(j)] / static_cast<double>(m.zidx.size()) / k * 1e9);
+      m.z_w[j].add(m.zc[static_cast<Eigen::Index>(j)] / static_cast<double>(m.zidx.size()) / k / units::kNanometre);
   }
   for (std::size_t t = 0; t < m.track_idx.size(); ++t) m.tracks[t].push_back(m.phi[m.track_idx[t]]);
   // PSF (unshifted frequency layout; the centre of AOSAT's fftshifted image is frequency 0).
@@ -512,7 +513,7 @@ AosatSummary AosatAccumulator::summary() const {
   std::tie(s.unbiased.ttjit_wf_pistfree_mas, s.unbiased.ttq90_wf_pistfree_mas) = jit_q90(m.ttfree);
   std::tie(s.unbiased.ttjit_psf_circ_mas, s.unbiased.ttq90_psf_circ_mas) = jit_q90(m.ttcirc);
   s.gauss_fit_failures = m.fit_failures;
-  const double nm = m.o.wavelength_m / (2 * kPi) * 1e9, mas = m.to_mas();
+  const double nm = m.o.wavelength_m / (2 * kPi) / units::kNanometre, mas = m.to_mas();
   for (std::size_t f = 0; f < m.frags.size(); ++f) {
     AosatFragment a;
     a.pist_mean_nm = m.f_p[f].mean * nm, a.pist_std_nm = m.f_p[f].std() * nm;

@@ -16,6 +16,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/geometry/fragments.hpp"
 #include "srtc/linalg/fft.hpp"
 #include "srtc/metrics/zernike.hpp"
 #include "welford.hpp"
@@ -242,7 +243,7 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
   m.global.prepare();
   // Fragments: plane fits about each fragment's (weighted) centroid.
   int nl = 0;
-  m.labels = label_fragments(m.w, options.fragment_threshold, &nl);
+  m.labels = geometry::label_fragments(m.w, options.fragment_threshold, &nl);
   m.frags.resize(static_cast<std::size_t>(nl));
   for (int ix = 0; ix < grid.n; ++ix)
     for (int iy = 0; iy < grid.n; ++iy) {

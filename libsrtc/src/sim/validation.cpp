@@ -7,6 +7,7 @@
 
 #include "srtc/core/timer.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/geometry/fragments.hpp"
 
 namespace srtc::sim {
 namespace {
@@ -92,24 +93,6 @@ double ValidationResult::max_petal_piston_rms_nm() const {
   double m = 0;
   for (const auto& f : metrics.fragments) m = std::max(m, f.piston_rms_nm);
   return m;
-}
-
-std::vector<int> fragment_petals(const Eigen::ArrayXXi& fragments, int n_fragments, const Eigen::ArrayXXi& petals) {
-  std::vector<int> out(static_cast<std::size_t>(n_fragments), 0);
-  if (fragments.rows() != petals.rows() || fragments.cols() != petals.cols() || petals.size() == 0 || n_fragments <= 0)
-    return out;
-  const int n_petals = std::max(0, petals.maxCoeff());
-  std::vector<long> count(static_cast<std::size_t>(n_fragments) * (n_petals + 1), 0);
-  for (Eigen::Index i = 0; i < fragments.size(); ++i)
-    if (fragments(i) > 0 && fragments(i) <= n_fragments && petals(i) > 0)
-      ++count[static_cast<std::size_t>(fragments(i) - 1) * (n_petals + 1) + petals(i)];
-  for (int f = 0; f < n_fragments; ++f) {
-    long best = 0;
-    for (int p = 1; p <= n_petals; ++p)
-      if (count[static_cast<std::size_t>(f) * (n_petals + 1) + p] > best)
-        best = count[static_cast<std::size_t>(f) * (n_petals + 1) + p], out[f] = p;
-  }
-  return out;
 }
 
 void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
@@ -237,7 +220,7 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
     r.actuator_force_max_n = fmax.matrix();
   }
   r.metrics = metrics.summary();
-  r.fragment_petal = fragment_petals(metrics.fragment_labels(), static_cast<int>(r.metrics.fragments.size()),
+  r.fragment_petal = geometry::fragment_petals(metrics.fragment_labels(), static_cast<int>(r.metrics.fragments.size()),
                                      r.petal_labels);
   apply_thresholds(options.thresholds, r);
   return r;

@@ -72,10 +72,6 @@ struct Segment {
   int petal = 0;                          ///< 1..n_petals, the sector (between spiders) of the segment centre.
 };
 
-/// 4-connected components of a mask: label 0 outside, 1..n inside (in order of first pixel in
-/// column-major order). Returns n through n_fragments.
-Eigen::ArrayXXi label_fragments(const Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic>& mask, int& n_fragments);
-
 class ElPupil {
  public:
   explicit ElPupil(const PupilOptions& options);

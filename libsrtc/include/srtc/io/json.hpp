@@ -1,67 +1,34 @@
 #pragma once
-// A tiny JSON value and writer for machine-readable CLI output (--json) and the configuration.
+// The JSON of srtc: every `--json` document of the CLI, summary.json, the sweep tables and case
+// results, the configuration as JSON. One value type, nlohmann-json's ordered_json (Debian
+// nlohmann-json3-dev): objects keep their insertion order, so a document lists its keys in the
+// order the code sets them. It is the one third-party type of a public header (header-only; see
+// the README's layout), linked PUBLIC by srtc::io.
 //
-// Objects keep their insertion order; numbers are printed with the shortest text that reads back
-// to the same double (std::to_chars); non-finite doubles become null (JSON has no inf/NaN);
-// strings are escaped (", \, control characters). Writing only: srtc never parses JSON.
-#include <cstdint>
+// Text (json_text): doubles are written with the shortest text that reads back to the same double
+// (nlohmann's round-trip formatting: 0.1, 1e-07, 40.0); NaN and +-inf become null (JSON has no
+// inf/NaN); strings are escaped (", \, control characters as \n, \t, \u001f) and UTF-8 passes
+// through; invalid UTF-8 bytes become U+FFFD instead of throwing (a path with Latin-1 bytes still
+// gives a document). Reading (parse_json): strict RFC 8259, one document, IoError naming the source.
 #include <string>
 #include <string_view>
-#include <vector>
+
+#include <nlohmann/json.hpp>
 
 namespace srtc::io {
 
-class Json {
- public:
-  enum class Kind { kNull, kBool, kInt, kDouble, kString, kArray, kObject };
+using Json = nlohmann::ordered_json;
 
-  Json() = default;  ///< null
-  Json(bool b) : kind_(Kind::kBool), bool_(b) {}
-  Json(int i) : kind_(Kind::kInt), int_(i) {}
-  Json(long i) : kind_(Kind::kInt), int_(i) {}
-  Json(long long i) : kind_(Kind::kInt), int_(i) {}
-  Json(unsigned i) : kind_(Kind::kInt), int_(i) {}
-  Json(unsigned long i) : kind_(Kind::kInt), int_(static_cast<std::int64_t>(i)) {}
-  Json(double d) : kind_(Kind::kDouble), double_(d) {}
-  Json(const char* s) : kind_(Kind::kString), string_(s) {}
-  Json(std::string s) : kind_(Kind::kString), string_(std::move(s)) {}
-  Json(std::string_view s) : kind_(Kind::kString), string_(s) {}
-
-  static Json object() { Json j; j.kind_ = Kind::kObject; return j; }
-  static Json array() { Json j; j.kind_ = Kind::kArray; return j; }
-  template <class T>
-  static Json array_of(const T& values) {
-    Json j = array();
-    for (const auto& v : values) j.push(Json(v));
-    return j;
-  }
-
-  Kind kind() const noexcept { return kind_; }
-  /// Object: sets (or replaces) key; returns *this for chaining. Throws InvalidArgument on a non-object.
-  Json& set(const std::string& key, Json value);
-  /// Array: appends; returns *this. Throws InvalidArgument on a non-array.
-  Json& push(Json value);
-  /// Object member by key (nullptr when absent or not an object).
-  const Json* find(const std::string& key) const;
-  std::size_t size() const noexcept { return values_.size(); }
-
-  /// Text; indent > 0 pretty-prints with that many spaces per level, 0 writes one line.
-  std::string dump(int indent = 2) const;
-
- private:
-  void write(std::string& out, int indent, int level) const;
-  Kind kind_ = Kind::kNull;
-  bool bool_ = false;
-  std::int64_t int_ = 0;
-  double double_ = 0.0;
-  std::string string_;
-  std::vector<std::string> keys_;  ///< Object keys, parallel to values_.
-  std::vector<Json> values_;       ///< Array items or object values.
-};
-
-/// JSON string literal of s, quotes included ("a\"b").
+/// Text of j: indent < 0 writes one line ({"a":1,"b":[1,2]}), indent >= 0 pretty-prints with that
+/// many spaces per level.
+std::string json_text(const Json& j, int indent = -1);
+/// The one JSON document of text (surrounding white space allowed); IoError naming `source`, the
+/// byte offset and what is wrong otherwise.
+Json parse_json(const std::string& text, const std::string& source);
+/// JSON string literal of s, quotes included ("a\"b"); also a valid YAML double-quoted scalar.
 std::string json_quote(std::string_view s);
-/// Shortest round-trip text of a double ("0.1", "1e-07", "40"); "nan"/"inf"/"-inf" if not finite.
+/// Shortest round-trip text of a double without a forced ".0" ("0.1", "1e-07", "40"; std::to_chars);
+/// "nan"/"inf"/"-inf" if not finite. For hashes and messages (the configuration hash depends on it).
 std::string format_double(double value);
 
 }  // namespace srtc::io

@@ -111,11 +111,6 @@ struct MetricsSummary {
   AosatSummary aosat;
 };
 
-/// 4-connected components of (transmission >= threshold): 0 outside, labels 1..n numbered in
-/// raster order of their first pixel (FITS order: y rows outer, x inner, as scipy.ndimage.label
-/// on an array [y, x]).
-Eigen::ArrayXXi label_fragments(const geometry::Map& transmission, double threshold, int* n_labels = nullptr);
-
 class MetricsAccumulator {
  public:
   /// transmission: the pupil (n x n, in [0, 1]) on `grid`. Set-up: fragment labels and plane
@@ -135,6 +130,7 @@ class MetricsAccumulator {
   void reserve(long n_frames);
 
   long n_frames() const;
+  /// The fragment labels of the pupil (geometry::label_fragments: AOSAT's raster order).
   const Eigen::ArrayXXi& fragment_labels() const;
   /// The metrics of the frames added so far.
   MetricsSummary summary() const;

@@ -42,8 +42,9 @@ struct ValidationResult {
   /// Petal labels of the simulated pupil (0 outside, 1..n_petals; what petals.fits holds): the
   /// numbering of petal_piston_nm_t and, through fragment_petal, of the fragments on the sheet.
   Eigen::ArrayXXi petal_labels;
-  /// Petal label of each entry of metrics.fragments (the label most of its pixels carry; 0 when
-  /// none). The metrics number fragments in raster order (AOSAT's), the sheet by petal.
+  /// Petal label of each entry of metrics.fragments (geometry::fragment_petals: the label most of
+  /// its pixels carry; 0 when none). The metrics number fragments in raster order (AOSAT's,
+  /// geometry::label_fragments), the sheet by petal (srtc/geometry/fragments.hpp).
   std::vector<int> fragment_petal;
 
   // ---- Time series (after the warm-up)
@@ -83,11 +84,6 @@ struct ValidationResult {
 /// Warm-up frames after the closure (validation.open_loop_frames) not checked for divergence:
 /// the loop has not acted yet (delay) or is closing.
 inline constexpr int kWarmupGraceFrames = 10;
-
-/// For each fragment label f = 1..n_fragments of `fragments` (metrics::label_fragments), the petal
-/// label (0 outside, 1..n) that most of its pixels carry in `petals` (same size), 0 when none (or
-/// the sizes differ). Ties go to the lower petal label.
-std::vector<int> fragment_petals(const Eigen::ArrayXXi& fragments, int n_fragments, const Eigen::ArrayXXi& petals);
 
 /// Applies the thresholds (0 = disabled) to a result: sets passed and failures.
 void apply_thresholds(const ThresholdOptions& thresholds, ValidationResult& result);
