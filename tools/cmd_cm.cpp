@@ -29,6 +29,7 @@
 #include "srtc/wfs/pyramid_wfs.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
+#include "srtc/io/json.hpp"
 #include "srtc/io/m4_files.hpp"
 
 namespace {

@@ -78,7 +78,9 @@ TEST(Fragments, AosatOrderMapsOntoThePetalOrderOnTheEltPupilAtEveryRotation) {
     EXPECT_EQ(mismatched, 0) << "rotation " << rot;
     for (int f = 0; f < 6; ++f) {
       EXPECT_EQ(pupil.petal_of_angle(std::atan2(sy[f] / np[f], sx[f] / np[f])), map[f]) << "rotation " << rot << " fragment " << f + 1;
-      if (f > 0) EXPECT_LT(first[f - 1], first[f]) << "raster order, rotation " << rot;
+      if (f > 0) {
+        EXPECT_LT(first[f - 1], first[f]) << "raster order, rotation " << rot;
+      }
     }
     maps.insert(map);
   }

@@ -164,7 +164,9 @@ TEST(Config, JsonHasEverySectionAndValue) {
   const std::string json = to_json(Config{});
   EXPECT_NE(json.find("\"wfs\": {"), std::string::npos);
   EXPECT_NE(json.find("\"n_subapertures\": 90"), std::string::npos);
-  EXPECT_NE(json.find("\"spider_angles_deg\": [30, 90, 150, 210, 270, 330]"), std::string::npos) << json;
+  EXPECT_EQ(parse_json(json, "to_json").at("pupil").at("spider_angles_deg"),
+            Json::array({30.0, 90.0, 150.0, 210.0, 270.0, 330.0}))
+      << json;
   EXPECT_EQ(count_lines_with(json, "{"), count_lines_with(json, "}"));
   const auto entries = detail::flatten_options(Config{});
   int sections = 0;

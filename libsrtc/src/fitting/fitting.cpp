@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/shape.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/linalg/blas.hpp"
 #include "srtc/linalg/dense_solvers.hpp"
@@ -21,9 +22,7 @@ constexpr EnumName<FittingMode> kModeNames[] = {{FittingMode::kFast, "fast"}, {F
 constexpr Eigen::Index kSignalBlock = 1024;
 
 void check_pupil(const Eigen::SparseMatrix<double>& c2p, const Eigen::VectorXd& w, const char* what) {
-  if (w.size() != c2p.rows())
-    throw DimensionMismatch(expected_got(what, "pupil weight of N_pix = " + std::to_string(c2p.rows()),
-                                         std::to_string(w.size()), "sample the pupil on the c2p grid"));
+  check_size(std::string(what) + " pupil weight", w.size(), c2p.rows(), " (N_pix of c2p)", "sample the pupil on the c2p grid");
   if (!(w.sum() > 0))
     throw InvalidArgument(expected_got(what, "a pupil with positive total transmission", value_text(w.sum()),
                                        "check the pupil options and the grid"));
@@ -65,9 +64,7 @@ Eigen::MatrixXd symmetrised_modal_metric(const SparseMetric& a, const std::vecto
   t.reserve(static_cast<size_t>(a.s.nonZeros()) * perms.size());
   std::vector<Eigen::VectorXd> u;
   for (const auto& perm : perms) {
-    if (static_cast<Eigen::Index>(perm.size()) != n)
-      throw DimensionMismatch(expected_got("fitting symmetry permutation", std::to_string(n) + " entries",
-                                           std::to_string(perm.size())));
+    check_size("fitting symmetry permutation", static_cast<long long>(perm.size()), n, " entries");
     std::vector<int> inv(n, -1);
     for (Eigen::Index i = 0; i < n; ++i) {
       if (perm[i] < 0 || perm[i] >= n || inv[perm[i]] >= 0)
@@ -165,9 +162,7 @@ Eigen::MatrixXd Projector::dense() const {
 Projector make_projector(const Eigen::SparseMatrix<double>& c2p, const Eigen::VectorXd& w,
                          const Eigen::SparseMatrix<double>& v2p, double drop_tolerance) {
   check_pupil(c2p, w, "make_projector");
-  if (v2p.rows() != c2p.rows())
-    throw DimensionMismatch(expected_got("make_projector", "v2p with N_pix = " + std::to_string(c2p.rows()) + " rows",
-                                         std::to_string(v2p.rows()), "c2p and v2p must share the pupil grid"));
+  check_size("make_projector v2p rows", v2p.rows(), c2p.rows(), " (N_pix of c2p)", "c2p and v2p must share the pupil grid");
   const double sw = w.sum();
   const Eigen::SparseMatrix<double> dv2p = (w / sw).asDiagonal() * v2p;
   Eigen::SparseMatrix<double> s = c2p.transpose() * dv2p;  // n_act x n_vdm
@@ -229,9 +224,7 @@ void apply_projector_transposed(const Projector& p, const Eigen::Ref<const Eigen
 }
 
 Eigen::MatrixXf left_apply_projector(const Projector& p, const Eigen::Ref<const Eigen::MatrixXf>& q) {
-  if (q.cols() != p.n_act())
-    throw DimensionMismatch(expected_got("left_apply_projector Q columns", std::to_string(p.n_act()) + " (M4 actuators)",
-                                         std::to_string(q.cols())));
+  check_size("left_apply_projector Q columns", q.cols(), p.n_act(), " (M4 actuators)");
   const Eigen::Index k = q.rows(), n_vdm = p.n_vdm();
   const Eigen::SparseMatrix<float, Eigen::ColMajor> s = p.s;  // one column per VDM actuator
   const Eigen::VectorXf qa = q * p.a;
