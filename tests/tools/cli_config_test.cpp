@@ -207,7 +207,8 @@ TEST_F(CliConfig, InspectListsDatasetsAndProvenance) {
   const Result j = run("inspect " + h5 + " --json");
   ASSERT_EQ(j.code, 0) << j.err;
   bool shape_found = false;  // the v2s dataset's shape, [6, 4]
-  for (const auto& d : srtc::testing::parse_json(j.out).at("datasets"))
+  const srtc::testing::JsonValue doc = srtc::testing::parse_json(j.out);
+  for (const auto& d : doc.at("datasets"))
     if (d.at("name") == "v2s") shape_found = d.at("shape") == srtc::testing::JsonValue::array({6, 4});
   EXPECT_TRUE(shape_found) << j.out;
   EXPECT_NE(j.out.find("\"option.alpha\": \"0.1\""), std::string::npos) << j.out;
