@@ -51,14 +51,14 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
             0)
       << t.output();
   const auto j = srtc::testing::parse_json(t.output());
-  const auto* m = j.find("m4_misregistration");
+  const auto* m = j.contains("m4_misregistration") ? &j.at("m4_misregistration") : nullptr;
   ASSERT_NE(m, nullptr) << t.output();
-  EXPECT_NEAR(m->find("shift_x_m")->number, 0.5, 0.05 * 2.5) << t.output();
-  EXPECT_NEAR(m->find("shift_y_m")->number, 0.0, 0.05 * 2.5);
-  EXPECT_NEAR(m->find("rotation_deg")->number, 0.5, 0.1);
-  EXPECT_EQ(j.find("modes")->items.size(), 20u);
-  EXPECT_TRUE(j.find("converged")->boolean);
-  EXPECT_EQ(j.find("jacobian")->string, "exact");
+  EXPECT_NEAR(m->at("shift_x_m").get<double>(), 0.5, 0.05 * 2.5) << t.output();
+  EXPECT_NEAR(m->at("shift_y_m").get<double>(), 0.0, 0.05 * 2.5);
+  EXPECT_NEAR(m->at("rotation_deg").get<double>(), 0.5, 0.1);
+  EXPECT_EQ(j.at("modes").size(), 20u);
+  EXPECT_TRUE(j.at("converged").get<bool>());
+  EXPECT_EQ(j.at("jacobian").get<std::string>(), "exact");
   // The Broyden variant (one model evaluation per iteration) finds the same mis-registration;
   // --fixed-sensitivities contradicts it and is refused as a usage error.
   ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
@@ -66,10 +66,10 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
             0)
       << t.output();
   const auto jb = srtc::testing::parse_json(t.output());
-  EXPECT_EQ(jb.find("jacobian")->string, "broyden");
-  EXPECT_TRUE(jb.find("converged")->boolean);
-  EXPECT_NEAR(jb.find("m4_misregistration")->find("shift_x_m")->number, m->find("shift_x_m")->number, 0.01 * 2.5);
-  EXPECT_NEAR(jb.find("m4_misregistration")->find("rotation_deg")->number, m->find("rotation_deg")->number, 0.01);
+  EXPECT_EQ(jb.at("jacobian").get<std::string>(), "broyden");
+  EXPECT_TRUE(jb.at("converged").get<bool>());
+  EXPECT_NEAR(jb.at("m4_misregistration").at("shift_x_m").get<double>(), m->at("shift_x_m").get<double>(), 0.01 * 2.5);
+  EXPECT_NEAR(jb.at("m4_misregistration").at("rotation_deg").get<double>(), m->at("rotation_deg").get<double>(), 0.01);
   EXPECT_NE(t.run("misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
                   " --jacobian broyden --fixed-sensitivities"),
             0)
@@ -82,8 +82,8 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
       << t.output();
   const srtc::cm::CommandMatrix c = srtc::io::read_cm(cm.string());
   // (the YAML carries 12 significant digits)
-  EXPECT_NEAR(c.misregistration.shift_x_m, m->find("shift_x_m")->number, 1e-10);
-  EXPECT_NEAR(c.misregistration.rotation_deg, m->find("rotation_deg")->number, 1e-10);
+  EXPECT_NEAR(c.misregistration.shift_x_m, m->at("shift_x_m").get<double>(), 1e-10);
+  EXPECT_NEAR(c.misregistration.rotation_deg, m->at("rotation_deg").get<double>(), 1e-10);
   // A measurement file that is not one: an I/O error (exit 5) naming it.
   std::ofstream(t.dir / "bad.fits") << "not a FITS file";
   EXPECT_EQ(t.run("misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " +
