@@ -148,11 +148,11 @@ TEST(Summary, NumberingIsTheSameInTextJsonAndPetalsFits) {
   const auto& series = json.at("time_series").at("petal_piston_nm");
   ASSERT_EQ(series.size(), 4u);
   EXPECT_NEAR(series[2][0].get<double>(), 30.0, 1.0);
-  // summary.txt: "petal P piston mean/rms nm  10P / ...", in petal order.
+  // summary.txt: "petal P piston mean/std nm  10P / ...", in petal order.
   const std::string text = read_text(dir.file("summary.txt"));
   std::size_t last = 0;
   for (int p = 1; p <= 4; ++p) {
-    const std::regex line("petal " + std::to_string(p) + " piston mean/rms nm +([0-9.]+) / ");
+    const std::regex line("petal " + std::to_string(p) + " piston mean/std nm +([0-9.]+) / ");
     std::smatch m;
     ASSERT_TRUE(std::regex_search(text, m, line)) << text;
     EXPECT_DOUBLE_EQ(std::stod(m[1].str()), 10.0 * p);

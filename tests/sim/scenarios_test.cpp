@@ -159,6 +159,47 @@ TEST(Scenarios, SmallInitialPetalPistonIsDrivenBackToZero) {
   for (double v : off.final_petal_piston_nm) EXPECT_LT(std::abs(v), 1e-3);
 }
 
+TEST(Scenarios, APetalOneWfsWaveOffIsInvisibleToThePwfsAndFailsThePetalGate) {
+  // A petal lambda_WFS off leaves the PWFS's field unchanged (exp(2 pi i) = 1 on every pixel of
+  // the petal), so the loop never sees it and the step stays: petal(k, p) = A (1 - w_p) in every
+  // frame, w_p the petal's share of the pupil. The petal gate holds the rms over time of that
+  // (static part included) and must fail; the fragments' temporal standard deviation (AOSAT's
+  // frg) is ~0 for the same run, which is why it is not the gate.
+  SimOptions o;
+  o.n_frames = 80;
+  o.warmup_frames = 40;
+  o.modal_residuals = false;
+  o.thresholds.min_strehl = 0;
+  o.thresholds.max_petal_piston_nm = 50.0;
+  o.initial_petal_pattern = "single";
+  o.initial_petal = 2;
+  LoopInputs in = small().loop_inputs();
+  in.turbulence = false;
+  in.controller.leakage = 1.0;
+  const double amplitude_nm = in.wfs.wavelength_m * 1e9;
+  o.initial_petal_amplitude_nm = amplitude_nm;
+  apply_scenarios(o, in);
+  ClosedLoop loop(in);
+  const ValidationResult r = run_validation(loop, o, {});
+  double w = 0, total = 0;
+  for (Eigen::Index i = 0; i < loop.pupil().size(); ++i) {
+    total += loop.pupil()(i);
+    if (loop.petal_labels()(i) == 2) w += loop.pupil()(i);
+  }
+  w /= total;
+  double frg_std = 0;
+  for (const auto& f : r.metrics.fragments) frg_std = std::max(frg_std, f.piston_rms_nm);
+  std::printf("[ measured ] petal 2 at %.0f nm (one WFS wave): final %.2f nm, gate value %.2f nm (A (1 - w) = %.2f), "
+              "fragments' largest temporal std %.3g nm\n",
+              amplitude_nm, r.driven_petal_final_nm, r.max_petal_piston_rms_nm(), amplitude_nm * (1 - w), frg_std);
+  EXPECT_NEAR(r.driven_petal_final_nm, amplitude_nm, 0.02 * amplitude_nm);  // not corrected
+  EXPECT_NEAR(r.max_petal_piston_rms_nm(), amplitude_nm * (1 - w), 0.02 * amplitude_nm);
+  EXPECT_LT(frg_std, 0.01 * amplitude_nm);
+  EXPECT_FALSE(r.passed);
+  ASSERT_FALSE(r.failures.empty());
+  EXPECT_NE(r.failures.front().find("petal piston rms"), std::string::npos) << r.failures.front();
+}
+
 double rms_of(const std::vector<double>& v) {
   double s = 0;
   for (double x : v) s += x * x;

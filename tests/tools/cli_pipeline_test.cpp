@@ -24,7 +24,7 @@ TEST(CliPipeline, JsonIsOneParseableDocument) {
   const fs::path cfg = dir / "tiny.yaml";
   // Thresholds at zero: the tiny system is not a good AO system, the point here is the output.
   std::ofstream(cfg) << "name: tiny\nwfs:\n  n_subapertures: 16\nm4:\n  pitch_m: 2.8125\n  actuators_per_petal: 28\n"
-                     << "validation:\n  n_frames: 20\n  warmup_frames: 5\n  thresholds:\n    min_strehl: 0\n";
+                     << "validation:\n  n_frames: 20\n  warmup_frames: 5\n  thresholds:\n    min_strehl: 0\n    max_petal_piston_nm: 0\n";
   const fs::path out = dir / "stdout.json", err = dir / "stderr.txt";
   const std::string cmd = std::string(SRTC_CLI) + " --json pipeline " + cfg.string() + " --out " + (dir / "m").string() +
                           " >" + out.string() + " 2>" + err.string();

@@ -244,7 +244,7 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
   for (const auto& sf : sheet_fragments(r)) {
     const auto& f = r.metrics.fragments[static_cast<std::size_t>(sf.index)];
     std::ostringstream k;
-    k << sf.name << " piston mean/rms nm";
+    k << sf.name << " piston mean/std nm";
     os << k.str();
     for (std::size_t c = k.str().size(); c < 34; ++c) os << ' ';
     os << f.piston_mean_nm << " / " << f.piston_rms_nm << "  (tip rms " << f.tip_rms_mas << " mas, tilt rms "

@@ -236,12 +236,12 @@ std::optional<LinePanel> fragment_panel(const sim::ValidationResult& r, bool pis
   LinePanel p;
   p.xlabel = petals ? "petal (petals.fits label)" : "fragment (raster order)";
   if (piston) {
-    a.label = "piston rms over time";
+    a.label = "piston std over time (AOSAT frg)";
     b.label = "piston mean over time";
     p.series = {a, b};
     if (r.thresholds.max_petal_piston_nm > 0)
       p.ref_lines.push_back({r.thresholds.max_petal_piston_nm,
-                             num(r.thresholds.max_petal_piston_nm) + " nm: gate on the rms"});
+                             num(r.thresholds.max_petal_piston_nm) + " nm: petal gate (on the rms of petal_piston.png)"});
     p.title = "Fragment piston";
     p.ylabel = "piston [nm]";
   } else {

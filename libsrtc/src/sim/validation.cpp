@@ -114,8 +114,16 @@ std::string fmt(double v) {
 }  // namespace
 
 double ValidationResult::max_petal_piston_rms_nm() const {
+  // sqrt(mean_k petal(k, p)^2): the static part counts (a petal left a wave off is an error), and
+  // the petals are the geometric ones (petals.fits), not the fragments the sampled pupil happens to
+  // separate (one fragment when the spiders are narrower than a pupil pixel).
   double m = 0;
-  for (const auto& f : metrics.fragments) m = std::max(m, f.piston_rms_nm);
+  for (const auto& t : petal_piston_nm_t) {
+    if (t.empty()) continue;
+    double s = 0;
+    for (double v : t) s += v * v;
+    m = std::max(m, std::sqrt(s / static_cast<double>(t.size())));
+  }
   return m;
 }
 

@@ -65,7 +65,7 @@ struct ThresholdOptions {
   template <class V>
   void visit_fields(V& v) {
     v.field("min_strehl", min_strehl, "Minimum long-exposure Strehl at the science wavelength (0 = no check).");
-    v.field("max_petal_piston_nm", max_petal_piston_nm, "Maximum petal piston rms over time [nm] (0 = no check).");
+    v.field("max_petal_piston_nm", max_petal_piston_nm, "Maximum rms over time of a petal's piston against the pupil mean, static part included [nm] (0 = no check).");
     v.field("max_wavefront_rms_nm", max_wavefront_rms_nm, "Maximum mean residual wavefront rms [nm] (0 = no check).");
     v.field("max_tt_jitter_mas", max_tt_jitter_mas, "Maximum tip-tilt jitter from the wavefront [mas] (0 = no check).");
     v.field("max_dropped_fraction", max_dropped_fraction, "Maximum fraction of CCS-dropped frames (< 0 = no check).");

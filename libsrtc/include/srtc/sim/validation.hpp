@@ -89,7 +89,11 @@ struct ValidationResult {
   bool passed = true;
   std::vector<std::string> failures;  ///< One line per failed threshold.
 
-  /// Largest piston rms over the fragments [nm].
+  /// Worst petal: max_p sqrt(mean_k petal(k, p)^2) over the measured frames [nm], the rms over
+  /// time of petal(k, p) above (geometric petals, static part included) -- what
+  /// thresholds.max_petal_piston_nm gates. Not the fragments' temporal standard deviation
+  /// (metrics.fragments, AOSAT's frg), which is blind to a static petal error and to petals the
+  /// sampled pupil does not separate.
   double max_petal_piston_rms_nm() const;
 };
 
