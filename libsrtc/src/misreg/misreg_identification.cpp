@@ -432,10 +432,16 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
         d_prev = std::move(d);
         d = model_.im(p, measured.modes);
         if (options_.jacobian == Jacobian::kBroyden) {
-          // Broyden's secant update: the new S maps the step just taken onto the change of D it made.
+          // Broyden's secant update: the new S maps the step just taken onto the change of D it made,
+          // over a baseline of at least h / 10 (h: the central differences' step). Shorter steps are
+          // skipped (S is then frozen, as in the fixed variant): with a noisy measurement (residual
+          // ~ the signal) the iterate crept in short steps whose secants kept moving S, and with it
+          // the fixed point, so the steps never fell below the tolerance (full METIS, mK 8: 20
+          // iterations, not converged; 13 and converged with the rule). h itself as the baseline
+          // froze S too early on the 16 x 16 system (all five parameters: not converged).
           const Vec5 dx = x - x_prev;
           const double dx2 = dx.squaredNorm();
-          if (dx2 > 0) {
+          if (dx.cwiseAbs().maxCoeff() >= 0.1 * options_.step_edge_subapertures) {
             Eigen::MatrixXd r = d - d_prev;
             for (int i = 0; i < kNumParameters; ++i) r -= dx(i) * s[i];
             for (int i = 0; i < kNumParameters; ++i) s[i] += (dx(i) / dx2) * r;

@@ -22,7 +22,8 @@
 // options.max_step_edge_subapertures, until |dx|_inf < options.tolerance_edge_subapertures.
 // The sensitivities S of each iteration (options.jacobian):
 //   exact:   S recomputed by central differences at every iterate (11 evaluations of D per iteration)
-//   broyden: S of the start point, then Broyden's rank-one secant update after each step
+//   broyden: S of the start point, then Broyden's rank-one secant update after each step with
+//            |dx|_inf >= h / 10 (shorter steps leave S as it is)
 //            S_i += (dD - sum_j S_j dx_j) dx_i / |dx|^2   (dD = D(x_new) - D(x_old); 1 evaluation)
 //   fixed:   S of the start point throughout (SPRINT's quasi-Newton; 1 evaluation)
 // Covariance of the estimate: cov = (J^T Wn J)^-1 with the given noise variances, or
