@@ -241,7 +241,7 @@ std::optional<LinePanel> fragment_panel(const sim::ValidationResult& r, bool pis
     p.series = {a, b};
     if (r.thresholds.max_petal_piston_nm > 0)
       p.ref_lines.push_back({r.thresholds.max_petal_piston_nm,
-                             num(r.thresholds.max_petal_piston_nm) + " nm: petal gate (on the rms of petal_piston.png)"});
+                             num(r.thresholds.max_petal_piston_nm) + " nm: petal gate (petal rms)"});
     p.title = "Fragment piston";
     p.ylabel = "piston [nm]";
   } else {
