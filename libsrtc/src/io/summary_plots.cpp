@@ -196,7 +196,7 @@ std::optional<LinePanel> tvc_panel(const sim::ValidationResult& r) {
   if (lod_arcsec > 0 && r.control_radius_lambda_d > 0)
     p.ref_lines.push_back({r.control_radius_lambda_d, "control radius " + num(r.control_radius_lambda_d) + " #gl/D", true});
   p.log_y = true;
-  p.title = "Temporal variance contrast (AOSAT tvc; icor: ideal coronagraph)";
+  p.title = "TVC: temporal variance contrast (icor: ideal coronagraph)";
   p.xlabel = lod_arcsec > 0 ? "separation [#gl/D]" : "separation [arcsec]";
   p.ylabel = "contrast";
   return p;
