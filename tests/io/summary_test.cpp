@@ -148,6 +148,16 @@ TEST(Summary, NumberingIsTheSameInTextJsonAndPetalsFits) {
   const auto& series = json.at("time_series").at("petal_piston_nm");
   ASSERT_EQ(series.size(), 4u);
   EXPECT_NEAR(series[2][0].get<double>(), 30.0, 1.0);
+  // The gated quantity per petal: the rms over time of that series, sqrt(mean_k (10 p + sin k)^2),
+  // here against a direct sum; the gate value is the largest.
+  const auto& rms = json.at("petal_piston_rms_nm");
+  ASSERT_EQ(rms.size(), 4u);
+  for (std::size_t p = 0; p < 4; ++p) {
+    double s2 = 0;
+    for (const auto& v : series[p]) s2 += v.get<double>() * v.get<double>();
+    EXPECT_NEAR(rms[p].get<double>(), std::sqrt(s2 / static_cast<double>(series[p].size())), 1e-9);
+  }
+  EXPECT_DOUBLE_EQ(json.at("max_petal_piston_rms_nm").get<double>(), rms[3].get<double>());
   // summary.txt: "petal P piston mean/std nm  10P / ...", in petal order.
   const std::string text = read_text(dir.file("summary.txt"));
   std::size_t last = 0;

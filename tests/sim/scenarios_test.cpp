@@ -198,6 +198,10 @@ TEST(Scenarios, APetalOneWfsWaveOffIsInvisibleToThePwfsAndFailsThePetalGate) {
   EXPECT_FALSE(r.passed);
   ASSERT_FALSE(r.failures.empty());
   EXPECT_NE(r.failures.front().find("petal piston rms"), std::string::npos) << r.failures.front();
+  EXPECT_NE(r.failures.front().find("(petal 2)"), std::string::npos) << r.failures.front();
+  const std::vector<double> per_petal = r.petal_piston_rms_nm();
+  ASSERT_EQ(per_petal.size(), static_cast<std::size_t>(loop.petal_labels().maxCoeff()));
+  EXPECT_EQ(per_petal[1], r.max_petal_piston_rms_nm());
 }
 
 double rms_of(const std::vector<double>& v) {

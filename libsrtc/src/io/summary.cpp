@@ -125,6 +125,7 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   j["wavefront_rms_nm"] = r.metrics.wavefront_rms_nm;
   j["open_loop_rms_nm"] = r.open_loop_rms_nm;
   j["max_petal_piston_rms_nm"] = r.max_petal_piston_rms_nm();
+  j["petal_piston_rms_nm"] = vec(r.petal_piston_rms_nm());  // the gated quantity per petal
   // Petal pistons at the start (the injected initial petal error) and the end (sim/validation.hpp).
   j["initial_petal_piston_nm"] = vec(r.initial_petal_piston_nm);
   j["final_petal_piston_nm"] = vec(r.final_petal_piston_nm);
@@ -237,7 +238,16 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
      << line("wavefront_rms_nm", r.metrics.wavefront_rms_nm) << line("open_loop_rms_nm", r.open_loop_rms_nm)
      << line("tt_jitter_psf_mas", r.metrics.tt_jitter_psf_mas) << line("tt_q90_psf_mas", r.metrics.tt_q90_psf_mas)
      << line("tt_jitter_wf_mas", r.metrics.tt_jitter_wf_mas) << line("tt_q90_wf_mas", r.metrics.tt_q90_wf_mas)
-     << line("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm()) << "\n"
+     << line("max_petal_piston_rms_nm", r.max_petal_piston_rms_nm());
+  {
+    std::ostringstream k;
+    k << "petal_piston_rms_nm (petal 1..)";
+    os << k.str();
+    for (std::size_t c = k.str().size(); c < 34; ++c) os << ' ';
+    for (double v : r.petal_piston_rms_nm()) os << v << ' ';
+    os << "\n";
+  }
+  os << "\n"
      << kTipTiltNote << "\n";
   if (!r.metrics.fragments.empty())
     os << "fragments by petal (petals.fits labels; fragment = AOSAT's raster-order number)\n";

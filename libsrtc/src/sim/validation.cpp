@@ -113,18 +113,23 @@ std::string fmt(double v) {
 
 }  // namespace
 
-double ValidationResult::max_petal_piston_rms_nm() const {
+std::vector<double> ValidationResult::petal_piston_rms_nm() const {
   // sqrt(mean_k petal(k, p)^2): the static part counts (a petal left a wave off is an error), and
   // the petals are the geometric ones (petals.fits), not the fragments the sampled pupil happens to
   // separate (one fragment when the spiders are narrower than a pupil pixel).
-  double m = 0;
+  std::vector<double> rms;
+  rms.reserve(petal_piston_nm_t.size());
   for (const auto& t : petal_piston_nm_t) {
-    if (t.empty()) continue;
     double s = 0;
     for (double v : t) s += v * v;
-    m = std::max(m, std::sqrt(s / static_cast<double>(t.size())));
+    rms.push_back(t.empty() ? 0.0 : std::sqrt(s / static_cast<double>(t.size())));
   }
-  return m;
+  return rms;
+}
+
+double ValidationResult::max_petal_piston_rms_nm() const {
+  const std::vector<double> rms = petal_piston_rms_nm();
+  return rms.empty() ? 0.0 : *std::max_element(rms.begin(), rms.end());
 }
 
 void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
@@ -133,8 +138,13 @@ void apply_thresholds(const ThresholdOptions& t, ValidationResult& r) {
   if (t.min_strehl > 0 && !(r.metrics.strehl_peak >= t.min_strehl))
     r.failures.push_back("strehl_peak " + fmt(r.metrics.strehl_peak) + " < validation.thresholds.min_strehl " + fmt(t.min_strehl));
   if (t.max_petal_piston_nm > 0 && !(r.max_petal_piston_rms_nm() <= t.max_petal_piston_nm))
-    r.failures.push_back("petal piston rms " + fmt(r.max_petal_piston_rms_nm()) +
-                         " nm > validation.thresholds.max_petal_piston_nm " + fmt(t.max_petal_piston_nm));
+  {
+    const std::vector<double> rms = r.petal_piston_rms_nm();
+    const auto worst = std::max_element(rms.begin(), rms.end()) - rms.begin();
+    r.failures.push_back("petal piston rms " + fmt(r.max_petal_piston_rms_nm()) + " nm (petal " +
+                         std::to_string(worst + 1) + ") > validation.thresholds.max_petal_piston_nm " +
+                         fmt(t.max_petal_piston_nm));
+  }
   if (t.max_wavefront_rms_nm > 0 && !(r.metrics.wavefront_rms_nm <= t.max_wavefront_rms_nm))
     r.failures.push_back("wavefront_rms_nm " + fmt(r.metrics.wavefront_rms_nm) + " > validation.thresholds.max_wavefront_rms_nm " +
                          fmt(t.max_wavefront_rms_nm));

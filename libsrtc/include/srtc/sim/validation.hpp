@@ -89,6 +89,8 @@ struct ValidationResult {
   bool passed = true;
   std::vector<std::string> failures;  ///< One line per failed threshold.
 
+  /// sqrt(mean_k petal(k, p)^2) of each petal over the measured frames [nm], petal 1 first.
+  std::vector<double> petal_piston_rms_nm() const;
   /// Worst petal: max_p sqrt(mean_k petal(k, p)^2) over the measured frames [nm], the rms over
   /// time of petal(k, p) above (geometric petals, static part included) -- what
   /// thresholds.max_petal_piston_nm gates. Not the fragments' temporal standard deviation
