@@ -91,6 +91,7 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
     j["status"] = std::string(to_string(rep.status));
     j["message"] = rep.message;
     j["converged"] = rep.converged;
+    j["converged_on_noise"] = rep.converged_on_noise;
     j["iterations"] = rep.iterations;
     j["jacobian"] = std::string(to_string(o.jacobian));
     j["initial_residual_rel"] = rep.initial_residual_rel;
@@ -111,7 +112,7 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
               << " deg; magnification 1 sigma " << r.std_dev[3] << ", " << r.std_dev[4] << "\n"
               << "# optical gain " << r.gains.mean() << (r.gains.size() > 1 ? " (mean of per-mode gains)" : "") << "; "
               << r.modes.size() << " modes, " << rep.iterations << " iterations (" << to_string(o.jacobian)
-              << " jacobian), residual " << rep.initial_residual_rel
+              << " jacobian" << (rep.converged_on_noise ? "; stopped on the noise rule" : "") << "), residual " << rep.initial_residual_rel
               << " -> " << rep.residual_rel << ", rcond " << rep.rcond << "; sensitivities " << rep.time_sensitivities_s
               << " s, identification " << rep.time_s << " s\n";
     if (!rep.message.empty()) std::cout << "# " << rep.message << "\n";

@@ -183,6 +183,67 @@ TEST(MisregIdentification, ErrorWithNoiseIsWithinTheReportedCovariance) {
   EXPECT_NEAR(r.std_dev[0], sd_shift, 0.1 * sd_shift);
 }
 
+// The noise rule of convergence: with a noisy measurement the iterate stops once its step is below
+// a tenth of its standard deviation (chi^2 then changes by ~0.01 per parameter), where the absolute
+// rule (1e-4 edge subaperture) goes on, or never stops: here, with a residual that is 99 % noise,
+// the exact Gauss-Newton ends in a cycle of steps of 0.0005-0.003 edge subaperture (0.01-0.04
+// sigma). The estimate it stops at agrees with the absolute rule's (where that converges) to a
+// fraction of sigma and with the truth within the covariance; noise-free the rule never fires.
+TEST(MisregIdentification, NoisyMeasurementStopsAtAFractionOfItsStandardDeviation) {
+  IdentificationOptions with_rule, strict;
+  strict.tolerance_std_fraction = 0.0;
+  strict.max_iterations = 40;
+  Identifier id(system().model_inputs(), with_rule), ids(system().model_inputs(), strict);
+  const std::vector<int> modes = select_modes(id.model(), id.options());
+  const ParameterScale& sc = id.model().scale();
+  const Vec5 f = sc.natural_per_edge_unit();
+  Vec5 x;
+  x << 0.4, -0.3, 0.35, 0.3, -0.25;
+  const geometry::Misregistration truth = sc.to_misregistration(x);
+  const Eigen::MatrixXd d = id.model().im(truth, modes);
+  // A faint star: the 1-sigma error is several hundredths of an edge subaperture, so a tenth of it
+  // is far above the absolute tolerance (as at full METIS scale with a magnitude-8 star).
+  const double sigma = 0.3 * d.cwiseAbs().maxCoeff();
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> n01;
+  int fewer = 0;
+  for (int draw = 0; draw < 3; ++draw) {
+    for (const bool given : {true, false}) {
+      MeasuredIm m{d, modes, given ? Eigen::MatrixXd::Constant(d.rows(), d.cols(), sigma * sigma) : Eigen::MatrixXd()};
+      for (Eigen::Index j = 0; j < m.d.cols(); ++j)
+        for (Eigen::Index i = 0; i < m.d.rows(); ++i) m.d(i, j) += sigma * n01(rng);
+      const IdentificationResult r = id.identify(m);
+      const IdentificationResult rs = ids.identify(m);
+      ASSERT_TRUE(r.report.converged) << r.report.message;
+      EXPECT_LT(r.report.history.back().step_std, with_rule.tolerance_std_fraction);
+      EXPECT_FALSE(rs.report.converged_on_noise);
+      const Vec5 e = edge_error(sc, r.misregistration, truth);
+      for (int i = 0; i < kNumParameters; ++i)
+        EXPECT_LT(std::abs(e(i)), 4 * r.std_dev[i] / f(i)) << parameter_name(i) << " draw " << draw;
+      if (rs.report.converged) {
+        EXPECT_LE(r.report.iterations, rs.report.iterations);
+        const Vec5 diff = edge_error(sc, r.misregistration, rs.misregistration);
+        for (int i = 0; i < kNumParameters; ++i)
+          EXPECT_LT(std::abs(diff(i)), 0.2 * rs.std_dev[i] / f(i)) << parameter_name(i) << " draw " << draw;
+      }
+      if (!rs.report.converged || r.report.iterations < rs.report.iterations) {
+        ++fewer;
+        EXPECT_TRUE(r.report.converged_on_noise);
+      }
+      std::cout << "draw " << draw << (given ? " (variances given)" : " (variances from the residual)")
+                << ": sigma_x " << r.std_dev[0] / f(0) << " edge subaperture; iterations " << r.report.iterations
+                << " with the noise rule, " << rs.report.iterations << (rs.report.converged ? "" : " (not converged)")
+                << " with the absolute tolerance alone\n";
+    }
+  }
+  EXPECT_GT(fewer, 0) << "the noise rule never shortened the iteration: the test does not exercise it";
+  // Noise-free the absolute tolerance decides.
+  const IdentificationResult r0 = id.identify({d, modes, {}});
+  ASSERT_TRUE(r0.report.converged);
+  EXPECT_FALSE(r0.report.converged_on_noise);
+  EXPECT_LT(edge_error(sc, r0.misregistration, truth).cwiseAbs().maxCoeff(), 10 * with_rule.tolerance_edge_subapertures);
+}
+
 // An optical gain 0.7 in the measurement (scalar or per mode) leaves the estimate unchanged.
 TEST(MisregIdentification, OpticalGainOfTheMeasurementDoesNotBiasTheEstimate) {
   const MisregSystem& s = system();

@@ -181,6 +181,7 @@ void IdentificationOptions::validate(Problems& problems, const std::string& path
   check_range(problems, join_path(path, "step_edge_subapertures"), step_edge_subapertures, 1e-6, 10.0);
   check_range(problems, join_path(path, "max_iterations"), max_iterations, 1, kMaxIterations);
   check_range(problems, join_path(path, "tolerance_edge_subapertures"), tolerance_edge_subapertures, 1e-12, 1.0);
+  check_range(problems, join_path(path, "tolerance_std_fraction"), tolerance_std_fraction, 0.0, 1.0);
   check_range(problems, join_path(path, "max_step_edge_subapertures"), max_step_edge_subapertures, 1e-6, 100.0);
   check_range(problems, join_path(path, "min_visibility"), min_visibility, 0.0, 1.0);
   check_range(problems, join_path(path, "vdm_fit_ridge"), vdm_fit_ridge, 0.0, 1.0);
@@ -452,19 +453,34 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
     x_prev = x;
     const Normal ne = assemble(measured.d, d, s, g, options_.gain, w);
     if (it == 0) rep.initial_residual_rel = std::sqrt(ne.r2_plain) / m_norm;
-    const Eigen::VectorXd delta = scaled_pinv(ne.n, nullptr) * ne.b;
+    const Eigen::MatrixXd n_inv = scaled_pinv(ne.n, nullptr);
+    const Eigen::VectorXd delta = n_inv * ne.b;
     Vec5 dx = parameters_of(delta);
     double step = dx.cwiseAbs().maxCoeff();
     const double shrink = step > options_.max_step_edge_subapertures ? options_.max_step_edge_subapertures / step : 1.0;
     x += shrink * dx;
     if (ng) g += shrink * delta.tail(ng);
     step *= shrink;
+    dx *= shrink;
+    // The parameters' standard deviations at this linearisation (edge units; the covariance
+    // formula at the top, with the residual before the step when no variances are given).
+    const double dof = std::max(1.0, static_cast<double>(ns * nm) - (kNumParameters + ng));
+    const double scale2 = noise_given ? 1.0 : ne.r2 / dof;
+    bool within = true;
+    double step_std = 0.0;
+    for (int i = 0; i < kNumParameters; ++i) {
+      const double sd = std::sqrt(std::max(n_inv(i, i) * scale2, 0.0));
+      if (sd > 0) step_std = std::max(step_std, std::abs(dx(i)) / sd);
+      within = within && (std::abs(dx(i)) < options_.tolerance_edge_subapertures ||
+                          std::abs(dx(i)) < options_.tolerance_std_fraction * sd);
+    }
     rep.iterations = it + 1;
-    rep.history.push_back({sc.to_misregistration(x), std::sqrt(ne.r2_plain) / m_norm, step});
+    rep.history.push_back({sc.to_misregistration(x), std::sqrt(ne.r2_plain) / m_norm, step, step_std});
     if (!x.allFinite() || !g.allFinite())
       throw NumericalError("mis-registration identification diverged at iteration " + std::to_string(it + 1));
-    if (step < options_.tolerance_edge_subapertures) {
+    if (within) {
       rep.converged = true;
+      rep.converged_on_noise = !(step < options_.tolerance_edge_subapertures);
       break;
     }
   }

@@ -19,7 +19,12 @@
 // Gauss-Newton on (x, g): per iteration, with D re-evaluated at the current x, J = [S_i diag(g) | D],
 // solve (J^T Wn J) [dx; dg] = J^T Wn vec(M - D diag(g))
 // (Wn = inverse noise variance of each entry, or the identity), the step dx limited to
-// options.max_step_edge_subapertures, until |dx|_inf < options.tolerance_edge_subapertures.
+// options.max_step_edge_subapertures, until every step is below its tolerance:
+//   |dx_i| < max(options.tolerance_edge_subapertures, options.tolerance_std_fraction sigma_i)
+// with sigma_i the standard deviation of parameter i from the covariance below, evaluated at the
+// iteration's linearisation (edge units): with a noisy measurement the iterate stops once it moves
+// by a small fraction of its own uncertainty (the absolute tolerance alone asks for steps far below
+// the noise, which a Gauss-Newton with a large residual reaches only slowly, if at all).
 // The sensitivities S of each iteration (options.jacobian):
 //   exact:   S recomputed by central differences at every iterate (11 evaluations of D per iteration)
 //   broyden: S of the start point, then Broyden's rank-one secant update after each step with
@@ -103,8 +108,14 @@ struct IdentificationOptions {
   double step_edge_subapertures = 0.1;
   /// Gauss-Newton iterations at most.
   int max_iterations = 20;
-  /// Converged when every |dx_i| < this [edge units] (1e-4 subaperture: 100 x below the accuracy asked).
+  /// Converged when every |dx_i| < this [edge units] (1e-4 subaperture: 100 x below the accuracy asked),
+  /// or below tolerance_std_fraction of its standard deviation (formula at the top).
   double tolerance_edge_subapertures = 1e-4;
+  /// Converged also when every |dx_i| < this fraction of parameter i's standard deviation (0: the
+  /// absolute tolerance alone). 0.1: the estimate moves by a tenth of its uncertainty, chi^2 by
+  /// ~0.01 per parameter, a change with no statistical meaning; iterating further chases the noise
+  /// (with a residual dominated by noise the exact Gauss-Newton can end in a cycle of such steps).
+  double tolerance_std_fraction = 0.1;
   /// Largest step of one iteration, per parameter [edge units] (a simple trust region).
   double max_step_edge_subapertures = 1.0;
   /// Sensitivities per iteration: exact (default), broyden or fixed (formulas at the top).
@@ -127,6 +138,7 @@ struct IdentificationOptions {
     v.field("step_edge_subapertures", step_edge_subapertures, "Finite-difference step [edge subapertures].");
     v.field("max_iterations", max_iterations, "Gauss-Newton iterations at most.");
     v.field("tolerance_edge_subapertures", tolerance_edge_subapertures, "Convergence: largest step [edge subapertures].");
+    v.field("tolerance_std_fraction", tolerance_std_fraction, "Convergence also when every step < this fraction of its std.");
     v.field("max_step_edge_subapertures", max_step_edge_subapertures, "Largest step per iteration [edge subapertures].");
     v.field("jacobian", jacobian, "Sensitivities per iteration: exact, broyden or fixed.");
     v.field("min_visibility", min_visibility, "Refuse parameters seen less than this fraction of the strongest.");
@@ -201,11 +213,16 @@ struct IterationRecord {
   geometry::Misregistration estimate;  ///< After the step.
   double residual_rel = 0.0;           ///< |M - D(x) diag(g)| / |M| before the step.
   double step_edge_subapertures = 0.0; ///< max_i |dx_i|.
+  /// max_i |dx_i| / sigma_i (sigma_i of the iteration's linearisation; 0 when noise-free).
+  double step_std = 0.0;
 };
 
 struct IdentificationReport : Report {
   int iterations = 0;
   bool converged = false;
+  /// Converged on the noise rule (a step above tolerance_edge_subapertures but below
+  /// tolerance_std_fraction of the standard deviation) rather than on the absolute tolerance.
+  bool converged_on_noise = false;
   double initial_residual_rel = 0.0;   ///< |M - D(x0) diag(g0)| / |M|.
   double residual_rel = 0.0;           ///< At the estimate.
   /// Reciprocal condition of the column-scaled Jacobian (sqrt of the eigenvalue ratio of J^T J).
