@@ -93,8 +93,12 @@ sim::ValidationResult synthetic_result() {
     r.tip_mas_t.push_back(std::cos(0.3 * k)), r.tilt_mas_t.push_back(std::sin(0.3 * k));
   }
   r.petal_piston_nm_t.assign(4, {});
+  r.petal_piston_tt_removed_nm_t.assign(4, {});
   for (int p = 0; p < 4; ++p)
-    for (int k = 0; k < frames; ++k) r.petal_piston_nm_t[p].push_back(10.0 * (p + 1) + std::sin(k));
+    for (int k = 0; k < frames; ++k) {
+      r.petal_piston_nm_t[p].push_back(10.0 * (p + 1) + std::sin(k));
+      r.petal_piston_tt_removed_nm_t[p].push_back(5.0 * (4 - p) + std::cos(k));  // another series: petal 1 worst
+    }
   r.modal_variance_nm2 = Eigen::VectorXd::LinSpaced(20, 100.0, 1.0);
   r.ccs.frames = frames;
   sim::apply_thresholds(r.thresholds, r);
@@ -148,16 +152,25 @@ TEST(Summary, NumberingIsTheSameInTextJsonAndPetalsFits) {
   const auto& series = json.at("time_series").at("petal_piston_nm");
   ASSERT_EQ(series.size(), 4u);
   EXPECT_NEAR(series[2][0].get<double>(), 30.0, 1.0);
-  // The gated quantity per petal: the rms over time of that series, sqrt(mean_k (10 p + sin k)^2),
-  // here against a direct sum; the gate value is the largest.
+  // The gated quantity per petal: the rms over time of the tip-tilt-removed series,
+  // sqrt(mean_k (5 (4 - p) + cos k)^2), here against a direct sum; the gate value is the largest
+  // (petal 1). The rms with the tip-tilt left in is reported beside it, from the other series.
+  const auto& series_tt = json.at("time_series").at("petal_piston_tt_removed_nm");
+  ASSERT_EQ(series_tt.size(), 4u);
   const auto& rms = json.at("petal_piston_rms_nm");
+  const auto& rms_with = json.at("petal_piston_with_tt_rms_nm");
   ASSERT_EQ(rms.size(), 4u);
-  for (std::size_t p = 0; p < 4; ++p) {
+  ASSERT_EQ(rms_with.size(), 4u);
+  const auto rms_of = [](const auto& t) {
     double s2 = 0;
-    for (const auto& v : series[p]) s2 += v.get<double>() * v.get<double>();
-    EXPECT_NEAR(rms[p].get<double>(), std::sqrt(s2 / static_cast<double>(series[p].size())), 1e-9);
+    for (const auto& v : t) s2 += v.template get<double>() * v.template get<double>();
+    return std::sqrt(s2 / static_cast<double>(t.size()));
+  };
+  for (std::size_t p = 0; p < 4; ++p) {
+    EXPECT_NEAR(rms[p].get<double>(), rms_of(series_tt[p]), 1e-9);
+    EXPECT_NEAR(rms_with[p].get<double>(), rms_of(series[p]), 1e-9);
   }
-  EXPECT_DOUBLE_EQ(json.at("max_petal_piston_rms_nm").get<double>(), rms[3].get<double>());
+  EXPECT_DOUBLE_EQ(json.at("max_petal_piston_rms_nm").get<double>(), rms[0].get<double>());
   // summary.txt: "petal P piston mean/std nm  10P / ...", in petal order.
   const std::string text = read_text(dir.file("summary.txt"));
   std::size_t last = 0;

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -187,13 +188,40 @@ TEST(Scenarios, APetalOneWfsWaveOffIsInvisibleToThePwfsAndFailsThePetalGate) {
     if (loop.petal_labels()(i) == 2) w += loop.pupil()(i);
   }
   w /= total;
+  // Brute force for the gated (tip-tilt-removed) value: the weighted least-squares plane of the
+  // step map A 1[petal 2] over the pupil's pixels, then the petal's mean of the step minus it.
+  const geometry::SquareGrid& g = loop.grid();
+  Eigen::Matrix3d nrm = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+  for (int ix = 0; ix < g.n; ++ix)
+    for (int iy = 0; iy < g.n; ++iy) {
+      const double wi = loop.pupil()(iy, ix);
+      const Eigen::Vector3d a(1.0, g.x_m(ix), g.y_m(iy));
+      nrm += wi * a * a.transpose();
+      if (loop.petal_labels()(iy, ix) == 2) rhs += wi * amplitude_nm * a;
+    }
+  const Eigen::Vector3d plane = nrm.ldlt().solve(rhs);
+  double s_res = 0, s_w = 0;
+  for (int ix = 0; ix < g.n; ++ix)
+    for (int iy = 0; iy < g.n; ++iy)
+      if (loop.petal_labels()(iy, ix) == 2) {
+        const double wi = loop.pupil()(iy, ix);
+        s_res += wi * (amplitude_nm - plane.dot(Eigen::Vector3d(1.0, g.x_m(ix), g.y_m(iy))));
+        s_w += wi;
+      }
+  const double expected_tt_removed = s_res / s_w;
   double frg_std = 0;
   for (const auto& f : r.metrics.fragments) frg_std = std::max(frg_std, f.piston_rms_nm);
-  std::printf("[ measured ] petal 2 at %.0f nm (one WFS wave): final %.2f nm, gate value %.2f nm (A (1 - w) = %.2f), "
-              "fragments' largest temporal std %.3g nm\n",
-              amplitude_nm, r.driven_petal_final_nm, r.max_petal_piston_rms_nm(), amplitude_nm * (1 - w), frg_std);
+  std::printf("[ measured ] petal 2 at %.0f nm (one WFS wave): final %.2f nm, gate value %.2f nm (tip-tilt removed; "
+              "brute force %.2f), with the tip-tilt %.2f nm (A (1 - w) = %.2f), fragments' largest temporal std %.3g nm\n",
+              amplitude_nm, r.driven_petal_final_nm, r.max_petal_piston_rms_nm(), expected_tt_removed,
+              r.petal_piston_with_tt_rms_nm()[1], amplitude_nm * (1 - w), frg_std);
   EXPECT_NEAR(r.driven_petal_final_nm, amplitude_nm, 0.02 * amplitude_nm);  // not corrected
-  EXPECT_NEAR(r.max_petal_piston_rms_nm(), amplitude_nm * (1 - w), 0.02 * amplitude_nm);
+  EXPECT_NEAR(r.max_petal_piston_rms_nm(), expected_tt_removed, 0.02 * amplitude_nm);
+  EXPECT_NEAR(r.petal_piston_with_tt_rms_nm()[1], amplitude_nm * (1 - w), 0.02 * amplitude_nm);
+  // The plane takes a real share of a one-petal step (its centroid is off the axis), not all of it.
+  EXPECT_LT(expected_tt_removed, 0.95 * amplitude_nm * (1 - w));
+  EXPECT_GT(expected_tt_removed, 0.3 * amplitude_nm);
   EXPECT_LT(frg_std, 0.01 * amplitude_nm);
   EXPECT_FALSE(r.passed);
   ASSERT_FALSE(r.failures.empty());
@@ -285,6 +313,13 @@ TEST(Vibrations, OpenLoopTipTiltJitterEqualsTheInjectedRms) {
   EXPECT_NEAR(rms_of(r.tip_mas_t), 5.0, 1e-6);
   EXPECT_LT(rms_of(r.tilt_mas_t), 1e-6);
   EXPECT_NEAR(r.metrics.tt_jitter_wf_mas, 5.0, 0.05);
+  // A pure tilt is no petal error once the tip-tilt is removed (the gated petal piston is 0 to
+  // round-off), while the petal means with the tilt left in read it at the petals' centroids.
+  const std::vector<double> with_tt = r.petal_piston_with_tt_rms_nm();
+  std::printf("[ measured ] the same run: petal piston rms tip-tilt removed %.3g nm, with the tip-tilt %.3g nm (worst)\n",
+              r.max_petal_piston_rms_nm(), *std::max_element(with_tt.begin(), with_tt.end()));
+  EXPECT_LT(r.max_petal_piston_rms_nm(), 1e-6);
+  EXPECT_GT(*std::max_element(with_tt.begin(), with_tt.end()), 1.0);
 }
 
 /// Weighted least-squares projection of map on Z_2..Z_{n+1}: coefficients and the residual rms.

@@ -125,7 +125,8 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   j["wavefront_rms_nm"] = r.metrics.wavefront_rms_nm;
   j["open_loop_rms_nm"] = r.open_loop_rms_nm;
   j["max_petal_piston_rms_nm"] = r.max_petal_piston_rms_nm();
-  j["petal_piston_rms_nm"] = vec(r.petal_piston_rms_nm());  // the gated quantity per petal
+  j["petal_piston_rms_nm"] = vec(r.petal_piston_rms_nm());  // the gated quantity per petal (TT removed)
+  j["petal_piston_with_tt_rms_nm"] = vec(r.petal_piston_with_tt_rms_nm());  // the global tip-tilt left in
   // Petal pistons at the start (the injected initial petal error) and the end (sim/validation.hpp).
   j["initial_petal_piston_nm"] = vec(r.initial_petal_piston_nm);
   j["final_petal_piston_nm"] = vec(r.final_petal_piston_nm);
@@ -204,6 +205,9 @@ Json summary_json(const sim::ValidationResult& r, const Json& run) {
   Json pp = Json::array();
   for (const auto& p : r.petal_piston_nm_t) pp.push_back(vec(p));
   ts["petal_piston_nm"] = pp;
+  Json ppt = Json::array();
+  for (const auto& p : r.petal_piston_tt_removed_nm_t) ppt.push_back(vec(p));
+  ts["petal_piston_tt_removed_nm"] = ppt;
   ts["ccs_modes_cut"] = vec(r.ccs_modes_cut_t);
   ts["ccs_requested_force_n"] = vec(r.ccs_requested_force_n_t);
   j["time_series"] = ts;
@@ -245,6 +249,12 @@ std::string summary_text(const sim::ValidationResult& r, const Json& run) {
     os << k.str();
     for (std::size_t c = k.str().size(); c < 34; ++c) os << ' ';
     for (double v : r.petal_piston_rms_nm()) os << v << ' ';
+    os << "\n";
+    std::ostringstream k2;
+    k2 << "petal_piston_with_tt_rms_nm";
+    os << k2.str();
+    for (std::size_t c = k2.str().size(); c < 34; ++c) os << ' ';
+    for (double v : r.petal_piston_with_tt_rms_nm()) os << v << ' ';
     os << "\n";
   }
   os << "\n"

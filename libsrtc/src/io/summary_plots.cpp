@@ -148,18 +148,19 @@ std::optional<LinePanel> tiptilt_panel(const sim::ValidationResult& r) {
 }
 
 std::optional<LinePanel> petal_panel(const sim::ValidationResult& r) {
-  if (r.petal_piston_nm_t.empty() || r.petal_piston_nm_t.front().empty()) return std::nullopt;
+  // The gated series: tip-tilt removed (sim/validation.hpp).
+  const auto& series = r.petal_piston_tt_removed_nm_t;
+  if (series.empty() || series.front().empty()) return std::nullopt;
   LinePanel p;
   std::string tl;
-  const auto t = time_axis(r, r.petal_piston_nm_t.front().size(), tl);
-  for (std::size_t k = 0; k < r.petal_piston_nm_t.size(); ++k)
-    p.series.push_back({"petal " + std::to_string(k + 1), t, r.petal_piston_nm_t[k]});
+  const auto t = time_axis(r, series.front().size(), tl);
+  for (std::size_t k = 0; k < series.size(); ++k) p.series.push_back({"petal " + std::to_string(k + 1), t, series[k]});
   if (r.thresholds.max_petal_piston_nm > 0) {
     const std::string l = "#[0x00b1]" + num(r.thresholds.max_petal_piston_nm) + " nm: gate on the rms";
     p.ref_lines.push_back({r.thresholds.max_petal_piston_nm, l});
     p.ref_lines.push_back({-r.thresholds.max_petal_piston_nm, l});
   }
-  p.title = "Petal piston (petals.fits labels), worst rms " + num(r.max_petal_piston_rms_nm()) + " nm";
+  p.title = "Petal piston, TT removed (petals.fits), worst rms " + num(r.max_petal_piston_rms_nm()) + " nm";
   p.xlabel = tl;
   p.ylabel = "piston [nm]";
   return p;

@@ -34,13 +34,23 @@ class TimeSeries {
         (w * y_).sum(), (w * x_ * y_).sum(), (w * y_ * y_).sum();
     plane_inverse_ = m.inverse();
     petal_weight_.assign(n_petals, 0.0);
+    petal_x_.assign(n_petals, 0.0);
+    petal_y_.assign(n_petals, 0.0);
     for (Eigen::Index i = 0; i < w.size(); ++i)
-      if (petals(i) > 0) petal_weight_[petals(i) - 1] += w(i);
+      if (petals(i) > 0) {
+        petal_weight_[petals(i) - 1] += w(i);
+        petal_x_[petals(i) - 1] += w(i) * x_(i);
+        petal_y_[petals(i) - 1] += w(i) * y_(i);
+      }
+    for (int p = 0; p < n_petals; ++p)
+      if (petal_weight_[p] > 0) petal_x_[p] /= petal_weight_[p], petal_y_[p] /= petal_weight_[p];
     strehl.reserve(n_frames);
     tip.reserve(n_frames);
     tilt.reserve(n_frames);
     petal.assign(n_petals, {});
     for (auto& p : petal) p.reserve(n_frames);
+    petal_tt_removed.assign(n_petals, {});
+    for (auto& p : petal_tt_removed) p.reserve(n_frames);
     petal_sum_.assign(n_petals, 0.0);
   }
 
@@ -57,8 +67,14 @@ class TimeSeries {
     std::fill(petal_sum_.begin(), petal_sum_.end(), 0.0);
     for (Eigen::Index i = 0; i < q.size(); ++i)
       if (petals_(i) > 0) petal_sum_[petals_(i) - 1] += w_(i) * q(i);
-    for (int p = 0; p < n_petals_; ++p)
-      petal[p].push_back(petal_weight_[p] > 0 ? (petal_sum_[p] / petal_weight_[p] - mean) * kNmPerM : 0.0);
+    // Petal p's mean of q - (c0 + c1 x + c2 y) is its mean of q minus the plane at its centroid (the
+    // weighted mean of that residual over the pupil is 0 by the normal equations).
+    for (int p = 0; p < n_petals_; ++p) {
+      const bool lit = petal_weight_[p] > 0;
+      const double mp = lit ? petal_sum_[p] / petal_weight_[p] : 0.0;
+      petal[p].push_back(lit ? (mp - mean) * kNmPerM : 0.0);
+      petal_tt_removed[p].push_back(lit ? (mp - c[0] - c[1] * petal_x_[p] - c[2] * petal_y_[p]) * kNmPerM : 0.0);
+    }
     const double tm = (w_ * turbulence).sum() / sw;
     turb_var_sum_ += std::sqrt(std::max(0.0, (w_ * (turbulence - tm).square()).sum() / sw));
     ++frames_;
@@ -66,7 +82,7 @@ class TimeSeries {
   double open_loop_rms_nm() const { return frames_ ? turb_var_sum_ / frames_ * kNmPerM : 0.0; }
 
   std::vector<double> strehl, tip, tilt;
-  std::vector<std::vector<double>> petal;
+  std::vector<std::vector<double>> petal, petal_tt_removed;
 
  private:
   geometry::Map w_;
@@ -75,7 +91,7 @@ class TimeSeries {
   double wavelength_m_;
   geometry::Map x_, y_;
   Eigen::Matrix3d plane_inverse_;
-  std::vector<double> petal_weight_, petal_sum_;
+  std::vector<double> petal_weight_, petal_sum_, petal_x_, petal_y_;  ///< petal_x_/_y_: centroids [m].
   double turb_var_sum_ = 0;
   long frames_ = 0;
 };
@@ -113,18 +129,30 @@ std::string fmt(double v) {
 
 }  // namespace
 
-std::vector<double> ValidationResult::petal_piston_rms_nm() const {
-  // sqrt(mean_k petal(k, p)^2): the static part counts (a petal left a wave off is an error), and
-  // the petals are the geometric ones (petals.fits), not the fragments the sampled pupil happens to
-  // separate (one fragment when the spiders are narrower than a pupil pixel).
+namespace {
+/// sqrt(mean_k t(k)^2) of each series.
+std::vector<double> rms_of_series(const std::vector<std::vector<double>>& series) {
   std::vector<double> rms;
-  rms.reserve(petal_piston_nm_t.size());
-  for (const auto& t : petal_piston_nm_t) {
+  rms.reserve(series.size());
+  for (const auto& t : series) {
     double s = 0;
     for (double v : t) s += v * v;
     rms.push_back(t.empty() ? 0.0 : std::sqrt(s / static_cast<double>(t.size())));
   }
   return rms;
+}
+}  // namespace
+
+std::vector<double> ValidationResult::petal_piston_rms_nm() const {
+  // sqrt(mean_k petal(k, p)^2) of the tip-tilt-removed pistons: the static part counts (a petal
+  // left a wave off is an error), the global tip-tilt does not (the TT jitter is its own KPP), and
+  // the petals are the geometric ones (petals.fits), not the fragments the sampled pupil happens to
+  // separate (one fragment when the spiders are narrower than a pupil pixel).
+  return rms_of_series(petal_piston_tt_removed_nm_t);
+}
+
+std::vector<double> ValidationResult::petal_piston_with_tt_rms_nm() const {
+  return rms_of_series(petal_piston_nm_t);
 }
 
 double ValidationResult::max_petal_piston_rms_nm() const {
@@ -251,6 +279,7 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   r.tip_mas_t = std::move(series.tip);
   r.tilt_mas_t = std::move(series.tilt);
   r.petal_piston_nm_t = std::move(series.petal);
+  r.petal_piston_tt_removed_nm_t = std::move(series.petal_tt_removed);
   // Initial and final petal pistons (validation.hpp).
   {
     const geometry::Map zero = geometry::Map::Zero(loop.grid().n, loop.grid().n);

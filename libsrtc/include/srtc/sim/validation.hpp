@@ -9,6 +9,9 @@
 //   tip/tilt(k)    = slope of the weighted least-squares plane q ~ c + t_x x + t_y y, as the
 //                    angle of the wavefront [mas]: t [m/m] x 206264806 mas/rad
 //   petal(k, p)    = mean of q over petal p minus the mean over the pupil [nm]
+//   petal_tt(k, p) = mean over petal p of q - (c + t_x x + t_y y) (the plane above)
+//                  = petal(k, p) + mean(q) - (c + t_x x_p + t_y y_p), (x_p, y_p) the petal's
+//                    weighted centroid: the tip-tilt-removed petal piston (the gated one)
 // Initial petal error (validation.initial_petal_*): the per-petal piston of the injected map and
 // of the residual at the end (mean of petal(k, p) over the last kFinalPetalFraction of the
 // measured frames, at least one frame), both relative to the pupil mean as petal(k, p); the
@@ -54,7 +57,14 @@ struct ValidationResult {
 
   // ---- Time series (after the warm-up)
   std::vector<double> strehl_t, tip_mas_t, tilt_mas_t;
-  std::vector<std::vector<double>> petal_piston_nm_t;  ///< [petal][frame]
+  /// [petal][frame]: petal mean of the science residual minus the pupil mean [nm] (AOSAT's
+  /// fragment piston, on the geometric petals; a global tip-tilt moves it by the tilt at the
+  /// petal's centroid, ~64 nm per mas at full ELT scale).
+  std::vector<std::vector<double>> petal_piston_nm_t;
+  /// [petal][frame]: the same with the pupil-wide tip-tilt plane (weighted least squares, the one
+  /// of tip_mas_t / tilt_mas_t) removed first [nm]: the METIS study's "tip-tilt removed" petal
+  /// piston, the gated quantity.
+  std::vector<std::vector<double>> petal_piston_tt_removed_nm_t;
   std::vector<double> ccs_modes_cut_t;                ///< Modes the CCS cut in each frame.
   std::vector<double> ccs_requested_force_n_t;        ///< Largest requested force of each frame [N].
   Eigen::VectorXd modal_variance_nm2;                 ///< Residual variance per mode [nm^2].
@@ -89,13 +99,18 @@ struct ValidationResult {
   bool passed = true;
   std::vector<std::string> failures;  ///< One line per failed threshold.
 
-  /// sqrt(mean_k petal(k, p)^2) of each petal over the measured frames [nm], petal 1 first.
+  /// sqrt(mean_k petal_tt(k, p)^2) of each petal over the measured frames [nm], petal 1 first
+  /// (tip-tilt removed: petal_piston_tt_removed_nm_t).
   std::vector<double> petal_piston_rms_nm() const;
-  /// Worst petal: max_p sqrt(mean_k petal(k, p)^2) over the measured frames [nm], the rms over
-  /// time of petal(k, p) above (geometric petals, static part included) -- what
+  /// sqrt(mean_k petal(k, p)^2) of each petal with the global tip-tilt left in
+  /// (petal_piston_nm_t) [nm]; reported beside the gated value, not gated.
+  std::vector<double> petal_piston_with_tt_rms_nm() const;
+  /// Worst petal: max_p sqrt(mean_k petal_tt(k, p)^2) over the measured frames [nm], the rms over
+  /// time of the tip-tilt-removed petal piston (geometric petals, static part included) -- what
   /// thresholds.max_petal_piston_nm gates. Not the fragments' temporal standard deviation
   /// (metrics.fragments, AOSAT's frg), which is blind to a static petal error and to petals the
-  /// sampled pupil does not separate.
+  /// sampled pupil does not separate; not the piston with the tip-tilt in, which counts the TT
+  /// jitter (gated on its own) a second time.
   double max_petal_piston_rms_nm() const;
 };
 
