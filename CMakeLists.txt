@@ -15,6 +15,10 @@ set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g -DNDEBUG")
 option(SRTC_NATIVE "Compile for the host CPU (-march=native)" OFF)
 option(SRTC_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SRTC_BUILD_BENCHMARKS "Build srtc_bench (Google Benchmark)" ON)
+# The Python module `srtc` (python/, pybind11): built when pybind11-dev and python3-dev are found.
+# Off in the sanitizer and fuzz builds (an instrumented extension cannot be loaded into an
+# uninstrumented interpreter without preloading the sanitizer run-time).
+option(SRTC_BUILD_PYTHON "Build the Python module srtc (python/) when pybind11 and Python are found" ON)
 if(SRTC_NATIVE)
   add_compile_options(-march=native)
 endif()
@@ -66,6 +70,10 @@ endif()
 add_subdirectory(libsrtc)
 add_subdirectory(tools)
 add_subdirectory(examples)
+set(SRTC_HAVE_PYTHON OFF)
+if(SRTC_BUILD_PYTHON AND NOT SRTC_SANITIZE AND NOT SRTC_BUILD_FUZZERS)
+  add_subdirectory(python)
+endif()
 
 if(SRTC_BUILD_TESTS)
   enable_testing()

@@ -70,6 +70,27 @@ if(Python3_Interpreter_FOUND)
   set_tests_properties(python_cm_reader PROPERTIES SKIP_RETURN_CODE 77 LABELS "tools;python" TIMEOUT 600)
 endif()
 
+# The Python module (python/, README "Python module"): pytest on tests/python/test_*.py, one test
+# per file, with PYTHONPATH at the build's module folder and SRTC_CLI the built binary (each file
+# compares the module with the CLI's own files). Only where the module is built (SRTC_HAVE_PYTHON).
+if(SRTC_HAVE_PYTHON)
+  file(GLOB python_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+  foreach(t ${python_tests})
+    get_filename_component(name ${t} NAME_WE)
+    add_test(NAME python_${name}
+             COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${t})
+    set_tests_properties(python_${name} PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;SRTC_CLI=$<TARGET_FILE:srtc_cli>;SRTC_TEST_WORK=${CMAKE_CURRENT_BINARY_DIR}/python_${name}"
+      LABELS python TIMEOUT 900)
+  endforeach()
+  # The example (examples/python/cm_for_angle.py) on the tiny system.
+  add_test(NAME python_example_cm_for_angle
+           COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${PROJECT_BINARY_DIR}/python PYTHONDONTWRITEBYTECODE=1
+                   bash ${CMAKE_CURRENT_SOURCE_DIR}/python/run_example.sh $<TARGET_FILE:srtc_cli> ${Python3_EXECUTABLE}
+                   ${PROJECT_SOURCE_DIR}/examples/python/cm_for_angle.py ${CMAKE_CURRENT_BINARY_DIR}/python_example)
+  set_tests_properties(python_example_cm_for_angle PROPERTIES LABELS python TIMEOUT 600)
+endif()
+
 # CLI tests (tests/tools/*_test.cpp) run the built `srtc` binary.
 file(GLOB tool_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cpp)
 if(tool_tests)

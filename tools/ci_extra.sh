@@ -8,7 +8,8 @@
 #         (tests/fuzz/corpus/<target> + the binary seeds srtc_fuzz_seeds writes), -timeout=10,
 #         -rss_limit_mb=2048 (hdf5: valid files of any content, see tests/fuzz/README.md); any crash, sanitizer report, uncaught non-srtc exception, hang or
 #         OOM fails it and leaves the input in build-fuzz/artifacts/.
-# Both builds take -DSRTC_WERROR=$SRTC_WERROR (default OFF; .ci/run sets ON: a warning fails CI).
+# Both builds take -DSRTC_WERROR=$SRTC_WERROR (default OFF; .ci/run sets ON: a warning fails CI), and
+# neither builds the Python module (-DSRTC_BUILD_PYTHON=OFF: tools/test.sh's build tests it).
 # Usage: tools/ci_extra.sh [asan] [fuzz]    (both when none is given)
 # Prints the time of each stage ("ci_extra: <stage> <s> s").
 set -euo pipefail
@@ -37,7 +38,7 @@ timed() {  # timed NAME command...: runs it and prints its wall time
 
 asan_gate() {
   timed asan-build bash -c "cmake -S '$SRTC_ROOT' -B '$SRTC_ROOT/build-asan' -DCMAKE_BUILD_TYPE=Release \
-      -DSRTC_SANITIZE=address,undefined -DSRTC_BUILD_TESTS=ON -DSRTC_BUILD_BENCHMARKS=OFF $(srtc_werror) >/dev/null && \
+      -DSRTC_SANITIZE=address,undefined -DSRTC_BUILD_TESTS=ON -DSRTC_BUILD_BENCHMARKS=OFF -DSRTC_BUILD_PYTHON=OFF $(srtc_werror) >/dev/null && \
       cmake --build '$SRTC_ROOT/build-asan' -j $jobs"
   (cd "$SRTC_ROOT/build-asan" && timed asan-ctest ctest --output-on-failure -j "$jobs" --timeout 1800)
 }
@@ -45,7 +46,7 @@ asan_gate() {
 fuzz_gate() {
   local b="$SRTC_ROOT/build-fuzz"
   timed fuzz-build bash -c "CC=clang CXX=clang++ cmake -S '$SRTC_ROOT' -B '$b' -DCMAKE_BUILD_TYPE=Release \
-      -DSRTC_BUILD_FUZZERS=ON -DSRTC_BUILD_TESTS=OFF -DSRTC_BUILD_BENCHMARKS=OFF $(srtc_werror) >/dev/null && \
+      -DSRTC_BUILD_FUZZERS=ON -DSRTC_BUILD_TESTS=OFF -DSRTC_BUILD_BENCHMARKS=OFF -DSRTC_BUILD_PYTHON=OFF $(srtc_werror) >/dev/null && \
       cmake --build '$b' -j $jobs --target srtc_fuzzers"
   rm -rf "$b/seeds" && "$b/bin/srtc_fuzz_seeds" "$b/seeds"
   mkdir -p "$b/artifacts"

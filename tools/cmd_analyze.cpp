@@ -14,9 +14,8 @@
 
 #include "cli_common.hpp"
 #include "srtc/core/error.hpp"
-#include "srtc/core/units.hpp"
 #include "srtc/io/atomic_file.hpp"
-#include "srtc/io/aosat_json.hpp"
+#include "srtc/io/analysis.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/io/summary.hpp"
@@ -50,104 +49,29 @@ double outer_diameter_m(const Eigen::MatrixXd& pupil, double pixel_m) {
   return (2.0 * std::sqrt(r2) + 1.0) * pixel_m;
 }
 
-/// Metres per unit of the cube; "rad" is phase at the analysis wavelength.
-double metres_per_unit(const std::string& unit, double wavelength_m) {
-  if (unit == "m") return 1.0;
-  if (unit == "um") return srtc::units::kMicrometre;
-  if (unit == "nm") return srtc::units::kNanometre;
-  if (unit == "rad") return wavelength_m / (2.0 * srtc::units::kPi);
-  throw srtc::InvalidArgument(srtc::expected_got("--unit", "m, um, nm or rad", unit));
-}
-
-srtc::io::Json curves(const std::vector<double>& mean, const std::vector<double>& mn, const std::vector<double>& mx) {
-  using srtc::io::Json;
-  Json j = Json::object();
-  j["mean"] = Json(mean);
-  j["min"] = Json(mn);
-  j["max"] = Json(mx);
-  return j;
-}
-
-srtc::io::Json to_json(const srtc::metrics::MetricsSummary& s, const AnalyzeArgs& a) {
-  using srtc::io::Json;
-  Json j = Json::object();
-  j["n_frames"] = Json(s.n_frames);
-  j["wavelength_m"] = Json(s.wavelength_m);
-  j["pixel_scale_m"] = Json(a.pixel_scale_m);
-  j["loop_hz"] = Json(a.loop_hz);
-  j["duration_s"] = Json(static_cast<double>(s.n_frames) / a.loop_hz);
-  j["psf_pixel_mas"] = Json(s.psf_pixel_mas);
-  j["strehl_peak"] = Json(s.strehl_peak);
-  j["strehl_wavefront"] = Json(s.strehl_wavefront);
-  j["tt_jitter_psf_mas"] = Json(s.tt_jitter_psf_mas);
-  j["tt_q90_psf_mas"] = Json(s.tt_q90_psf_mas);
-  j["tt_jitter_wf_mas"] = Json(s.tt_jitter_wf_mas);
-  j["tt_q90_wf_mas"] = Json(s.tt_q90_wf_mas);
-  j["wavefront_rms_nm"] = Json(s.wavefront_rms_nm);
-  Json frags = Json::array();
-  for (const auto& f : s.fragments) {
-    Json o = Json::object();
-    o["piston_mean_nm"] = Json(f.piston_mean_nm);
-    o["piston_rms_nm"] = Json(f.piston_rms_nm);
-    o["tip_mean_mas"] = Json(f.tip_mean_mas);
-    o["tip_rms_mas"] = Json(f.tip_rms_mas);
-    o["tilt_mean_mas"] = Json(f.tilt_mean_mas);
-    o["tilt_rms_mas"] = Json(f.tilt_rms_mas);
-    o["n_pixels"] = Json(f.n_pixels);
-    frags.push_back(std::move(o));
-  }
-  j["fragments"] = std::move(frags);
-  j["zernike_mean_nm"] = Json(s.zernike_mean_nm);
-  j["zernike_rms_nm"] = Json(s.zernike_rms_nm);
-  Json tvc = Json::object();
-  tvc["separation_arcsec"] = Json(s.tvc.separation_arcsec);
-  tvc["nocor"] = curves(s.tvc.nocor_mean, s.tvc.nocor_min, s.tvc.nocor_max);
-  tvc["icor"] = curves(s.tvc.icor_mean, s.tvc.icor_min, s.tvc.icor_max);
-  tvc["raw_contrast"] = Json(s.tvc.raw_contrast);
-  tvc["raw_contrast_icor"] = Json(s.tvc.raw_contrast_icor);
-  j["tvc"] = std::move(tvc);
-  if (s.has_aosat) {
-    j["aosat"] = srtc::io::aosat_json(s.aosat);
-    j["unbiased"] = srtc::io::aosat_unbiased_json(s.aosat);
-  }
-  return j;
+/// The library's options of the analysis from the flags.
+srtc::io::AnalysisOptions analysis_options(const AnalyzeArgs& a) {
+  srtc::io::AnalysisOptions o;
+  o.pixel_scale_m = a.pixel_scale_m;
+  o.unit = a.unit;
+  o.wavelength_m = a.wavelength_m;
+  o.psf_size = a.psf_size;
+  o.loop_hz = a.loop_hz;
+  o.n_zernike = a.n_zernike;
+  return o;
 }
 
 int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   using namespace srtc;
   cli::require_input("--phase", a.phase_path);
   cli::require_input("--pupil", a.pupil_path);
-  const double to_m = metres_per_unit(a.unit, a.wavelength_m);
+  const io::AnalysisOptions options = analysis_options(a);
+  const double to_m = io::metres_per_unit(a.unit, a.wavelength_m);
   const io::FitsImage pupil = io::read_fits_image(a.pupil_path);
-  if (pupil.data.rows() != pupil.data.cols())
-    throw IoError(expected_got("--pupil " + a.pupil_path, "a square map (NAXIS1 = NAXIS2)",
-                                         std::to_string(pupil.data.cols()) + " x " + std::to_string(pupil.data.rows())));
-  {
-    // Bounded before the cube is read: a fit of J Zernike polynomials needs J pupil samples, and
-    // its basis is J x pixels values (--n-zernike 100000 ran for ever).
-    const long n_lit = static_cast<long>((pupil.data.array() > 0.0).count());
-    const long most = std::min<long>(metrics::kMaxZernike, n_lit);
-    if (a.n_zernike > most)
-      throw InvalidArgument(expected_got("--n-zernike", "at most " + std::to_string(most) + " (the smaller of " +
-                                             std::to_string(metrics::kMaxZernike) + " and the " + std::to_string(n_lit) +
-                                             " transmitting pixels of --pupil: a fit of J polynomials needs J samples)",
-                                         std::to_string(a.n_zernike)));
-    if (a.psf_size > metrics::kMaxPsfSize)
-      throw InvalidArgument(expected_got("--psf-size", "at most " + std::to_string(metrics::kMaxPsfSize), std::to_string(a.psf_size)));
-  }
+  // The checks of the pupil and the bounds of --n-zernike and --psf-size, before the cube is read.
+  metrics::MetricsAccumulator acc = io::make_analysis(options, pupil.data, "--pupil " + a.pupil_path);
   io::FitsCubeReader cube(a.phase_path);  // streamed: one frame in memory
   const int n = static_cast<int>(pupil.data.rows());
-  metrics::MetricsOptions o;
-  o.wavelength_m = a.wavelength_m;
-  o.psf_size = a.psf_size;
-  o.n_zernike = a.n_zernike;
-  o.aosat = true;
-  o.loop_hz = a.loop_hz;
-  // Two cores per frame: the AOSAT block (double FFT, Gaussian fit) on a second thread while the
-  // rest of the metrics (float FFT) runs here, each FFT single-threaded (bit-identical results).
-  o.aosat_concurrent = true;
-  o.fft_threads = 1;
-  metrics::MetricsAccumulator acc(o, geometry::SquareGrid{n, a.pixel_scale_m}, pupil.data.array());
   acc.reserve(cube.n_frames());
   const auto progress = cli::make_progress(global);
   if (cube.rows() != n || cube.cols() != n)
@@ -164,7 +88,7 @@ int run_analyze(const AnalyzeArgs& a, const srtc::cli::GlobalOptions& global) {
   }
   if (acc.n_frames() == 0) throw IoError(expected_got("--phase " + a.phase_path, "at least one frame", "0"));
   const auto s = acc.summary();
-  const std::string text = srtc::io::json_text(to_json(s, a), 2) + "\n";
+  const std::string text = srtc::io::json_text(io::analysis_json(s, options), 2) + "\n";
   if (!a.json_path.empty()) {
     io::write_text_file(a.json_path, text);  // atomic, every step checked; the error names the file
   }

@@ -17,20 +17,13 @@
 #include <sstream>
 
 #include "cli_common.hpp"
-#include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/cm/cm_updater.hpp"
-#include "srtc/cm/petal_correction.hpp"
 #include "srtc/cm/table_reconstructor.hpp"
-#include "srtc/core/timer.hpp"
 #include "srtc/core/error.hpp"
-#include "srtc/dm/m4.hpp"
-#include "srtc/geometry/pupil.hpp"
-#include "srtc/geometry/wfs_grid.hpp"
-#include "srtc/wfs/pyramid_wfs.hpp"
 #include "srtc/io/calibration_files.hpp"
+#include "srtc/io/cm_factory.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/json.hpp"
-#include "srtc/io/m4_files.hpp"
 
 namespace {
 using namespace srtc;
@@ -124,25 +117,6 @@ std::string output_path(const std::string& pattern, double deg, bool batch, int 
   return (p.parent_path() / (p.stem().string() + "_rot" + angle_tag(deg, decimals) + p.extension().string())).string();
 }
 
-/// The per-angle petal correction of an envelope calibration (cm/petal_correction.hpp): the PWFS
-/// of the actual pupil with the calibration's valid subapertures, its IM v2s, and the priors of
-/// its reconstructor (noise variance of the calibration PWFS, alpha, the petal modes' variance).
-void enable_petal_correction(const io::Config& config, const geometry::PupilOptions& pupil0,
-                             const cm::Calibration& cal, const io::CalibrationExtras& extras, cm::CmUpdater& updater) {
-  if (!extras.v2s || !extras.valid_subapertures)
-    throw IoError("fitting.petal_correction needs the calibration's v2s and valid_subapertures: rerun srtc calibrate "
-                  "(or set fitting.petal_correction: none)");
-  const geometry::WfsGrid wfs_grid(config.wfs.grid);
-  wfs::BoolMap valid = (extras.valid_subapertures->array() > 0.5);
-  wfs::PyramidWfs calib(calibration::calibration_pupil(config.pupil, wfs_grid, config.calibration), config.wfs);
-  calib.set_valid_subapertures(valid);
-  auto model = std::make_shared<cm::PetalModel>(pupil0, config.wfs, valid, config.vdm.push_amplitude_m,
-                                                config.fitting.petal_correction);
-  const Eigen::Index n_pet = std::min<Eigen::Index>(model->n_petals(), cal.lambda.size());
-  cm::PetalPrior prior{calib.noise_variance(), cal.alpha, cal.lambda.head(n_pet).mean()};
-  updater.set_petal_correction(std::move(model), *extras.v2s, std::move(prior));
-}
-
 int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
   const long files_per_angle = (fs::path(args.out).extension() == ".fits" ? 2 : 1) * (args.nearest_first ? 2 : 1);
@@ -171,14 +145,15 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   if (!args.fitting_mode.empty() && !fitting::parse(args.fitting_mode, fo.misregistration_mode))
     throw InvalidArgument("--fitting-mode: expected fast or exact, got '" + args.fitting_mode + "'");
 
-  io::CalibrationExtras extras;
-  // The IM (0.6 GB at full scale) is read only for the petal correction of an envelope calibration.
-  const bool need_im = fo.petal_correction != fitting::PetalModes::kNone &&
-                       io::calibration_pupil_of(args.calibration_dir) == "envelope";
-  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras, nullptr, need_im);
+  // The calibration, the M4 and pupil of the configuration, the updater with its petal correction
+  // or table reconstructor (io/cm_factory.hpp: the same set-up as the Python module's).
   std::vector<std::string> foreign;
-  cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash,
-                              args.force_foreign, &foreign);
+  io::CmFactory factory(config, fs::path(args.config_path).parent_path().string(), args.calibration_dir, fo,
+                        [&](const cm::Calibration& c) {
+                          cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config),
+                                                      c.config_hash, args.force_foreign, &foreign);
+                        });
+  const cm::Calibration& cal = factory.calibration();
   {
     // float32 matrices: the CM (modes or actuators x signals) and m2c, plus headers/attributes.
     constexpr std::uintmax_t kBytesPerValue = 4, kOverheadPerFile = 64 * 1024;
@@ -187,37 +162,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     cli::check_batch(batch_what, n_files, values * kBytesPerValue / (ext == ".fits" ? 2 : 1) + kOverheadPerFile,
                      args.max_files, args.out);
   }
-
-  // The M4 frame is the pupil at rotation 0; the CM angle adds to the configured pupil rotation.
-  geometry::PupilOptions pupil0_options = config.pupil;
-  const double base_deg = pupil0_options.rotation_deg;
-  pupil0_options.rotation_deg = 0.0;
-  const geometry::ElPupil pupil0(pupil0_options);
-  const dm::M4 m4 = io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string());
-  // The calibration's grid and M4 must be this configuration's (its attributes are not hashed).
-  const geometry::SquareGrid config_grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
-  if (cal.pupil_grid.n != config_grid.n || !(std::abs(cal.pupil_grid.pixel_m - config_grid.pixel_m) <= 1e-12 * config_grid.pixel_m))
-    throw IoError(expected_got("--calibration " + args.calibration_dir + " pupil grid",
-                               std::to_string(config_grid.n) + " pixels of " + io::option_text(config_grid.pixel_m) +
-                                   " m (the configuration's)",
-                               std::to_string(cal.pupil_grid.n) + " pixels of " + io::option_text(cal.pupil_grid.pixel_m) + " m",
-                               "the calibration file was edited or is of another system"));
-  if (m4.n_actuators() != cal.n_act())
-    throw IoError(expected_got("--calibration " + args.calibration_dir + " m2c", std::to_string(m4.n_actuators()) +
-                                                                                   " actuator rows (the configuration's M4)",
-                               std::to_string(cal.n_act())));
-  cm::CmUpdater updater(cal, cm::make_angle_model(m4, pupil0, cal.pupil_grid), fo);
-  if (fo.petal_correction != fitting::PetalModes::kNone && cal.calibration_pupil == "envelope")
-    enable_petal_correction(config, pupil0_options, cal, extras, updater);
-  // Angle-table calibrations: the reconstructor is solved per angle from the interpolated IM.
-  std::unique_ptr<cm::TableReconstructor> table;
-  if (cal.calibration_pupil == "table") {
-    auto tb = std::make_shared<const cm::AngleTable>(io::angle_table(args.calibration_dir, cal, extras));
-    const std::string dir = args.calibration_dir;
-    table = std::make_unique<cm::TableReconstructor>(tb, [tb, dir](int i) {
-      return io::read_table_entry(dir, tb->angles_deg[i], tb->hash);
-    });
-  }
+  const bool table = factory.table() != nullptr;
+  const cm::CmUpdater& updater = factory.updater();
   if (args.nearest_first && !table) throw InvalidArgument("--nearest-first: the calibration is not an angle table");
 
   io::Json json = io::Json::array();  // --json: one object per CM written
@@ -227,32 +173,12 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     jobs.emplace_back(deg, false);
   }
   for (const auto& [deg, nearest_only] : jobs) {
-    cm::TableUse use;
-    std::optional<Eigen::VectorXd> table_reference;  // the reference signals at this angle
-    double t_table = 0.0;
-    std::array<double, 4> t_split{};  // load, interpolation, normal matrix, Cholesky
-    if (table) {
-      // The MMSE factored at this angle; the update solves it for the CM's modes only.
-      Timer tt;
-      cm::TableFactorization tf = table->factor_at(base_deg + deg, nearest_only);
-      const auto& rep = tf.mmse->report;
-      if (!rep.ok()) throw NumericalError("angle-table reconstructor at " + std::to_string(deg) + " deg: " + rep.message);
-      updater.set_reconstructor(tf.mmse);
-      use = tf.use;
-      table_reference = tf.reference;
-      t_table = tt.elapsed_s();
-      t_split = {tf.time_load_s, tf.time_interpolation_s, rep.time_normal_s, rep.time_factor_s};
-    }
-    cm::CommandMatrix cm = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
-    cm.rotation_deg = deg;
-    if (table) {
-      cm.table_hash = table->table().hash;
-      cm.table_lo_deg = use.lo_deg;
-      cm.table_hi_deg = use.hi_deg;
-      cm.table_weight = use.weight;
-      cm.table_domain_deg = use.domain_angle_deg;
-      cm.table_mirrored = use.mirrored;
-    }
+    cm::CommandMatrix cm;
+    const io::CmMade made =
+        factory.make(deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal, nearest_only, cm);
+    const cm::TableUse& use = made.use;
+    const double t_table = made.time_table_s;
+    const std::array<double, 4>& t_split = made.time_table_split_s;
     std::string path = output_path(args.out, deg, angles.size() > 1, decimals);
     if (nearest_only) {
       const fs::path p(path);
@@ -260,23 +186,11 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     }
     // Written atomically into the folder of --out, created (only now, after every check) when missing.
     if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) fs::create_directories(parent);
-    // The file alone goes from a detector frame to commands: mask, reference (the table's at this
-    // angle), signal description; config_hash is the full hash (the output folder's), the
-    // calibration's goes to calibration_hash (cm.config_hash).
-    io::CmFileContents contents;
-    contents.valid_subapertures = extras.valid_subapertures;
-    contents.reference = table_reference ? table_reference : extras.reference;
-    contents.signal = std::string(wfs::to_string(config.wfs.signal));
-    contents.normalisation = std::string(wfs::to_string(config.wfs.normalisation));
-    contents.n_petals = config.m4.n_petals;
-    std::map<std::string, std::string> options{
-        {"alpha", io::option_text(cm.alpha)},
-        {"alpha_f", io::option_text(cm.alpha_f)},
-        {"calibration_hash", cal.config_hash},
-        {"petal_correction",
-         updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}};
+    // config_hash is the full hash (the output folder's), the calibration's goes to
+    // calibration_hash (cm.config_hash).
+    std::map<std::string, std::string> options = factory.provenance_options(cm);
     if (!foreign.empty()) options["foreign_calibration"] = foreign.front();
-    io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), contents);
+    io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), factory.file_contents(made));
     const auto& tm = updater.last_timing();
     if (global.json) {
       io::Json o = io::Json::object();

@@ -14,6 +14,9 @@ SRTC_PACKAGES=(
   zlib1g-dev  # tests/io/plot_test.cpp decodes the PNGs it renders (also a dependency of libhdf5-dev)
   libopenmpi-dev openmpi-bin
   python3 python3-h5py python3-astropy  # tests/python: a CM read with h5py and astropy alone
+  # The Python module `srtc` (python/; optional: built when pybind11 and the Python headers are
+  # found) and its pytest tests (tests/python/test_*.py).
+  pybind11-dev python3-pybind11 python3-dev python3-numpy python3-pytest
 )
 # The CI gates of tools/ci_extra.sh: clang with libFuzzer (libclang-rt-14-dev holds
 # libclang_rt.fuzzer, only a Recommends of clang-14). The sanitizer build uses gcc (libasan8 and

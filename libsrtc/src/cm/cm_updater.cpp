@@ -60,6 +60,12 @@ void CmUpdater::set_reconstructor(const Eigen::MatrixXf& s2v) {
 }
 
 CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind) {
+  CommandMatrix cm;
+  update(rotation_deg, misreg, kind, cm);
+  return cm;
+}
+
+void CmUpdater::update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind, CommandMatrix& cm) {
   Timer total;
   timing_ = {};
   Timer t;
@@ -80,9 +86,14 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   }
   const Eigen::MatrixXf& q = exact ? refit.q : cal_.fitting.q;
 
-  CommandMatrix cm;
-  Eigen::MatrixXf s2m(cal_.n_modes(), cal_.n_signals());
-  linalg::prefer_huge_pages(s2m.data(), sizeof(float) * static_cast<std::size_t>(s2m.size()));
+  // The modal CM is computed in cm.data itself (kept when it has the size already: the buffer
+  // of the previous update is overwritten in place); a zonal CM needs s2m beside it.
+  Eigen::MatrixXf s2m_zonal;
+  Eigen::MatrixXf& s2m = kind == CmKind::kModal ? cm.data : s2m_zonal;
+  if (s2m.rows() != cal_.n_modes() || s2m.cols() != cal_.n_signals()) {
+    s2m.resize(cal_.n_modes(), cal_.n_signals());
+    linalg::prefer_huge_pages(s2m.data(), sizeof(float) * static_cast<std::size_t>(s2m.size()));
+  }
   if (factored_) {
     t.reset();
     Eigen::MatrixXf z = fitting::left_apply_projector(p, q);  // F = Q P
@@ -119,11 +130,11 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   t.reset();
   if (kind == CmKind::kZonal) {
     if (m2c_f_.size() == 0) m2c_f_ = cal_.m2c.cast<float>();
-    cm.data.resize(cal_.n_act(), cal_.n_signals());
-    linalg::prefer_huge_pages(cm.data.data(), sizeof(float) * static_cast<std::size_t>(cm.data.size()));
+    if (cm.data.rows() != cal_.n_act() || cm.data.cols() != cal_.n_signals()) {
+      cm.data.resize(cal_.n_act(), cal_.n_signals());
+      linalg::prefer_huge_pages(cm.data.data(), sizeof(float) * static_cast<std::size_t>(cm.data.size()));
+    }
     linalg::gemm(1.0f, m2c_f_, false, s2m, false, 0.0f, cm.data);  // s2c = m2c s2m
-  } else {
-    cm.data = std::move(s2m);
   }
   timing_.gemm_s += t.elapsed_s();
 
@@ -138,7 +149,6 @@ CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistra
   cm.config_hash = cal_.config_hash;
   cm.srtc_version = version();
   timing_.total_s = total.elapsed_s();
-  return cm;
 }
 
 Eigen::MatrixXd s2m_direct(const Calibration& calibration, const AngleModel& model, double rotation_deg,

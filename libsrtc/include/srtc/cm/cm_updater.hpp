@@ -84,6 +84,10 @@ class CmUpdater {
   /// the cached Q; exact mode (options.misregistration_mode) recomputes G when misreg is not
   /// the identity. Not real-time (allocates the result).
   CommandMatrix update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind = CmKind::kModal);
+  /// The same into out: out.data is overwritten in place when it already has the CM's size
+  /// (rows x n_signals: the buffer of a previous update of the same kind), resized otherwise; the
+  /// other fields are replaced. What the Python module's zero-copy arrays view. Not real-time.
+  void update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind, CommandMatrix& out);
 
   /// Enables the per-angle petal correction (petal_correction.hpp) for an envelope calibration:
   /// every update then adds s2m += (p2m - s2m P) s2p. v2s: the calibration's IM (n_signals x

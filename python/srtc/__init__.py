@@ -1,0 +1,85 @@
+"""srtc: command matrices for the METIS SCAO system, from Python.
+
+A thin layer over the C++ library (the compiled module srtc._srtc): every function calls the
+library functions of the CLI subcommand it names, so a result equals the CLI's file for the same
+inputs. No physics is computed in Python. Errors are srtc.Error and its subclasses
+(InvalidArgument, DimensionMismatch, NumericalError, IoError, ConfigError) with the library's
+messages. Not bound yet: calibrate and validate (their chain moves into the library first).
+
+    import srtc
+    config = srtc.load_config("examples/metis-lite.yaml")
+    updater = srtc.CmUpdater(config, "matrices/metis-lite-<hash>/calibration")
+    s2m = updater.update(23.4)      # float32 view, overwritten by the next update
+    updater.write("cm23.4.fits")    # as `srtc cm --rotation-deg 23.4 --out cm23.4.fits`
+"""
+import json as _json
+
+from ._srtc import (  # noqa: F401  (the public API)
+    __version__,
+    Error,
+    InvalidArgument,
+    DimensionMismatch,
+    NumericalError,
+    IoError,
+    ConfigError,
+    Config,
+    Misregistration,
+    CommandMatrix,
+    CmUpdater,
+    Calibration,
+    FitsImage,
+    load_config,
+    parse_config,
+    config_reference,
+    config_template,
+    geometry,
+    imat,
+    read_calibration,
+    write_calibration,
+    read_cm,
+    read_cm_contents,
+    write_cm,
+    read_table_entry,
+    write_table_entry,
+    table_entry_path,
+    float32_data_hash,
+    read_fits_image,
+    read_fits_extension,
+    write_fits_image,
+    read_fits_cube,
+    write_fits_cube,
+    write_fits_table,
+    list_fits_hdus,
+    read_hdf5,
+    write_hdf5,
+    read_m4_positions,
+    read_m4_stiffness,
+    read_m4_influence,
+    make_provenance,
+    read_text_file,
+    write_text_file,
+)
+from . import _srtc
+
+
+def config_from_dict(d, base_dir=""):
+    """A configuration from a dict of sections (as Config.to_dict gives): validated as a file is."""
+    return parse_config(_json.dumps(d), base_dir, "<dict>")
+
+
+def config_to_dict(config):
+    """The fully resolved configuration as a dict (every default)."""
+    return _json.loads(config.to_json())
+
+
+Config.to_dict = config_to_dict
+
+
+def analyze(cube, pupil, pixel_scale_m, unit="nm", wavelength_m=3.7e-6, psf_size=512, loop_hz=1000.0,
+            n_zernike=21):
+    """AOSAT metrics of residual wavefronts, as `srtc analyze --json-out` reports them.
+
+    cube: (n_frames, n, n) residual OPD (or phase, unit "rad") maps, map[iy, ix]; pupil: (n, n)
+    transmission. Returns the report as a dict (the CLI's JSON document, key for key)."""
+    return _json.loads(_srtc._analyze_json(cube, pupil, pixel_scale_m, unit, wavelength_m, psf_size, loop_hz,
+                                           n_zernike))
