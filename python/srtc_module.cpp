@@ -18,6 +18,7 @@
 
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -256,6 +257,7 @@ class PyCmUpdater {
       buffer = std::make_shared<cm::CommandMatrix>();
     {
       py::gil_scoped_release release;
+      const std::lock_guard<std::mutex> lock(mutex_);  // one update at a time (the GIL is released)
       made_ = factory_->make(rotation_deg, misreg, kind, nearest_only, *buffer);
     }
     last_ = buffer;
@@ -296,6 +298,7 @@ class PyCmUpdater {
   std::unique_ptr<io::CmFactory> factory_;
   std::shared_ptr<cm::CommandMatrix> modal_, zonal_, last_;
   io::CmMade made_;
+  std::mutex mutex_;
 };
 
 py::dict timing_dict(const cm::UpdateTiming& t) {
@@ -563,28 +566,30 @@ PYBIND11_MODULE(_srtc, m) {
   m.doc() = "srtc: command matrices for the METIS SCAO system (C++ library bindings)";
   m.attr("__version__") = version();
 
-  // Exceptions: srtc.Error and one subclass per srtc error class (the library's messages).
-  static py::exception<Error> error(m, "Error", PyExc_RuntimeError);
-  static py::exception<InvalidArgument> invalid_argument(m, "InvalidArgument", error.ptr());
-  static py::exception<DimensionMismatch> dimension_mismatch(m, "DimensionMismatch", error.ptr());
-  static py::exception<NumericalError> numerical_error(m, "NumericalError", error.ptr());
-  static py::exception<IoError> io_error(m, "IoError", error.ptr());
-  static py::exception<ConfigError> config_error(m, "ConfigError", error.ptr());
+  // Exceptions: srtc.Error and one subclass per srtc error class (the library's messages). The
+  // Python type objects are held for the life of the process (never released: a static object's
+  // destructor would run after the interpreter is gone).
+  static auto* error = new py::exception<Error>(m, "Error", PyExc_RuntimeError);
+  static auto* invalid_argument = new py::exception<InvalidArgument>(m, "InvalidArgument", error->ptr());
+  static auto* dimension_mismatch = new py::exception<DimensionMismatch>(m, "DimensionMismatch", error->ptr());
+  static auto* numerical_error = new py::exception<NumericalError>(m, "NumericalError", error->ptr());
+  static auto* io_error = new py::exception<IoError>(m, "IoError", error->ptr());
+  static auto* config_error = new py::exception<ConfigError>(m, "ConfigError", error->ptr());
   py::register_exception_translator([](std::exception_ptr p) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const ConfigError& e) {
-      PyErr_SetString(config_error.ptr(), e.what());
+      PyErr_SetString(config_error->ptr(), e.what());
     } catch (const InvalidArgument& e) {
-      PyErr_SetString(invalid_argument.ptr(), e.what());
+      PyErr_SetString(invalid_argument->ptr(), e.what());
     } catch (const DimensionMismatch& e) {
-      PyErr_SetString(dimension_mismatch.ptr(), e.what());
+      PyErr_SetString(dimension_mismatch->ptr(), e.what());
     } catch (const NumericalError& e) {
-      PyErr_SetString(numerical_error.ptr(), e.what());
+      PyErr_SetString(numerical_error->ptr(), e.what());
     } catch (const IoError& e) {
-      PyErr_SetString(io_error.ptr(), e.what());
+      PyErr_SetString(io_error->ptr(), e.what());
     } catch (const Error& e) {
-      PyErr_SetString(error.ptr(), e.what());
+      PyErr_SetString(error->ptr(), e.what());
     }
   });
 
@@ -675,7 +680,8 @@ PYBIND11_MODULE(_srtc, m) {
            "`srtc cm --rotation-deg`), M4 mis-registered by misregistration (a Misregistration, a dict, or None: "
            "the configuration's). Returns a read-only float32 numpy VIEW (rows x n_signals, column-major) of "
            "the updater's result buffer, not a copy: the next update of the same kind overwrites it in place "
-           "(copy it to keep it). Its base keeps the buffer alive.")
+           "(copy it to keep it). Its base keeps the buffer alive. The GIL is released during the "
+           "update; concurrent updates of one updater run one after the other.")
       .def("write", &PyCmUpdater::write, py::arg("path"),
            "Writes the last CM as `srtc cm --out path` does (.fits: + _m2c.fits; .h5).")
       .def_property_readonly("command_matrix", &PyCmUpdater::last, py::return_value_policy::copy,

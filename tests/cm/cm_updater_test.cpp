@@ -125,6 +125,31 @@ TEST(CmUpdater, ZonalCmIsM2cTimesModalCm) {
   EXPECT_LT(rel_diff(zonal.data.cast<double>(), ref), 100 * kEpsF);
 }
 
+// update(..., out): the CM of update() computed in the caller's buffer, overwritten in place by
+// the next update of the same kind (what the Python module's zero-copy arrays view); a buffer of
+// another size is resized.
+TEST(CmUpdater, UpdateIntoABufferOverwritesItInPlace) {
+  System s;
+  CmUpdater up(s.cal, s.model, s.options);
+  for (const CmKind kind : {CmKind::kModal, CmKind::kZonal}) {
+    CommandMatrix out;
+    up.update(5.0, {}, kind, out);
+    EXPECT_EQ(out.data, up.update(5.0, {}, kind).data);
+    const float* buffer = out.data.data();
+    const Eigen::MatrixXf first = out.data;
+    up.update(17.0, {}, kind, out);
+    EXPECT_EQ(out.data.data(), buffer);  // the same storage
+    EXPECT_EQ(out.data, up.update(17.0, {}, kind).data);
+    EXPECT_GT((out.data - first).norm(), 0.0f);
+    EXPECT_EQ(out.rotation_deg, 17.0);
+    EXPECT_EQ(out.kind, kind);
+  }
+  CommandMatrix wrong;
+  wrong.data = Eigen::MatrixXf::Zero(3, 4);
+  up.update(5.0, {}, CmKind::kModal, wrong);
+  EXPECT_EQ(wrong.data, up.update(5.0, {}).data);
+}
+
 TEST(CmUpdater, ZonalCmAtThetaPlus60IsThePermutedCmAtTheta) {
   // Rotation-invariant calibration (s2v fixed) + 6-fold symmetric pupil and M4 lattice: the M4
   // actuator a at theta + 60 sits where actuator perm[a] sat at theta, so row a of s2c(theta+60)

@@ -28,8 +28,9 @@ constexpr double kGridPixelTolerance = 1e-12;
 void enable_petal_correction(const Config& config, const geometry::PupilOptions& pupil0, const cm::Calibration& cal,
                              const CalibrationExtras& extras, cm::CmUpdater& updater) {
   if (!extras.v2s || !extras.valid_subapertures)
-    throw IoError("fitting.petal_correction needs the calibration's v2s and valid_subapertures: rerun srtc calibrate "
-                  "(or set fitting.petal_correction: none)");
+    throw IoError(
+        "fitting.petal_correction needs the calibration's v2s and valid_subapertures: rerun srtc calibrate "
+        "(or set fitting.petal_correction: none)");
   const geometry::WfsGrid wfs_grid(config.wfs.grid);
   wfs::BoolMap valid = (extras.valid_subapertures->array() > 0.5);
   wfs::PyramidWfs calib(calibration::calibration_pupil(config.pupil, wfs_grid, config.calibration), config.wfs);

@@ -38,10 +38,10 @@ namespace srtc::io {
 /// What one CM of a CmFactory used besides the updater: the table entries (angle tables only)
 /// and the times of the table's reconstructor at this angle [s].
 struct CmMade {
-  bool table = false;                         ///< The calibration is an angle table.
-  cm::TableUse use;                           ///< Table entries and weight (table only).
-  std::optional<Eigen::VectorXd> reference;   ///< Reference signals at the angle (table only).
-  double time_table_s = 0.0;                  ///< Factoring the table's MMSE at the angle.
+  bool table = false;                        ///< The calibration is an angle table.
+  cm::TableUse use;                          ///< Table entries and weight (table only).
+  std::optional<Eigen::VectorXd> reference;  ///< Reference signals at the angle (table only).
+  double time_table_s = 0.0;                 ///< Factoring the table's MMSE at the angle.
   /// Reading entries, interpolation, normal matrix, Cholesky [s].
   std::array<double, 4> time_table_split_s{};
 };
