@@ -43,7 +43,7 @@ atmosphere:
 validation:
   n_frames: 1000
   warmup_frames: 200
-  thresholds:               # METIS scaled and the angle table: Strehl 0.92-0.97 at 3.7 um and
-    min_strehl: 0.85        # petal pistons of 36-101 nm rms at 13 angles x 3 seeds
+  thresholds:               # METIS scaled and the angle table: Strehl 0.94-0.97 at 3.7 um and
+    min_strehl: 0.85        # petal pistons (tip-tilt removed) of 25-82 nm rms at 5 angles x 3 seeds
     max_petal_piston_nm: 150  # (libsrtc/doc/simulation.md, "The petal channel"); the gate leaves
                               # room for seeds, not for a loop that is losing its petals
