@@ -5,8 +5,11 @@
 // random entries; the real PWFS, atmosphere, M4 c2p, controller, CCS and modal projection run
 // unchanged. s2m is scaled so small that the loop stays effectively open (a random CM would
 // diverge); the cost of every step is independent of the values (dense gemv, FFTs). The CCS sees
-// tiny commands, so it never iterates its force loop: its cost here is the no-cut cost.
+// tiny commands, so it never iterates its force loop: its cost here is the no-cut cost. The
+// controller and the CCS are the configuration's (ccs.enabled as configured: on in both examples).
 // Counters: frames/s, the per-step split (ms per frame) and the process's max RSS.
+// BM_CmGemvMetis: the loop's CM product alone (float32 sgemv of the full-scale s2m shape through
+// linalg::gemv), to read the frame's CM figure against the machine's memory bandwidth in one run.
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
 
@@ -14,6 +17,7 @@
 #include <random>
 
 #include "srtc/io/config.hpp"
+#include "srtc/linalg/blas.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/sim/closed_loop.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
@@ -45,6 +49,8 @@ void run_loop(benchmark::State& state, const char* config_file) {
   in.wfs.n_threads = static_cast<int>(state.range(0));
   in.m4 = config.m4;
   in.atmosphere = config.atmosphere;
+  in.controller = config.controller;
+  in.ccs = config.ccs;
   in.modal_residuals = state.range(1) != 0;
   const dm::M4 m4(config.m4);
   // Signals of the PWFS on the simulated pupil (as the loop will build it).
@@ -81,6 +87,26 @@ void run_loop(benchmark::State& state, const char* config_file) {
   state.counters["n_act"] = n_act;
   state.counters["max_rss_mb"] = max_rss_mb();
 }
+
+/// y = s2m s at the full-scale CM shape (n_modes x n_signals of BM_SimFrameMetis), float32.
+void BM_CmGemvMetis(benchmark::State& state) {
+  const int n_signals = 11064, n_act = 5352;
+  const int n_modes = static_cast<int>(kModesPerActuator * n_act);
+  std::mt19937 rng(2);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  const Eigen::MatrixXf s2m = Eigen::MatrixXf::NullaryExpr(n_modes, n_signals, [&] { return g(rng); });
+  const Eigen::VectorXf s = Eigen::VectorXf::NullaryExpr(n_signals, [&] { return g(rng); });
+  Eigen::VectorXf e(n_modes);
+  for (auto _ : state) {
+    srtc::linalg::gemv(s2m, s, e);
+    benchmark::DoNotOptimize(e.data());
+  }
+  const double bytes = 4.0 * double(n_modes) * n_signals;
+  state.counters["GB/s"] = benchmark::Counter(bytes * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["n_modes"] = n_modes;
+  state.counters["n_signals"] = n_signals;
+}
+BENCHMARK(BM_CmGemvMetis)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_SimFrameMetisLite(benchmark::State& state) { run_loop(state, "metis-lite.yaml"); }
 void BM_SimFrameMetis(benchmark::State& state) { run_loop(state, "metis.yaml"); }

@@ -8,6 +8,8 @@
 #include <numeric>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/units.hpp"
+#include "testing/allocation_counter.hpp"
 #include "testing/small_loop.hpp"
 
 namespace srtc::sim {
@@ -110,6 +112,47 @@ TEST(ClosedLoop, ConvergesOnAStaticAberration) {
   EXPECT_LT(final_rms, 0.05 * initial);
   // The modal residual of the corrected modes is small too.
   EXPECT_EQ(loop.ccs().counters().dropped_frames, 0);
+}
+
+/// Loop inputs that take every branch of step(): WFS noise, turbulence, a static aberration,
+/// an NCPA, initial petal pistons, two vibration lines (a sine and a damped resonance), an
+/// initial CM, open-loop frames, the modal projection and a CCS that cuts modes.
+LoopInputs every_branch_inputs() {
+  LoopInputs in = small().loop_inputs();
+  in.wfs.noise.enabled = true;
+  in.wfs.noise.read_noise_e = 0.5;
+  in.static_opd_m = static_aberration(small());
+  in.ncpa_opd_m = 0.5 * in.static_opd_m;
+  in.initial_petal_piston_m = {50e-9, -30e-9};
+  constexpr double kMasToRad = 1.0 / units::kRadToMas;
+  in.vibrations = {VibrationLine{20.0, 2.0 * kMasToRad, VibrationAxis::kBoth, 0.0},
+                   VibrationLine{47.0, 1.0 * kMasToRad, VibrationAxis::kX, 0.1}};
+  in.s2m_initial = 0.5f * in.s2m;
+  in.initial_cm_frames = 3;
+  in.open_loop_frames = 2;
+  in.modal_residuals = true;
+  in.ccs.cut_modes = true;
+  in.ccs.max_force_n = 0.05;  // far below the small M4's forces: the CCS cuts every frame
+  return in;
+}
+
+TEST(ClosedLoop, StepDoesNotAllocateAfterSetUp) {
+  SRTC_REQUIRE_ALLOCATION_COUNTER();
+  ClosedLoop loop(every_branch_inputs());
+  // The observer the loop calls counts as part of the frame (a capturing lambda that allocates
+  // nothing itself).
+  long seen = 0;
+  loop.add_observer([&](const FrameView& f) { seen += f.frame >= 0; });
+  constexpr int kWarmupFrames = 2, kCountedFrames = 20;
+  loop.run(kWarmupFrames);  // first frames: FFTW's thread pool, the RNG's first draws
+  srtc::testing::AllocationWindow window;
+  loop.run(kCountedFrames);  // through the initial-CM frames into the normal CM
+  const long n = window.close();
+  EXPECT_EQ(n, 0) << "heap allocations in " << kCountedFrames << " frames of ClosedLoop::step()";
+  EXPECT_EQ(seen, kWarmupFrames + kCountedFrames);
+  // Every branch was taken: the CCS cut, the modal projection ran.
+  EXPECT_GT(loop.ccs().counters().cut_frames + loop.ccs().counters().force_scaled_frames, 0);
+  EXPECT_GT(loop.profile().modal_s, 0.0);
 }
 
 TEST(ClosedLoop, TurbulenceResidualWellBelowOpenLoop) {

@@ -1,7 +1,9 @@
 // Counting replacements of the glibc allocation functions (see allocation_counter.hpp).
 #include "testing/allocation_counter.hpp"
 
+#include <csignal>
 #include <cstddef>
+#include <cstdlib>
 
 namespace srtc::testing {
 std::atomic<long> g_allocations{0};
@@ -19,8 +21,21 @@ void __libc_free(void*);
 
 
 namespace {
+/// SRTC_ALLOCATION_TRAP=1 in the environment: a counted allocation raises SIGTRAP, so that a
+/// debugger (`gdb -ex run --args build/bin/srtc_sim_test --gtest_filter=...`) stops at it with
+/// the allocating call on the stack.
+bool trap_allocations() {
+  static const bool trap = [] {
+    const char* v = std::getenv("SRTC_ALLOCATION_TRAP");
+    return v != nullptr && v[0] == '1';
+  }();
+  return trap;
+}
 inline void count_allocation() {
-  if (srtc::testing::g_counting) ++srtc::testing::g_allocations;
+  if (srtc::testing::g_counting) {
+    ++srtc::testing::g_allocations;
+    if (trap_allocations()) std::raise(SIGTRAP);
+  }
 }
 }  // namespace
 

@@ -60,6 +60,14 @@ unsigned planner_flags(FftPlanning planning) {
   return planning == FftPlanning::kMeasure && !estimate_forced() ? FFTW_MEASURE : FFTW_ESTIMATE;
 }
 
+/// The flags of a plan whose execution must not allocate (FftAllocation::kNone): no buffered
+/// solvers, and a patient search among the others when measuring.
+unsigned planner_flags(FftPlanning planning, FftAllocation allocation) {
+  const unsigned flags = planner_flags(planning);
+  if (allocation == FftAllocation::kAllowed) return flags;
+  return (flags == FFTW_MEASURE ? FFTW_PATIENT : flags) | FFTW_NO_BUFFERING;
+}
+
 void check_size(int n, int batch) {
   if (n < 1) throw InvalidArgument(expected_got("FFT size n", ">= 1", std::to_string(n)));
   if (batch < 1) throw InvalidArgument(expected_got("FFT batch", ">= 1", std::to_string(batch)));
@@ -75,7 +83,7 @@ struct Fft2f::Impl {
   }
 };
 
-Fft2f::Fft2f(int n, int batch, FftDirection direction, FftPlanning planning, int n_threads)
+Fft2f::Fft2f(int n, int batch, FftDirection direction, FftPlanning planning, int n_threads, FftAllocation allocation)
     : impl_(std::make_unique<Impl>()), n_(n), batch_(batch) {
   check_size(n, batch);
   const std::size_t count = static_cast<std::size_t>(n) * n * batch;
@@ -89,7 +97,7 @@ Fft2f::Fft2f(int n, int batch, FftDirection direction, FftPlanning planning, int
     auto* p = reinterpret_cast<fftwf_complex*>(scratch);
     impl_->plan = fftwf_plan_many_dft(2, dims, batch, p, nullptr, 1, dist, p, nullptr, 1, dist,
                                       direction == FftDirection::kForward ? FFTW_FORWARD : FFTW_BACKWARD,
-                                      planner_flags(planning));
+                                      planner_flags(planning, allocation));
   }
   release(scratch);
   if (!impl_->plan)

@@ -344,7 +344,13 @@ void MetricsAccumulator::reserve(long n_frames) {
 long MetricsAccumulator::n_frames() const { return impl_->n; }
 const Eigen::ArrayXXi& MetricsAccumulator::fragment_labels() const { return impl_->labels; }
 
-void MetricsAccumulator::add(const geometry::Map& residual_m) {
+void MetricsAccumulator::add(const geometry::Map& residual_m) { add_frame(residual_m, nullptr); }
+
+void MetricsAccumulator::add(const geometry::Map& residual_m, const ResidualStatistics& statistics) {
+  add_frame(residual_m, &statistics);
+}
+
+void MetricsAccumulator::add_frame(const geometry::Map& residual_m, const ResidualStatistics* st) {
   auto& m = *impl_;
   if (residual_m.rows() != m.grid.n || residual_m.cols() != m.grid.n)
     throw DimensionMismatch(expected_got("MetricsAccumulator::add residual", std::to_string(m.grid.n) + "x" + std::to_string(m.grid.n),
@@ -354,15 +360,25 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
   if (m.worker) m.worker->push(residual_m);
   else if (m.aosat) m.aosat->add(residual_m);
   // Global piston removed (transmission-weighted); sigma over the pupil.
-  const double* r = residual_m.data();
-  double s = 0.0;
-  for (std::size_t i = 0; i < m.pupil.size(); ++i) s += m.wp[static_cast<Eigen::Index>(i)] * r[m.pupil[i]];
-  const double piston = s / m.sw;
+  double piston = 0.0;
+  if (st) {
+    piston = st->piston_m;
+  } else {
+    const double* r = residual_m.data();
+    double s = 0.0;
+    for (std::size_t i = 0; i < m.pupil.size(); ++i) s += m.wp[static_cast<Eigen::Index>(i)] * r[m.pupil[i]];
+    piston = s / m.sw;
+  }
   m.q = (residual_m - piston) * (m.w > 0.0).cast<double>();
   const double* q = m.q.data();
-  double v = 0.0;
-  for (std::size_t i = 0; i < m.pupil.size(); ++i) v += m.wp[static_cast<Eigen::Index>(i)] * q[m.pupil[i]] * q[m.pupil[i]];
-  const double sigma_m = std::sqrt(v / m.sw);
+  double sigma_m = 0.0;
+  if (st) {
+    sigma_m = st->rms_m;
+  } else {
+    double v = 0.0;
+    for (std::size_t i = 0; i < m.pupil.size(); ++i) v += m.wp[static_cast<Eigen::Index>(i)] * q[m.pupil[i]] * q[m.pupil[i]];
+    sigma_m = std::sqrt(v / m.sw);
+  }
   const double sigma_rad = 2.0 * units::kPi * sigma_m / m.o.wavelength_m;
   const double sr = std::exp(-sigma_rad * sigma_rad);
   m.sum_sr += sr;
@@ -370,9 +386,14 @@ void MetricsAccumulator::add(const geometry::Map& residual_m) {
   m.res_sum += m.q;
   m.res_sq_sum += m.q.square();
   // Tip-tilt of the wavefront: slope of the fitted plane [rad].
-  const Eigen::Vector3d g = m.global.fit(q);
-  m.ttw_x.push_back(g[1]);
-  m.ttw_y.push_back(g[2]);
+  if (st) {
+    m.ttw_x.push_back(st->tip_rad);
+    m.ttw_y.push_back(st->tilt_rad);
+  } else {
+    const Eigen::Vector3d g = m.global.fit(q);
+    m.ttw_x.push_back(g[1]);
+    m.ttw_y.push_back(g[2]);
+  }
   for (std::size_t f = 0; f < m.frags.size(); ++f) {
     const Eigen::Vector3d c = m.frags[f].fit(q);
     m.fp[f].add(c[0]);

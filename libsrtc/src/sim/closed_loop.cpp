@@ -212,6 +212,9 @@ ClosedLoop::ClosedLoop(LoopInputs inputs)
       }
   }
 
+  stats_model_ = metrics::ResidualStatisticsModel(grid_, pupil_map_);
+  image_ = Eigen::ArrayXXd::Zero(2 * wfs_grid.n_subapertures(), 2 * wfs_grid.n_subapertures());
+  signals_d_ = Eigen::VectorXd::Zero(wfs_->n_signals());
   turb_ = geometry::Map::Zero(grid_.n, grid_.n);
   wfs_res_ = turb_;
   sci_res_ = turb_;
@@ -264,9 +267,10 @@ void ClosedLoop::step() {
   t.reset();
 
   // PWFS with noise.
-  Eigen::ArrayXXd image = wfs_->detector_image(wfs_res_);
-  wfs_->add_noise(image, rng_);
-  signals_ = wfs_->signals(image).cast<float>();
+  wfs_->detector_image(wfs_res_, image_);
+  wfs_->add_noise(image_, rng_);
+  wfs_->signals(image_, signals_d_);
+  signals_ = signals_d_.cast<float>();
   profile_.wfs_s += t.elapsed_s();
   t.reset();
 
@@ -293,8 +297,9 @@ void ClosedLoop::step() {
   // Science path and modal projection of the residual.
   sci_res_ = wfs_res_;
   if (in_.ncpa_opd_m.size() > 0) sci_res_ += in_.ncpa_opd_m;
-  last_res_rms_ = weighted_rms(sci_res_, pupil_map_);
-  last_turb_rms_ = weighted_rms(turb_, pupil_map_);
+  // Once per frame, for every observer (residual_statistics.hpp; the same sums as weighted_rms).
+  stats_ = stats_model_.compute(sci_res_);
+  last_turb_rms_ = stats_model_.rms(turb_);
   if (in_.modal_residuals) {
     // u = c2p^T W r with W r = (w r - w (w . r)) / sum(w)  (piston removed, pupil mean metric).
     r_f_ = res.cast<float>();
@@ -306,7 +311,7 @@ void ClosedLoop::step() {
   profile_.modal_s += t.elapsed_s();
   t.reset();
 
-  const FrameView view{frame_, sci_res_, wfs_res_, turb_, modal_, ccs_frame_};
+  const FrameView view{frame_, sci_res_, wfs_res_, turb_, modal_, ccs_frame_, stats_, last_turb_rms_};
   for (auto& o : observers_) o(view);
   profile_.observers_s += t.elapsed_s();
   ++profile_.frames;

@@ -16,23 +16,12 @@ constexpr double kMasPerRad = 180.0 / units::kPi * 3600.0 * 1e3;
 constexpr double kNmPerM = 1e9;
 
 /// Per-frame time series of the summary sheet (see validation.hpp), allocation-free per frame.
+/// The piston, variance and tip-tilt plane of each frame are the loop's (FrameView); only the
+/// petal means are computed here.
 class TimeSeries {
  public:
-  TimeSeries(const geometry::Map& w, const Eigen::ArrayXXi& petals, int n_petals, const geometry::SquareGrid& grid,
-             double wavelength_m, int n_frames)
+  TimeSeries(const geometry::Map& w, const Eigen::ArrayXXi& petals, int n_petals, double wavelength_m, int n_frames)
       : w_(w), petals_(petals), n_petals_(n_petals), wavelength_m_(wavelength_m) {
-    const int n = grid.n;
-    x_.resize(n, n);
-    y_.resize(n, n);
-    for (int ix = 0; ix < n; ++ix)
-      for (int iy = 0; iy < n; ++iy) {
-        x_(iy, ix) = grid.x_m(ix);
-        y_(iy, ix) = grid.y_m(iy);
-      }
-    Eigen::Matrix3d m;
-    m << w.sum(), (w * x_).sum(), (w * y_).sum(), (w * x_).sum(), (w * x_ * x_).sum(), (w * x_ * y_).sum(),
-        (w * y_).sum(), (w * x_ * y_).sum(), (w * y_ * y_).sum();
-    plane_inverse_ = m.inverse();
     petal_weight_.assign(n_petals, 0.0);
     for (Eigen::Index i = 0; i < w.size(); ++i)
       if (petals(i) > 0) petal_weight_[petals(i) - 1] += w(i);
@@ -44,23 +33,17 @@ class TimeSeries {
     petal_sum_.assign(n_petals, 0.0);
   }
 
-  void add(const geometry::Map& q, const geometry::Map& turbulence) {
-    const double sw = w_.sum();
-    const double mean = (w_ * q).sum() / sw;
-    const double var = std::max(0.0, (w_ * (q - mean).square()).sum() / sw);
-    const double phase = 2.0 * units::kPi / wavelength_m_;
-    strehl.push_back(std::exp(-phase * phase * var));
-    const Eigen::Vector3d b((w_ * q).sum(), (w_ * x_ * q).sum(), (w_ * y_ * q).sum());
-    const Eigen::Vector3d c = plane_inverse_ * b;
-    tip.push_back(c[1] * kMasPerRad);
-    tilt.push_back(c[2] * kMasPerRad);
+  void add(const geometry::Map& q, const metrics::ResidualStatistics& stats, double turbulence_rms_m) {
+    const double mean = stats.piston_m;
+    strehl.push_back(metrics::wavefront_strehl(stats.variance_m2, wavelength_m_));
+    tip.push_back(stats.tip_rad * kMasPerRad);
+    tilt.push_back(stats.tilt_rad * kMasPerRad);
     std::fill(petal_sum_.begin(), petal_sum_.end(), 0.0);
     for (Eigen::Index i = 0; i < q.size(); ++i)
       if (petals_(i) > 0) petal_sum_[petals_(i) - 1] += w_(i) * q(i);
     for (int p = 0; p < n_petals_; ++p)
       petal[p].push_back(petal_weight_[p] > 0 ? (petal_sum_[p] / petal_weight_[p] - mean) * kNmPerM : 0.0);
-    const double tm = (w_ * turbulence).sum() / sw;
-    turb_var_sum_ += std::sqrt(std::max(0.0, (w_ * (turbulence - tm).square()).sum() / sw));
+    turb_var_sum_ += turbulence_rms_m;
     ++frames_;
   }
   double open_loop_rms_nm() const { return frames_ ? turb_var_sum_ / frames_ * kNmPerM : 0.0; }
@@ -73,8 +56,6 @@ class TimeSeries {
   Eigen::ArrayXXi petals_;
   int n_petals_;
   double wavelength_m_;
-  geometry::Map x_, y_;
-  Eigen::Matrix3d plane_inverse_;
   std::vector<double> petal_weight_, petal_sum_;
   double turb_var_sum_ = 0;
   long frames_ = 0;
@@ -187,7 +168,7 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
   }
   const int measured = options.n_frames - options.warmup_frames;
   const int n_petals = loop.petal_labels().maxCoeff();
-  TimeSeries series(loop.pupil(), loop.petal_labels(), n_petals, loop.grid(), options.science_wavelength_m, measured);
+  TimeSeries series(loop.pupil(), loop.petal_labels(), n_petals, options.science_wavelength_m, measured);
   metrics::MetricsOptions mo = metrics_options;
   mo.wavelength_m = options.science_wavelength_m;
   mo.loop_hz = 1.0 / loop.frame_period_s();
@@ -205,7 +186,7 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
     if (f.frame < options.warmup_frames) {
       if (f.frame < options.open_loop_frames + kWarmupGraceFrames) return;  // grace counted from the closure
       // The loop's own piston-removed rms of this frame's science residual and turbulence.
-      const double res = loop.last_residual_rms_m(), turb = loop.last_turbulence_rms_m();
+      const double res = f.science_statistics.rms_m, turb = f.turbulence_rms_m;
       const double ratio = std::isfinite(res) ? (turb > 0 ? res / turb : 0.0) : INFINITY;
       if (r.warmup_worst_frame < 0 || ratio > r.warmup_max_residual_ratio) {
         r.warmup_max_residual_ratio = ratio;
@@ -213,10 +194,10 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
       }
       return;
     }
-    series.add(f.science_residual_m, f.turbulence_m);
+    series.add(f.science_residual_m, f.science_statistics, f.turbulence_rms_m);
     r.ccs_modes_cut_t.push_back(f.ccs.modes_cut);
     r.ccs_requested_force_n_t.push_back(f.ccs.requested_force_n);
-    metrics.add(f.science_residual_m);
+    metrics.add(f.science_residual_m, f.science_statistics);
     if (f.modal_residual.size() > 0) {
       modal_sum += f.modal_residual.cast<double>().array().square().matrix();
       ++modal_frames;

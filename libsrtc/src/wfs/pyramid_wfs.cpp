@@ -149,9 +149,13 @@ struct PyramidWfs::Impl {
   std::vector<std::complex<float>> phase;                 // exp(i 2 pi opd / lambda) of the current frame
   std::array<Eigen::ArrayXXf, 4> acc;                     // high-resolution image accumulators
   Eigen::ArrayXXf full;                                   // full-plane accumulator (diagnostics)
+  // Plans without FFTW's buffered algorithms: their executions allocate nothing (the closed
+  // loop's frame is allocation-free, tests/sim/closed_loop_test.cpp).
   Impl(int n, int n_threads)
-      : forward(n, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure, n_threads),
-        backward(n, 1, linalg::FftDirection::kBackward, linalg::FftPlanning::kMeasure, n_threads),
+      : forward(n, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure, n_threads,
+                linalg::FftAllocation::kNone),
+        backward(n, 1, linalg::FftDirection::kBackward, linalg::FftPlanning::kMeasure, n_threads,
+                 linalg::FftAllocation::kNone),
         buffer(linalg::Fft2f::allocate(static_cast<std::size_t>(n) * n)) {}
   ~Impl() { linalg::Fft2f::release(buffer); }
   Impl(const Impl&) = delete;
@@ -219,6 +223,7 @@ PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options
       }
   impl_->phase.resize(static_cast<std::size_t>(l.n_pupil) * l.n_pupil);
   for (auto& a : impl_->acc) a = Eigen::ArrayXXf::Zero(l.n_pupil, l.n_pupil);
+  impl_->full = Eigen::ArrayXXf::Zero(n, n);
 
   // Photometry: photons through the collecting area sum(t) pixel^2; the model carries sum(t^2) units
   // of intensity (Parseval), hence q = N_ph / sum(t^2).
@@ -272,7 +277,7 @@ void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
             std::complex<float>(std::polar(1.0, k0 * (*opd_m)(iy, ix)));
   }
   for (auto& a : impl_->acc) a.setZero();
-  impl_->full = Eigen::ArrayXXf::Zero(n, n);
+  impl_->full.setZero();  // sized in the constructor: no allocation per frame
   std::complex<float>* buf = impl_->buffer;
   for (int k = 0; k < n_modulation_points(); ++k) {
     std::fill(buf, buf + nn, std::complex<float>(0.0f, 0.0f));
@@ -298,19 +303,32 @@ void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
 }
 
 Eigen::ArrayXXd PyramidWfs::bin_images(const std::array<Eigen::ArrayXXf, 4>& acc) const {
+  Eigen::ArrayXXd image;
+  bin_images(acc, image);
+  return image;
+}
+
+void PyramidWfs::bin_images(const std::array<Eigen::ArrayXXf, 4>& acc, Eigen::ArrayXXd& image) const {
   const auto& l = layout_;
-  Eigen::ArrayXXd image = Eigen::ArrayXXd::Zero(2 * l.n_sub, 2 * l.n_sub);
+  if (image.rows() != 2 * l.n_sub || image.cols() != 2 * l.n_sub) image.resize(2 * l.n_sub, 2 * l.n_sub);
+  image.setZero();
   for (int q = 0; q < kFaces; ++q) {
     const int r0 = kQuadrantSignY[q] > 0 ? l.n_sub : 0, c0 = kQuadrantSignX[q] > 0 ? l.n_sub : 0;
     for (int ix = 0; ix < l.n_pupil; ++ix)
       for (int iy = 0; iy < l.n_pupil; ++iy) image(r0 + iy / l.p, c0 + ix / l.p) += acc[q](iy, ix);
   }
-  return image * photon_scale_;
+  image *= photon_scale_;
 }
 
 Eigen::ArrayXXd PyramidWfs::detector_image(const geometry::Map& opd_m) {
+  Eigen::ArrayXXd image;
+  detector_image(opd_m, image);
+  return image;
+}
+
+void PyramidWfs::detector_image(const geometry::Map& opd_m, Eigen::ArrayXXd& image) {
   propagate_accumulate(&opd_m);
-  return bin_images(impl_->acc);
+  bin_images(impl_->acc, image);
 }
 
 Eigen::ArrayXXd PyramidWfs::full_plane_intensity(const geometry::Map& opd_m) {
@@ -367,6 +385,12 @@ int PyramidWfs::n_signals() const {
 }
 
 Eigen::VectorXd PyramidWfs::raw_signals(const Eigen::ArrayXXd& image) const {
+  Eigen::VectorXd s;
+  raw_signals(image, s);
+  return s;
+}
+
+void PyramidWfs::raw_signals(const Eigen::ArrayXXd& image, Eigen::VectorXd& s) const {
   const int ns = layout_.n_sub, nv = n_valid_subapertures();
   if (image.rows() != 2 * ns || image.cols() != 2 * ns)
     throw DimensionMismatch(expected_got("detector image", std::to_string(2 * ns) + "x" + std::to_string(2 * ns),
@@ -379,7 +403,7 @@ Eigen::VectorXd PyramidWfs::raw_signals(const Eigen::ArrayXXd& image) const {
     norm = sum / nv;
   }
   const double inv = norm > 0.0 ? 1.0 / norm : 0.0;
-  Eigen::VectorXd s(n_signals());
+  if (s.size() != n_signals()) s.resize(n_signals());
   for (int v = 0; v < nv; ++v) {
     const int iy = valid_index_[v] % ns, ix = valid_index_[v] / ns;
     const double i1 = quadrant_flux(image, ns, 0, iy, ix), i2 = quadrant_flux(image, ns, 1, iy, ix);
@@ -394,10 +418,14 @@ Eigen::VectorXd PyramidWfs::raw_signals(const Eigen::ArrayXXd& image) const {
       s[3 * nv + v] = i4 * inv;
     }
   }
-  return s;
 }
 
 Eigen::VectorXd PyramidWfs::signals(const Eigen::ArrayXXd& image) const { return raw_signals(image) - reference_; }
+
+void PyramidWfs::signals(const Eigen::ArrayXXd& image, Eigen::VectorXd& out) const {
+  raw_signals(image, out);
+  out -= reference_;
+}
 
 void PyramidWfs::add_noise(Eigen::ArrayXXd& image, std::mt19937_64& rng) const {
   if (!options_.noise.enabled) return;

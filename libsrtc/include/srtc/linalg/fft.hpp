@@ -12,18 +12,30 @@ namespace srtc::linalg {
 
 enum class FftDirection { kForward, kBackward };
 enum class FftPlanning { kEstimate, kMeasure };
+/// Whether execute() may allocate. FFTW's buffered algorithms (which it often picks for the
+/// strided dimension of a 2-D transform) malloc a scratch buffer inside every execution;
+/// kNone plans without them (FFTW_NO_BUFFERING), so that execute() allocates nothing on the
+/// calling thread (real-time paths: the closed loop's PWFS frame). The unbuffered plan is
+/// searched with FFTW_PATIENT when planning is kMeasure (FFTW_MEASURE alone finds slow
+/// unbuffered plans: 1.3 instead of 0.84 ms for 384^2 on 2 threads of the development VM, the
+/// buffered plan 0.75 ms; libsrtc/doc/performance.md).
+enum class FftAllocation { kAllowed, kNone };
 
 /// Single precision, n x n, `batch` arrays stored one after the other (column-major each).
 class Fft2f {
  public:
   Fft2f(int n, int batch = 1, FftDirection direction = FftDirection::kForward,
-        FftPlanning planning = FftPlanning::kMeasure, int n_threads = 0);
+        FftPlanning planning = FftPlanning::kMeasure, int n_threads = 0,
+        FftAllocation allocation = FftAllocation::kAllowed);
   ~Fft2f();
   Fft2f(Fft2f&&) noexcept;
   Fft2f& operator=(Fft2f&&) noexcept;
   int n() const { return n_; }
   int batch() const { return batch_; }
   /// Transforms data in place; data must hold n*n*batch values, 64-byte aligned (use buffer()).
+  /// Thread safe (FFTW's new-array execute): one plan may run on several buffers at once.
+  /// Allocation-free on the calling thread with FftAllocation::kNone (FFTW's worker threads,
+  /// with n_threads > 1, may still start a worker when its pool is busy).
   void execute(std::complex<float>* data) const noexcept;
   /// A buffer of the right size and alignment, zero-filled.
   static std::complex<float>* allocate(std::size_t count);

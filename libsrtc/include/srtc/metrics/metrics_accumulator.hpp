@@ -12,6 +12,7 @@
 #include "srtc/core/problems.hpp"
 #include "srtc/geometry/grid.hpp"
 #include "srtc/metrics/aosat_metrics.hpp"
+#include "srtc/metrics/residual_statistics.hpp"
 
 namespace srtc::metrics {
 
@@ -123,6 +124,12 @@ class MetricsAccumulator {
   /// One residual OPD map [m] (n x n). No allocation beyond the per-frame tip-tilt series
   /// (reserve() it); throws DimensionMismatch on a wrong size.
   void add(const geometry::Map& residual_m);
+  /// The same frame with its statistics computed already (residual_statistics.hpp, by a
+  /// ResidualStatisticsModel of this pupil: the closed loop's, shared with the validation's time
+  /// series): the global piston, the piston-removed rms (strehl_wavefront, wavefront_rms_nm) and
+  /// the wavefront tip-tilt (tt_jitter_wf) come from `statistics` instead of this accumulator's
+  /// own passes over the pupil. Both give the same figures up to round-off (summation order).
+  void add(const geometry::Map& residual_m, const ResidualStatistics& statistics);
   /// Optional modal residual coefficients of the same frame (any unit; the summary reports
   /// per-mode temporal mean, variance and mean square in that unit squared).
   void add_modal(const Eigen::Ref<const Eigen::VectorXd>& coefficients);
@@ -136,6 +143,7 @@ class MetricsAccumulator {
   MetricsSummary summary() const;
 
  private:
+  void add_frame(const geometry::Map& residual_m, const ResidualStatistics* statistics);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

@@ -19,9 +19,17 @@
 // was calibrated with: IF model error), the SIMULATION's pupil angle and mis-registration (which
 // may differ from those the CM was made for). The PWFS sees the simulation's pupil.
 //
+// Per frame the loop also computes the statistics of q_k and the piston-removed rms of phi_k
+// once (metrics/residual_statistics.hpp: piston, piston-removed variance and rms, tip-tilt
+// plane), handed to the observers in FrameView: the validation's time series, its metrics
+// accumulator and its warm-up check all read these instead of recomputing them.
+//
 // Model / data split (Pinocchio style): the constructor (prepare) builds every operator and work
-// buffer; step() then allocates nothing in the sim module itself (the PWFS forward model of the wfs
-// module returns its image and signals by value: see libsrtc/doc/performance.md).
+// buffer; step() then allocates nothing (tests/sim/closed_loop_test.cpp,
+// StepDoesNotAllocateAfterSetUp: PWFS, noise, atmosphere, CM, controller, CCS, modal projection,
+// statistics). Observers are the caller's: the validation's own (time series, metrics, actuator
+// statistics) allocate nothing per frame either (validation_test.cpp), except FFTW's thread pool
+// when the PSF or PWFS FFTs run on several threads (FFTW may start a worker when its pool is busy).
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <functional>
@@ -37,6 +45,7 @@
 #include "srtc/dm/m4.hpp"
 #include "srtc/geometry/misregistration.hpp"
 #include "srtc/geometry/pupil.hpp"
+#include "srtc/metrics/residual_statistics.hpp"
 #include "srtc/sim/vibrations.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
@@ -246,6 +255,9 @@ struct FrameView {
   const geometry::Map& turbulence_m;       ///< phi_k [m] (open-loop phase incl. static aberration).
   const Eigen::VectorXf& modal_residual;   ///< Least-squares modal coefficients of r_k [m rms] (empty if off).
   const control::CcsFrame& ccs;            ///< What the CCS did.
+  /// Statistics of q_k over the simulated pupil (piston, piston-removed variance and rms, tip-tilt).
+  const metrics::ResidualStatistics& science_statistics;
+  double turbulence_rms_m = 0.0;           ///< Piston-removed rms of phi_k over the pupil [m].
 };
 using FrameObserver = std::function<void(const FrameView&)>;
 
@@ -289,8 +301,12 @@ class ClosedLoop {
   const Eigen::VectorXf& mirror_positions() const { return x_; }
   /// Piston-removed rms over the pupil (transmission-weighted) of the last science residual and
   /// of the last open-loop phase [m].
-  double last_residual_rms_m() const { return last_res_rms_; }
+  double last_residual_rms_m() const { return stats_.rms_m; }
   double last_turbulence_rms_m() const { return last_turb_rms_; }
+  /// Statistics of the last science residual (FrameView::science_statistics).
+  const metrics::ResidualStatistics& last_residual_statistics() const { return stats_; }
+  /// The statistics' fixed part on the simulated pupil (weights = pupil()).
+  const metrics::ResidualStatisticsModel& statistics_model() const { return stats_model_; }
   const FrameProfile& profile() const { return profile_; }
   /// The static initial-petal OPD on the grid [m] (empty when none).
   const geometry::Map& initial_petal_opd_m() const { return petal_opd_; }
@@ -308,6 +324,10 @@ class ClosedLoop {
   Eigen::ArrayXXi petals_;
   Eigen::SparseMatrix<float> c2p_;          // N_pix x n_act (true IFs)
   std::unique_ptr<wfs::PyramidWfs> wfs_;
+  Eigen::ArrayXXd image_;                   // PWFS detector image [photons] (work buffer)
+  Eigen::VectorXd signals_d_;               // PWFS signals in double (work buffer)
+  metrics::ResidualStatisticsModel stats_model_;
+  metrics::ResidualStatistics stats_;
   std::unique_ptr<atmos::Atmosphere> atmosphere_;
   control::ModalController controller_;
   control::Ccs ccs_;
@@ -326,7 +346,7 @@ class ClosedLoop {
   control::CcsFrame ccs_frame_;
   std::mt19937_64 rng_;
   long frame_ = 0;
-  double last_res_rms_ = 0, last_turb_rms_ = 0;
+  double last_turb_rms_ = 0;
   FrameProfile profile_;
   std::vector<FrameObserver> observers_;
 };

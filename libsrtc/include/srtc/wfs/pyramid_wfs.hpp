@@ -15,7 +15,8 @@
 // I1, I2, I3, I4 blocks in the same order.
 //
 // Not thread safe: one instance owns FFT work buffers (use one instance per thread). Set-up
-// (constructor) allocates and plans; frame() allocates nothing after construction.
+// (constructor) allocates and plans; detector_image(opd, image), add_noise() and
+// signals(image, out) allocate nothing once their outputs are sized (the closed loop's frame).
 #include <Eigen/Core>
 #include <array>
 #include <complex>
@@ -105,6 +106,9 @@ class PyramidWfs {
   /// four images as they lie on the detector with the gaps between them removed.
   /// opd_m: OPD [m] on the pupil grid (n_pupil x n_pupil).
   Eigen::ArrayXXd detector_image(const geometry::Map& opd_m);
+  /// The same into `image` (resized to (2 n_sub) x (2 n_sub) if it is not: the only allocation).
+  /// Real-time safe once `image` is sized: no allocation, the same values as detector_image().
+  void detector_image(const geometry::Map& opd_m, Eigen::ArrayXXd& image);
   /// The full N_fft x N_fft output intensity [photons] before binning (diagnostics, flux checks).
   Eigen::ArrayXXd full_plane_intensity(const geometry::Map& opd_m);
   /// Adds photon noise (Poisson, variance scaled by the excess-noise factor) and Gaussian read
@@ -112,8 +116,11 @@ class PyramidWfs {
   void add_noise(Eigen::ArrayXXd& image, std::mt19937_64& rng) const;
   /// Signals of a detector image: normalised, reference subtracted (size n_signals()).
   Eigen::VectorXd signals(const Eigen::ArrayXXd& image) const;
+  /// The same into `out` (resized to n_signals() if it is not); allocation-free once sized.
+  void signals(const Eigen::ArrayXXd& image, Eigen::VectorXd& out) const;
   /// Signals without the reference subtraction.
   Eigen::VectorXd raw_signals(const Eigen::ArrayXXd& image) const;
+  void raw_signals(const Eigen::ArrayXXd& image, Eigen::VectorXd& out) const;
   /// Flux of quadrant q (0..3) at subaperture (iy, ix) of a detector image.
   static double quadrant_flux(const Eigen::ArrayXXd& image, int n_sub, int q, int iy, int ix);
   /// Diagonal noise covariance of the signals at the configured flux [signal units^2]: photon noise
@@ -130,6 +137,8 @@ class PyramidWfs {
   /// Bins a high-resolution intensity of the four image regions into a detector image [photons]:
   /// acc(q)(cy, cx) for q = 0..3 are n_pupil x n_pupil arrays of model intensity.
   Eigen::ArrayXXd bin_images(const std::array<Eigen::ArrayXXf, 4>& acc) const;
+  /// The same into `image` (resized if it is not (2 n_sub) x (2 n_sub)).
+  void bin_images(const std::array<Eigen::ArrayXXf, 4>& acc, Eigen::ArrayXXd& image) const;
 
  private:
   void propagate_accumulate(const geometry::Map* opd_m);
