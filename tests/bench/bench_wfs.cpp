@@ -66,7 +66,10 @@ BENCHMARK(BM_PwfsFrameMetis)->Unit(benchmark::kMillisecond)->UseRealTime();
 void BM_FftMetisSize(benchmark::State& state) {
   const io::Config c = metis();
   const int n = wfs::make_layout(c.wfs).n_fft;
-  linalg::Fft2f fft(n, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure, c.wfs.n_threads);
+  // Arg 0: FFTW's free choice (buffered solvers allowed: they malloc inside every execution);
+  // arg 1: the PWFS's plan (linalg::FftAllocation::kNone: no buffered solvers, patient search).
+  const auto allocation = state.range(0) ? linalg::FftAllocation::kNone : linalg::FftAllocation::kAllowed;
+  linalg::Fft2f fft(n, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure, c.wfs.n_threads, allocation);
   std::complex<float>* buf = linalg::Fft2f::allocate(static_cast<std::size_t>(n) * n);
   for (std::size_t i = 0; i < static_cast<std::size_t>(n) * n; ++i) buf[i] = std::complex<float>(std::sin(0.1 * i), 0.0f);
   for (auto _ : state) {
@@ -78,7 +81,7 @@ void BM_FftMetisSize(benchmark::State& state) {
   state.counters["n_fft"] = n;
   state.counters["GFLOP/s"] = benchmark::Counter(flop * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_FftMetisSize)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_FftMetisSize)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 /// The full fast IM of `c` (its calibration section) with a brute-force check of a random sample
 /// of columns and, on the same sample, the error of the segment-gap approximation

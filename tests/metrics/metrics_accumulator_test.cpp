@@ -186,10 +186,11 @@ TEST(MetricsAccumulator, RejectsBadInputs) {
   EXPECT_THROW(acc.add(geometry::Map::Zero(3, 3)), DimensionMismatch);
 }
 
-// DISABLED: in clean CI builds add() intermittently makes one allocation per call on the calling
-// thread (10 or 20 over 10 frames), also with single-threaded FFTs and serial ctest; the cause is
-// not found yet (noted on issue 5). Run with --gtest_also_run_disabled_tests to reproduce.
-TEST(MetricsAccumulator, DISABLED_AddDoesNotAllocateAfterReserve) {
+// Once disabled: add() intermittently made one or two allocations per call on the calling
+// thread. The cause was FFTW's buffered solvers (they malloc a scratch buffer inside every
+// execution), which FFTW_MEASURE picked or not by timing; the PSF plans now exclude them
+// (linalg::FftAllocation::kNone).
+TEST(MetricsAccumulator, AddDoesNotAllocateAfterReserve) {
   SRTC_REQUIRE_ALLOCATION_COUNTER();
   MetricsOptions o = small_options();
   o.fft_threads = 1;  // threaded FFTW may start a pool worker (an allocation) under load

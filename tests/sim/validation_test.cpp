@@ -7,10 +7,14 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/units.hpp"
+#include "testing/allocation_counter.hpp"
 #include "testing/small_loop.hpp"
 
 namespace srtc::sim {
@@ -58,6 +62,74 @@ TEST(Validation, ALoopThatDivergesInTheWarmUpFails) {
   EXPECT_EQ(r2.thresholds.max_warmup_residual_ratio, 0.0);
   EXPECT_TRUE(std::none_of(r2.failures.begin(), r2.failures.end(),
                            [](const std::string& f) { return f.find("warm-up") != std::string::npos; }));
+}
+
+TEST(Validation, FramesAfterTheWarmUpDoNotAllocate) {
+  // The loop and the validation's own observers (time series, metrics accumulator, actuator and
+  // modal statistics), frames 70..119 of a 120-frame run with 60 warm-up frames. The window is
+  // opened and closed from the progress callback (after a frame's step and observers).
+  SRTC_REQUIRE_ALLOCATION_COUNTER();
+  LoopInputs in = small().loop_inputs();
+  in.wfs.noise.enabled = true;
+  in.modal_residuals = true;
+  ClosedLoop loop(in);
+  SimOptions o = short_run();
+  o.modal_residuals = true;
+  metrics::MetricsOptions mo;
+  mo.fft_threads = 1;  // a threaded FFTW may start a pool worker (an allocation) when its pool is busy
+  constexpr long kOpenAt = 70;
+  std::optional<srtc::testing::AllocationWindow> window;
+  long allocations = -1;
+  const FrameProgress progress = [&](long done, long total) {
+    if (done == kOpenAt) window.emplace();
+    if (done == total && window) allocations = window->close();
+  };
+  const ValidationResult r = run_validation(loop, o, mo, {}, progress);
+  EXPECT_EQ(allocations, 0) << "heap allocations in frames " << kOpenAt << ".." << o.n_frames - 1;
+  EXPECT_EQ(static_cast<int>(r.strehl_t.size()), o.n_frames - o.warmup_frames);
+  EXPECT_GT(r.modal_variance_nm2.size(), 0);
+}
+
+TEST(Validation, TimeSeriesAndMetricsEqualABruteForceOfTheResiduals) {
+  // The loop computes each frame's statistics once (metrics::ResidualStatisticsModel) for the
+  // time series and the metrics; here they are recomputed from the dumped residuals with plain
+  // loops: piston-removed rms (Strehl), the least-squares tip-tilt plane, the wavefront rms.
+  LoopInputs in = small().loop_inputs();
+  ClosedLoop loop(in);
+  SimOptions o = short_run();
+  std::vector<geometry::Map> residuals;
+  const ValidationResult r = run_validation(loop, o, {}, [&](const geometry::Map& q) { residuals.push_back(q); });
+  ASSERT_EQ(residuals.size(), r.strehl_t.size());
+  const geometry::Map& w = loop.pupil();
+  const geometry::SquareGrid& g = loop.grid();
+  double sum_sigma = 0;
+  for (std::size_t k = 0; k < residuals.size(); ++k) {
+    const geometry::Map& q = residuals[k];
+    long double sw = 0, sq = 0;
+    Eigen::Matrix3d n = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d b = Eigen::Vector3d::Zero();
+    for (int ix = 0; ix < g.n; ++ix)
+      for (int iy = 0; iy < g.n; ++iy) {
+        const double wi = w(iy, ix), qi = q(iy, ix);
+        sw += wi, sq += static_cast<long double>(wi) * qi;
+        const Eigen::Vector3d a(1.0, g.x_m(ix), g.y_m(iy));
+        n += wi * a * a.transpose();
+        b += wi * qi * a;
+      }
+    const double mean = static_cast<double>(sq / sw);
+    long double v = 0;
+    for (Eigen::Index i = 0; i < q.size(); ++i) v += static_cast<long double>(w(i)) * (q(i) - mean) * (q(i) - mean);
+    const double sigma = std::sqrt(static_cast<double>(v / sw));
+    sum_sigma += sigma;
+    const double phase = 2.0 * units::kPi * sigma / o.science_wavelength_m;
+    EXPECT_NEAR(r.strehl_t[k], std::exp(-phase * phase), 1e-12) << "frame " << k;
+    const Eigen::Vector3d c = n.ldlt().solve(b);
+    const double scale = std::max(std::abs(c[1]), std::abs(c[2])) * units::kRadToMas + 1e-30;
+    EXPECT_NEAR(r.tip_mas_t[k], c[1] * units::kRadToMas, 1e-9 * scale) << "frame " << k;
+    EXPECT_NEAR(r.tilt_mas_t[k], c[2] * units::kRadToMas, 1e-9 * scale) << "frame " << k;
+  }
+  const double wavefront_rms_nm = sum_sigma / static_cast<double>(residuals.size()) * 1e9;
+  EXPECT_NEAR(r.metrics.wavefront_rms_nm, wavefront_rms_nm, 1e-9 * wavefront_rms_nm);
 }
 
 TEST(Validation, SeveralSeedsGateOnEveryRunAndReportTheWorst) {

@@ -208,7 +208,7 @@ struct PaddedFft2<T>::Impl {
 };
 
 template <class T>
-PaddedFft2<T>::PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning, int n_threads)
+PaddedFft2<T>::PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning, int n_threads, FftAllocation allocation)
     : impl_(std::make_unique<Impl>()), n_(n) {
   check_size(n, 1);
   if (first_col < 0 || n_cols < 1 || first_col + n_cols > n)
@@ -225,7 +225,7 @@ PaddedFft2<T>::PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning
     std::lock_guard<std::mutex> lock(planner_mutex());
     init_threads_locked();
     Fftw<T>::threads(resolve_threads(n_threads));
-    const unsigned flags = planner_flags(planning);
+    const unsigned flags = planner_flags(planning) | (allocation == FftAllocation::kNone ? FFTW_NO_BUFFERING : 0u);
     // Pass 1: the block's columns (contiguous, one after the other); pass 2: every row
     // (stride n, rows one element apart). Planned on the buffer itself (MEASURE overwrites it).
     m.columns = Fftw<T>::many(n, n_cols, reinterpret_cast<typename Fftw<T>::cplx*>(m.block), 1, n, flags);

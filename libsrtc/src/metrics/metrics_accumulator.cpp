@@ -301,8 +301,10 @@ MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options, const geom
       const int ix = static_cast<int>(p / grid.n);
       col_lo = std::min(col_lo, ix + m.off), col_hi = std::max(col_hi, ix + m.off);
     }
+    // Unbuffered plans: FFTW's buffered solvers malloc inside every execution (add() is
+    // allocation-free: AddDoesNotAllocateAfterReserve).
     m.fft = std::make_unique<linalg::PaddedFft2<float>>(m.N, col_lo, col_hi - col_lo + 1, linalg::FftPlanning::kMeasure,
-                                                         options.fft_threads);
+                                                         options.fft_threads, linalg::FftAllocation::kNone);
     const geometry::Map flat = geometry::Map::Zero(grid.n, grid.n);
     m.fill_field(flat.data(), 1.0);
     m.fft->execute();

@@ -76,7 +76,10 @@ class Fft2d {
 template <class T>
 class PaddedFft2 {
  public:
-  PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning = FftPlanning::kMeasure, int n_threads = 1);
+  /// allocation kNone: FFTW_NO_BUFFERING on both passes (execute() then allocates nothing on
+  /// the calling thread; no patient search: the unbuffered 1-D passes are the natural ones).
+  PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning = FftPlanning::kMeasure, int n_threads = 1,
+             FftAllocation allocation = FftAllocation::kAllowed);
   ~PaddedFft2();
   PaddedFft2(PaddedFft2&&) noexcept;
   PaddedFft2& operator=(PaddedFft2&&) noexcept;

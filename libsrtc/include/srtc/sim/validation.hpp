@@ -3,8 +3,10 @@
 // module and the per-frame time series of the summary sheet, then the pass/fail verdict against
 // validation.thresholds (libsrtc/doc/simulation.md).
 //
-// Time series (one value per frame after the warm-up; cheap, computed here on the science
-// residual q_k, transmission-weighted over the simulated pupil, global piston removed):
+// Time series (one value per frame after the warm-up, on the science residual q_k,
+// transmission-weighted over the simulated pupil, global piston removed; the piston, variance
+// and plane are the loop's FrameView::science_statistics, computed once per frame and shared
+// with the metrics accumulator; only the petal means are computed here):
 //   strehl(k)      = exp(-(2 pi sigma_k / lambda_sci)^2)       (Marechal, the wavefront Strehl)
 //   tip/tilt(k)    = slope of the weighted least-squares plane q ~ c + t_x x + t_y y, as the
 //                    angle of the wavefront [mas]: t [m/m] x 206264806 mas/rad
