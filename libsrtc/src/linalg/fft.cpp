@@ -60,6 +60,14 @@ unsigned planner_flags(FftPlanning planning) {
   return planning == FftPlanning::kMeasure && !estimate_forced() ? FFTW_MEASURE : FFTW_ESTIMATE;
 }
 
+/// The flags of a plan whose execution must not allocate (FftAllocation::kNone): no buffered
+/// solvers, and a patient search among the others when measuring.
+unsigned planner_flags(FftPlanning planning, FftAllocation allocation) {
+  const unsigned flags = planner_flags(planning);
+  if (allocation == FftAllocation::kAllowed) return flags;
+  return (flags == FFTW_MEASURE ? FFTW_PATIENT : flags) | FFTW_NO_BUFFERING;
+}
+
 void check_size(int n, int batch) {
   if (n < 1) throw InvalidArgument(expected_got("FFT size n", ">= 1", std::to_string(n)));
   if (batch < 1) throw InvalidArgument(expected_got("FFT batch", ">= 1", std::to_string(batch)));
@@ -75,7 +83,7 @@ struct Fft2f::Impl {
   }
 };
 
-Fft2f::Fft2f(int n, int batch, FftDirection direction, FftPlanning planning, int n_threads)
+Fft2f::Fft2f(int n, int batch, FftDirection direction, FftPlanning planning, int n_threads, FftAllocation allocation)
     : impl_(std::make_unique<Impl>()), n_(n), batch_(batch) {
   check_size(n, batch);
   const std::size_t count = static_cast<std::size_t>(n) * n * batch;
@@ -89,7 +97,7 @@ Fft2f::Fft2f(int n, int batch, FftDirection direction, FftPlanning planning, int
     auto* p = reinterpret_cast<fftwf_complex*>(scratch);
     impl_->plan = fftwf_plan_many_dft(2, dims, batch, p, nullptr, 1, dist, p, nullptr, 1, dist,
                                       direction == FftDirection::kForward ? FFTW_FORWARD : FFTW_BACKWARD,
-                                      planner_flags(planning));
+                                      planner_flags(planning, allocation));
   }
   release(scratch);
   if (!impl_->plan)
@@ -200,7 +208,7 @@ struct PaddedFft2<T>::Impl {
 };
 
 template <class T>
-PaddedFft2<T>::PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning, int n_threads)
+PaddedFft2<T>::PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning, int n_threads, FftAllocation allocation)
     : impl_(std::make_unique<Impl>()), n_(n) {
   check_size(n, 1);
   if (first_col < 0 || n_cols < 1 || first_col + n_cols > n)
@@ -217,7 +225,7 @@ PaddedFft2<T>::PaddedFft2(int n, int first_col, int n_cols, FftPlanning planning
     std::lock_guard<std::mutex> lock(planner_mutex());
     init_threads_locked();
     Fftw<T>::threads(resolve_threads(n_threads));
-    const unsigned flags = planner_flags(planning);
+    const unsigned flags = planner_flags(planning) | (allocation == FftAllocation::kNone ? FFTW_NO_BUFFERING : 0u);
     // Pass 1: the block's columns (contiguous, one after the other); pass 2: every row
     // (stride n, rows one element apart). Planned on the buffer itself (MEASURE overwrites it).
     m.columns = Fftw<T>::many(n, n_cols, reinterpret_cast<typename Fftw<T>::cplx*>(m.block), 1, n, flags);

@@ -16,32 +16,24 @@ constexpr double kMasPerRad = 180.0 / units::kPi * 3600.0 * 1e3;
 constexpr double kNmPerM = 1e9;
 
 /// Per-frame time series of the summary sheet (see validation.hpp), allocation-free per frame.
+/// The piston, variance and tip-tilt plane of each frame are the loop's (FrameView); only the
+/// petal means are computed here.
 class TimeSeries {
  public:
   TimeSeries(const geometry::Map& w, const Eigen::ArrayXXi& petals, int n_petals, const geometry::SquareGrid& grid,
              double wavelength_m, int n_frames)
       : w_(w), petals_(petals), n_petals_(n_petals), wavelength_m_(wavelength_m) {
-    const int n = grid.n;
-    x_.resize(n, n);
-    y_.resize(n, n);
-    for (int ix = 0; ix < n; ++ix)
-      for (int iy = 0; iy < n; ++iy) {
-        x_(iy, ix) = grid.x_m(ix);
-        y_(iy, ix) = grid.y_m(iy);
-      }
-    Eigen::Matrix3d m;
-    m << w.sum(), (w * x_).sum(), (w * y_).sum(), (w * x_).sum(), (w * x_ * x_).sum(), (w * x_ * y_).sum(),
-        (w * y_).sum(), (w * x_ * y_).sum(), (w * y_ * y_).sum();
-    plane_inverse_ = m.inverse();
     petal_weight_.assign(n_petals, 0.0);
     petal_x_.assign(n_petals, 0.0);
     petal_y_.assign(n_petals, 0.0);
-    for (Eigen::Index i = 0; i < w.size(); ++i)
-      if (petals(i) > 0) {
-        petal_weight_[petals(i) - 1] += w(i);
-        petal_x_[petals(i) - 1] += w(i) * x_(i);
-        petal_y_[petals(i) - 1] += w(i) * y_(i);
-      }
+    // Column-major (iy, ix) maps, x along the columns (as metrics::ResidualStatisticsModel).
+    for (int ix = 0; ix < w.cols(); ++ix)
+      for (int iy = 0; iy < w.rows(); ++iy)
+        if (petals(iy, ix) > 0) {
+          petal_weight_[petals(iy, ix) - 1] += w(iy, ix);
+          petal_x_[petals(iy, ix) - 1] += w(iy, ix) * grid.x_m(ix);
+          petal_y_[petals(iy, ix) - 1] += w(iy, ix) * grid.y_m(iy);
+        }
     for (int p = 0; p < n_petals; ++p)
       if (petal_weight_[p] > 0) petal_x_[p] /= petal_weight_[p], petal_y_[p] /= petal_weight_[p];
     strehl.reserve(n_frames);
@@ -54,29 +46,24 @@ class TimeSeries {
     petal_sum_.assign(n_petals, 0.0);
   }
 
-  void add(const geometry::Map& q, const geometry::Map& turbulence) {
-    const double sw = w_.sum();
-    const double mean = (w_ * q).sum() / sw;
-    const double var = std::max(0.0, (w_ * (q - mean).square()).sum() / sw);
-    const double phase = 2.0 * units::kPi / wavelength_m_;
-    strehl.push_back(std::exp(-phase * phase * var));
-    const Eigen::Vector3d b((w_ * q).sum(), (w_ * x_ * q).sum(), (w_ * y_ * q).sum());
-    const Eigen::Vector3d c = plane_inverse_ * b;
-    tip.push_back(c[1] * kMasPerRad);
-    tilt.push_back(c[2] * kMasPerRad);
+  void add(const geometry::Map& q, const metrics::ResidualStatistics& stats, double turbulence_rms_m) {
+    const double mean = stats.piston_m;
+    strehl.push_back(metrics::wavefront_strehl(stats.variance_m2, wavelength_m_));
+    tip.push_back(stats.tip_rad * kMasPerRad);
+    tilt.push_back(stats.tilt_rad * kMasPerRad);
     std::fill(petal_sum_.begin(), petal_sum_.end(), 0.0);
     for (Eigen::Index i = 0; i < q.size(); ++i)
       if (petals_(i) > 0) petal_sum_[petals_(i) - 1] += w_(i) * q(i);
-    // Petal p's mean of q - (c0 + c1 x + c2 y) is its mean of q minus the plane at its centroid (the
+    // Petal p's mean of q - (c + t_x x + t_y y) is its mean of q minus the plane at its centroid (the
     // weighted mean of that residual over the pupil is 0 by the normal equations).
     for (int p = 0; p < n_petals_; ++p) {
       const bool lit = petal_weight_[p] > 0;
       const double mp = lit ? petal_sum_[p] / petal_weight_[p] : 0.0;
       petal[p].push_back(lit ? (mp - mean) * kNmPerM : 0.0);
-      petal_tt_removed[p].push_back(lit ? (mp - c[0] - c[1] * petal_x_[p] - c[2] * petal_y_[p]) * kNmPerM : 0.0);
+      petal_tt_removed[p].push_back(
+          lit ? (mp - stats.plane_c_m - stats.tip_rad * petal_x_[p] - stats.tilt_rad * petal_y_[p]) * kNmPerM : 0.0);
     }
-    const double tm = (w_ * turbulence).sum() / sw;
-    turb_var_sum_ += std::sqrt(std::max(0.0, (w_ * (turbulence - tm).square()).sum() / sw));
+    turb_var_sum_ += turbulence_rms_m;
     ++frames_;
   }
   double open_loop_rms_nm() const { return frames_ ? turb_var_sum_ / frames_ * kNmPerM : 0.0; }
@@ -89,8 +76,6 @@ class TimeSeries {
   Eigen::ArrayXXi petals_;
   int n_petals_;
   double wavelength_m_;
-  geometry::Map x_, y_;
-  Eigen::Matrix3d plane_inverse_;
   std::vector<double> petal_weight_, petal_sum_, petal_x_, petal_y_;  ///< petal_x_/_y_: centroids [m].
   double turb_var_sum_ = 0;
   long frames_ = 0;
@@ -233,7 +218,7 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
     if (f.frame < options.warmup_frames) {
       if (f.frame < options.open_loop_frames + kWarmupGraceFrames) return;  // grace counted from the closure
       // The loop's own piston-removed rms of this frame's science residual and turbulence.
-      const double res = loop.last_residual_rms_m(), turb = loop.last_turbulence_rms_m();
+      const double res = f.science_statistics.rms_m, turb = f.turbulence_rms_m;
       const double ratio = std::isfinite(res) ? (turb > 0 ? res / turb : 0.0) : INFINITY;
       if (r.warmup_worst_frame < 0 || ratio > r.warmup_max_residual_ratio) {
         r.warmup_max_residual_ratio = ratio;
@@ -241,10 +226,10 @@ ValidationResult run_validation(ClosedLoop& loop, const SimOptions& options,
       }
       return;
     }
-    series.add(f.science_residual_m, f.turbulence_m);
+    series.add(f.science_residual_m, f.science_statistics, f.turbulence_rms_m);
     r.ccs_modes_cut_t.push_back(f.ccs.modes_cut);
     r.ccs_requested_force_n_t.push_back(f.ccs.requested_force_n);
-    metrics.add(f.science_residual_m);
+    metrics.add(f.science_residual_m, f.science_statistics);
     if (f.modal_residual.size() > 0) {
       modal_sum += f.modal_residual.cast<double>().array().square().matrix();
       ++modal_frames;
