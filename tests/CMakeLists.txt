@@ -5,7 +5,7 @@ include(GoogleTest)
 # above their own unless they say so:
 #   srtc_testing          allocation counter, tolerances, the JSON / CLI helpers (no module)
 #   srtc_testing_systems  the small sample systems (sample_systems.hpp: pupils, M4, virtual DM)
-#   srtc_testing_loop     the small closed loop (small_loop.hpp: KL basis, IM, MMSE, fitting, sim)
+#   srtc_testing_loop     the small closed loop (small_loop.hpp: the shipped chain, pipeline::calibrate)
 add_library(srtc_testing STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/allocation_counter.cpp)
 target_include_directories(srtc_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(srtc_testing PUBLIC GTest::gtest nlohmann_json::nlohmann_json PRIVATE srtc_warnings)  # json_parse.hpp
@@ -14,8 +14,7 @@ add_library(srtc_testing_systems STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/samp
 target_link_libraries(srtc_testing_systems PUBLIC srtc_testing srtc_dm srtc_geometry PRIVATE srtc_warnings)
 add_library(srtc_testing_loop STATIC ${CMAKE_CURRENT_SOURCE_DIR}/testing/small_loop.cpp)
 target_link_libraries(srtc_testing_loop
-  PUBLIC srtc_testing_systems srtc_core srtc_atmos srtc_wfs srtc_basis srtc_calibration
-         srtc_reconstruction srtc_fitting srtc_sim
+  PUBLIC srtc_testing_systems srtc_core srtc_basis srtc_cm srtc_sim srtc_io srtc_pipeline
   PRIVATE srtc_warnings)
 
 # One test executable per module: tests/<module>/*_test.cpp (one file per source file), linked
@@ -27,6 +26,7 @@ set(srtc_test_uses_cm srtc_testing_systems srtc_basis)  # petal_correction_test:
 set(srtc_test_uses_dm srtc_testing_systems)
 set(srtc_test_uses_fitting srtc_geometry)  # synthetic_system.hpp: grids and a misregistration
 set(srtc_test_uses_misreg srtc_testing_systems srtc_atmos srtc_basis srtc_calibration)  # misreg_system.hpp: a calibrated small system
+set(srtc_test_uses_pipeline srtc_testing_loop)  # the small loop's configuration and calibration
 set(srtc_test_uses_sim srtc_testing_loop)
 set(srtc_test_uses_wfs srtc_testing_systems)  # the sample systems' pupils (and their DMs)
 foreach(m ${SRTC_MODULES})

@@ -174,8 +174,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   io::CalibrationExtras extras;
   // The IM (0.6 GB at full scale) is read only for the petal correction of an envelope calibration.
   const bool need_im = fo.petal_correction != fitting::PetalModes::kNone &&
-                       io::calibration_pupil_of(args.calibration_dir) == "envelope";
-  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras, nullptr, need_im);
+                       io::calibration_pupil_of(args.calibration_dir) == calibration::CalibrationPupil::kEnvelope;
+  // Shared with the updater (which keeps it alive); read once, never copied (GBs at full scale).
+  const auto calibration = std::make_shared<const cm::Calibration>(io::read_calibration(args.calibration_dir, &extras, nullptr, need_im));
+  const cm::Calibration& cal = *calibration;
   std::vector<std::string> foreign;
   cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash,
                               args.force_foreign, &foreign);
@@ -192,8 +194,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   geometry::PupilOptions pupil0_options = config.pupil;
   const double base_deg = pupil0_options.rotation_deg;
   pupil0_options.rotation_deg = 0.0;
-  const geometry::ElPupil pupil0(pupil0_options);
-  const dm::M4 m4 = io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string());
+  const auto pupil0 = std::make_shared<const geometry::ElPupil>(pupil0_options);
+  const auto m4_shared =
+      std::make_shared<const dm::M4>(io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string()));
+  const dm::M4& m4 = *m4_shared;
   // The calibration's grid and M4 must be this configuration's (its attributes are not hashed).
   const geometry::SquareGrid config_grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
   if (cal.pupil_grid.n != config_grid.n || !(std::abs(cal.pupil_grid.pixel_m - config_grid.pixel_m) <= 1e-12 * config_grid.pixel_m))
@@ -206,12 +210,12 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     throw IoError(expected_got("--calibration " + args.calibration_dir + " m2c", std::to_string(m4.n_actuators()) +
                                                                                    " actuator rows (the configuration's M4)",
                                std::to_string(cal.n_act())));
-  cm::CmUpdater updater(cal, cm::make_angle_model(m4, pupil0, cal.pupil_grid), fo);
-  if (fo.petal_correction != fitting::PetalModes::kNone && cal.calibration_pupil == "envelope")
+  cm::CmUpdater updater(calibration, cm::make_angle_model(m4_shared, pupil0, cal.pupil_grid), fo);
+  if (fo.petal_correction != fitting::PetalModes::kNone && cal.calibration_pupil == calibration::CalibrationPupil::kEnvelope)
     enable_petal_correction(config, pupil0_options, cal, extras, updater);
   // Angle-table calibrations: the reconstructor is solved per angle from the interpolated IM.
   std::unique_ptr<cm::TableReconstructor> table;
-  if (cal.calibration_pupil == "table") {
+  if (cal.calibration_pupil == calibration::CalibrationPupil::kTable) {
     auto tb = std::make_shared<const cm::AngleTable>(io::angle_table(args.calibration_dir, cal, extras));
     const std::string dir = args.calibration_dir;
     table = std::make_unique<cm::TableReconstructor>(tb, [tb, dir](int i) {
@@ -243,7 +247,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       t_table = tt.elapsed_s();
       t_split = {tf.time_load_s, tf.time_interpolation_s, rep.time_normal_s, rep.time_factor_s};
     }
-    cm::CommandMatrix cm = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
+    cm::CmUpdate update = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
+    cm::CommandMatrix& cm = update.cm;
     cm.rotation_deg = deg;
     if (table) {
       cm.table_hash = table->table().hash;
@@ -277,7 +282,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
          updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}};
     if (!foreign.empty()) options["foreign_calibration"] = foreign.front();
     io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), contents);
-    const auto& tm = updater.last_timing();
+    const cm::UpdateTiming& tm = update.timing;
     if (global.json) {
       io::Json o = io::Json::object();
       o["file"] = path;
@@ -302,7 +307,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
           updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : std::string("none");
       o["time_petal_s"] = tm.petal_s;
       o["n_signals"] = cm.n_signals();
-      o["fitting_mode"] = cm.fitting_mode;
+      o["fitting_mode"] = std::string(fitting::to_string(cm.fitting_mode));
       o["time_projector_s"] = tm.projector_s;
       o["time_sparse_s"] = tm.sparse_s;
       o["time_gemm_s"] = tm.gemm_s;
@@ -310,7 +315,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       json.push_back(std::move(o));
     } else {
       std::cout << path << ": " << cm::to_string(cm.kind) << " CM " << cm.rows() << " x " << cm.n_signals()
-                << " at " << deg << " deg (" << cm.fitting_mode << " fit) in " << tm.total_s << " s (projector "
+                << " at " << deg << " deg (" << fitting::to_string(cm.fitting_mode) << " fit) in " << tm.total_s << " s (projector "
                 << tm.projector_s << (table ? ", F = Q P " : ", P s2v ") << tm.sparse_s
                 << (table ? ", F A^-1 " + std::to_string(tm.solve_s) : std::string()) << ", gemm " << tm.gemm_s
                 << (updater.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")";

@@ -2,7 +2,8 @@
 //  [--rotation-deg R] [--out DIR] [--dump-residuals FILE]`: closes the loop in simulation with a
 // CM and writes the summary sheet (summary.txt, summary.json, PNG plots) into DIR. Exits with
 // kExitValidationFailed (6) when the CM fails validation.thresholds, so it can gate an upload.
-#include <Eigen/Cholesky>
+// The loop is set up by the library (pipeline::load_loop_cm, pipeline::make_loop_inputs); this
+// file maps the flags, checks the inputs' provenance and writes the sheet.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -14,8 +15,8 @@
 #include <vector>
 
 #include "cli_common.hpp"
-#include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/core/error.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
@@ -23,126 +24,16 @@
 #include "srtc/io/hdf5.hpp"
 #include "srtc/io/summary.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
+#include "srtc/pipeline/loop_inputs.hpp"
 #include "srtc/sim/closed_loop.hpp"
-#include "srtc/sim/scenarios.hpp"
 #include "srtc/sim/validation.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
-/// Metres to nanometres (NCPA maps and dumped residual cubes are in nm).
+/// Metres to nanometres (dumped residual cubes are in nm).
 constexpr double kNmPerM = 1e9;
 
-
-/// What validate needs from a CM file and its calibration.
-struct LoadedCm {
-  Eigen::MatrixXf s2m;                 ///< n_modes x n_signals.
-  Eigen::MatrixXf m2c;                 ///< n_act x n_modes.
-  srtc::wfs::BoolMap valid_subapertures;
-  std::optional<double> rotation_deg;  ///< Pupil angle the CM was made for (extra to pupil.rotation_deg).
-  std::optional<double> zonal_residual;  ///< A zonal CM: ||m2c s2m - s2c|| / ||s2c|| of its modal form.
-  std::string calibration_hash;         ///< The calibration the CM was made from (its provenance).
-};
-
-/// Looks for dataset `name` in the CM file, then in the HDF5 files of the calibration directory.
-template <class Read>
-bool find_dataset(const std::string& cm_path, const std::string& calibration_dir, const std::string& name, Read read) {
-  using srtc::io::Hdf5Reader;
-  if (fs::path(cm_path).extension() == ".h5") {
-    Hdf5Reader r(cm_path);
-    if (r.has(name)) return read(r), true;
-  }
-  if (!calibration_dir.empty() && fs::is_directory(calibration_dir))
-    for (const auto& e : fs::directory_iterator(calibration_dir))
-      if (e.path().extension() == ".h5") {
-        Hdf5Reader r(e.path().string());
-        if (r.has(name)) return read(r), true;
-      }
-  return false;
-}
-
-/// A zonal CM s2c = m2c s2m (what a zonal RTC uploads) back in modes for the modal controller:
-/// s2m = argmin ||m2c s2m - s2c||_F = (m2c^T m2c)^-1 m2c^T s2c (normal equations in double; m2c
-/// has full column rank). Refused when s2c is not in the span of m2c (relative residual above
-/// kZonalSpanTolerance): the modal loop would then not apply the CM that was given.
-constexpr double kZonalSpanTolerance = 1e-4;  ///< float32 round-off of s2c is ~1e-7 relative.
-Eigen::MatrixXf modal_from_zonal(const std::string& cm_path, const Eigen::MatrixXf& s2c, const Eigen::MatrixXf& m2c,
-                                 double& residual) {
-  using namespace srtc;
-  if (m2c.rows() != s2c.rows())
-    throw IoError(expected_got(cm_path + " (zonal CM s2c)", std::to_string(m2c.rows()) + " rows (the actuators of m2c)",
-                               std::to_string(s2c.rows())));
-  const Eigen::MatrixXd m = m2c.cast<double>();
-  const Eigen::MatrixXd z = s2c.cast<double>();
-  const Eigen::LDLT<Eigen::MatrixXd> normal((m.transpose() * m).eval());
-  if (normal.info() != Eigen::Success || !normal.isPositive())
-    throw NumericalError(cm_path + ": m2c^T m2c is not positive definite: the zonal CM cannot be expressed in modes");
-  const Eigen::MatrixXd s2m = normal.solve(m.transpose() * z);
-  residual = (m * s2m - z).norm() / std::max(z.norm(), std::numeric_limits<double>::min());
-  if (!(residual <= kZonalSpanTolerance))
-    throw ConfigError(expected_got(cm_path + " (zonal CM s2c)", "s2c = m2c s2m, in the span of m2c (relative residual <= " +
-                                                                   value_text(kZonalSpanTolerance) + ")",
-                                   "relative residual " + value_text(residual),
-                                   "validate the modal CM written with the same m2c"));
-  return s2m.cast<float>();
-}
-
-LoadedCm load_cm(const std::string& cm_path, const std::string& calibration_dir) {
-  using namespace srtc;
-  LoadedCm cm;
-  const cm::CommandMatrix c = io::read_cm(cm_path);
-  const io::CmFileContents contents = io::read_cm_contents(cm_path, c);
-  cm.s2m = c.data;
-  cm.rotation_deg = c.rotation_deg;
-  cm.calibration_hash = c.config_hash;
-  // m2c: the CM's own (float32 in the CM's HDF5 file, or <stem>_m2c.fits beside a FITS CM), else
-  // the calibration's (float64 in calibration.h5).
-  if (fs::path(cm_path).extension() == ".h5") {
-    io::Hdf5Reader r(cm_path);
-    if (r.has("m2c")) cm.m2c = r.read_matrix_f32("m2c");
-  } else if (fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path))) {
-    const std::string m2c_path = io::m2c_fits_path(cm_path);
-    cm.m2c = io::read_fits_matrix(m2c_path).data.cast<float>();
-    // The CM names its m2c by the hash of its data (M2CHASH): another CM's m2c is refused.
-    if (!contents.m2c_hash.empty() && io::float32_data_hash(cm.m2c) != contents.m2c_hash)
-      throw IoError(expected_got(m2c_path, "the m2c of " + cm_path + " (M2CHASH " + contents.m2c_hash + ")",
-                                 "data hash " + io::float32_data_hash(cm.m2c), "the m2c file belongs to another CM"));
-  }
-  if (cm.m2c.size() == 0)
-    find_dataset(cm_path, calibration_dir, "m2c", [&](const io::Hdf5Reader& r) {
-      cm.m2c = r.read_matrix("m2c").cast<float>();
-    });
-  if (cm.m2c.size() == 0)
-    throw IoError(expected_got("m2c", "a dataset m2c in the CM's HDF5 file, <stem>_m2c.fits or the calibration directory",
-                               "none found", "pass --calibration DIR (the directory of `srtc calibrate`)"));
-  if (c.kind == cm::CmKind::kZonal) {
-    double residual = 0.0;
-    cm.s2m = modal_from_zonal(cm_path, c.data, cm.m2c, residual);
-    cm.zonal_residual = residual;
-  }
-  if (cm.m2c.cols() != cm.s2m.rows())
-    throw IoError(expected_got(cm_path + ": m2c", std::to_string(cm.s2m.rows()) + " columns (the modes of the CM)",
-                               std::to_string(cm.m2c.rows()) + " x " + std::to_string(cm.m2c.cols()),
-                               "the m2c belongs to another CM"));
-  // The valid subapertures: the CM file's own mask (HDF5 dataset or FITS VALIDSUB), else the
-  // calibration's.
-  if (contents.valid_subapertures) {
-    cm.valid_subapertures = contents.valid_subapertures->array() != 0.0;
-  } else {
-    find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
-      const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
-      cm.valid_subapertures = v.array() != 0.0;
-    });
-  }
-  return cm;
-}
-
-/// The loop sections of the configuration that other modules own (atmosphere, controller, CCS).
-void apply_loop_sections(const srtc::io::Config& config, srtc::sim::LoopInputs& in) {
-  in.atmosphere = config.atmosphere;
-  in.controller = config.controller;
-  in.ccs = config.ccs;
-}
 
 /// The metrics options of the configuration (the metrics module's defaults when it has none).
 srtc::metrics::MetricsOptions metrics_options(const srtc::io::Config& config) {
@@ -204,7 +95,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     p.throw_if_any(args.config_path);
   }
 
-  const LoadedCm cm = load_cm(args.cm_path, args.calibration_dir);
+  const pipeline::LoopCm cm = pipeline::load_loop_cm(args.cm_path, args.calibration_dir);
   // Provenance: the CM, the initial CM and the calibration must all come from this
   // configuration's calibration (io::calibration_hash), unless --force-foreign.
   const std::string expected_hash = io::calibration_hash(config);
@@ -217,53 +108,24 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
                                   io::stored_section_hash(io::Hdf5Reader(cal_file), "calibration_hash"), args.force_foreign,
                                   &foreign);
   }
-  sim::LoopInputs in;
-  in.pupil = config.pupil;
-  in.wfs = config.wfs;
-  in.m4 = config.m4;
-  if (opts.true_m4_coupling > 0) in.m4.coupling = opts.true_m4_coupling;
-  in.m4_misregistration = opts.use_config_misregistration ? config.m4_misregistration : opts.m4_misregistration;
-  // Pupil angle: --rotation-deg, else the CM's own angle (what it was made for), else the option.
-  in.rotation_deg = args.rotation_deg ? *args.rotation_deg : (cm.rotation_deg ? *cm.rotation_deg : opts.rotation_deg);
-  const char* rotation_source = args.rotation_deg ? "--rotation-deg" : cm.rotation_deg ? "the CM's angle" : "validation.rotation_deg";
-  apply_loop_sections(config, in);
-  in.s2m = cm.s2m;
-  in.m2c = cm.m2c;
-  in.valid_subapertures = cm.valid_subapertures;
-  if (in.valid_subapertures.size() == 0) {
-    // Not stored: the valid set of the calibration is a deterministic function of the
-    // configuration (the PWFS on the calibration pupil), so recompute it.
-    const geometry::WfsGrid g(config.wfs.grid);
-    wfs::PyramidOptions wo = config.wfs;
-    wo.noise.enabled = false;
-    const wfs::PyramidWfs calib(calibration::calibration_pupil(config.pupil, g, config.calibration), wo);
-    in.valid_subapertures = calib.valid_subapertures();
-  }
+  pipeline::LoopOptions loop_options;
+  loop_options.rotation_deg = args.rotation_deg;
   if (!args.initial_cm_path.empty()) {
-    const LoadedCm initial = load_cm(args.initial_cm_path, args.calibration_dir);
+    const pipeline::LoopCm initial = pipeline::load_loop_cm(args.initial_cm_path, args.calibration_dir);
     cli::check_input_provenance("--initial-cm " + args.initial_cm_path, expected_hash, initial.calibration_hash,
                                 args.force_foreign, &foreign);
     if (initial.s2m.rows() != cm.s2m.rows() || initial.s2m.cols() != cm.s2m.cols())
       throw IoError(expected_got("--initial-cm " + args.initial_cm_path,
                                  "the shape of --cm, " + std::to_string(cm.s2m.rows()) + " x " + std::to_string(cm.s2m.cols()),
                                  std::to_string(initial.s2m.rows()) + " x " + std::to_string(initial.s2m.cols())));
-    in.s2m_initial = initial.s2m;
-    in.initial_cm_frames = opts.initial_cm_frames;
+    loop_options.s2m_initial = initial.s2m;
   }
-  in.open_loop_frames = opts.open_loop_frames;
-  in.modal_residuals = opts.modal_residuals;
-  in.noise_seed = opts.noise_seed;
+  const pipeline::LoopSetup setup = pipeline::make_loop_inputs(config, cm, loop_options);
+  const sim::LoopInputs& in = setup.inputs;
+  const char* rotation_source = setup.rotation_source == pipeline::RotationSource::kOption ? "--rotation-deg"
+                                : setup.rotation_source == pipeline::RotationSource::kCm   ? "the CM's angle"
+                                                                                           : "validation.rotation_deg";
   const geometry::SquareGrid grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
-  if (!opts.ncpa_fits.empty()) {
-    const io::FitsImage img = io::read_fits_image(opts.ncpa_fits);
-    if (img.data.rows() != grid.n || img.data.cols() != grid.n)
-      throw IoError(expected_got(opts.ncpa_fits, std::to_string(grid.n) + " x " + std::to_string(grid.n),
-                                           std::to_string(img.data.rows()) + " x " + std::to_string(img.data.cols()),
-                                           "the NCPA map must be on the PWFS pupil grid (nm)"));
-    in.ncpa_opd_m = img.data.array() / kNmPerM;
-  }
-  // The scenarios (Zernike and water-vapour NCPA, initial petal error, vibrations): sim module.
-  sim::apply_scenarios(opts, in);
 
   // What every sheet records of the run (the single-seed one adds the loop's sizes and the dump).
   io::Json base = io::Json::object();

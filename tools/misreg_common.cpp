@@ -24,7 +24,7 @@ MisregModel load_misreg_model(const std::string& config_path, const std::string&
                          force_foreign);
   if (!m.extras.v2s)
     throw IoError("--calibration " + calibration_dir + ": no IM v2s stored (calibration pupil '" +
-                  m.calibration.calibration_pupil +
+                  std::string(calibration::to_string(m.calibration.calibration_pupil)) +
                   "'); the identification needs it: use an actual-pupil or envelope calibration of `srtc calibrate` "
                   "(angle tables are not supported yet)");
   const geometry::SquareGrid grid = geometry::WfsGrid(m.config.wfs.grid).pupil_grid();

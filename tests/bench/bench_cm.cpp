@@ -60,19 +60,24 @@ FullScale& full_scale() {
 // both see the same machine load; counters give the ratio and the breakdown.
 void BM_CmUpdateVsSgemm(benchmark::State& state) {
   FullScale& f = full_scale();
-  srtc::cm::CmUpdater updater(f.cal, f.model, srtc::fitting::FittingOptions{});
+  // f lives for the whole run (a static): a non-owning shared_ptr, so the full-scale calibration
+  // is not copied (its peak_rss_gb stays that of one calibration).
+  srtc::cm::CmUpdater updater(std::shared_ptr<const srtc::cm::Calibration>(std::shared_ptr<void>(), &f.cal), f.model,
+                              srtc::fitting::FittingOptions{});
+  srtc::cm::UpdateTiming last;
   Eigen::MatrixXf x_t = Eigen::MatrixXf::Random(kSignals, f.sys->n_act());
   Eigen::MatrixXf c(kModes, kSignals);
   double t_update = 0, t_gemm = 0, t_sparse = 0, t_proj = 0, t_cm_gemm = 0;
   double angle = 0.5;
   for (auto _ : state) {
     srtc::Timer t;
-    auto cm = updater.update(angle, {});
+    auto [cm, timing] = updater.update(angle, {});
     t_update += t.elapsed_s();
     benchmark::DoNotOptimize(cm.data.data());
-    t_sparse += updater.last_timing().sparse_s;
-    t_proj += updater.last_timing().projector_s;
-    t_cm_gemm += updater.last_timing().gemm_s;
+    t_sparse += timing.sparse_s;
+    t_proj += timing.projector_s;
+    t_cm_gemm += timing.gemm_s;
+    last = timing;
     t.reset();
     srtc::linalg::gemm(1.0f, f.cal.fitting.q, false, x_t, true, 0.0f, c);
     t_gemm += t.elapsed_s();
@@ -91,7 +96,7 @@ void BM_CmUpdateVsSgemm(benchmark::State& state) {
   state.counters["n_vdm"] = f.sys->n_vdm();
   state.counters["n_signals"] = kSignals;
   state.counters["n_modes"] = kModes;
-  state.counters["projector_nnz"] = double(updater.last_timing().projector_nnz);
+  state.counters["projector_nnz"] = double(last.projector_nnz);
   state.counters["peak_rss_gb"] = peak_rss_gb();
 }
 BENCHMARK(BM_CmUpdateVsSgemm)->Unit(benchmark::kSecond)->Iterations(3)->UseRealTime();
@@ -108,8 +113,9 @@ void BM_FittingCacheFullScale(benchmark::State& state) {
   for (int k = 0; k < kModes; ++k) lambda[k] = std::pow(k + 1.0, -11.0 / 6);  // Kolmogorov-like decay
   srtc::fitting::FittingReport report;
   for (auto _ : state) {
-    auto cache = srtc::fitting::build_fitting_cache(c2p0, w0, m2c, lambda, srtc::fitting::FittingOptions{}, &report);
-    benchmark::DoNotOptimize(cache.q.data());
+    auto build = srtc::fitting::build_fitting(c2p0, w0, m2c, lambda, srtc::fitting::FittingOptions{});
+    benchmark::DoNotOptimize(build.cache.q.data());
+    report = build.report;
   }
   state.counters["build_s"] = report.wall_time_s;
   state.counters["rcond"] = report.rcond;

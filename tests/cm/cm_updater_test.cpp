@@ -47,7 +47,7 @@ struct System {
     cal.config_hash = "0123456789abcdef";
     model.c2p = [this](double deg, const geometry::Misregistration& m) { return sys.c2p(deg, m); };
     model.pupil = [this, spiders](double deg) { return sys.pupil(deg, spiders); };
-    cal.fitting = fitting::build_fitting_cache(sys.c2p(0), model.pupil(0), cal.m2c, cal.lambda, options, nullptr,
+    cal.fitting = fitting::build_fitting_cache(sys.c2p(0), model.pupil(0), cal.m2c, cal.lambda, options,
                                                symmetrise ? rotation_group(sys) : std::vector<std::vector<int>>{});
   }
 };
@@ -55,7 +55,8 @@ struct System {
 TEST(CmUpdater, FastUpdateEqualsTheDirectFormula) {
   System s;
   CmUpdater up(s.cal, s.model, s.options);
-  const CommandMatrix cm = up.update(0.0, {});
+  const CmUpdate u = up.update(0.0, {});
+  const CommandMatrix& cm = u.cm;
   const Eigen::MatrixXd ref = s2m_direct(s.cal, s.model, 0.0, {}, s.options.alpha_f);
   ASSERT_EQ(cm.data.rows(), s.cal.n_modes());
   ASSERT_EQ(cm.data.cols(), s.cal.n_signals());
@@ -63,7 +64,8 @@ TEST(CmUpdater, FastUpdateEqualsTheDirectFormula) {
   EXPECT_EQ(cm.kind, CmKind::kModal);
   EXPECT_EQ(cm.config_hash, s.cal.config_hash);
   EXPECT_EQ(cm.n_modes, s.cal.n_modes());
-  EXPECT_GT(up.last_timing().projector_nnz, 0);
+  EXPECT_GT(u.timing.projector_nnz, 0);
+  EXPECT_GE(u.timing.total_s, u.timing.projector_s);
 }
 
 // A factored reconstructor R = A^-1 B (angle tables) gives the CM of R itself, F A^-1 B with
@@ -86,18 +88,20 @@ TEST(CmUpdater, FactoredReconstructorGivesTheCmOfItsS2v) {
     dense.set_reconstructor(r.s2v_f);
     factored.set_reconstructor(f);
     for (CmKind kind : {CmKind::kModal, CmKind::kZonal}) {
-      const CommandMatrix cd = dense.update(12.5, m, kind), cf = factored.update(12.5, m, kind);
+      const CommandMatrix cd = dense.update(12.5, m, kind).cm;
+      const CmUpdate uf = factored.update(12.5, m, kind);
+      const CommandMatrix& cf = uf.cm;
       ASSERT_EQ(cf.data.rows(), cd.data.rows());
       ASSERT_EQ(cf.data.cols(), cd.data.cols());
       EXPECT_LT(rel_diff(cf.data.cast<double>(), cd.data.cast<double>()), 1e3 * kEpsF) << to_string(kind);  // float rounding of two orders
-      EXPECT_GE(factored.last_timing().solve_s, 0.0);
+      EXPECT_GE(uf.timing.solve_s, 0.0);
     }
   }
   // Switching back to a dense s2v works; a failed factorisation and the petal correction are refused.
   CmUpdater up(s.cal, s.model, s.options);
   up.set_reconstructor(f);
   up.set_reconstructor(r.s2v_f);
-  EXPECT_EQ(up.update(3.0, {}).data.rows(), s.cal.n_modes());
+  EXPECT_EQ(up.update(3.0, {}).cm.data.rows(), s.cal.n_modes());
   reconstruction::FactoredMmse bad;
   bad.report.status = Status::kNumericalIssue;
   EXPECT_THROW(up.set_reconstructor(std::make_shared<const reconstruction::FactoredMmse>(bad)), InvalidArgument);
@@ -108,8 +112,8 @@ TEST(CmUpdater, ExactModeEqualsTheDirectFormulaForAnyAngleAndMisregistration) {
   s.options.misregistration_mode = fitting::FittingMode::kExact;
   CmUpdater up(s.cal, s.model, s.options);
   geometry::Misregistration m{0.02, -0.01, 0.3, 1.01, 0.99};
-  const CommandMatrix cm = up.update(12.5, m);
-  EXPECT_EQ(cm.fitting_mode, "exact");
+  const CommandMatrix cm = up.update(12.5, m).cm;
+  EXPECT_EQ(cm.fitting_mode, fitting::FittingMode::kExact);
   EXPECT_DOUBLE_EQ(cm.misregistration.shift_x_m, 0.02);
   const Eigen::MatrixXd ref = s2m_direct(s.cal, s.model, 12.5, m, s.options.alpha_f);
   EXPECT_LT(rel_diff(cm.data.cast<double>(), ref), 1e3 * kEpsF);
@@ -118,8 +122,8 @@ TEST(CmUpdater, ExactModeEqualsTheDirectFormulaForAnyAngleAndMisregistration) {
 TEST(CmUpdater, ZonalCmIsM2cTimesModalCm) {
   System s;
   CmUpdater up(s.cal, s.model, s.options);
-  const CommandMatrix modal = up.update(5.0, {});
-  const CommandMatrix zonal = up.update(5.0, {}, CmKind::kZonal);
+  const CommandMatrix modal = up.update(5.0, {}).cm;
+  const CommandMatrix zonal = up.update(5.0, {}, CmKind::kZonal).cm;
   ASSERT_EQ(zonal.data.rows(), s.cal.n_act());
   const Eigen::MatrixXd ref = s.cal.m2c * modal.data.cast<double>();
   EXPECT_LT(rel_diff(zonal.data.cast<double>(), ref), 100 * kEpsF);
@@ -132,8 +136,8 @@ TEST(CmUpdater, ZonalCmAtThetaPlus60IsThePermutedCmAtTheta) {
   System s(true, true);
   CmUpdater up(s.cal, s.model, s.options);
   const double theta = 12.5;
-  const Eigen::MatrixXd c0 = up.update(theta, {}, CmKind::kZonal).data.cast<double>();
-  const Eigen::MatrixXd c60 = up.update(theta + 60, {}, CmKind::kZonal).data.cast<double>();
+  const Eigen::MatrixXd c0 = up.update(theta, {}, CmKind::kZonal).cm.data.cast<double>();
+  const Eigen::MatrixXd c60 = up.update(theta + 60, {}, CmKind::kZonal).cm.data.cast<double>();
   const auto perm = s.sys.perm60();
   Eigen::MatrixXd permuted(c0.rows(), c0.cols());
   for (int a = 0; a < s.sys.n_act(); ++a) permuted.row(a) = c0.row(perm[a]);
@@ -150,12 +154,12 @@ TEST(CmUpdater, TinyRotationChangesTheCmLinearly) {
   System s(false);
   CmUpdater up(s.cal, s.model, s.options);
   const double theta = 10.0;
-  const Eigen::MatrixXd m0 = up.update(theta, {}).data.cast<double>();
+  const Eigen::MatrixXd m0 = up.update(theta, {}).cm.data.cast<double>();
   double d1[2], d2[2];
   const double hs[2] = {0.2, 0.1};
   for (int i = 0; i < 2; ++i) {
-    const Eigen::MatrixXd mp = up.update(theta + hs[i], {}).data.cast<double>();
-    const Eigen::MatrixXd mm = up.update(theta - hs[i], {}).data.cast<double>();
+    const Eigen::MatrixXd mp = up.update(theta + hs[i], {}).cm.data.cast<double>();
+    const Eigen::MatrixXd mm = up.update(theta - hs[i], {}).cm.data.cast<double>();
     d1[i] = (mp - mm).norm() / m0.norm();
     d2[i] = (mp - 2 * m0 + mm).norm() / m0.norm();
   }

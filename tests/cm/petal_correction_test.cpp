@@ -153,9 +153,11 @@ TEST_P(PetalCorrectionModes, EnvelopeCmSeesPetalPistonsOnlyWithTheCorrection) {
   auto petals = std::make_shared<PetalModel>(e.pupil0, e.wfs, e.valid, 50e-9, GetParam());
   EXPECT_EQ(petals->n_unknowns(), GetParam() == PetalModes::kPiston ? 6 : 18);
   corrected.set_petal_correction(petals, e.v2s, PetalPrior{e.noise, e.cal.alpha, e.petal_variance_m2});
-  const Eigen::MatrixXf s2m_plain = plain.update(theta, {}).data;
-  const Eigen::MatrixXf s2m_corr = corrected.update(theta, {}).data;
-  EXPECT_GT(corrected.last_timing().petal_s, 0.0);
+  const Eigen::MatrixXf s2m_plain = plain.update(theta, {}).cm.data;
+  const CmUpdate corrected_update = corrected.update(theta, {});
+  const Eigen::MatrixXf& s2m_corr = corrected_update.cm.data;
+  EXPECT_GT(corrected_update.timing.petal_s, 0.0);
+  EXPECT_EQ(plain.update(theta, {}).timing.petal_s, 0.0);
 
   // A petal-piston pattern (pupil mean zero) seen by the PWFS of the actual rotated pupil.
   const geometry::SquareGrid grid = e.cal.pupil_grid;

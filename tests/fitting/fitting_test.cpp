@@ -122,8 +122,8 @@ TEST(Fitting, SymmetrisedCacheIsTheSameFromAnyOfTheSixOrientations) {
     group.push_back(next);
   }
   ASSERT_EQ(*std::min_element(p60.begin(), p60.end()), 0);  // every actuator has an image
-  const FittingCache c0 = build_fitting_cache(f.sys.c2p(0), f.w0, f.m2c, f.lambda, f.options, nullptr, group);
-  const FittingCache c60 = build_fitting_cache(f.sys.c2p(60), f.sys.pupil(60), f.m2c, f.lambda, f.options, nullptr, group);
+  const FittingCache c0 = build_fitting_cache(f.sys.c2p(0), f.w0, f.m2c, f.lambda, f.options, group);
+  const FittingCache c60 = build_fitting_cache(f.sys.c2p(60), f.sys.pupil(60), f.m2c, f.lambda, f.options, group);
   const FittingCache plain60 = build_fitting_cache(f.sys.c2p(60), f.sys.pupil(60), f.m2c, f.lambda, f.options);
   const double sym = rel_diff(c60.q.cast<double>(), c0.q.cast<double>());
   const double plain = rel_diff(plain60.q.cast<double>(), f.cache.q.cast<double>());

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <string>
 
@@ -507,11 +508,56 @@ TEST(CalibrationFiles, ReadRefusesAttributesOutsideTheirRange) {
   c.alpha = -0.1;
   expect_refused(c, {}, "alpha");
   c = small_calibration();
-  c.calibration_pupil = "sideways";
-  expect_refused(c, {}, "calibration_pupil");
-  c = small_calibration();
   c.fitting.scale_s = 0.0;
   expect_refused(c, {}, "scale_s");
+}
+
+/// Replaces the string attribute name of the root of the HDF5 file path by value (raw HDF5 API).
+void set_root_string_attribute(const std::string& path, const char* name, const std::string& value) {
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  if (H5Aexists(f, name) > 0) H5Adelete(f, name);
+  const hid_t t = H5Tcopy(H5T_C_S1);
+  H5Tset_size(t, H5T_VARIABLE);
+  H5Tset_cset(t, H5T_CSET_UTF8);
+  const hid_t space = H5Screate(H5S_SCALAR);
+  const hid_t a = H5Acreate2(f, name, t, space, H5P_DEFAULT, H5P_DEFAULT);
+  const char* text = value.c_str();
+  EXPECT_GE(H5Awrite(a, t, &text), 0);
+  H5Aclose(a);
+  H5Sclose(space);
+  H5Tclose(t);
+  H5Fclose(f);
+}
+
+TEST(CalibrationFiles, ReadRefusesAnUnknownCalibrationPupilOrFittingMode) {
+  // In memory both are enumerations; the text exists only in the file, and an unknown text there
+  // is refused naming the attribute.
+  TempDir dir;
+  const cm::Calibration c = small_calibration();
+  write_calibration(dir.path.string(), c, make_provenance(c.config_hash));
+  const std::string cal = (dir.path / kCalibrationFile).string();
+  set_root_string_attribute(cal, "calibration_pupil", "sideways");
+  for (const auto& read : {std::function<void()>([&] { (void)read_calibration(dir.path.string()); }),
+                           std::function<void()>([&] { (void)calibration_pupil_of(dir.path.string()); })}) {
+    try {
+      read();
+      ADD_FAILURE() << "accepted calibration_pupil 'sideways'";
+    } catch (const IoError& e) {
+      EXPECT_NE(std::string(e.what()).find("calibration_pupil"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("sideways"), std::string::npos) << e.what();
+    }
+  }
+  const std::string cm_path = (dir.path / "cm.h5").string();
+  write_cm(cm_path, small_cm(c), c.m2c, make_provenance(kFullHash));
+  EXPECT_EQ(read_cm(cm_path).fitting_mode, fitting::FittingMode::kFast);
+  set_root_string_attribute(cm_path, "fitting_mode", "approximate");
+  try {
+    (void)read_cm(cm_path);
+    ADD_FAILURE() << "accepted fitting_mode 'approximate'";
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("fitting_mode"), std::string::npos) << e.what();
+  }
 }
 
 TEST(CalibrationFiles, ReadRefusesDatasetsOfInconsistentSizes) {

@@ -1,13 +1,12 @@
 #include "testing/small_loop.hpp"
 
-#include <vector>
+#include <utility>
 
+#include "srtc/cm/cm_updater.hpp"
 #include "srtc/core/error.hpp"
-
-#include "srtc/atmos/von_karman.hpp"
-#include "srtc/calibration/interaction_matrix.hpp"
-#include "srtc/fitting/fitting.hpp"
-#include "srtc/reconstruction/mmse_reconstructor.hpp"
+#include "srtc/geometry/pupil.hpp"
+#include "srtc/pipeline/calibrate.hpp"
+#include "srtc/pipeline/loop_inputs.hpp"
 
 namespace srtc::testing {
 namespace {
@@ -16,74 +15,66 @@ namespace {
 constexpr int kSmallLoopLayers = 3;
 }  // namespace
 
+io::Config small_loop_config(const SmallLoopOptions& o) {
+  const SampleOptions sample = sample_options(o.n_subapertures);
+  io::Config c;
+  c.name = "small-loop";
+  c.pupil = sample.pupil;
+  c.vdm = sample.vdm;
+  c.m4 = sample.m4;
+  c.wfs.grid = sample.wfs;
+  c.wfs.modulation_radius_lambda_over_d = o.modulation_lambda_over_d;
+  c.wfs.noise.enabled = false;
+  c.wfs.n_threads = 1;
+  // The actual pupil at rotation 0: the loop runs at the calibration's angle.
+  c.calibration.pupil = calibration::CalibrationPupil::kActual;
+  c.calibration.rotation_deg = 0.0;
+  c.calibration.n_threads = 1;
+  c.reconstruction.alpha = o.alpha;
+  c.basis.n_modes = o.n_modes;
+  c.atmosphere.r0_m = o.r0_m;
+  c.atmosphere.L0_m = o.L0_m;
+  c.atmosphere.zenith_deg = o.zenith_deg;
+  c.atmosphere.n_layers = kSmallLoopLayers;
+  // The coarse M4 carries the thin-plate stiffness of the real shell with 30 x fewer actuators, so
+  // its forces per actuator are far above the real ones (2 N for 100 nm of low-order modes): the
+  // CCS measures forces but does not cut modes here (the CCS has its own tests).
+  c.ccs.cut_modes = false;
+  return c;
+}
+
 std::unique_ptr<SmallLoop> make_small_loop(const SmallLoopOptions& o) {
   auto s = std::make_unique<SmallLoop>();
   s->options = o;
+  s->config = small_loop_config(o);
   s->system = make_sample_system(o.n_subapertures);
   const SampleSystem& sys = *s->system;
   const geometry::SquareGrid grid = sys.wfs.pupil_grid();
+  s->wfs = s->config.wfs;
 
-  s->wfs.grid = sys.options.wfs;
-  s->wfs.modulation_radius_lambda_over_d = o.modulation_lambda_over_d;
-  s->wfs.noise.enabled = false;
-  s->wfs.n_threads = 1;
-  wfs::PyramidWfs pwfs(sys.pupil_map, s->wfs);
-  s->valid = pwfs.valid_subapertures();
-
-  // IM of the valid VDM actuators (calibration module), then the MMSE reconstructor.
-  calibration::ImOptions im_options;
-  im_options.n_threads = 1;
-  const calibration::ImResult im = calibration::compute_interaction_matrix(pwfs, sys.vdm, im_options);
-  Eigen::MatrixX2d positions(im.kept.size(), 2);
-  std::vector<Eigen::Triplet<double>> t;
-  const Eigen::SparseMatrix<double>& v2p_all = sys.vdm.v2p();
-  for (std::size_t j = 0; j < im.kept.size(); ++j) {
-    positions.row(j) = sys.vdm.position_m(im.kept[j]).transpose();
-    for (Eigen::SparseMatrix<double>::InnerIterator it(v2p_all, im.kept[j]); it; ++it)
-      t.emplace_back(it.row(), static_cast<int>(j), it.value());
-  }
-  Eigen::SparseMatrix<double> v2p(v2p_all.rows(), static_cast<Eigen::Index>(im.kept.size()));
-  v2p.setFromTriplets(t.begin(), t.end());
-  const double r0 = atmos::r0_at_zenith(o.r0_m, o.zenith_deg);
-  reconstruction::MmseOptions mmse;
-  mmse.alpha = o.alpha;
-  const reconstruction::Reconstructor rec =
-      reconstruction::compute_mmse(im.v2s, pwfs.noise_variance(), positions, sys.wfs.subaperture_m(), mmse, r0, o.L0_m);
-  if (rec.s2v.size() == 0) throw NumericalError("small loop: MMSE reconstructor failed: " + rec.report.message);
-
-  // Force-aware KL modes of the coarse M4, the fit and the CM.
-  s->c2p = sys.m4.c2p(grid, 0.0, {});
-  basis::KlInputs kl{s->c2p, grid, sys.pupil_map, sys.pupil.petal_labels(grid), sys.m4.stiffness_n_per_m()};
-  basis::KlOptions kl_options;
-  kl_options.n_modes = o.n_modes;
-  s->basis = basis::compute_kl_basis(kl, r0, o.L0_m, kl_options);
-  const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(sys.pupil_map.data(), sys.pupil_map.size());
-  const fitting::FittingCache cache =
-      fitting::build_fitting_cache(s->c2p, w, s->basis.m2c, s->basis.variance_m2, fitting::FittingOptions{});
-  const fitting::Projector p = fitting::make_projector(s->c2p, w, v2p);
-  const Eigen::MatrixXd s2m = fitting::v2m(cache, p) * rec.s2v;
-  s->s2m = s2m.cast<float>();
+  // The shipped chain: IM, MMSE reconstructor, force-aware KL basis (floored variances), the
+  // fitting cache (6-fold symmetrised when the pupil is), then the CM at the calibration's angle.
+  s->calibration = pipeline::calibrate(s->config);
+  if (!s->calibration.report.ok())
+    throw NumericalError("small loop: calibration failed at stage " + s->calibration.report.stages.back().name);
+  s->basis = s->calibration.basis;
+  s->valid = s->calibration.extras.valid_subapertures->array() > 0.5;
+  geometry::PupilOptions pupil0 = s->config.pupil;
+  pupil0.rotation_deg = 0.0;
+  const geometry::ElPupil pupil(pupil0);
+  cm::CmUpdater updater(s->calibration.calibration, cm::make_angle_model(sys.m4, pupil, grid), s->config.fitting);
+  s->s2m = updater.update(0.0, {}).cm.data;
   s->m2c = s->basis.m2c.cast<float>();
+  s->c2p = sys.m4.c2p(grid, 0.0, {});
   return s;
 }
 
 sim::LoopInputs SmallLoop::loop_inputs() const {
-  sim::LoopInputs in;
-  in.pupil = system->options.pupil;
-  in.wfs = wfs;
-  in.m4 = system->options.m4;
-  in.atmosphere.r0_m = options.r0_m;
-  in.atmosphere.L0_m = options.L0_m;
-  in.atmosphere.zenith_deg = options.zenith_deg;
-  in.atmosphere.n_layers = kSmallLoopLayers;
-  in.s2m = s2m;
-  in.m2c = m2c;
-  in.valid_subapertures = valid;
-  // The coarse M4 carries the thin-plate stiffness of the real shell with 30 x fewer actuators, so
-  // its forces per actuator are far above the real ones (2 N for 100 nm of low-order modes): the
-  // CCS measures forces but does not cut modes here (the CCS has its own tests).
-  in.ccs.cut_modes = false;
-  return in;
+  pipeline::LoopCm cm;
+  cm.s2m = s2m;
+  cm.m2c = m2c;
+  cm.valid_subapertures = valid;
+  return pipeline::make_loop_inputs(config, cm).inputs;
 }
 
 geometry::Map SmallLoop::mode_opd(const Eigen::VectorXd& a) const {

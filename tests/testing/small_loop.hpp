@@ -1,13 +1,16 @@
 #pragma once
 // A complete small closed-loop system for the sim tests, the validate CLI test and benchmarks:
-// the 798-segment ELT pupil on a coarse PWFS grid (testing::make_sample_system), its IM (the
-// calibration module), the MMSE reconstructor (reconstruction), force-aware KL modes of the coarse
-// M4 (basis), the fit and the modal CM s2m = v2m s2v (fitting). Builds in about a second for
-// 16 x 16 subapertures.
+// the 798-segment ELT pupil on a coarse PWFS grid (testing::sample_options) calibrated by the
+// shipped chain, pipeline::calibrate (IM, MMSE reconstructor, force-aware KL modes of the coarse M4
+// with floored variances, the symmetrised fitting cache), the CM of cm::CmUpdater at rotation 0
+// and the loop inputs of pipeline::make_loop_inputs. Builds in about a second for 16 x 16
+// subapertures.
 #include <Eigen/Core>
 #include <memory>
 
 #include "srtc/basis/kl_basis.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/pipeline/calibrate.hpp"
 #include "srtc/sim/closed_loop.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 #include "testing/sample_systems.hpp"
@@ -31,17 +34,23 @@ struct SmallLoopOptions {
   double zenith_deg = 30.0;
 };
 
+/// The configuration of the small loop: the sample system of options.n_subapertures, the actual
+/// pupil at rotation 0 as calibration pupil, no noise, one thread, kSmallLoopLayers layers.
+io::Config small_loop_config(const SmallLoopOptions& options = {});
+
 struct SmallLoop {
   SmallLoopOptions options;
+  io::Config config;                           ///< small_loop_config(options).
+  pipeline::CalibrationResult calibration;     ///< pipeline::calibrate(config).
   std::unique_ptr<SampleSystem> system;
-  wfs::PyramidOptions wfs;         ///< PWFS options of the calibration (noise off).
+  wfs::PyramidOptions wfs;         ///< PWFS options of the calibration (noise off): config.wfs.
   basis::ModalBasis basis;
   Eigen::MatrixXf s2m;             ///< n_modes x n_signals.
   Eigen::MatrixXf m2c;             ///< n_act x n_modes.
   wfs::BoolMap valid;              ///< Valid subapertures of the calibration.
   Eigen::SparseMatrix<double> c2p; ///< M4 on the pupil grid at rotation 0 (model IFs).
 
-  /// Loop inputs with this CM: no noise, 3 layers of the median profile (r0 of the options).
+  /// Loop inputs with this CM (pipeline::make_loop_inputs): no noise, 3 layers of the median profile.
   sim::LoopInputs loop_inputs() const;
   /// OPD [m] on the pupil grid of the model M4 shape with modal coefficients a (n_modes).
   geometry::Map mode_opd(const Eigen::VectorXd& a) const;

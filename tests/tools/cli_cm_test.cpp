@@ -69,7 +69,7 @@ TEST(CliCm, CalibrateWritesTheAngleFreeCalibration) {
   EXPECT_EQ(r.provenance().config_hash, srtc::io::config_hash(config));
   EXPECT_EQ(r.string_attribute("/", "calibration_hash"), srtc::io::calibration_hash(config));
   EXPECT_NE(srtc::io::config_hash(config), srtc::io::calibration_hash(config));
-  EXPECT_EQ(cal.calibration_pupil, "envelope");
+  EXPECT_EQ(cal.calibration_pupil, srtc::calibration::CalibrationPupil::kEnvelope);
   EXPECT_TRUE(extras.v2s);
   EXPECT_EQ(extras.v2s->cols(), cal.n_vdm());
   EXPECT_EQ(cal.n_act(), 6 * 28);

@@ -48,7 +48,7 @@ TEST(CliTable, BuildsEveryEntryWithItsProvenance) {
   ASSERT_EQ(t.calibrate_rc, 0) << t.calibrate_output;
   srtc::io::CalibrationExtras extras;
   const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
-  EXPECT_EQ(cal.calibration_pupil, "table");
+  EXPECT_EQ(cal.calibration_pupil, srtc::calibration::CalibrationPupil::kTable);
   ASSERT_TRUE(extras.table);
   EXPECT_EQ(extras.table->angles_deg, (std::vector<double>{0, 10, 20, 30}));
   EXPECT_EQ(extras.table->period_deg, 60.0);

@@ -17,12 +17,18 @@ void Calibration::check() const {
 }
 
 CmUpdater::CmUpdater(const Calibration& calibration, AngleModel model, const fitting::FittingOptions& options)
-    : cal_(calibration), model_(std::move(model)), options_(options) {
-  cal_.check();
+    : CmUpdater(std::make_shared<const Calibration>(calibration), std::move(model), options) {}
+
+CmUpdater::CmUpdater(std::shared_ptr<const Calibration> calibration, AngleModel model,
+                     const fitting::FittingOptions& options)
+    : calibration_(calibration ? std::move(calibration) : throw InvalidArgument("CmUpdater: no calibration")),
+      model_(std::move(model)),
+      options_(options) {
+  calibration_->check();
   if (!model_.c2p || !model_.pupil)
     throw InvalidArgument("CmUpdater: the angle model needs both c2p and pupil functions");
-  s2v_t_ = cal_.s2v.transpose().cast<float>();
-  x_t_.resize(cal_.n_signals(), cal_.n_act());
+  s2v_t_ = calibration_->s2v.transpose().cast<float>();
+  x_t_.resize(calibration_->n_signals(), calibration_->n_act());
   linalg::prefer_huge_pages(x_t_.data(), sizeof(float) * static_cast<std::size_t>(x_t_.size()));
 }
 
@@ -30,9 +36,9 @@ void CmUpdater::set_petal_correction(std::shared_ptr<const PetalModel> model, co
                                      PetalPrior prior) {
   if (!model) throw InvalidArgument("CmUpdater::set_petal_correction: no petal model");
   if (factored_) throw InvalidArgument("CmUpdater: the petal correction cannot be combined with a factored reconstructor");
-  check_shape("petal correction v2s", v2s.rows(), v2s.cols(), cal_.n_signals(), cal_.n_vdm(), " (as s2v^T)",
+  check_shape("petal correction v2s", v2s.rows(), v2s.cols(), calibration_->n_signals(), calibration_->n_vdm(), " (as s2v^T)",
               "use the IM of this calibration");
-  check_size("petal correction noise variance", prior.noise_variance.size(), cal_.n_signals());
+  check_size("petal correction noise variance", prior.noise_variance.size(), calibration_->n_signals());
   petal_model_ = std::move(model);
   v2s_f_ = v2s.cast<float>();
   petal_prior_ = std::move(prior);
@@ -41,8 +47,8 @@ void CmUpdater::set_petal_correction(std::shared_ptr<const PetalModel> model, co
 void CmUpdater::set_reconstructor(std::shared_ptr<const reconstruction::FactoredMmse> f) {
   if (!f) throw InvalidArgument("CmUpdater::set_reconstructor: no factored reconstructor");
   if (!f->report.ok()) throw InvalidArgument("CmUpdater::set_reconstructor: the MMSE factorisation failed: " + f->report.message);
-  if (f->b.rows() != cal_.n_vdm() || f->b.cols() != cal_.n_signals() || f->cholesky.rows() != cal_.n_vdm())
-    throw DimensionMismatch(expected_got("factored reconstructor B", shape_text(cal_.n_vdm(), cal_.n_signals()) + " (n_vdm x n_signals)",
+  if (f->b.rows() != calibration_->n_vdm() || f->b.cols() != calibration_->n_signals() || f->cholesky.rows() != calibration_->n_vdm())
+    throw DimensionMismatch(expected_got("factored reconstructor B", shape_text(calibration_->n_vdm(), calibration_->n_signals()) + " (n_vdm x n_signals)",
                                          shape_text(f->b.rows(), f->b.cols())));
   if (petal_model_) throw InvalidArgument("CmUpdater: a factored reconstructor cannot be combined with the petal correction");
   factored_ = std::move(f);
@@ -53,92 +59,92 @@ void CmUpdater::set_reconstructor(std::shared_ptr<const reconstruction::Factored
 void CmUpdater::set_reconstructor(const Eigen::MatrixXd& s2v) { set_reconstructor(Eigen::MatrixXf(s2v.cast<float>())); }
 
 void CmUpdater::set_reconstructor(const Eigen::MatrixXf& s2v) {
-  check_shape("reconstructor s2v", s2v.rows(), s2v.cols(), cal_.n_vdm(), cal_.n_signals(), " (n_vdm x n_signals)");
+  check_shape("reconstructor s2v", s2v.rows(), s2v.cols(), calibration_->n_vdm(), calibration_->n_signals(), " (n_vdm x n_signals)");
   if (!s2v.allFinite()) throw InvalidArgument("reconstructor s2v: expected finite entries, got a NaN or Inf");
   s2v_t_ = s2v.transpose();
   factored_.reset();
 }
 
-CommandMatrix CmUpdater::update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind) {
+CmUpdate CmUpdater::update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind) {
   Timer total;
-  timing_ = {};
+  UpdateTiming timing;
   Timer t;
   const Eigen::SparseMatrix<double> c2p = model_.c2p(rotation_deg, misreg);
   const Eigen::VectorXd w = model_.pupil(rotation_deg);
-  check_shape("CmUpdater c2p", c2p.rows(), c2p.cols(), cal_.pupil_grid.size(), cal_.n_act(), "",
+  check_shape("CmUpdater c2p", c2p.rows(), c2p.cols(), calibration_->pupil_grid.size(), calibration_->n_act(), "",
               "the M4 model differs from the calibration's");
-  const fitting::Projector p = fitting::make_projector(c2p, w, cal_.v2p, options_.projector_drop_tolerance);
-  timing_.projector_s = t.elapsed_s();
-  timing_.projector_nnz = p.s.nonZeros();
+  const fitting::Projector p = fitting::make_projector(c2p, w, calibration_->v2p, options_.projector_drop_tolerance);
+  timing.projector_s = t.elapsed_s();
+  timing.projector_nnz = p.s.nonZeros();
 
   const bool exact = options_.misregistration_mode == fitting::FittingMode::kExact && !misreg.is_identity();
   fitting::FittingCache refit;
   if (exact) {
     t.reset();
-    refit = fitting::build_fitting_cache_with_penalty(c2p, w, cal_.m2c, cal_.fitting);
-    timing_.refit_s = t.elapsed_s();
+    refit = fitting::build_fitting_cache_with_penalty(c2p, w, calibration_->m2c, calibration_->fitting);
+    timing.refit_s = t.elapsed_s();
   }
-  const Eigen::MatrixXf& q = exact ? refit.q : cal_.fitting.q;
+  const Eigen::MatrixXf& q = exact ? refit.q : calibration_->fitting.q;
 
   CommandMatrix cm;
-  Eigen::MatrixXf s2m(cal_.n_modes(), cal_.n_signals());
+  Eigen::MatrixXf s2m(calibration_->n_modes(), calibration_->n_signals());
   linalg::prefer_huge_pages(s2m.data(), sizeof(float) * static_cast<std::size_t>(s2m.size()));
   if (factored_) {
     t.reset();
     Eigen::MatrixXf z = fitting::left_apply_projector(p, q);  // F = Q P
-    timing_.sparse_s = t.elapsed_s();
+    timing.sparse_s = t.elapsed_s();
     t.reset();
     factored_->solve_right_in_place(z);  // Z = F A^-1
-    timing_.solve_s = t.elapsed_s();
+    timing.solve_s = t.elapsed_s();
     t.reset();
     linalg::gemm(1.0f, z, false, factored_->b, false, 0.0f, s2m);  // s2m = Z B
-    timing_.gemm_s = t.elapsed_s();
+    timing.gemm_s = t.elapsed_s();
   } else {
-    if (x_t_.rows() != cal_.n_signals() || x_t_.cols() != cal_.n_act()) {
-      x_t_.resize(cal_.n_signals(), cal_.n_act());
+    if (x_t_.rows() != calibration_->n_signals() || x_t_.cols() != calibration_->n_act()) {
+      x_t_.resize(calibration_->n_signals(), calibration_->n_act());
       linalg::prefer_huge_pages(x_t_.data(), sizeof(float) * static_cast<std::size_t>(x_t_.size()));
     }
     t.reset();
     fitting::apply_projector_transposed(p, s2v_t_, x_t_);  // X^T = (P s2v)^T
-    timing_.sparse_s = t.elapsed_s();
+    timing.sparse_s = t.elapsed_s();
     t.reset();
     linalg::gemm(1.0f, q, false, x_t_, true, 0.0f, s2m);  // s2m = Q X
-    timing_.gemm_s = t.elapsed_s();
+    timing.gemm_s = t.elapsed_s();
   }
   if (petal_model_) {
     // Petal pistons sensed on the actual pupil at this angle (petal_correction.hpp).
     t.reset();
     const PetalSensing ps = petal_model_->sense(rotation_deg);
-    check_size("petal IM rows", ps.im.rows(), cal_.n_signals(), "", "the petal model must use the calibration's valid subapertures");
+    check_size("petal IM rows", ps.im.rows(), calibration_->n_signals(), "", "the petal model must use the calibration's valid subapertures");
     const fitting::Projector pp = fitting::make_projector(c2p, w, Eigen::SparseMatrix<double>(ps.maps.sparseView()));
     const Eigen::MatrixXd p2m = linalg::multiply(q, pp.dense().cast<float>()).cast<double>();  // Q c2p^T W maps
     const Eigen::MatrixXd s2p = petal_estimator(v2s_f_, s2v_t_, ps.im, petal_prior_);
     apply_petal_correction(p2m, ps.im, s2p, s2m);
-    timing_.petal_s = t.elapsed_s();
+    timing.petal_s = t.elapsed_s();
   }
   t.reset();
   if (kind == CmKind::kZonal) {
-    if (m2c_f_.size() == 0) m2c_f_ = cal_.m2c.cast<float>();
-    cm.data.resize(cal_.n_act(), cal_.n_signals());
+    if (m2c_f_.size() == 0) m2c_f_ = calibration_->m2c.cast<float>();
+    cm.data.resize(calibration_->n_act(), calibration_->n_signals());
     linalg::prefer_huge_pages(cm.data.data(), sizeof(float) * static_cast<std::size_t>(cm.data.size()));
     linalg::gemm(1.0f, m2c_f_, false, s2m, false, 0.0f, cm.data);  // s2c = m2c s2m
   } else {
     cm.data = std::move(s2m);
   }
-  timing_.gemm_s += t.elapsed_s();
+  timing.gemm_s += t.elapsed_s();
 
   cm.kind = kind;
   cm.rotation_deg = rotation_deg;
   cm.misregistration = misreg;
-  cm.alpha = cal_.alpha;
-  cm.alpha_f = cal_.fitting.alpha_f;
-  cm.n_modes = static_cast<int>(cal_.n_modes());
-  cm.fitting_mode = exact ? "exact" : "fast";
-  cm.calibration_pupil = cal_.calibration_pupil;
-  cm.config_hash = cal_.config_hash;
+  cm.alpha = calibration_->alpha;
+  cm.alpha_f = calibration_->fitting.alpha_f;
+  cm.n_modes = static_cast<int>(calibration_->n_modes());
+  cm.fitting_mode = exact ? fitting::FittingMode::kExact : fitting::FittingMode::kFast;
+  cm.calibration_pupil = calibration_->calibration_pupil;
+  cm.config_hash = calibration_->config_hash;
   cm.srtc_version = version();
-  timing_.total_s = total.elapsed_s();
-  return cm;
+  timing.total_s = total.elapsed_s();
+  return {std::move(cm), timing};
 }
 
 Eigen::MatrixXd s2m_direct(const Calibration& calibration, const AngleModel& model, double rotation_deg,

@@ -251,8 +251,13 @@ Eigen::MatrixXd actuator_metric(const Eigen::SparseMatrix<double>& c2p, const Ei
 
 FittingCache build_fitting_cache(const Eigen::SparseMatrix<double>& c2p0, const Eigen::VectorXd& w,
                                  const Eigen::MatrixXd& m2c, const Eigen::VectorXd& lambda,
-                                 const FittingOptions& options, FittingReport* report,
-                                 const std::vector<std::vector<int>>& symmetry) {
+                                 const FittingOptions& options, const std::vector<std::vector<int>>& symmetry) {
+  return build_fitting(c2p0, w, m2c, lambda, options, symmetry).cache;
+}
+
+FittingBuild build_fitting(const Eigen::SparseMatrix<double>& c2p0, const Eigen::VectorXd& w, const Eigen::MatrixXd& m2c,
+                           const Eigen::VectorXd& lambda, const FittingOptions& options,
+                           const std::vector<std::vector<int>>& symmetry) {
   Timer timer;
   Problems problems;
   options.validate(problems, "fitting");
@@ -271,19 +276,20 @@ FittingCache build_fitting_cache(const Eigen::SparseMatrix<double>& c2p0, const 
   Eigen::MatrixXd g = symmetry.empty() ? modal_metric(metric, m2c) : symmetrised_modal_metric(metric, symmetry, m2c);
   const double s = g.diagonal().mean() * lambda.minCoeff();
   const Eigen::VectorXd penalty = options.alpha_f * s * lambda.cwiseInverse();
-  return factor_and_solve(std::move(g), m2c, penalty, options.alpha_f, s, report, timer);
+  FittingBuild out;
+  out.cache = factor_and_solve(std::move(g), m2c, penalty, options.alpha_f, s, &out.report, timer);
+  return out;
 }
 
 FittingCache build_fitting_cache_with_penalty(const Eigen::SparseMatrix<double>& c2p, const Eigen::VectorXd& w,
-                                              const Eigen::MatrixXd& m2c, const FittingCache& reference,
-                                              FittingReport* report) {
+                                              const Eigen::MatrixXd& m2c, const FittingCache& reference) {
   Timer timer;
   check_pupil(c2p, w, "build_fitting_cache_with_penalty");
   if (m2c.rows() != c2p.cols() || reference.penalty.size() != m2c.cols())
     throw DimensionMismatch(expected_got("build_fitting_cache_with_penalty", "m2c matching c2p and the reference cache",
                                          std::to_string(m2c.rows()) + "x" + std::to_string(m2c.cols())));
   Eigen::MatrixXd g = modal_metric(sparse_metric(c2p, w), m2c);
-  return factor_and_solve(std::move(g), m2c, reference.penalty, reference.alpha_f, reference.scale_s, report, timer);
+  return factor_and_solve(std::move(g), m2c, reference.penalty, reference.alpha_f, reference.scale_s, nullptr, timer);
 }
 
 Eigen::MatrixXd v2m(const FittingCache& cache, const Projector& p) {

@@ -22,6 +22,22 @@ namespace {
 
 std::string extension_of(const std::string& path) { return fs::path(path).extension().string(); }
 
+/// The enumerations of the files: text in the file, enum in memory. An unknown text is an
+/// IoError naming the file, the attribute and the values it may take.
+calibration::CalibrationPupil calibration_pupil_text(const std::string& path, const std::string& text) {
+  calibration::CalibrationPupil p{};
+  if (!calibration::parse(text, p))
+    throw IoError(expected_got(path + ": attribute calibration_pupil", "one of envelope, actual, table", "'" + text + "'"));
+  return p;
+}
+
+fitting::FittingMode fitting_mode_text(const std::string& path, const std::string& text) {
+  fitting::FittingMode m{};
+  if (!fitting::parse(text, m))
+    throw IoError(expected_got(path + ": attribute fitting_mode", "fast or exact", "'" + text + "'"));
+  return m;
+}
+
 // Units of the matrices of a CM file (libsrtc/doc/conventions.md, section 3): signals are
 // dimensionless (normalised intensities), modal coefficients are metres rms of OPD over the pupil
 // (the basis is normalised to 1 m rms OPD), M4 commands metres of mirror surface.
@@ -103,8 +119,8 @@ void cm_attributes(Hdf5Writer& w, const cm::CommandMatrix& cm) {
   w.set_attribute("/", "alpha", cm.alpha);
   w.set_attribute("/", "alpha_f", cm.alpha_f);
   w.set_attribute("/", "n_modes", static_cast<std::int64_t>(cm.n_modes));
-  w.set_attribute("/", "fitting_mode", cm.fitting_mode);
-  w.set_attribute("/", "calibration_pupil", cm.calibration_pupil);
+  w.set_attribute("/", "fitting_mode", std::string(fitting::to_string(cm.fitting_mode)));
+  w.set_attribute("/", "calibration_pupil", std::string(calibration::to_string(cm.calibration_pupil)));
   w.set_attribute("/", "calibration_hash", cm.config_hash);
   if (!cm.table_hash.empty()) {
     w.set_attribute("/", "table_hash", cm.table_hash);
@@ -130,8 +146,8 @@ FitsHeader cm_header(const cm::CommandMatrix& cm, const Provenance& provenance) 
   h.set("NMODES", cm.n_modes, "number of controlled modes");
   h.set("CALHASH", cm.config_hash, "calibration_hash: hash of the sections of the calibration");
   h.set("SRTCVER", cm.srtc_version, "srtc version that computed the CM");
-  h.set("FITMODE", cm.fitting_mode, "fast or exact mis-registration fitting");
-  h.set("CALPUPIL", cm.calibration_pupil, "pupil of the interaction matrix");
+  h.set("FITMODE", std::string(fitting::to_string(cm.fitting_mode)), "fast or exact mis-registration fitting");
+  h.set("CALPUPIL", std::string(calibration::to_string(cm.calibration_pupil)), "pupil of the interaction matrix");
   if (!cm.table_hash.empty()) {
     h.set("TBLHASH", cm.table_hash, "angle table the reconstructor was interpolated from");
     h.set("TBLLO", cm.table_lo_deg, "[deg] lower bracketing table entry (domain angle)");
@@ -160,8 +176,6 @@ void check_read_calibration(const std::string& path, const cm::Calibration& c, c
   if (c.pupil_grid.n < 1) p.add("pupil_grid_n", std::to_string(c.pupil_grid.n), "must be >= 1");
   if (!(std::abs(c.calibration_rotation_deg) <= 360.0))
     p.add("calibration_rotation_deg", value_text(c.calibration_rotation_deg), "must be finite, in [-360, 360]");
-  if (c.calibration_pupil != "envelope" && c.calibration_pupil != "actual" && c.calibration_pupil != "table")
-    p.add("calibration_pupil", "'" + c.calibration_pupil + "'", "must be one of envelope, actual, table");
   if (c.n_signals() == 0 || c.n_vdm() == 0 || c.n_modes() == 0 || c.n_act() == 0)
     p.add("s2v / m2c", shape_text(c.n_vdm(), c.n_signals()) + " / " + shape_text(c.n_act(), c.n_modes()), "must not be empty");
   if (c.fitting.penalty.size() != c.n_modes())
@@ -275,7 +289,7 @@ cm::AngleTable angle_table(const std::string& dir, const cm::Calibration& cal, c
   const std::string path = (fs::path(dir) / kCalibrationFile).string();
   if (!extras.table || !extras.valid_subapertures)
     throw IoError(expected_got(path, "an angle-table calibration (srtc calibrate --angle-table)",
-                               "calibration pupil '" + cal.calibration_pupil + "' without a table"));
+                               "calibration pupil '" + std::string(calibration::to_string(cal.calibration_pupil)) + "' without a table"));
   const auto& t = *extras.table;
   cm::AngleTable out;
   out.angles_deg = t.angles_deg;
@@ -409,19 +423,19 @@ void write_calibration(const std::string& dir, const cm::Calibration& c, const P
   w.set_attribute("/", "alpha_f", c.fitting.alpha_f);
   w.set_attribute("/", "scale_s", c.fitting.scale_s);
   w.set_attribute("/", "rcond_g", c.fitting.rcond);
-  w.set_attribute("/", "calibration_pupil", c.calibration_pupil);
+  w.set_attribute("/", "calibration_pupil", std::string(calibration::to_string(c.calibration_pupil)));
   w.set_attribute("/", "calibration_rotation_deg", c.calibration_rotation_deg);
   w.set_attribute("/", "pupil_grid_n", static_cast<std::int64_t>(c.pupil_grid.n));
   w.set_attribute("/", "pupil_grid_pixel_m", c.pupil_grid.pixel_m);
   w.commit();
 }
 
-std::string calibration_pupil_of(const std::string& dir) {
+calibration::CalibrationPupil calibration_pupil_of(const std::string& dir) {
   const std::string path = (fs::path(dir) / kCalibrationFile).string();
   if (!fs::exists(path))
     throw IoError(expected_got("calibration directory " + dir, std::string("a file ") + kCalibrationFile, "no such file",
                                "run `srtc calibrate CONFIG --out " + dir + "` first"));
-  return Hdf5Reader(path).string_attribute("/", "calibration_pupil");
+  return calibration_pupil_text(path, Hdf5Reader(path).string_attribute("/", "calibration_pupil"));
 }
 
 cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras, Provenance* provenance,
@@ -442,7 +456,7 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
   c.fitting.alpha_f = r.double_attribute("/", "alpha_f");
   c.fitting.scale_s = r.double_attribute("/", "scale_s");
   c.fitting.rcond = r.double_attribute("/", "rcond_g");
-  c.calibration_pupil = r.string_attribute("/", "calibration_pupil");
+  c.calibration_pupil = calibration_pupil_text(path, r.string_attribute("/", "calibration_pupil"));
   c.calibration_rotation_deg = r.double_attribute("/", "calibration_rotation_deg");
   c.pupil_grid.n = static_cast<int>(r.int_attribute("/", "pupil_grid_n"));
   c.pupil_grid.pixel_m = r.double_attribute("/", "pupil_grid_pixel_m");
@@ -618,8 +632,8 @@ cm::CommandMatrix read_cm(const std::string& path) {
     cm.alpha = r.double_attribute("/", "alpha");
     cm.alpha_f = r.double_attribute("/", "alpha_f");
     cm.n_modes = static_cast<int>(r.int_attribute("/", "n_modes"));
-    cm.fitting_mode = r.string_attribute("/", "fitting_mode");
-    cm.calibration_pupil = r.string_attribute("/", "calibration_pupil");
+    cm.fitting_mode = fitting_mode_text(path, r.string_attribute("/", "fitting_mode"));
+    cm.calibration_pupil = calibration_pupil_text(path, r.string_attribute("/", "calibration_pupil"));
     if (r.has_attribute("/", "table_hash")) {
       cm.table_hash = r.string_attribute("/", "table_hash");
       cm.table_lo_deg = r.double_attribute("/", "table_lo_deg");
@@ -648,8 +662,8 @@ cm::CommandMatrix read_cm(const std::string& path) {
     cm.n_modes = static_cast<int>(h.get_int("NMODES"));
     cm.config_hash = h.has("CALHASH") ? h.get_string("CALHASH") : h.get_string("CFGHASH");
     cm.srtc_version = h.get_string("SRTCVER");
-    cm.fitting_mode = h.get_string("FITMODE");
-    cm.calibration_pupil = h.get_string("CALPUPIL");
+    cm.fitting_mode = fitting_mode_text(path, h.get_string("FITMODE"));
+    cm.calibration_pupil = calibration_pupil_text(path, h.get_string("CALPUPIL"));
     if (h.has("TBLHASH")) {
       cm.table_hash = h.get_string("TBLHASH");
       cm.table_lo_deg = h.get_double("TBLLO");

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/cm/command_matrix.hpp"
 #include "srtc/cm/petal_correction.hpp"
 #include "srtc/fitting/fitting.hpp"
@@ -39,7 +40,7 @@ struct Calibration {
   geometry::SquareGrid pupil_grid;       ///< Grid of v2p and of c2p.
   fitting::FittingCache fitting;         ///< Q = G^-1 m2c^T and the penalty.
   double alpha = 0.0;                    ///< Reconstructor regularisation factor.
-  std::string calibration_pupil = "envelope";  ///< Pupil of the IM: "envelope" or "actual".
+  calibration::CalibrationPupil calibration_pupil = calibration::CalibrationPupil::kEnvelope;  ///< Pupil of the IM (text only in files).
   double calibration_rotation_deg = 0.0; ///< Pupil angle of an "actual" calibration.
   std::string config_hash;               ///< Configuration the calibration was computed from.
 
@@ -59,11 +60,14 @@ struct AngleModel {
   std::function<Eigen::VectorXd(double rotation_deg)> pupil;
 };
 
-/// The angle model of the real system: dm::M4::c2p and ElPupil::rotated(theta).sample(grid).
-/// m4 and pupil must outlive the returned model.
+/// The angle model of the real system: dm::M4::c2p and ElPupil::rotated(theta).sample(grid). The
+/// model shares m4 and pupil (it keeps them alive: no reference can dangle).
+AngleModel make_angle_model(std::shared_ptr<const dm::M4> m4, std::shared_ptr<const geometry::ElPupil> pupil,
+                            const geometry::SquareGrid& grid);
+/// The same with copies of m4 and pupil (for small systems; share them at full scale).
 AngleModel make_angle_model(const dm::M4& m4, const geometry::ElPupil& pupil, const geometry::SquareGrid& grid);
 
-/// Timing of the last update [s].
+/// Timing of one update [s] (a default one: nothing timed yet).
 struct UpdateTiming {
   double projector_s = 0.0;  ///< c2p(theta), W(theta), P(theta) = c2p^T W v2p.
   double sparse_s = 0.0;     ///< X = P s2v (or F = Q P with a factored reconstructor).
@@ -75,15 +79,23 @@ struct UpdateTiming {
   Eigen::Index projector_nnz = 0;
 };
 
+/// What update() returns: the CM and the timing of the update that made it.
+struct CmUpdate {
+  CommandMatrix cm;
+  UpdateTiming timing;
+};
+
 class CmUpdater {
  public:
-  /// Keeps a reference to calibration (must outlive the updater) and a float32 copy of s2v^T.
+  /// Shares calibration (kept alive by the updater) and keeps a float32 copy of s2v^T.
+  CmUpdater(std::shared_ptr<const Calibration> calibration, AngleModel model, const fitting::FittingOptions& options);
+  /// The same with a copy of calibration (for small systems; share it at full scale).
   CmUpdater(const Calibration& calibration, AngleModel model, const fitting::FittingOptions& options);
 
-  /// The CM for the pupil at rotation_deg with M4 mis-registered by misreg. Fast mode reuses
-  /// the cached Q; exact mode (options.misregistration_mode) recomputes G when misreg is not
-  /// the identity. Not real-time (allocates the result).
-  CommandMatrix update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind = CmKind::kModal);
+  /// The CM for the pupil at rotation_deg with M4 mis-registered by misreg, and the timing of
+  /// this update. Fast mode reuses the cached Q; exact mode (options.misregistration_mode)
+  /// recomputes G when misreg is not the identity. Not real-time (allocates the result).
+  CmUpdate update(double rotation_deg, const geometry::Misregistration& misreg, CmKind kind = CmKind::kModal);
 
   /// Enables the per-angle petal correction (petal_correction.hpp) for an envelope calibration:
   /// every update then adds s2m += (p2m - s2m P) s2p. v2s: the calibration's IM (n_signals x
@@ -105,11 +117,10 @@ class CmUpdater {
   /// DimensionMismatch or InvalidArgument (a failed factorisation).
   void set_reconstructor(std::shared_ptr<const reconstruction::FactoredMmse> factored);
 
-  const UpdateTiming& last_timing() const { return timing_; }
-  const Calibration& calibration() const { return cal_; }
+  const Calibration& calibration() const { return *calibration_; }
 
  private:
-  const Calibration& cal_;
+  std::shared_ptr<const Calibration> calibration_;  ///< Shared with the caller: never dangles.
   AngleModel model_;
   fitting::FittingOptions options_;
   Eigen::MatrixXf s2v_t_;  ///< n_signals x n_vdm.
@@ -119,7 +130,6 @@ class CmUpdater {
   std::shared_ptr<const PetalModel> petal_model_;
   Eigen::MatrixXf v2s_f_;  ///< n_signals x n_vdm (petal correction only).
   PetalPrior petal_prior_;
-  UpdateTiming timing_;
 };
 
 /// Brute-force reference from the definition: s2m = v2m_direct(c2p, w, m2c, Lambda, v2p) s2v

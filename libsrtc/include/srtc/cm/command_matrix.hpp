@@ -8,6 +8,8 @@
 #include <string_view>
 #include <vector>
 
+#include "srtc/calibration/interaction_matrix.hpp"
+#include "srtc/fitting/fitting.hpp"
 #include "srtc/geometry/misregistration.hpp"
 
 namespace srtc::cm {
@@ -29,8 +31,9 @@ struct CommandMatrix {
   double alpha = 0.0;                          ///< Reconstructor regularisation factor.
   double alpha_f = 0.0;                        ///< Fitting regularisation factor.
   int n_modes = 0;                             ///< Controlled modes.
-  std::string fitting_mode = "fast";           ///< "fast" or "exact" (mis-registration handling).
-  std::string calibration_pupil = "envelope";  ///< Pupil of the IM: "envelope" or "actual".
+  fitting::FittingMode fitting_mode = fitting::FittingMode::kFast;  ///< Mis-registration handling (text only in files).
+  /// Pupil of the IM (text only in files).
+  calibration::CalibrationPupil calibration_pupil = calibration::CalibrationPupil::kEnvelope;
   std::string config_hash;                     ///< Hash of the configuration of the calibration.
   std::string srtc_version;                    ///< srtc version that computed it.
   /// Angle-table CMs (calibration_pupil "table"): the table and the entries whose interpolated IM
@@ -48,5 +51,18 @@ struct CommandMatrix {
 /// Throws ConfigError (CLI exit code 3) when a file's provenance hash does not match the
 /// configuration's: "<what> was computed for configuration <got>, this configuration is <expected>".
 void check_provenance(const std::string& what, const std::string& expected_hash, const std::string& got_hash);
+
+/// A zonal CM s2c = m2c s2m (what a zonal RTC uploads) back in modes for a modal controller:
+/// s2m = argmin ||m2c s2m - s2c||_F = (m2c^T m2c)^-1 m2c^T s2c (normal equations in double; m2c
+/// must have full column rank), with the relative residual ||m2c s2m - s2c||_F / ||s2c||_F.
+/// s2c: n_act x n_signals, m2c: n_act x n_modes. A zonal CM not in the span of m2c (residual above
+/// kZonalSpanTolerance) is refused (ConfigError): the modal loop would not apply the CM given.
+/// what names the CM in the messages. Not for the real-time path.
+inline constexpr double kZonalSpanTolerance = 1e-4;  ///< float32 round-off of s2c is ~1e-7 relative.
+struct ModalFromZonal {
+  Eigen::MatrixXf s2m;       ///< n_modes x n_signals.
+  double residual = 0.0;     ///< Relative residual of the fit.
+};
+ModalFromZonal modal_from_zonal(const std::string& what, const Eigen::MatrixXf& s2c, const Eigen::MatrixXf& m2c);
 
 }  // namespace srtc::cm

@@ -147,14 +147,21 @@ Eigen::MatrixXd actuator_metric(const Eigen::SparseMatrix<double>& c2p, const Ei
 /// the fast path exactly covariant under those rotations.
 FittingCache build_fitting_cache(const Eigen::SparseMatrix<double>& c2p0, const Eigen::VectorXd& w,
                                  const Eigen::MatrixXd& m2c, const Eigen::VectorXd& lambda,
-                                 const FittingOptions& options, FittingReport* report = nullptr,
-                                 const std::vector<std::vector<int>>& symmetry = {});
+                                 const FittingOptions& options, const std::vector<std::vector<int>>& symmetry = {});
+
+/// The cache of build_fitting_cache and the report of its build (rcond of G, sizes, time).
+struct FittingBuild {
+  FittingCache cache;
+  FittingReport report;
+};
+FittingBuild build_fitting(const Eigen::SparseMatrix<double>& c2p0, const Eigen::VectorXd& w, const Eigen::MatrixXd& m2c,
+                           const Eigen::VectorXd& lambda, const FittingOptions& options,
+                           const std::vector<std::vector<int>>& symmetry = {});
 
 /// Same as build_fitting_cache but with a given penalty (keeps alpha_f s Lambda^-1 of a reference
 /// cache: the exact mis-registration mode uses it so that only B^T W B changes).
 FittingCache build_fitting_cache_with_penalty(const Eigen::SparseMatrix<double>& c2p, const Eigen::VectorXd& w,
-                                              const Eigen::MatrixXd& m2c, const FittingCache& reference,
-                                              FittingReport* report = nullptr);
+                                              const Eigen::MatrixXd& m2c, const FittingCache& reference);
 
 /// v2m = Q P (n_modes x n_vdm, double), from the cache and a projector.
 Eigen::MatrixXd v2m(const FittingCache& cache, const Projector& p);

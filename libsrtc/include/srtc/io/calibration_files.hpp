@@ -97,9 +97,9 @@ std::string stored_section_hash(const Hdf5Reader& reader, const std::string& att
 /// full scale), which only the petal correction of envelope calibrations uses.
 cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras = nullptr,
                                  Provenance* provenance = nullptr, bool read_im = true);
-/// The calibration_pupil attribute of DIR/calibration.h5 ("envelope", "actual" or "table"), without
-/// reading the matrices.
-std::string calibration_pupil_of(const std::string& dir);
+/// The calibration_pupil attribute of DIR/calibration.h5 (text "envelope", "actual" or "table" in
+/// the file), without reading the matrices. IoError for another text.
+calibration::CalibrationPupil calibration_pupil_of(const std::string& dir);
 
 /// What a CM file holds besides the CM and m2c, so that the file alone goes from a detector frame
 /// to commands (keywords and datasets: libsrtc/doc/file_formats.md, "CM files").

@@ -1,0 +1,72 @@
+#pragma once
+// The closed-loop simulation of a CM set up from a configuration (issue 13): what `srtc validate`,
+// `srtc sweep`, the tests' small loop and the Python module hand to sim::ClosedLoop and
+// sim::run_validation. The loop physics is in sim (closed_loop.hpp, scenarios.hpp: the Zernike
+// and water-vapour NCPA synthesis, vibrations, initial petal error); this header only chooses its
+// inputs from the configuration's sections and the CM. Not for the real-time path.
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "srtc/core/problems.hpp"
+#include "srtc/io/config.hpp"
+#include "srtc/sim/closed_loop.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
+
+namespace srtc::pipeline {
+
+/// A CM as the loop uses it: modal s2m (a zonal CM already converted, cm::modal_from_zonal), its
+/// m2c and valid subapertures, with what its file said of itself.
+struct LoopCm {
+  Eigen::MatrixXf s2m;                    ///< n_modes x n_signals.
+  Eigen::MatrixXf m2c;                    ///< n_act x n_modes.
+  wfs::BoolMap valid_subapertures;        ///< Empty: make_loop_inputs recomputes the calibration's set.
+  std::optional<double> rotation_deg;     ///< Pupil angle the CM was made for (extra to pupil.rotation_deg) [deg].
+  std::optional<double> zonal_residual;   ///< A zonal CM: ||m2c s2m - s2c|| / ||s2c|| of its modal form.
+  std::string calibration_hash;           ///< The calibration the CM was made from (its provenance).
+};
+
+/// Reads a CM file of `srtc cm` (.h5 or .fits) for the loop. m2c: the CM's own (float32 dataset of
+/// the HDF5 file, or <stem>_m2c.fits beside a FITS CM, checked against the CM's M2CHASH), else the
+/// m2c of an HDF5 file in calibration_dir; valid subapertures: the CM's own, else the calibration's
+/// (else empty). A zonal CM comes back in modes. IoError when no m2c is found or the shapes disagree.
+LoopCm load_loop_cm(const std::string& cm_path, const std::string& calibration_dir = "");
+
+/// Where the simulated pupil angle came from.
+enum class RotationSource {
+  kOption,      ///< LoopOptions::rotation_deg (the command line).
+  kCm,          ///< The CM's own angle.
+  kValidation,  ///< validation.rotation_deg of the configuration.
+};
+
+struct LoopOptions {
+  /// Simulated pupil angle added to pupil.rotation_deg [deg]; nothing: the CM's angle, else
+  /// validation.rotation_deg.
+  std::optional<double> rotation_deg;
+  /// A more regularised CM for the first validation.initial_cm_frames frames (same shape as the CM).
+  std::optional<Eigen::MatrixXf> s2m_initial;
+  /// Folder the configuration's relative paths start from (validation.ncpa_fits); "" = as given.
+  std::string config_dir;
+  void validate(Problems& problems, std::string_view prefix = "loop") const;
+};
+
+struct LoopSetup {
+  sim::LoopInputs inputs;
+  RotationSource rotation_source = RotationSource::kValidation;
+};
+
+/// The loop inputs of config's sections and cm:
+///  - pupil, wfs (noise as configured), atmosphere, controller, ccs as configured;
+///  - the TRUE M4: m4 with validation.true_m4_coupling when > 0, the mis-registration of
+///    m4_misregistration (validation.use_config_misregistration) or validation.m4_misregistration;
+///  - the pupil angle: options.rotation_deg, else the CM's, else validation.rotation_deg;
+///  - s2m, m2c and the valid subapertures of cm (recomputed when cm has none: the PWFS on the
+///    calibration pupil, a deterministic function of the configuration);
+///  - validation.ncpa_fits (nm on the PWFS pupil grid, read as OPD ncpa = map / 1e9 m), then the
+///    scenarios of sim::apply_scenarios (Zernike / water-vapour NCPA, initial petal error, vibrations).
+/// Throws IoError for an NCPA map of the wrong size and DimensionMismatch for an initial CM of
+/// another shape.
+LoopSetup make_loop_inputs(const io::Config& config, const LoopCm& cm, const LoopOptions& options = {});
+
+}  // namespace srtc::pipeline

@@ -1,0 +1,158 @@
+#include "srtc/pipeline/loop_inputs.hpp"
+
+#include <cmath>
+#include <filesystem>
+
+#include "srtc/calibration/interaction_matrix.hpp"
+#include "srtc/cm/command_matrix.hpp"
+#include "srtc/core/error.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/hdf5.hpp"
+#include "srtc/sim/scenarios.hpp"
+
+namespace srtc::pipeline {
+namespace {
+namespace fs = std::filesystem;
+/// Nanometres per metre: NCPA maps are in nm (divided, as the maps have always been read).
+constexpr double kNmPerM = 1e9;
+
+/// Looks for dataset `name` in the CM file, then in the HDF5 files of the calibration directory.
+template <class Read>
+bool find_dataset(const std::string& cm_path, const std::string& calibration_dir, const std::string& name, Read read) {
+  if (fs::path(cm_path).extension() == ".h5") {
+    io::Hdf5Reader r(cm_path);
+    if (r.has(name)) return read(r), true;
+  }
+  if (!calibration_dir.empty() && fs::is_directory(calibration_dir))
+    for (const auto& e : fs::directory_iterator(calibration_dir))
+      if (e.path().extension() == ".h5") {
+        io::Hdf5Reader r(e.path().string());
+        if (r.has(name)) return read(r), true;
+      }
+  return false;
+}
+}  // namespace
+
+LoopCm load_loop_cm(const std::string& cm_path, const std::string& calibration_dir) {
+  LoopCm cm;
+  const cm::CommandMatrix c = io::read_cm(cm_path);
+  const io::CmFileContents contents = io::read_cm_contents(cm_path, c);
+  cm.s2m = c.data;
+  cm.rotation_deg = c.rotation_deg;
+  cm.calibration_hash = c.config_hash;
+  // m2c: the CM's own (float32 in the CM's HDF5 file, or <stem>_m2c.fits beside a FITS CM), else
+  // the calibration's (float64 in calibration.h5).
+  if (fs::path(cm_path).extension() == ".h5") {
+    io::Hdf5Reader r(cm_path);
+    if (r.has("m2c")) cm.m2c = r.read_matrix_f32("m2c");
+  } else if (fs::path(cm_path).extension() == ".fits" && fs::exists(io::m2c_fits_path(cm_path))) {
+    const std::string m2c_path = io::m2c_fits_path(cm_path);
+    cm.m2c = io::read_fits_matrix(m2c_path).data.cast<float>();
+    // The CM names its m2c by the hash of its data (M2CHASH): another CM's m2c is refused.
+    if (!contents.m2c_hash.empty() && io::float32_data_hash(cm.m2c) != contents.m2c_hash)
+      throw IoError(expected_got(m2c_path, "the m2c of " + cm_path + " (M2CHASH " + contents.m2c_hash + ")",
+                                 "data hash " + io::float32_data_hash(cm.m2c), "the m2c file belongs to another CM"));
+  }
+  if (cm.m2c.size() == 0)
+    find_dataset(cm_path, calibration_dir, "m2c", [&](const io::Hdf5Reader& r) { cm.m2c = r.read_matrix("m2c").cast<float>(); });
+  if (cm.m2c.size() == 0)
+    throw IoError(expected_got("m2c", "a dataset m2c in the CM's HDF5 file, <stem>_m2c.fits or the calibration directory",
+                               "none found", "pass --calibration DIR (the directory of `srtc calibrate`)"));
+  if (c.kind == cm::CmKind::kZonal) {
+    cm::ModalFromZonal modal = cm::modal_from_zonal(cm_path, c.data, cm.m2c);
+    cm.s2m = std::move(modal.s2m);
+    cm.zonal_residual = modal.residual;
+  }
+  if (cm.m2c.cols() != cm.s2m.rows())
+    throw IoError(expected_got(cm_path + ": m2c", std::to_string(cm.s2m.rows()) + " columns (the modes of the CM)",
+                               std::to_string(cm.m2c.rows()) + " x " + std::to_string(cm.m2c.cols()),
+                               "the m2c belongs to another CM"));
+  // The valid subapertures: the CM file's own mask (HDF5 dataset or FITS VALIDSUB), else the
+  // calibration's.
+  if (contents.valid_subapertures) {
+    cm.valid_subapertures = contents.valid_subapertures->array() != 0.0;
+  } else {
+    find_dataset(cm_path, calibration_dir, "valid_subapertures", [&](const io::Hdf5Reader& r) {
+      const Eigen::MatrixXd v = r.read_matrix("valid_subapertures");
+      cm.valid_subapertures = v.array() != 0.0;
+    });
+  }
+  return cm;
+}
+
+void LoopOptions::validate(Problems& problems, std::string_view prefix) const {
+  if (rotation_deg && !std::isfinite(*rotation_deg))
+    problems.add(std::string(prefix) + ".rotation_deg", value_text(*rotation_deg), "a finite angle [deg]");
+}
+
+LoopSetup make_loop_inputs(const io::Config& config, const LoopCm& cm, const LoopOptions& options) {
+  {
+    Problems p;
+    options.validate(p);
+    p.throw_if_any("loop options");
+  }
+  const sim::SimOptions& opts = config.validation;
+  LoopSetup setup;
+  sim::LoopInputs& in = setup.inputs;
+  in.pupil = config.pupil;
+  in.wfs = config.wfs;
+  in.m4 = config.m4;
+  if (opts.true_m4_coupling > 0) in.m4.coupling = opts.true_m4_coupling;
+  in.m4_misregistration = opts.use_config_misregistration ? config.m4_misregistration : opts.m4_misregistration;
+  if (options.rotation_deg) {
+    in.rotation_deg = *options.rotation_deg;
+    setup.rotation_source = RotationSource::kOption;
+  } else if (cm.rotation_deg) {
+    in.rotation_deg = *cm.rotation_deg;
+    setup.rotation_source = RotationSource::kCm;
+  } else {
+    in.rotation_deg = opts.rotation_deg;
+    setup.rotation_source = RotationSource::kValidation;
+  }
+  in.atmosphere = config.atmosphere;
+  in.controller = config.controller;
+  in.ccs = config.ccs;
+  in.s2m = cm.s2m;
+  in.m2c = cm.m2c;
+  in.valid_subapertures = cm.valid_subapertures;
+  const geometry::WfsGrid wfs_grid(config.wfs.grid);
+  if (in.valid_subapertures.size() == 0) {
+    // Not stored: the valid set of the calibration is a deterministic function of the
+    // configuration (the PWFS on the calibration pupil), so recompute it.
+    wfs::PyramidOptions wo = config.wfs;
+    wo.noise.enabled = false;
+    const wfs::PyramidWfs calib(calibration::calibration_pupil(config.pupil, wfs_grid, config.calibration), wo);
+    in.valid_subapertures = calib.valid_subapertures();
+  }
+  if (options.s2m_initial) {
+    if (options.s2m_initial->rows() != cm.s2m.rows() || options.s2m_initial->cols() != cm.s2m.cols())
+      throw DimensionMismatch(expected_got("initial CM", "the shape of the CM, " + std::to_string(cm.s2m.rows()) + " x " +
+                                                             std::to_string(cm.s2m.cols()),
+                                           std::to_string(options.s2m_initial->rows()) + " x " +
+                                               std::to_string(options.s2m_initial->cols())));
+    in.s2m_initial = *options.s2m_initial;
+    in.initial_cm_frames = opts.initial_cm_frames;
+  }
+  in.open_loop_frames = opts.open_loop_frames;
+  in.modal_residuals = opts.modal_residuals;
+  in.noise_seed = opts.noise_seed;
+  if (!opts.ncpa_fits.empty()) {
+    const geometry::SquareGrid grid = wfs_grid.pupil_grid();
+    const fs::path given(opts.ncpa_fits);
+    const std::string path =
+        given.is_relative() && !options.config_dir.empty() ? (fs::path(options.config_dir) / given).string() : opts.ncpa_fits;
+    const io::FitsImage img = io::read_fits_image(path);
+    if (img.data.rows() != grid.n || img.data.cols() != grid.n)
+      throw IoError(expected_got(opts.ncpa_fits, std::to_string(grid.n) + " x " + std::to_string(grid.n),
+                                 std::to_string(img.data.rows()) + " x " + std::to_string(img.data.cols()),
+                                 "the NCPA map must be on the PWFS pupil grid (nm)"));
+    in.ncpa_opd_m = img.data.array() / kNmPerM;
+  }
+  // The scenarios (Zernike and water-vapour NCPA, initial petal error, vibrations): sim module.
+  sim::apply_scenarios(opts, in);
+  return setup;
+}
+
+}  // namespace srtc::pipeline

@@ -1,0 +1,108 @@
+// The loop inputs of srtc/pipeline/loop_inputs.hpp: the pupil angle's precedence (option, the
+// CM's, validation.rotation_deg), the true M4 of the validation section, the valid subapertures
+// recomputed when the CM has none, the initial CM's shape, and an NCPA map read from FITS (nm)
+// added to the Zernike NCPA of the scenarios.
+#include "srtc/pipeline/loop_inputs.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "srtc/core/error.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/fits.hpp"
+#include "srtc/io/provenance.hpp"
+#include "srtc/sim/scenarios.hpp"
+#include "testing/small_loop.hpp"
+
+namespace srtc::pipeline {
+namespace {
+
+LoopCm tiny_cm(const io::Config& config) {
+  LoopCm cm;
+  const int n_modes = 5, n_act = 7;
+  cm.m2c = Eigen::MatrixXf::Ones(n_act, n_modes);
+  const geometry::WfsGrid g(config.wfs.grid);
+  cm.s2m = Eigen::MatrixXf::Zero(n_modes, 2 * g.n_subapertures() * g.n_subapertures());
+  return cm;
+}
+
+TEST(MakeLoopInputs, ThePupilAngleComesFromTheOptionThenTheCmThenTheConfiguration) {
+  io::Config config = testing::small_loop_config();
+  config.validation.rotation_deg = 3.0;
+  LoopCm cm = tiny_cm(config);
+  LoopSetup s = make_loop_inputs(config, cm);
+  EXPECT_EQ(s.rotation_source, RotationSource::kValidation);
+  EXPECT_EQ(s.inputs.rotation_deg, 3.0);
+  cm.rotation_deg = 7.5;
+  s = make_loop_inputs(config, cm);
+  EXPECT_EQ(s.rotation_source, RotationSource::kCm);
+  EXPECT_EQ(s.inputs.rotation_deg, 7.5);
+  LoopOptions o;
+  o.rotation_deg = -2.0;
+  s = make_loop_inputs(config, cm, o);
+  EXPECT_EQ(s.rotation_source, RotationSource::kOption);
+  EXPECT_EQ(s.inputs.rotation_deg, -2.0);
+}
+
+TEST(MakeLoopInputs, TheTrueM4IsTheValidationSections) {
+  io::Config config = testing::small_loop_config();
+  config.m4_misregistration.shift_x_m = 0.01;
+  config.validation.m4_misregistration.shift_x_m = 0.02;
+  config.validation.true_m4_coupling = 0.25;
+  const LoopCm cm = tiny_cm(config);
+  EXPECT_EQ(make_loop_inputs(config, cm).inputs.m4_misregistration.shift_x_m, 0.01);
+  EXPECT_EQ(make_loop_inputs(config, cm).inputs.m4.coupling, 0.25);
+  config.validation.use_config_misregistration = false;
+  EXPECT_EQ(make_loop_inputs(config, cm).inputs.m4_misregistration.shift_x_m, 0.02);
+}
+
+TEST(MakeLoopInputs, TheValidSubaperturesAreRecomputedWhenTheCmHasNone) {
+  const std::unique_ptr<testing::SmallLoop> loop = testing::make_small_loop();
+  LoopCm cm;
+  cm.s2m = loop->s2m;
+  cm.m2c = loop->m2c;
+  const LoopSetup s = make_loop_inputs(loop->config, cm);
+  // The PWFS on the calibration pupil: the calibration's own set.
+  ASSERT_EQ(s.inputs.valid_subapertures.rows(), loop->valid.rows());
+  EXPECT_TRUE((s.inputs.valid_subapertures == loop->valid).all());
+}
+
+TEST(MakeLoopInputs, AnInitialCmOfAnotherShapeIsRefused) {
+  const io::Config config = testing::small_loop_config();
+  const LoopCm cm = tiny_cm(config);
+  LoopOptions o;
+  o.s2m_initial = Eigen::MatrixXf::Zero(cm.s2m.rows() + 1, cm.s2m.cols());
+  EXPECT_THROW(make_loop_inputs(config, cm, o), DimensionMismatch);
+  o.s2m_initial = Eigen::MatrixXf::Ones(cm.s2m.rows(), cm.s2m.cols());
+  const LoopSetup s = make_loop_inputs(config, cm, o);
+  EXPECT_EQ(s.inputs.s2m_initial, *o.s2m_initial);
+}
+
+TEST(MakeLoopInputs, AnNcpaMapInNanometresAddsToTheZernikeNcpa) {
+  io::Config config = testing::small_loop_config();
+  const geometry::SquareGrid grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
+  const auto dir = std::filesystem::temp_directory_path() / ("srtc_pipeline_ncpa_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "ncpa.fits").string();
+  const Eigen::MatrixXd nm = Eigen::MatrixXd::Constant(grid.n, grid.n, 20.0);
+  io::write_fits_image(path, nm, io::provenance_header(io::make_provenance("test")));
+  config.validation.ncpa_fits = path;
+  const LoopCm cm = tiny_cm(config);
+  const LoopSetup only_map = make_loop_inputs(config, cm);
+  ASSERT_EQ(only_map.inputs.ncpa_opd_m.rows(), grid.n);
+  EXPECT_NEAR(only_map.inputs.ncpa_opd_m(3, 4), 20e-9, 1e-20);
+  config.validation.ncpa_zernike_nm = {0.0, 0.0, 0.0, 50.0};
+  const LoopSetup both = make_loop_inputs(config, cm);
+  const geometry::Map zernike = sim::zernike_opd_m(config.validation.ncpa_zernike_nm, grid, config.pupil.nominal_diameter_m);
+  EXPECT_NEAR((both.inputs.ncpa_opd_m - only_map.inputs.ncpa_opd_m - zernike).abs().maxCoeff(), 0.0, 1e-18);
+  // A map of another size is refused with the grid it must be on.
+  const Eigen::MatrixXd wrong = Eigen::MatrixXd::Zero(grid.n + 1, grid.n);
+  io::write_fits_image(path, wrong, io::provenance_header(io::make_provenance("test")));
+  EXPECT_THROW(make_loop_inputs(config, cm), IoError);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace srtc::pipeline
