@@ -4,8 +4,9 @@
 // batch form one file per angle, "{angle}" in FILE replaced by the angle (else "_rot<angle>"
 // before the extension). A calibration whose configuration hash differs from CONFIG's is refused
 // (ConfigError, exit code 3); a missing or corrupt calibration is an IoError (exit code 5).
+// The CMs are made by the library (pipeline::CmFactory); this file maps the flags, names the
+// files and checks the batch.
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -18,19 +19,12 @@
 
 #include "cli_common.hpp"
 #include "srtc/calibration/interaction_matrix.hpp"
-#include "srtc/cm/cm_updater.hpp"
-#include "srtc/cm/petal_correction.hpp"
-#include "srtc/cm/table_reconstructor.hpp"
-#include "srtc/core/timer.hpp"
 #include "srtc/core/error.hpp"
-#include "srtc/dm/m4.hpp"
-#include "srtc/geometry/pupil.hpp"
-#include "srtc/geometry/wfs_grid.hpp"
-#include "srtc/wfs/pyramid_wfs.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/json.hpp"
-#include "srtc/io/m4_files.hpp"
+#include "srtc/pipeline/cm_factory.hpp"
+#include "srtc/wfs/pyramid_options.hpp"
 
 namespace {
 using namespace srtc;
@@ -124,25 +118,6 @@ std::string output_path(const std::string& pattern, double deg, bool batch, int 
   return (p.parent_path() / (p.stem().string() + "_rot" + angle_tag(deg, decimals) + p.extension().string())).string();
 }
 
-/// The per-angle petal correction of an envelope calibration (cm/petal_correction.hpp): the PWFS
-/// of the actual pupil with the calibration's valid subapertures, its IM v2s, and the priors of
-/// its reconstructor (noise variance of the calibration PWFS, alpha, the petal modes' variance).
-void enable_petal_correction(const io::Config& config, const geometry::PupilOptions& pupil0,
-                             const cm::Calibration& cal, const io::CalibrationExtras& extras, cm::CmUpdater& updater) {
-  if (!extras.v2s || !extras.valid_subapertures)
-    throw IoError("fitting.petal_correction needs the calibration's v2s and valid_subapertures: rerun srtc calibrate "
-                  "(or set fitting.petal_correction: none)");
-  const geometry::WfsGrid wfs_grid(config.wfs.grid);
-  wfs::BoolMap valid = (extras.valid_subapertures->array() > 0.5);
-  wfs::PyramidWfs calib(calibration::calibration_pupil(config.pupil, wfs_grid, config.calibration), config.wfs);
-  calib.set_valid_subapertures(valid);
-  auto model = std::make_shared<cm::PetalModel>(pupil0, config.wfs, valid, config.vdm.push_amplitude_m,
-                                                config.fitting.petal_correction);
-  const Eigen::Index n_pet = std::min<Eigen::Index>(model->n_petals(), cal.lambda.size());
-  cm::PetalPrior prior{calib.noise_variance(), cal.alpha, cal.lambda.head(n_pet).mean()};
-  updater.set_petal_correction(std::move(model), *extras.v2s, std::move(prior));
-}
-
 int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
   const long files_per_angle = (fs::path(args.out).extension() == ".fits" ? 2 : 1) * (args.nearest_first ? 2 : 1);
@@ -171,13 +146,8 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   if (!args.fitting_mode.empty() && !fitting::parse(args.fitting_mode, fo.misregistration_mode))
     throw InvalidArgument("--fitting-mode: expected fast or exact, got '" + args.fitting_mode + "'");
 
-  io::CalibrationExtras extras;
-  // The IM (0.6 GB at full scale) is read only for the petal correction of an envelope calibration.
-  const bool need_im = fo.petal_correction != fitting::PetalModes::kNone &&
-                       io::calibration_pupil_of(args.calibration_dir) == calibration::CalibrationPupil::kEnvelope;
-  // Shared with the updater (which keeps it alive); read once, never copied (GBs at full scale).
-  const auto calibration = std::make_shared<const cm::Calibration>(io::read_calibration(args.calibration_dir, &extras, nullptr, need_im));
-  const cm::Calibration& cal = *calibration;
+  pipeline::StoredCalibration stored = pipeline::read_stored_calibration(args.calibration_dir, fo);
+  const cm::Calibration& cal = *stored.calibration;  // kept alive by the factory below
   std::vector<std::string> foreign;
   cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash,
                               args.force_foreign, &foreign);
@@ -190,38 +160,9 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
                      args.max_files, args.out);
   }
 
-  // The M4 frame is the pupil at rotation 0; the CM angle adds to the configured pupil rotation.
-  geometry::PupilOptions pupil0_options = config.pupil;
-  const double base_deg = pupil0_options.rotation_deg;
-  pupil0_options.rotation_deg = 0.0;
-  const auto pupil0 = std::make_shared<const geometry::ElPupil>(pupil0_options);
-  const auto m4_shared =
-      std::make_shared<const dm::M4>(io::load_m4(config.m4, std::filesystem::path(args.config_path).parent_path().string()));
-  const dm::M4& m4 = *m4_shared;
-  // The calibration's grid and M4 must be this configuration's (its attributes are not hashed).
-  const geometry::SquareGrid config_grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
-  if (cal.pupil_grid.n != config_grid.n || !(std::abs(cal.pupil_grid.pixel_m - config_grid.pixel_m) <= 1e-12 * config_grid.pixel_m))
-    throw IoError(expected_got("--calibration " + args.calibration_dir + " pupil grid",
-                               std::to_string(config_grid.n) + " pixels of " + io::option_text(config_grid.pixel_m) +
-                                   " m (the configuration's)",
-                               std::to_string(cal.pupil_grid.n) + " pixels of " + io::option_text(cal.pupil_grid.pixel_m) + " m",
-                               "the calibration file was edited or is of another system"));
-  if (m4.n_actuators() != cal.n_act())
-    throw IoError(expected_got("--calibration " + args.calibration_dir + " m2c", std::to_string(m4.n_actuators()) +
-                                                                                   " actuator rows (the configuration's M4)",
-                               std::to_string(cal.n_act())));
-  cm::CmUpdater updater(calibration, cm::make_angle_model(m4_shared, pupil0, cal.pupil_grid), fo);
-  if (fo.petal_correction != fitting::PetalModes::kNone && cal.calibration_pupil == calibration::CalibrationPupil::kEnvelope)
-    enable_petal_correction(config, pupil0_options, cal, extras, updater);
-  // Angle-table calibrations: the reconstructor is solved per angle from the interpolated IM.
-  std::unique_ptr<cm::TableReconstructor> table;
-  if (cal.calibration_pupil == calibration::CalibrationPupil::kTable) {
-    auto tb = std::make_shared<const cm::AngleTable>(io::angle_table(args.calibration_dir, cal, extras));
-    const std::string dir = args.calibration_dir;
-    table = std::make_unique<cm::TableReconstructor>(tb, [tb, dir](int i) {
-      return io::read_table_entry(dir, tb->angles_deg[i], tb->hash);
-    });
-  }
+  pipeline::CmFactory factory(config, fs::path(args.config_path).parent_path().string(), std::move(stored), fo);
+  const io::CalibrationExtras& extras = factory.extras();
+  const bool table = factory.is_table();
   if (args.nearest_first && !table) throw InvalidArgument("--nearest-first: the calibration is not an angle table");
 
   io::Json json = io::Json::array();  // --json: one object per CM written
@@ -231,33 +172,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     jobs.emplace_back(deg, false);
   }
   for (const auto& [deg, nearest_only] : jobs) {
-    cm::TableUse use;
-    std::optional<Eigen::VectorXd> table_reference;  // the reference signals at this angle
-    double t_table = 0.0;
-    std::array<double, 4> t_split{};  // load, interpolation, normal matrix, Cholesky
-    if (table) {
-      // The MMSE factored at this angle; the update solves it for the CM's modes only.
-      Timer tt;
-      cm::TableFactorization tf = table->factor_at(base_deg + deg, nearest_only);
-      const auto& rep = tf.mmse->report;
-      if (!rep.ok()) throw NumericalError("angle-table reconstructor at " + std::to_string(deg) + " deg: " + rep.message);
-      updater.set_reconstructor(tf.mmse);
-      use = tf.use;
-      table_reference = tf.reference;
-      t_table = tt.elapsed_s();
-      t_split = {tf.time_load_s, tf.time_interpolation_s, rep.time_normal_s, rep.time_factor_s};
-    }
-    cm::CmUpdate update = updater.update(base_deg + deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal);
-    cm::CommandMatrix& cm = update.cm;
-    cm.rotation_deg = deg;
-    if (table) {
-      cm.table_hash = table->table().hash;
-      cm.table_lo_deg = use.lo_deg;
-      cm.table_hi_deg = use.hi_deg;
-      cm.table_weight = use.weight;
-      cm.table_domain_deg = use.domain_angle_deg;
-      cm.table_mirrored = use.mirrored;
-    }
+    pipeline::CmFactory::Result made =
+        factory.make(deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal, nearest_only);
+    const cm::CommandMatrix& cm = made.cm;
+    const cm::TableUse& use = made.table_use;
     std::string path = output_path(args.out, deg, angles.size() > 1, decimals);
     if (nearest_only) {
       const fs::path p(path);
@@ -270,7 +188,7 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     // calibration's goes to calibration_hash (cm.config_hash).
     io::CmFileContents contents;
     contents.valid_subapertures = extras.valid_subapertures;
-    contents.reference = table_reference ? table_reference : extras.reference;
+    contents.reference = made.reference;
     contents.signal = std::string(wfs::to_string(config.wfs.signal));
     contents.normalisation = std::string(wfs::to_string(config.wfs.normalisation));
     contents.n_petals = config.m4.n_petals;
@@ -279,10 +197,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
         {"alpha_f", io::option_text(cm.alpha_f)},
         {"calibration_hash", cal.config_hash},
         {"petal_correction",
-         updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}};
+         factory.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : "none"}};
     if (!foreign.empty()) options["foreign_calibration"] = foreign.front();
     io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), contents);
-    const cm::UpdateTiming& tm = update.timing;
+    const cm::UpdateTiming& tm = made.timing;
     if (global.json) {
       io::Json o = io::Json::object();
       o["file"] = path;
@@ -296,15 +214,15 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
         o["table_weight"] = use.weight;
         o["table_mirrored"] = use.mirrored;
         o["nearest_entry_only"] = nearest_only;
-        o["time_table_s"] = t_table;
-        o["time_table_load_s"] = t_split[0];
-        o["time_table_interpolation_s"] = t_split[1];
-        o["time_table_normal_s"] = t_split[2];
-        o["time_table_cholesky_s"] = t_split[3];
+        o["time_table_s"] = made.time_table_s;
+        o["time_table_load_s"] = made.time_table_load_s;
+        o["time_table_interpolation_s"] = made.time_table_interpolation_s;
+        o["time_table_normal_s"] = made.time_table_normal_s;
+        o["time_table_cholesky_s"] = made.time_table_cholesky_s;
         o["time_solve_s"] = tm.solve_s;
       }
       o["petal_correction"] =
-          updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : std::string("none");
+          factory.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : std::string("none");
       o["time_petal_s"] = tm.petal_s;
       o["n_signals"] = cm.n_signals();
       o["fitting_mode"] = std::string(fitting::to_string(cm.fitting_mode));
@@ -318,9 +236,9 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
                 << " at " << deg << " deg (" << fitting::to_string(cm.fitting_mode) << " fit) in " << tm.total_s << " s (projector "
                 << tm.projector_s << (table ? ", F = Q P " : ", P s2v ") << tm.sparse_s
                 << (table ? ", F A^-1 " + std::to_string(tm.solve_s) : std::string()) << ", gemm " << tm.gemm_s
-                << (updater.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")";
+                << (factory.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")";
       if (table)
-        std::cout << "; table MMSE factored in " << t_table << " s from entries " << use.lo_deg << "/" << use.hi_deg
+        std::cout << "; table MMSE factored in " << made.time_table_s << " s from entries " << use.lo_deg << "/" << use.hi_deg
                   << " deg, weight " << use.weight << (use.mirrored ? ", mirrored" : "")
                   << (nearest_only ? " (nearest entry: fallback)" : "");
       std::cout << "\n";
