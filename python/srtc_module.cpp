@@ -36,7 +36,7 @@
 #include "srtc/io/analysis.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/calibration_files.hpp"
-#include "srtc/io/cm_factory.hpp"
+#include "srtc/pipeline/cm_factory.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
@@ -225,6 +225,12 @@ cm::CmKind kind_from(const std::string& text) {
 // ---------------------------------------------------------------------------------------------
 // The CM updater: `srtc cm` with its result buffer exposed.
 
+/// Text -> CalibrationPupil at the Python boundary (the library holds the enum).
+void set_calibration_pupil(const std::string& text, calibration::CalibrationPupil& out) {
+  if (!calibration::parse(text, out))
+    throw InvalidArgument("calibration_pupil: expected envelope, actual or table, got '" + text + "'");
+}
+
 class PyCmUpdater {
  public:
   PyCmUpdater(const SrtcConfig& config, const std::string& calibration_dir, const std::optional<std::string>& fitting_mode,
@@ -234,12 +240,10 @@ class PyCmUpdater {
     if (fitting_mode && !fitting::parse(*fitting_mode, fo.misregistration_mode))
       throw InvalidArgument("fitting_mode: expected fast or exact, got '" + *fitting_mode + "'");
     const std::string expected = io::calibration_hash(config.config);
-    factory_ = std::make_unique<io::CmFactory>(config.config, config.base_dir, calibration_dir, fo,
-                                               [&](const cm::Calibration& c) {
-                                                 if (!force_foreign)
-                                                   cm::check_provenance("calibration " + calibration_dir, expected,
-                                                                        c.config_hash);
-                                               });
+    pipeline::StoredCalibration stored = pipeline::read_stored_calibration(calibration_dir, fo);
+    // The provenance check first, as `srtc cm`: a foreign calibration is refused as such.
+    if (!force_foreign) cm::check_provenance("calibration " + calibration_dir, expected, stored.calibration->config_hash);
+    factory_ = std::make_unique<pipeline::CmFactory>(config.config, config.base_dir, std::move(stored), fo);
   }
 
   /// The CM at rotation_deg as a float32 view of the buffer of its kind (rows x n_signals); the
@@ -279,8 +283,8 @@ class PyCmUpdater {
     return *last_;
   }
   py::object last_array() const { return last_ ? py::object(view(last_)) : py::object(py::none()); }
-  const io::CmFactory& factory() const { return *factory_; }
-  const io::CmMade& made() const { return made_; }
+  const pipeline::CmFactory& factory() const { return *factory_; }
+  const pipeline::CmFactory::Result& made() const { return made_; }
 
  private:
   static py::array view(const std::shared_ptr<cm::CommandMatrix>& buffer) {
@@ -295,9 +299,9 @@ class PyCmUpdater {
   }
 
   SrtcConfig config_;
-  std::unique_ptr<io::CmFactory> factory_;
+  std::unique_ptr<pipeline::CmFactory> factory_;
   std::shared_ptr<cm::CommandMatrix> modal_, zonal_, last_;
-  io::CmMade made_;
+  pipeline::CmFactory::Result made_;
   std::mutex mutex_;
 };
 
@@ -659,8 +663,14 @@ PYBIND11_MODULE(_srtc, m) {
       .def_readwrite("alpha", &cm::CommandMatrix::alpha)
       .def_readwrite("alpha_f", &cm::CommandMatrix::alpha_f)
       .def_readwrite("n_modes", &cm::CommandMatrix::n_modes)
-      .def_readwrite("fitting_mode", &cm::CommandMatrix::fitting_mode)
-      .def_readwrite("calibration_pupil", &cm::CommandMatrix::calibration_pupil)
+      .def_property(
+          "fitting_mode", [](const cm::CommandMatrix& c) { return std::string(fitting::to_string(c.fitting_mode)); },
+          [](cm::CommandMatrix& c, const std::string& t) {
+            if (!fitting::parse(t, c.fitting_mode)) throw InvalidArgument("fitting_mode: expected fast or exact, got '" + t + "'");
+          })
+      .def_property(
+          "calibration_pupil", [](const cm::CommandMatrix& c) { return std::string(calibration::to_string(c.calibration_pupil)); },
+          [](cm::CommandMatrix& c, const std::string& t) { set_calibration_pupil(t, c.calibration_pupil); })
       .def_readwrite("config_hash", &cm::CommandMatrix::config_hash)
       .def_readwrite("srtc_version", &cm::CommandMatrix::srtc_version)
       .def_readwrite("table_hash", &cm::CommandMatrix::table_hash)
@@ -689,9 +699,11 @@ PYBIND11_MODULE(_srtc, m) {
       .def_property_readonly("last", &PyCmUpdater::last_array, "The last CM's view (None before the first update).")
       .def_property_readonly("m2c", [](const PyCmUpdater& u) -> const Eigen::MatrixXd& { return u.factory().calibration().m2c; },
                              py::return_value_policy::reference_internal, "Modal basis n_act x n_modes (read-only view).")
-      .def_property_readonly("calibration_pupil", [](const PyCmUpdater& u) { return u.factory().calibration().calibration_pupil; })
+      .def_property_readonly("calibration_pupil", [](const PyCmUpdater& u) {
+        return std::string(calibration::to_string(u.factory().calibration().calibration_pupil));
+      })
       .def_property_readonly("petal_correction", [](const PyCmUpdater& u) { return u.factory().updater().petal_correction(); })
-      .def_property_readonly("timing", [](const PyCmUpdater& u) { return timing_dict(u.factory().updater().last_timing()); },
+      .def_property_readonly("timing", [](const PyCmUpdater& u) { return timing_dict(u.made().timing); },
                              "Times of the last update [s].")
       .def_property_readonly("file_contents", [](const PyCmUpdater& u) { return contents_dict(u.factory().file_contents(u.made())); },
                              "Mask, reference and signal description of the last CM's file.");
@@ -719,7 +731,9 @@ PYBIND11_MODULE(_srtc, m) {
       .def_property("rcond_g", [](const cm::Calibration& c) { return c.fitting.rcond; },
                     [](cm::Calibration& c, double r) { c.fitting.rcond = r; })
       .def_readwrite("alpha", &cm::Calibration::alpha)
-      .def_readwrite("calibration_pupil", &cm::Calibration::calibration_pupil)
+      .def_property(
+          "calibration_pupil", [](const cm::Calibration& c) { return std::string(calibration::to_string(c.calibration_pupil)); },
+          [](cm::Calibration& c, const std::string& t) { set_calibration_pupil(t, c.calibration_pupil); })
       .def_readwrite("calibration_rotation_deg", &cm::Calibration::calibration_rotation_deg)
       .def_readwrite("config_hash", &cm::Calibration::config_hash)
       .def("check", &cm::Calibration::check);

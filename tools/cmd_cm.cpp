@@ -4,8 +4,9 @@
 // batch form one file per angle, "{angle}" in FILE replaced by the angle (else "_rot<angle>"
 // before the extension). A calibration whose configuration hash differs from CONFIG's is refused
 // (ConfigError, exit code 3); a missing or corrupt calibration is an IoError (exit code 5).
+// The CMs are made by the library (pipeline::CmFactory); this file maps the flags, names the
+// files and checks the batch.
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -17,13 +18,13 @@
 #include <sstream>
 
 #include "cli_common.hpp"
-#include "srtc/cm/cm_updater.hpp"
-#include "srtc/cm/table_reconstructor.hpp"
+#include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/io/calibration_files.hpp"
-#include "srtc/io/cm_factory.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/json.hpp"
+#include "srtc/pipeline/cm_factory.hpp"
+#include "srtc/wfs/pyramid_options.hpp"
 
 namespace {
 using namespace srtc;
@@ -145,15 +146,11 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
   if (!args.fitting_mode.empty() && !fitting::parse(args.fitting_mode, fo.misregistration_mode))
     throw InvalidArgument("--fitting-mode: expected fast or exact, got '" + args.fitting_mode + "'");
 
-  // The calibration, the M4 and pupil of the configuration, the updater with its petal correction
-  // or table reconstructor (io/cm_factory.hpp: the same set-up as the Python module's).
+  pipeline::StoredCalibration stored = pipeline::read_stored_calibration(args.calibration_dir, fo);
+  const cm::Calibration& cal = *stored.calibration;  // kept alive by the factory below
   std::vector<std::string> foreign;
-  io::CmFactory factory(config, fs::path(args.config_path).parent_path().string(), args.calibration_dir, fo,
-                        [&](const cm::Calibration& c) {
-                          cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config),
-                                                      c.config_hash, args.force_foreign, &foreign);
-                        });
-  const cm::Calibration& cal = factory.calibration();
+  cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash,
+                              args.force_foreign, &foreign);
   {
     // float32 matrices: the CM (modes or actuators x signals) and m2c, plus headers/attributes.
     constexpr std::uintmax_t kBytesPerValue = 4, kOverheadPerFile = 64 * 1024;
@@ -162,8 +159,9 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     cli::check_batch(batch_what, n_files, values * kBytesPerValue / (ext == ".fits" ? 2 : 1) + kOverheadPerFile,
                      args.max_files, args.out);
   }
-  const bool table = factory.table() != nullptr;
-  const cm::CmUpdater& updater = factory.updater();
+
+  pipeline::CmFactory factory(config, fs::path(args.config_path).parent_path().string(), std::move(stored), fo);
+  const bool table = factory.is_table();
   if (args.nearest_first && !table) throw InvalidArgument("--nearest-first: the calibration is not an angle table");
 
   io::Json json = io::Json::array();  // --json: one object per CM written
@@ -173,12 +171,10 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     jobs.emplace_back(deg, false);
   }
   for (const auto& [deg, nearest_only] : jobs) {
-    cm::CommandMatrix cm;
-    const io::CmMade made =
-        factory.make(deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal, nearest_only, cm);
-    const cm::TableUse& use = made.use;
-    const double t_table = made.time_table_s;
-    const std::array<double, 4>& t_split = made.time_table_split_s;
+    pipeline::CmFactory::Result made =
+        factory.make(deg, misreg, args.zonal ? cm::CmKind::kZonal : cm::CmKind::kModal, nearest_only);
+    const cm::CommandMatrix& cm = made.cm;
+    const cm::TableUse& use = made.table_use;
     std::string path = output_path(args.out, deg, angles.size() > 1, decimals);
     if (nearest_only) {
       const fs::path p(path);
@@ -186,12 +182,14 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
     }
     // Written atomically into the folder of --out, created (only now, after every check) when missing.
     if (const fs::path parent = fs::path(path).parent_path(); !parent.empty()) fs::create_directories(parent);
-    // config_hash is the full hash (the output folder's), the calibration's goes to
-    // calibration_hash (cm.config_hash).
+    // The file alone goes from a detector frame to commands (mask, reference at this angle,
+    // signal description); config_hash is the full hash (the output folder's), the calibration's
+    // goes to calibration_hash (cm.config_hash).
+    const io::CmFileContents contents = factory.file_contents(made);
     std::map<std::string, std::string> options = factory.provenance_options(cm);
     if (!foreign.empty()) options["foreign_calibration"] = foreign.front();
-    io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), factory.file_contents(made));
-    const auto& tm = updater.last_timing();
+    io::write_cm(path, cm, cal.m2c, io::make_provenance(io::config_hash(config), options), contents);
+    const cm::UpdateTiming& tm = made.timing;
     if (global.json) {
       io::Json o = io::Json::object();
       o["file"] = path;
@@ -205,18 +203,18 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
         o["table_weight"] = use.weight;
         o["table_mirrored"] = use.mirrored;
         o["nearest_entry_only"] = nearest_only;
-        o["time_table_s"] = t_table;
-        o["time_table_load_s"] = t_split[0];
-        o["time_table_interpolation_s"] = t_split[1];
-        o["time_table_normal_s"] = t_split[2];
-        o["time_table_cholesky_s"] = t_split[3];
+        o["time_table_s"] = made.time_table_s;
+        o["time_table_load_s"] = made.time_table_load_s;
+        o["time_table_interpolation_s"] = made.time_table_interpolation_s;
+        o["time_table_normal_s"] = made.time_table_normal_s;
+        o["time_table_cholesky_s"] = made.time_table_cholesky_s;
         o["time_solve_s"] = tm.solve_s;
       }
       o["petal_correction"] =
-          updater.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : std::string("none");
+          factory.petal_correction() ? std::string(fitting::to_string(fo.petal_correction)) : std::string("none");
       o["time_petal_s"] = tm.petal_s;
       o["n_signals"] = cm.n_signals();
-      o["fitting_mode"] = cm.fitting_mode;
+      o["fitting_mode"] = std::string(fitting::to_string(cm.fitting_mode));
       o["time_projector_s"] = tm.projector_s;
       o["time_sparse_s"] = tm.sparse_s;
       o["time_gemm_s"] = tm.gemm_s;
@@ -224,12 +222,12 @@ int run_cm(const CmArgs& args, cli::GlobalOptions& global) {
       json.push_back(std::move(o));
     } else {
       std::cout << path << ": " << cm::to_string(cm.kind) << " CM " << cm.rows() << " x " << cm.n_signals()
-                << " at " << deg << " deg (" << cm.fitting_mode << " fit) in " << tm.total_s << " s (projector "
+                << " at " << deg << " deg (" << fitting::to_string(cm.fitting_mode) << " fit) in " << tm.total_s << " s (projector "
                 << tm.projector_s << (table ? ", F = Q P " : ", P s2v ") << tm.sparse_s
                 << (table ? ", F A^-1 " + std::to_string(tm.solve_s) : std::string()) << ", gemm " << tm.gemm_s
-                << (updater.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")";
+                << (factory.petal_correction() ? ", petal correction " + std::to_string(tm.petal_s) : std::string()) << ")";
       if (table)
-        std::cout << "; table MMSE factored in " << t_table << " s from entries " << use.lo_deg << "/" << use.hi_deg
+        std::cout << "; table MMSE factored in " << made.time_table_s << " s from entries " << use.lo_deg << "/" << use.hi_deg
                   << " deg, weight " << use.weight << (use.mirrored ? ", mirrored" : "")
                   << (nearest_only ? " (nearest entry: fallback)" : "");
       std::cout << "\n";
