@@ -36,13 +36,14 @@
 #include "srtc/io/analysis.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/calibration_files.hpp"
-#include "srtc/pipeline/cm_factory.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/io/m4_files.hpp"
 #include "srtc/io/provenance.hpp"
+#include "srtc/pipeline/calibrate.hpp"
+#include "srtc/pipeline/cm_factory.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
 namespace py = pybind11;
@@ -538,6 +539,56 @@ py::dict imat(const SrtcConfig& c, const std::optional<std::string>& method) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// calibrate: `srtc calibrate` (pipeline::calibrate, or calibrate_angle_table for a table).
+
+py::dict stage_dict(const pipeline::StageReport& st) {
+  py::dict d;
+  d["name"] = st.name;
+  d["run"] = st.run;
+  d["status"] = std::string(to_string(st.status));
+  d["message"] = st.message;
+  d["time_s"] = st.time_s;
+  d["rcond"] = st.rcond;
+  return d;
+}
+
+/// The calibration of c written into out_dir, as `srtc calibrate CONFIG --out out_dir` (serial
+/// for an angle table, resuming the entries already there); returns its report.
+py::dict calibrate(const SrtcConfig& c, const std::string& out_dir, const std::string& imat_cache_dir) {
+  pipeline::CalibrateOptions options;
+  options.config_dir = c.base_dir;
+  options.imat_cache_dir = imat_cache_dir;
+  options.calibration_hash = io::calibration_hash(c.config);
+  pipeline::CalibrationResult r;
+  const bool table = c.config.calibration.pupil == calibration::CalibrationPupil::kTable;
+  {
+    py::gil_scoped_release release;
+    if (table) {
+      const pipeline::TablePlan plan = pipeline::plan_angle_table(c.config, options.calibration_hash);
+      r = pipeline::calibrate_angle_table(c.config, plan, out_dir, options, nullptr);
+    } else {
+      r = pipeline::calibrate(c.config, options);
+    }
+    pipeline::write_calibration(out_dir, c.config, r);
+  }
+  py::dict d;
+  d["calibration"] = out_dir;
+  d["calibration_hash"] = options.calibration_hash;
+  d["calibration_pupil"] = std::string(calibration::to_string(r.calibration.calibration_pupil));
+  d["n_signals"] = r.calibration.n_signals();
+  d["n_vdm"] = r.calibration.n_vdm();
+  d["n_act"] = r.calibration.n_act();
+  d["n_modes"] = r.calibration.n_modes();
+  d["fitting_symmetrised"] = r.fitting_symmetrised;
+  d["ok"] = r.report.ok();
+  d["total_time_s"] = r.report.total_time_s;
+  py::list stages;
+  for (const pipeline::StageReport& st : r.report.stages) stages.append(stage_dict(st));
+  d["stages"] = stages;
+  return d;
+}
+
+// ---------------------------------------------------------------------------------------------
 // analyze: `srtc analyze` on a cube in memory.
 
 std::string analyze_json(const py::array_t<double, py::array::c_style | py::array::forcecast>& cube,
@@ -648,6 +699,10 @@ PYBIND11_MODULE(_srtc, m) {
   m.def("geometry", &geometry_maps, py::arg("config"),
         "The maps of `srtc geometry --out`: pupil, pupil_envelope, petals, valid_subapertures (map[iy, ix]), "
         "vdm_valid_indices (grid index iy + vdm_n_side ix), m4_positions (n_act x 2 [m]), m4_petal, and the pixel sizes.");
+  m.def("calibrate", &calibrate, py::arg("config"), py::arg("out_dir"), py::arg("imat_cache_dir") = "",
+        "`srtc calibrate CONFIG --out out_dir` (pipeline::calibrate; calibrate_angle_table, serial, for "
+        "calibration.pupil: table): writes the calibration and returns its report (one dict per stage: name, "
+        "status, message, time_s, rcond).");
   m.def("imat", &imat, py::arg("config"), py::arg("method") = py::none(),
         "The synthetic IM of the VDM (`srtc imat`): the datasets of imat-<hash>.h5 (v2s, kept, column_norms, "
         "reference, valid_subapertures, vdm_valid_indices) and its counts.");

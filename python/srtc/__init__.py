@@ -4,7 +4,7 @@ A thin layer over the C++ library (the compiled module srtc._srtc): every functi
 library functions of the CLI subcommand it names, so a result equals the CLI's file for the same
 inputs. No physics is computed in Python. Errors are srtc.Error and its subclasses
 (InvalidArgument, DimensionMismatch, NumericalError, IoError, ConfigError) with the library's
-messages. Not bound yet: calibrate and validate (their chain moves into the library first).
+messages. Not bound yet: validate.
 
     import srtc
     config = srtc.load_config("examples/metis-lite.yaml")
@@ -26,6 +26,7 @@ from ._srtc import (  # noqa: F401  (the public API)
     Misregistration,
     CommandMatrix,
     CmUpdater,
+    calibrate,
     Calibration,
     FitsImage,
     load_config,
