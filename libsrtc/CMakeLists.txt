@@ -61,7 +61,7 @@ endif()
 # The CM factory's chain as library calls (issue 13): calibrate, the angle table, the loop inputs.
 # Above io: it reads the parsed configuration (io::Config), the M4 data files, the IM cache and the
 # table entries; below the tools, the tests' small loop and the Python module, which all call it.
-srtc_add_module(pipeline DEPS core geometry atmos dm wfs basis calibration reconstruction fitting cm sim io parallel)
+srtc_add_module(pipeline DEPS core geometry atmos dm wfs basis calibration reconstruction fitting cm metrics sim io parallel)
 
 # Every module, for the tools and tests.
 add_library(srtc INTERFACE)

@@ -44,6 +44,9 @@
 #include "srtc/io/provenance.hpp"
 #include "srtc/pipeline/calibrate.hpp"
 #include "srtc/pipeline/cm_factory.hpp"
+#include "srtc/pipeline/loop_inputs.hpp"
+#include "srtc/io/summary.hpp"
+#include "srtc/sim/validation.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
 namespace py = pybind11;
@@ -589,6 +592,50 @@ py::dict calibrate(const SrtcConfig& c, const std::string& out_dir, const std::s
 }
 
 // ---------------------------------------------------------------------------------------------
+// validate: `srtc validate` for one seed (pipeline::load_loop_cm, make_loop_inputs, run_validation).
+
+/// The summary.json document of `srtc validate CONFIG --cm cm_path [--calibration DIR]
+/// [--rotation-deg R] [--out out_dir]` as JSON text (the Python side parses it); the sheet is
+/// written into out_dir when given. One seed: validation.n_seeds > 1 is refused.
+std::string validate_json(const SrtcConfig& c, const std::string& cm_path, const std::string& calibration_dir,
+                          const std::optional<double>& rotation_deg, const std::string& out_dir, bool force_foreign) {
+  const io::Config& config = c.config;
+  const sim::SimOptions& opts = config.validation;
+  if (opts.n_seeds > 1)
+    throw InvalidArgument(expected_got("validation.n_seeds", "1 (one seed per call: set atmosphere.seed and "
+                                       "validation.noise_seed, or use srtc validate --seeds)", std::to_string(opts.n_seeds)));
+  const pipeline::LoopCm cm = pipeline::load_loop_cm(cm_path, calibration_dir);
+  const std::string expected = io::calibration_hash(config);
+  if (!force_foreign) cm::check_provenance("cm " + cm_path, expected, cm.calibration_hash);
+  pipeline::LoopOptions lo;
+  lo.rotation_deg = rotation_deg;
+  io::Json run = io::Json::object();
+  std::optional<sim::ValidationResult> result;
+  {
+    py::gil_scoped_release release;
+    const pipeline::LoopSetup setup = pipeline::make_loop_inputs(config, cm, lo);
+    sim::ClosedLoop loop(setup.inputs);
+    result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config));
+    run["config_hash"] = io::config_hash(config);
+    run["cm"] = cm_path;
+    run["magnitude"] = config.wfs.noise.magnitude;
+    run["noise"] = config.wfs.noise.enabled;
+    run["frame_rate_hz"] = config.wfs.frame_rate_hz;
+    run["rotation_deg"] = setup.inputs.rotation_deg;
+    run["cm_kind"] = cm.zonal_residual ? "zonal" : "modal";
+    run["calibration_hash"] = expected;
+    run["n_modes"] = loop.n_modes();
+    run["n_signals"] = loop.n_signals();
+    run["n_actuators"] = loop.n_actuators();
+    if (!out_dir.empty()) {
+      run["out_dir"] = out_dir;
+      io::write_summary(out_dir, *result, run);
+    }
+  }
+  return io::json_text(io::summary_json(*result, run));
+}
+
+// ---------------------------------------------------------------------------------------------
 // analyze: `srtc analyze` on a cube in memory.
 
 std::string analyze_json(const py::array_t<double, py::array::c_style | py::array::forcecast>& cube,
@@ -703,6 +750,8 @@ PYBIND11_MODULE(_srtc, m) {
         "`srtc calibrate CONFIG --out out_dir` (pipeline::calibrate; calibrate_angle_table, serial, for "
         "calibration.pupil: table): writes the calibration and returns its report (one dict per stage: name, "
         "status, message, time_s, rcond).");
+  m.def("_validate_json", &validate_json, py::arg("config"), py::arg("cm_path"), py::arg("calibration_dir") = "",
+        py::arg("rotation_deg") = py::none(), py::arg("out_dir") = "", py::arg("force_foreign") = false);
   m.def("imat", &imat, py::arg("config"), py::arg("method") = py::none(),
         "The synthetic IM of the VDM (`srtc imat`): the datasets of imat-<hash>.h5 (v2s, kept, column_norms, "
         "reference, valid_subapertures, vdm_valid_indices) and its counts.");

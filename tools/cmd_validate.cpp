@@ -35,14 +35,6 @@ namespace fs = std::filesystem;
 constexpr double kNmPerM = 1e9;
 
 
-/// The metrics options of the configuration (the metrics module's defaults when it has none).
-srtc::metrics::MetricsOptions metrics_options(const srtc::io::Config& config) {
-  (void)config;
-  srtc::metrics::MetricsOptions o;
-  o.aosat = true;  // the sheet's `aosat` block (AOSAT's definitions, issue 12)
-  return o;
-}
-
 struct ValidateArgs {
   std::string config_path, cm_path, calibration_dir, initial_cm_path, out_dir = "validation", dump_path;
   int frames = 0;
@@ -162,7 +154,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
           .string();
     };
     const sim::MultiSeedValidation mv = sim::run_validation_seeds(
-        in, opts, metrics_options(config),
+        in, opts, pipeline::validation_metrics_options(config),
         [&](const sim::SeedRun& run) {
           io::Json r = base;
           r["atmosphere_seed"] = run.atmosphere_seed;
@@ -212,7 +204,7 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     cube.reserve(opts.n_frames - opts.warmup_frames);
     dump = [&cube](const geometry::Map& q) { cube.push_back(q * kNmPerM); };
   }
-  const sim::ValidationResult result = sim::run_validation(loop, opts, metrics_options(config), dump, fp);
+  const sim::ValidationResult result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config), dump, fp);
 
   io::Json run = base;
   io::CommitGroup outputs;  // the dump and the whole sheet, or none: a failure leaves every previous file

@@ -4,7 +4,7 @@ A thin layer over the C++ library (the compiled module srtc._srtc): every functi
 library functions of the CLI subcommand it names, so a result equals the CLI's file for the same
 inputs. No physics is computed in Python. Errors are srtc.Error and its subclasses
 (InvalidArgument, DimensionMismatch, NumericalError, IoError, ConfigError) with the library's
-messages. Not bound yet: validate.
+messages.
 
     import srtc
     config = srtc.load_config("examples/metis-lite.yaml")
@@ -84,3 +84,16 @@ def analyze(cube, pupil, pixel_scale_m, unit="nm", wavelength_m=3.7e-6, psf_size
     transmission. Returns the report as a dict (the CLI's JSON document, key for key)."""
     return _json.loads(_srtc._analyze_json(cube, pupil, pixel_scale_m, unit, wavelength_m, psf_size, loop_hz,
                                            n_zernike))
+
+
+def validate(config, cm_path, calibration_dir="", rotation_deg=None, out_dir="", force_foreign=False):
+    """One closed-loop validation, as `srtc validate CONFIG --cm cm_path [--calibration DIR]
+    [--rotation-deg R] [--out out_dir]` (one seed: atmosphere.seed and validation.noise_seed of the
+    configuration). Returns its summary.json document as a dict (verdict, KPPs, thresholds, the
+    time series under "time_series" as lists); out_dir, when given, receives the whole sheet."""
+    summary = _json.loads(_srtc._validate_json(config, cm_path, calibration_dir, rotation_deg, out_dir, force_foreign))
+    import numpy as _np
+    ts = summary.get("time_series", {})
+    for k, v in list(ts.items()):
+        ts[k] = _np.asarray(v, dtype=float)
+    return summary

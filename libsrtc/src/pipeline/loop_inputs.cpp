@@ -155,4 +155,11 @@ LoopSetup make_loop_inputs(const io::Config& config, const LoopCm& cm, const Loo
   return setup;
 }
 
+metrics::MetricsOptions validation_metrics_options(const io::Config& config) {
+  (void)config;  // no configuration section of its own yet
+  metrics::MetricsOptions o;
+  o.aosat = true;
+  return o;
+}
+
 }  // namespace srtc::pipeline

@@ -11,6 +11,7 @@
 
 #include "srtc/core/problems.hpp"
 #include "srtc/io/config.hpp"
+#include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/sim/closed_loop.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
@@ -68,5 +69,9 @@ struct LoopSetup {
 /// Throws IoError for an NCPA map of the wrong size and DimensionMismatch for an initial CM of
 /// another shape.
 LoopSetup make_loop_inputs(const io::Config& config, const LoopCm& cm, const LoopOptions& options = {});
+
+/// The metrics options of a validation of config (`srtc validate`, the Python module): the metrics
+/// module's defaults with the AOSAT block on (the sheet's `aosat` block, AOSAT's definitions).
+metrics::MetricsOptions validation_metrics_options(const io::Config& config);
 
 }  // namespace srtc::pipeline

@@ -1,0 +1,53 @@
+"""validate: the closed loop of `srtc validate`, its summary equal to the CLI's number for number."""
+import json
+import os
+
+# FFTW_ESTIMATE plans in this process and in the CLI it starts (README, "Bit-reproducible runs"),
+# set before the first plan: the same loop then rounds the same way in both.
+os.environ["SRTC_FFT_PLANNING"] = "estimate"
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import srtc  # noqa: E402
+
+SHORT = "validation:\n  n_frames: 60\n  warmup_frames: 20\n"
+
+
+@pytest.fixture(scope="module")
+def short(cli, calibration):
+    with open(cli.path("tiny.yaml")) as f:
+        text = f.read()
+    with open(cli.path("tiny_short.yaml"), "w") as f:
+        f.write(text + SHORT)
+    cli.run("cm", "tiny_short.yaml", "--calibration", "cal", "--rotation-deg", "0", "--out", "cm_val.h5")
+    return srtc.load_config(cli.path("tiny_short.yaml"))
+
+
+def test_validate_equals_the_cli_summary(cli, short):
+    r = cli.run("validate", "tiny_short.yaml", "--cm", "cm_val.h5", "--calibration", "cal", "--out", "val_cli",
+                check=False)
+    assert r.returncode in (0, 6), r.stderr  # passed, or failed its gates (exit 6): both write the sheet
+    with open(cli.path("val_cli", "summary.json")) as f:
+        expected = json.load(f)
+    got = srtc.validate(short, cli.path("cm_val.h5"), cli.path("cal"), out_dir=cli.path("val_py"))
+    for key in ("passed", "strehl_peak", "strehl_wavefront", "wavefront_rms_nm", "tt_jitter_wf_mas",
+                "tt_jitter_psf_mas", "max_petal_piston_rms_nm", "petal_piston_rms_nm", "petal_piston_with_tt_rms_nm",
+                "open_loop_rms_nm"):
+        assert got[key] == expected[key], key
+    for key in ("strehl", "tip_mas", "tilt_mas", "petal_piston_nm", "petal_piston_tt_removed_nm"):
+        np.testing.assert_array_equal(got["time_series"][key], np.asarray(expected["time_series"][key]), err_msg=key)
+    assert got["time_series"]["strehl"].shape == (40,)
+    # The sheet is written too.
+    assert os.path.exists(cli.path("val_py", "summary.json")) and os.path.exists(cli.path("val_py", "sheet.png"))
+
+
+def test_validate_refuses_several_seeds_and_a_foreign_cm(cli, short, tiny):
+    d = short.to_dict()
+    d["validation"]["n_seeds"] = 3
+    with pytest.raises(srtc.InvalidArgument, match="validation.n_seeds"):
+        srtc.validate(srtc.config_from_dict(d), cli.path("cm_val.h5"), cli.path("cal"))
+    other = tiny.to_dict()
+    other["reconstruction"]["alpha"] = 0.3  # another calibration hash
+    with pytest.raises(srtc.Error, match="configuration hash"):
+        srtc.validate(srtc.config_from_dict(other), cli.path("cm_val.h5"), cli.path("cal"))
