@@ -180,6 +180,67 @@ TEST(Sweep, ResultFilesRoundTripAndTheTableHasOneRowPerCase) {
   EXPECT_TRUE(path_exists(dir.file("sweep.png")));
 }
 
+TEST(Sweep, LinkedKeysAreSetWithTheirAxisValue) {
+  // The magnitude schedule: the frame rate and the HO integral gain follow the magnitude, case by
+  // case, without cases of their own; the second axis (two seeds' worth of r0) still multiplies.
+  const char* text = R"(base: {name: tiny, wfs: {n_subapertures: 16}}
+vary:
+  - {key: wfs.noise.magnitude, values: [4.5, 11, 13], unit: mag,
+     with: {wfs.frame_rate_hz: [1000, 500, 200], controller.ho_gain_i: [0.45, 0.4, 0.3]}}
+  - {key: atmosphere.r0_m, values: [0.1, 0.2]}
+)";
+  const SweepSpec spec = parse_sweep(text, ".", "mag.yaml");
+  ASSERT_EQ(spec.vary[0].linked.size(), 2u);
+  const auto cases = enumerate_cases(spec);
+  ASSERT_EQ(cases.size(), 3u * 2u);
+  const double mags[] = {4.5, 11, 13}, rates[] = {1000, 500, 200}, gains[] = {0.45, 0.4, 0.3};
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    const Config& c = cases[i].config;
+    const std::size_t m = i / 2;
+    EXPECT_DOUBLE_EQ(c.wfs.noise.magnitude, mags[m]) << cases[i].id;
+    EXPECT_DOUBLE_EQ(c.wfs.frame_rate_hz, rates[m]) << cases[i].id;
+    EXPECT_DOUBLE_EQ(c.controller.ho_gain_i, gains[m]) << cases[i].id;
+    EXPECT_DOUBLE_EQ(c.atmosphere.r0_m, i % 2 == 0 ? 0.1 : 0.2) << cases[i].id;
+    EXPECT_DOUBLE_EQ(c.controller.tt_gain_i, spec.base.controller.tt_gain_i) << "an unlinked key keeps its value";
+    ASSERT_EQ(cases[i].linked.size(), 2u);
+    EXPECT_EQ(cases[i].linked[0].first, "wfs.frame_rate_hz");
+  }
+  // The table carries the linked values of each row.
+  CaseResult r;
+  r.id = cases[4].id;
+  r.values = cases[4].values;
+  r.status = "passed";
+  const auto csv = lines_of(sweep_table_csv(spec, {r}));
+  ASSERT_EQ(csv.size(), 2u);
+  EXPECT_EQ(csv[0].rfind("case,wfs.noise.magnitude,atmosphere.r0_m,wfs.frame_rate_hz,controller.ho_gain_i,repetition", 0), 0u)
+      << csv[0];
+  EXPECT_EQ(csv[1].rfind("case-0004,13,0.1,200,0.3,", 0), 0u) << csv[1];
+  EXPECT_NE(sweep_table_json(spec, {r}).find("\"wfs.frame_rate_hz\": 200"), std::string::npos);
+}
+
+TEST(Sweep, WrongLinkedKeysAreNamed) {
+  const auto message = [](const std::string& vary) {
+    try {
+      parse_sweep("base: {name: x}\nvary:\n  - " + vary + "\n", ".", "s.yaml");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  std::string m = message("{key: wfs.noise.magnitude, values: [4, 13], with: {wfs.frame_rate_hz: [1000, 500, 200]}}");
+  EXPECT_NE(m.find("vary[0].with.wfs.frame_rate_hz"), std::string::npos) << m;
+  EXPECT_NE(m.find("one value per value of wfs.noise.magnitude (2)"), std::string::npos) << m;
+  m = message("{key: wfs.noise.magnitude, values: [4, 13], with: {wfs.frame_rate: [1000, 200]}}");
+  EXPECT_NE(m.find("vary[0].with.wfs.frame_rate"), std::string::npos) << m;
+  EXPECT_NE(m.find("did you mean wfs.frame_rate_hz"), std::string::npos) << m;
+  m = message("{key: wfs.noise.magnitude, values: [4, 13], with: {wfs.noise.magnitude: [1, 2]}}");
+  EXPECT_NE(m.find("is set more than once"), std::string::npos) << m;
+  m = message("{key: wfs.noise.magnitude, values: [4, 13], with: {wfs.frame_rate_hz: 200}}");
+  EXPECT_NE(m.find("must be a list"), std::string::npos) << m;
+  m = message("{key: wfs.noise.magnitude, values: [4, 13], with: [1, 2]}");
+  EXPECT_NE(m.find("vary[0].with"), std::string::npos) << m;
+}
+
 TEST(Sweep, EveryExampleSweepParses) {
   int n = 0;
   for (const auto& e : std::filesystem::directory_iterator(std::string(SRTC_SOURCE_DIR) + "/examples/sweeps")) {

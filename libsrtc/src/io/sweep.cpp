@@ -79,6 +79,19 @@ std::string csv_cell(const std::string& s) {
   return out + "\"";
 }
 
+/// The linked values of a row: for each axis (in order) and each of its linked keys, the value at
+/// the index of the row's axis value ("" when the row's value is not one of the axis's).
+std::vector<std::string> linked_values_of(const SweepSpec& spec, const std::vector<std::string>& values) {
+  std::vector<std::string> out;
+  for (std::size_t a = 0; a < spec.vary.size(); ++a) {
+    const SweepAxis& axis = spec.vary[a];
+    std::size_t i = axis.values.size();
+    if (a < values.size()) i = static_cast<std::size_t>(std::find(axis.values.begin(), axis.values.end(), values[a]) - axis.values.begin());
+    for (const auto& [key, list] : axis.linked) out.push_back(i < list.size() ? list[i] : std::string());
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<double> expand_range(const std::string& text, const std::string& what) {
@@ -147,6 +160,22 @@ void SweepSpec::validate(Problems& problems) const {
     if (vary[a].values.empty()) problems.add(f + ".values", "[]", "must have at least one value");
     for (std::size_t b = 0; b < a; ++b)
       if (vary[b].key == vary[a].key) problems.add(f + ".key", vary[a].key, "is varied twice");
+    for (const auto& [key, list] : vary[a].linked) {
+      const std::string lf = f + ".with." + key;
+      check_key(keys, lf, key, problems);
+      if (list.size() != vary[a].values.size())
+        problems.add(lf, std::to_string(list.size()) + " values",
+                     "must have one value per value of " + vary[a].key + " (" + std::to_string(vary[a].values.size()) + ")");
+      // A key set twice in one case would make the case depend on the order of the overrides.
+      int uses = 0;
+      for (const auto& axis : vary) {
+        uses += axis.key == key;
+        for (const auto& other : axis.linked) uses += other.first == key;
+      }
+      if (uses > 1) problems.add(lf, key, "is set more than once in the sweep (an axis key or another with: key)");
+      if (repetitions > 1 && (key == "atmosphere.seed" || key == "validation.noise_seed"))
+        problems.add("repetitions", std::to_string(repetitions), "cannot be used when " + key + " is linked");
+    }
   }
   if (repetitions < 1) problems.add("repetitions", std::to_string(repetitions), "must be >= 1");
   for (const auto& axis : vary)
@@ -209,8 +238,8 @@ SweepSpec parse_sweep(const std::string& yaml_text, const std::string& base_dir,
       SweepAxis axis;
       for (const auto& kv : v) {
         const std::string k = kv.first.as<std::string>();
-        if (k != "key" && k != "values" && k != "range" && k != "unit")
-          problems.add(f + "." + k, dump(kv.second), "is not an axis field (key, values, range, unit)");
+        if (k != "key" && k != "values" && k != "range" && k != "unit" && k != "with")
+          problems.add(f + "." + k, dump(kv.second), "is not an axis field (key, values, range, unit, with)");
       }
       if (v["key"] && v["key"].IsScalar()) axis.key = v["key"].Scalar();
       else problems.add(f + ".key", "", "is required: a configuration key path");
@@ -229,6 +258,20 @@ SweepSpec parse_sweep(const std::string& yaml_text, const std::string& base_dir,
         }
       } else {
         problems.add(f, dump(v), "needs values: [...] or range: START:STOP:STEP");
+      }
+      if (const YAML::Node with = v["with"]) {
+        if (!with.IsMap()) {
+          problems.add(f + ".with", dump(with), "must be a mapping {configuration key: [one value per axis value]}");
+        } else {
+          for (const auto& kv : with) {
+            const std::string lk = kv.first.as<std::string>();
+            std::vector<std::string> list;
+            if (!kv.second.IsSequence()) problems.add(f + ".with." + lk, dump(kv.second), "must be a list (one value per axis value)");
+            else
+              for (const auto& x : kv.second) list.push_back(dump(x));
+            axis.linked.emplace_back(lk, std::move(list));
+          }
+        }
       }
       spec.vary.push_back(axis);
     }
@@ -258,8 +301,13 @@ std::vector<SweepCase> enumerate_cases(const SweepSpec& spec) {
       std::vector<std::string> values;
       if (spec.vary.size() > 0) values.push_back(spec.vary[0].values[i]);
       if (spec.vary.size() > 1) values.push_back(spec.vary[1].values[j]);
-      std::vector<std::pair<std::string, std::string>> overrides;
-      for (std::size_t a = 0; a < values.size(); ++a) overrides.emplace_back(spec.vary[a].key, values[a]);
+      std::vector<std::pair<std::string, std::string>> overrides, linked;
+      for (std::size_t a = 0; a < values.size(); ++a) {
+        overrides.emplace_back(spec.vary[a].key, values[a]);
+        const std::size_t idx = a == 0 ? i : j;
+        for (const auto& [key, list] : spec.vary[a].linked) linked.emplace_back(key, list.at(idx));
+      }
+      overrides.insert(overrides.end(), linked.begin(), linked.end());
       point = with_overrides(point, overrides);
       for (int k = 0; k < spec.repetitions; ++k) {
         SweepCase c;
@@ -268,6 +316,7 @@ std::vector<SweepCase> enumerate_cases(const SweepSpec& spec) {
         std::snprintf(id, sizeof id, "case-%04d", c.index);
         c.id = id;
         c.values = values;
+        c.linked = linked;
         c.repetition = k;
         c.config = point;
         c.config.atmosphere.seed = point.atmosphere.seed + k;
@@ -388,12 +437,15 @@ std::optional<CaseResult> read_case_result(const std::string& path) {
 std::string sweep_table_csv(const SweepSpec& spec, const std::vector<CaseResult>& rows) {
   std::string out = "case";
   for (const auto& a : spec.vary) out.append(",").append(csv_cell(a.key));
+  for (const auto& a : spec.vary)
+    for (const auto& l : a.linked) out.append(",").append(csv_cell(l.first));
   out += ",repetition,atmosphere_seed,noise_seed,status";
   for (const auto& k : kpp_names()) out += "," + k;
   out += ",wall_time_s,detail\n";
   for (const auto& r : rows) {
     out += r.id;
     for (const auto& v : r.values) out.append(",").append(csv_cell(v));
+    for (const auto& v : linked_values_of(spec, r.values)) out.append(",").append(csv_cell(v));
     for (int n : {r.repetition, r.atmosphere_seed, r.noise_seed}) out.append(",").append(std::to_string(n));
     out.append(",").append(r.status);
     for (const auto& k : kpp_names()) {
@@ -409,7 +461,15 @@ std::string sweep_table_csv(const SweepSpec& spec, const std::vector<CaseResult>
 std::string sweep_table_json(const SweepSpec& spec, const std::vector<CaseResult>& rows) {
   Json axes = Json::array();
   for (const auto& a : spec.vary)
-    axes.push_back(Json{{"key", a.key}, {"unit", a.unit}, {"values", Json(a.values)}});
+  {
+    Json axis{{"key", a.key}, {"unit", a.unit}, {"values", Json(a.values)}};
+    if (!a.linked.empty()) {
+      Json with = Json::object();
+      for (const auto& [key, list] : a.linked) with[key] = Json(list);
+      axis["with"] = with;
+    }
+    axes.push_back(axis);
+  }
   Json cases = Json::array();
   for (const auto& r : rows) {
     Json c = Json::object();
@@ -418,6 +478,17 @@ std::string sweep_table_json(const SweepSpec& spec, const std::vector<CaseResult
       double v = 0.0;
       if (is_number(r.values[a], &v)) c[spec.vary[a].key] = v;
       else c[spec.vary[a].key] = r.values[a];
+    }
+    {
+      const std::vector<std::string> lv = linked_values_of(spec, r.values);
+      std::size_t n = 0;
+      for (const auto& a : spec.vary)
+        for (const auto& l : a.linked) {
+          double v = 0.0;
+          const std::string& t = lv[n++];
+          if (is_number(t, &v)) c[l.first] = v;
+          else c[l.first] = t;
+        }
     }
     c["repetition"] = r.repetition;
     c["atmosphere_seed"] = r.atmosphere_seed;

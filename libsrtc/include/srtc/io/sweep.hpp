@@ -11,6 +11,15 @@
 //     - {key: atmosphere.r0_m, range: "0.1:0.2:0.05"}     # START:STOP:STEP, STOP included
 //   repetitions: 2          # run k: atmosphere.seed + k, validation.noise_seed + k
 //
+// Linked keys: an axis may carry `with: {KEY: [v0, v1, ...], ...}`, lists of the axis's length,
+// whose i-th values are set together with the axis's i-th value (the magnitude sweep: the frame
+// rate and the gains the study used at each magnitude). They are not axes of their own (no extra
+// cases); the table has a column for each, after the axis columns:
+//
+//   vary:
+//     - {key: wfs.noise.magnitude, values: [4.5, 13], unit: mag,
+//        with: {wfs.frame_rate_hz: [1000, 200], controller.ho_gain_i: [0.45, 0.3]}}
+//
 // Cases are the product vary[0] x vary[1] x repetitions, in that order (the last varies fastest):
 // case i has id "case-%04d". Every key path must be a key of the configuration (a ConfigError
 // names the sweep field, the key and the closest key). The KPPs of a case are read from the
@@ -33,6 +42,8 @@ struct SweepAxis {
   std::string key;                 ///< Configuration key path, e.g. "validation.rotation_deg".
   std::vector<std::string> values; ///< YAML text of each value (numbers as written).
   std::string unit;                ///< Unit of the axis label (may be empty).
+  /// Linked keys (`with:`): key -> one value (YAML text) per axis value, in file order.
+  std::vector<std::pair<std::string, std::vector<std::string>>> linked;
 };
 
 struct SweepSpec {
@@ -42,7 +53,8 @@ struct SweepSpec {
   int repetitions = 1;                                ///< Seeds per point (>= 1).
   std::string source;                                 ///< The sweep file (for messages).
   /// Adds one Problem per violated rule (1 or 2 axes, each with >= 1 value, distinct keys that are
-  /// configuration keys, repetitions >= 1).
+  /// configuration keys, linked lists of the axis's length whose keys are configuration keys set
+  /// once in the sweep, repetitions >= 1).
   void validate(Problems& problems) const;
 };
 
@@ -70,6 +82,8 @@ struct SweepCase {
   int index = 0;
   std::string id;                    ///< "case-0007"
   std::vector<std::string> values;   ///< One per axis (YAML text).
+  /// The linked keys' values of the case (key, YAML text), axis by axis in file order.
+  std::vector<std::pair<std::string, std::string>> linked;
   int repetition = 0;                ///< k of atmosphere.seed + k.
   int atmosphere_seed = 0, noise_seed = 0;
   Config config;                     ///< The base with the case's values and seeds.
@@ -107,7 +121,7 @@ std::map<std::string, double> read_case_kpps(const std::string& summary_json_pat
 void write_case_result(const std::string& path, const CaseResult& result);
 std::optional<CaseResult> read_case_result(const std::string& path);
 
-/// The table: CSV (header: case, <axis keys>, repetition, atmosphere_seed, noise_seed, status,
+/// The table: CSV (header: case, <axis keys>, <linked keys>, repetition, atmosphere_seed, noise_seed, status,
 /// <KPPs>, wall_time_s, detail) and JSON ({"axes": [...], "cases": [...]}).
 std::string sweep_table_csv(const SweepSpec& spec, const std::vector<CaseResult>& rows);
 std::string sweep_table_json(const SweepSpec& spec, const std::vector<CaseResult>& rows);
