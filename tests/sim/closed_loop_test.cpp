@@ -6,7 +6,9 @@
 
 #include <cmath>
 #include <numeric>
+#include <vector>
 
+#include "srtc/atmos/atmosphere.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
 #include "testing/allocation_counter.hpp"
@@ -153,6 +155,35 @@ TEST(ClosedLoop, StepDoesNotAllocateAfterSetUp) {
   // Every branch was taken: the CCS cut, the modal projection ran.
   EXPECT_GT(loop.ccs().counters().cut_frames + loop.ccs().counters().force_scaled_frames, 0);
   EXPECT_GT(loop.profile().modal_s, 0.0);
+}
+
+TEST(ClosedLoop, AtmosphereAdvancesInRealTimeAtAnyFrameRate) {
+  // The magnitude scenario runs the loop at 200 Hz: frame k sees the atmosphere at t = k / f, the
+  // frozen-flow screen moved by v / f per frame (Atmosphere.FrozenFlowMovesByVdtPerFrame), not by
+  // the v / 1 kHz of the default rate.
+  LoopInputs in = small().loop_inputs();
+  ASSERT_TRUE(in.turbulence);
+  in.wfs.frame_rate_hz = 200.0;
+  in.static_opd_m = geometry::Map();  // phi_k is then the atmosphere alone
+  ClosedLoop loop(in);
+  EXPECT_DOUBLE_EQ(loop.frame_period_s(), 1.0 / 200.0);
+  constexpr int kFrames = 4;
+  std::vector<geometry::Map> seen;
+  loop.add_observer([&](const FrameView& f) { seen.push_back(f.turbulence_m); });
+  loop.run(kFrames);
+  ASSERT_EQ(seen.size(), static_cast<std::size_t>(kFrames));
+  atmos::Atmosphere real_time(in.atmosphere, loop.grid(), 1.0 / 200.0), one_khz(in.atmosphere, loop.grid(), 1.0 / 1000.0);
+  geometry::Map expected(loop.grid().n, loop.grid().n);
+  double moved = 0.0;
+  for (int k = 0; k < kFrames; ++k) {
+    if (k > 0) real_time.advance(), one_khz.advance();
+    real_time.opd(expected);
+    EXPECT_LT((seen[k] - expected).abs().maxCoeff(), 1e-12) << "frame " << k;
+    one_khz.opd(expected);
+    moved = std::max(moved, (seen[k] - expected).abs().maxCoeff());
+  }
+  EXPECT_NEAR(real_time.time_s(), (kFrames - 1) / 200.0, 1e-15);
+  EXPECT_GT(moved, 1e-9) << "the 200 Hz loop's screen is not the 1 kHz one";
 }
 
 TEST(ClosedLoop, TurbulenceResidualWellBelowOpenLoop) {

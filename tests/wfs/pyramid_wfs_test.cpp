@@ -89,6 +89,59 @@ TEST(PyramidWfs, PhotometryFollowsMagnitudeAndArea) {
   EXPECT_NEAR(faint.photons_per_frame() * 10.0 / w.photons_per_frame(), 1.0, 1e-12);
 }
 
+TEST(PyramidWfs, NoisePerFrameScalesWithMagnitudeAndFrameRate) {
+  // The magnitude scenario: photons per frame N = Z 10^(-0.4 m) T A / f_frame, and the noise of a
+  // detector pixel of mean n photons has variance F^2 n + RON^2 (Poisson x excess + read noise).
+  // The same star at 200 Hz gives 5x the photons of 1 kHz; 2.5 magnitudes fainter 10x fewer.
+  auto o = small_options();
+  o.noise.magnitude = 11.0;
+  o.noise.excess_noise_factor = 2.0;
+  o.noise.read_noise_e = 0.3;
+  const geometry::Map pupil = small_pupil(o);
+  struct Case {
+    double magnitude, rate_hz;
+  };
+  for (const Case& c : {Case{11.0, 1000.0}, Case{11.0, 200.0}, Case{13.5, 200.0}}) {
+    o.noise.magnitude = c.magnitude;
+    o.frame_rate_hz = c.rate_hz;
+    PyramidWfs w(pupil, o);
+    const double px = w.layout().pixel_m;
+    const double expected = o.noise.zero_point_ph_s_m2 * std::pow(10.0, -0.4 * c.magnitude) * o.noise.throughput *
+                            pupil.sum() * px * px / c.rate_hz;
+    EXPECT_NEAR(w.photons_per_frame() / expected, 1.0, 1e-12) << c.magnitude << " mag, " << c.rate_hz << " Hz";
+    // The noise-free image holds the same fraction of those photons at every flux.
+    const Eigen::ArrayXXd& mean = w.reference_image();
+    EXPECT_NEAR(mean.sum() / w.photons_per_frame(), w.detector_image(geometry::Map::Zero(pupil.rows(), pupil.cols())).sum() /
+                                                        w.photons_per_frame(), 1e-9);
+    // Sample variance of the noisy frames against the model, over the lit pixels.
+    std::mt19937_64 rng(7);
+    constexpr int kFrames = 400;
+    double var = 0.0, model = 0.0;
+    long n = 0;
+    for (int k = 0; k < kFrames; ++k) {
+      Eigen::ArrayXXd img = mean;
+      w.add_noise(img, rng);
+      for (Eigen::Index i = 0; i < img.size(); ++i) {
+        if (!(mean(i) > 0.05 * mean.maxCoeff())) continue;
+        var += (img(i) - mean(i)) * (img(i) - mean(i));
+        model += o.noise.excess_noise_factor * mean(i) + o.noise.read_noise_e * o.noise.read_noise_e;
+        ++n;
+      }
+    }
+    ASSERT_GT(n, 1000);
+    // n >= 1000 samples: the relative error of a variance estimate is about sqrt(2 / n) < 5 %.
+    EXPECT_NEAR(var / model, 1.0, 0.15) << c.magnitude << " mag, " << c.rate_hz << " Hz: " << model / n
+                                        << " e-^2 per pixel expected";
+  }
+  o.noise.magnitude = 11.0;
+  o.frame_rate_hz = 1000.0;
+  const PyramidWfs fast(pupil, o);
+  o.frame_rate_hz = 200.0;
+  const PyramidWfs slow(pupil, o);
+  EXPECT_NEAR(slow.photons_per_frame() / fast.photons_per_frame(), 5.0, 5e-12);
+  EXPECT_NEAR(slow.reference_image().sum() / fast.reference_image().sum(), 5.0, 1e-9);
+}
+
 TEST(PyramidWfs, TiltIsLinearWithPositiveSignAndNoCrossSignal) {
   const auto o = small_options();
   PyramidWfs w(small_pupil(o), o);
