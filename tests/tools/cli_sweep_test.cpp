@@ -162,6 +162,32 @@ TEST(CliSweep, AFailedCaseIsARowAndBadKeysAreRefused) {
   EXPECT_FALSE(fs::exists(t.dir / "bad" / "cases"));
 }
 
+TEST(CliSweep, LinkedKeysReachEachCasesLoop) {
+  // The magnitude schedule end to end: the frame rate and the HO gain linked to the magnitude are
+  // in each case's configuration and in its loop (the summary's frame period), and in the table.
+  const TinySweep& t = tiny();
+  const fs::path s = t.dir / "mag.yaml";
+  std::ofstream(s) << "base: tiny.yaml\nvary:\n  - {key: wfs.noise.magnitude, values: [4.5, 13], unit: mag,\n"
+                   << "     with: {wfs.frame_rate_hz: [1000, 200], controller.ho_gain_i: [0.45, 0.3]}}\n";
+  ASSERT_EQ(t.run("sweep " + s.string() + " --out " + (t.dir / "mag").string()), 0) << t.output();
+  const auto rows = csv_rows(t.dir / "mag" / "sweep.csv");
+  ASSERT_EQ(rows.size(), 3u) << "linked keys add no cases";
+  const int rate = column(rows[0], "wfs.frame_rate_hz"), gain = column(rows[0], "controller.ho_gain_i");
+  ASSERT_GE(rate, 0);
+  ASSERT_GE(gain, 0);
+  const double rates[] = {1000, 200}, gains[] = {0.45, 0.3};
+  for (int r = 1; r <= 2; ++r) {
+    EXPECT_DOUBLE_EQ(std::stod(rows[r][rate]), rates[r - 1]);
+    EXPECT_DOUBLE_EQ(std::stod(rows[r][gain]), gains[r - 1]);
+    const fs::path c = t.dir / "mag" / "cases" / rows[r][0];
+    const srtc::io::Config config = srtc::io::load_config((c / "config.yaml").string());
+    EXPECT_DOUBLE_EQ(config.wfs.frame_rate_hz, rates[r - 1]);
+    EXPECT_DOUBLE_EQ(config.controller.ho_gain_i, gains[r - 1]);
+    const auto summary = srtc::testing::parse_json(read_text(c / "validation" / "summary.json"));
+    EXPECT_DOUBLE_EQ(summary.at("frame_period_s").get<double>(), 1.0 / rates[r - 1]) << "the loop ran at the linked rate";
+  }
+}
+
 TEST(CliSweep, TwoMpiRanksGiveTheSerialTable) {
   const TinySweep& t = tiny();
   ASSERT_EQ(t.rc, 0) << t.output();
