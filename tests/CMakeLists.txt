@@ -83,6 +83,8 @@ if(SRTC_HAVE_PYTHON)
       ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;SRTC_CLI=$<TARGET_FILE:srtc_cli>;SRTC_TEST_WORK=${CMAKE_CURRENT_BINARY_DIR}/python_${name}"
       LABELS python TIMEOUT 900)
   endforeach()
+  # The whole metis-lite chain twice (CLI and module): minutes, more on a loaded machine.
+  set_tests_properties(python_test_lite_chain PROPERTIES LABELS "python;slow" TIMEOUT 2400)
   # The example (examples/python/cm_for_angle.py) on the tiny system.
   add_test(NAME python_example_cm_for_angle
            COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${PROJECT_BINARY_DIR}/python PYTHONDONTWRITEBYTECODE=1
