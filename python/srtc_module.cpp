@@ -39,6 +39,7 @@
 #include "srtc/io/config.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
+#include "srtc/io/imat_cache.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/io/m4_files.hpp"
 #include "srtc/io/provenance.hpp"
@@ -537,7 +538,7 @@ py::dict imat(const SrtcConfig& c, const std::optional<std::string>& method) {
   d["n_valid_subapertures"] = pwfs->n_valid_subapertures();
   d["n_signals"] = pwfs->n_signals();
   d["n_valid_actuators"] = vdm->n_valid();
-  d["imat_hash"] = io::section_hash(config, {"pupil", "wfs", "vdm", "calibration"});
+  d["imat_hash"] = io::imat_hash(config);
   return d;
 }
 
@@ -706,7 +707,7 @@ PYBIND11_MODULE(_srtc, m) {
       .def("calibration_hash", [](const SrtcConfig& c) { return io::calibration_hash(c.config); },
            "Hash of the sections a calibration depends on (a calibration directory's config_hash).")
       .def("imat_hash",
-           [](const SrtcConfig& c) { return io::section_hash(c.config, {"pupil", "wfs", "vdm", "calibration"}); },
+           [](const SrtcConfig& c) { return io::imat_hash(c.config); },
            "Hash of the sections an IM depends on (the <hash> of `srtc imat`'s imat-<hash>.h5).")
       .def("misregistration", [](const SrtcConfig& c) { return c.config.m4_misregistration; },
            "The m4_misregistration section.");
