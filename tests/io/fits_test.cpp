@@ -203,6 +203,57 @@ TEST(Fits, MissingNotFitsAndTruncatedFilesAreRefused) {
   EXPECT_NE(msg.find("truncated or corrupt"), std::string::npos) << msg;
 }
 
+// Found by tests/fuzz/fits_fuzz.cpp: a binary table whose TTYPE2 card held 71 unquoted
+// characters made cfitsio (ffgtbp, on moving to the table HDU) overflow its 70-byte column name
+// (`*** buffer overflow detected ***`, an abort). The headers are now checked card by card before
+// cfitsio parses them; each broken rule is refused naming the HDU, the card and the keyword.
+TEST(Fits, MalformedTableKeywordsAreRefusedNotACrash) {
+  TempDir dir;
+  const std::string good = dir.file("table.fits");
+  const Eigen::VectorXd a = Eigen::VectorXd::LinSpaced(3, 0.9, 0.85), b = Eigen::VectorXd::Constant(3, 1e-8);
+  write_fits_table(good, "METRICS", {{"strehl", "", a}, {"rms", "m", b}});
+  const auto size = std::filesystem::file_size(good);
+  std::string bytes(size, '\0');
+  std::ifstream(good, std::ios::binary).read(bytes.data(), static_cast<std::streamsize>(size));
+  ASSERT_EQ(list_fits_hdus(good).size(), 2u);  // the untouched file passes the card checks
+
+  auto card_of = [&](const std::string& key) {
+    for (std::size_t at = 0; at + 80 <= bytes.size(); at += 80)
+      if (bytes.compare(at, key.size(), key) == 0) return at;
+    ADD_FAILURE() << key << " not found";
+    return std::size_t{0};
+  };
+  auto pad = [](std::string card) {
+    card.resize(80, ' ');
+    return card;
+  };
+  struct Case {
+    std::string key, card, rule;
+  };
+  const std::vector<Case> cases = {
+      {"TTYPE2  ", pad("TTYPE2  =" + std::string(71, 'n')), "'=' in column 9 is not followed by a blank"},
+      {"TTYPE2  ", pad("TTYPE2  = " + std::string(70, '7')), "must be a quoted string"},
+      {"TTYPE2  ", pad("TTYPE2  = nnnnnnnnnnnnnnnnnnnn"), "is not a quoted string, a logical"},
+      {"TTYPE2  ", pad("TTYPE2  = 'rms" + std::string(60, ' ')), "no closing quote"},
+      {"TFORM2  ", pad("TFORM2  = '1PE(1234567)'"), "longer than 9 characters"},
+      {"TUNIT2  ", pad("TUNIT2  = 'm'  x"), "text after its closing quote"},
+      {"TUNIT2  ", pad(std::string("TUNIT2  = 'm\x01'")), "byte 0x01 at column 13"},
+  };
+  for (const Case& c : cases) {
+    std::string bad = bytes;
+    bad.replace(card_of(c.key), 80, c.card);
+    const std::string path = dir.file("bad.fits");
+    std::ofstream(path, std::ios::binary | std::ios::trunc).write(bad.data(), static_cast<std::streamsize>(bad.size()));
+    const std::string key = c.key.substr(0, c.key.find(' '));
+    for (const std::string& msg : {io_error([&] { read_fits_image(path); }), io_error([&] { list_fits_hdus(path); }),
+                                   io_error([&] { read_fits_extension(path, "VALIDSUB"); })}) {
+      EXPECT_NE(msg.find("HDU 1, header card"), std::string::npos) << msg;
+      EXPECT_NE(msg.find("(" + key + ")"), std::string::npos) << msg;
+      EXPECT_NE(msg.find(c.rule), std::string::npos) << c.card << "\n" << msg;
+    }
+  }
+}
+
 TEST(Fits, PathsAreLiteralAndWritesAtomic) {
   TempDir dir;
   // cfitsio's extended syntax would read "[1]" as an HDU selector; srtc uses the name as is.

@@ -73,18 +73,23 @@ TEST(ReaderLimits, ACubeOfEmptyFramesIsRefused) {
 TEST(ReaderLimits, CorruptNumericCardsKeepTheirTextInsteadOfThrowing) {
   // Before: read_header parsed any card cfitsio calls numeric with std::stoll / std::stod, so
   // "BUNIT = ~m" (a flipped quote) ended in std::invalid_argument and "1E999" in
-  // std::out_of_range: exit 70, and a crash of the fuzz targets.
+  // std::out_of_range: exit 70, and a crash of the fuzz targets. Since the card checks of
+  // fits.cpp (Fits.MalformedTableKeywordsAreRefusedNotACrash) the flipped quote, which breaks the
+  // FITS value syntax, is refused by name; a number beyond double keeps its text.
   TempDir dir;
+  const std::string flipped = dir.file("flipped.fits");
+  write_raw_fits(flipped, {card("SIMPLE", "T"), card("BITPIX", "-64"), card("NAXIS", "2"), card("NAXIS1", "2"),
+                           card("NAXIS2", "1"), "BUNIT   = ~m       '"},
+                 2880);
+  const std::string msg = io_error([&] { (void)read_fits_image(flipped); });
+  EXPECT_NE(msg.find("(BUNIT): its value '~m"), std::string::npos) << msg;
   const std::string path = dir.file("cards.fits");
   write_raw_fits(path, {card("SIMPLE", "T"), card("BITPIX", "-64"), card("NAXIS", "2"), card("NAXIS1", "2"),
-                        card("NAXIS2", "1"), "BUNIT   = ~m       '", card("BIG", "1E999"), card("GOOD", "2.5D0"),
-                        card("NINT", "42")},
+                        card("NAXIS2", "1"), card("BIG", "1E999"), card("GOOD", "2.5D0"), card("NINT", "42")},
                  2880);
   FitsImage img;
   ASSERT_NO_THROW(img = read_fits_image(path));
   EXPECT_EQ(img.data.size(), 2);
-  ASSERT_TRUE(img.header.find_string("BUNIT"));
-  EXPECT_NE(img.header.find_string("BUNIT")->find("~m"), std::string::npos);
   EXPECT_TRUE(img.header.find_string("BIG"));
   EXPECT_THROW((void)img.header.get_double("BIG"), IoError);  // not a number srtc can use
   EXPECT_EQ(img.header.get_double("GOOD"), 2.5);

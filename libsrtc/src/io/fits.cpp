@@ -4,6 +4,7 @@
 #include <fitsio.h>
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cerrno>
 #include <cmath>
@@ -13,6 +14,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
+#include <vector>
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/shape.hpp"
@@ -223,9 +226,207 @@ FitsHeader read_header(fitsfile* f, const std::string& path) {
   return header;
 }
 
+// ------------------------------------------------------------------------------------------------
+// The header cards, checked before cfitsio parses them.
+//
+// cfitsio copies some keyword values into fixed-size buffers of its column structure (a TTYPEn
+// value of 71 unquoted characters overflowed the 70-byte column name in ffgtbp when cfitsio moved
+// to a binary-table HDU: `*** buffer overflow detected ***`, found by tests/fuzz/fits_fuzz.cpp).
+// So every header of the file is walked here first, with the FITS card rules (FITS 4.0, section
+// 4): a card is 80 printable ASCII characters; "= " in columns 9-10 introduces a value, which is
+// a quoted string (closed on the card, '' an escaped quote), a logical T/F, an integer, a real or
+// a complex "(re, im)", or empty; the keywords whose value the standard defines as a string
+// (XTENSION, EXTNAME, BUNIT, TTYPEn, TFORMn, TUNITn, TDIMn, TDISPn, CTYPEn, CUNITn) hold a quoted
+// string; a TFORMn holds at most 9 characters (cfitsio's tform buffer). A header that breaks a
+// rule is refused naming the HDU, the card, the keyword and the rule. The walk follows the data
+// sizes of BITPIX / NAXISn / PCOUNT / GCOUNT; what it cannot follow (a truncated file, a size it
+// cannot parse) ends the walk and is left to cfitsio, which reports such structure errors itself.
+
+constexpr std::int64_t kFitsBlock = 2880;
+constexpr int kMaxHdus = 1000;  // cfitsio's MAXHDU
+
+std::string rtrim(std::string s) {
+  while (!s.empty() && s.back() == ' ') s.pop_back();
+  return s;
+}
+
+bool all_digits(const std::string& s, std::size_t from, std::size_t to) {
+  if (from >= to) return false;
+  for (std::size_t i = from; i < to; ++i)
+    if (!std::isdigit(static_cast<unsigned char>(s[i]))) return false;
+  return true;
+}
+
+/// FITS integer or real: [+-] digits [. digits] [E|D [+-] digits], or [+-] . digits [...].
+bool is_fits_number(const std::string& t) {
+  std::size_t i = 0;
+  if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+  const std::size_t int_start = i;
+  while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i;
+  bool digits = i > int_start;
+  if (i < t.size() && t[i] == '.') {
+    const std::size_t frac_start = ++i;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i;
+    digits = digits || i > frac_start;
+  }
+  if (!digits) return false;
+  if (i < t.size() && (t[i] == 'E' || t[i] == 'e' || t[i] == 'D' || t[i] == 'd')) {
+    ++i;
+    if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+    if (!all_digits(t, i, t.size())) return false;
+    i = t.size();
+  }
+  return i == t.size();
+}
+
+bool is_string_keyword(const std::string& key) {
+  if (key == "XTENSION" || key == "EXTNAME" || key == "BUNIT") return true;
+  for (const char* prefix : {"TTYPE", "TFORM", "TUNIT", "TDIM", "TDISP", "CTYPE", "CUNIT"}) {
+    const std::size_t n = std::strlen(prefix);
+    if (key.size() > n && key.compare(0, n, prefix) == 0 && all_digits(key, n, key.size())) return true;
+  }
+  return false;
+}
+
+struct CardValue {
+  bool is_string = false;
+  std::string text;  ///< the string's content (unescaped, trailing blanks removed) or the token
+};
+
+/// Parses the value field of a card (after "= "); throws naming `where` when it breaks a rule.
+CardValue parse_card_value(const std::string& field, const std::string& where) {
+  std::size_t i = field.find_first_not_of(' ');
+  CardValue v;
+  if (i == std::string::npos || field[i] == '/') return v;  // an undefined value
+  if (field[i] == '\'') {
+    std::string content;
+    std::size_t j = i + 1;
+    for (;; ++j) {
+      if (j >= field.size()) throw IoError(where + ": its string value has no closing quote on the card");
+      if (field[j] == '\'') {
+        if (j + 1 < field.size() && field[j + 1] == '\'') {
+          content += '\'';
+          ++j;
+          continue;
+        }
+        break;
+      }
+      content += field[j];
+    }
+    const std::size_t rest = field.find_first_not_of(' ', j + 1);
+    if (rest != std::string::npos && field[rest] != '/')
+      throw IoError(where + ": text after its closing quote is neither blank nor a '/' comment");
+    v.is_string = true;
+    v.text = rtrim(content);
+    return v;
+  }
+  const std::size_t slash = field.find('/', i);
+  v.text = rtrim(field.substr(i, slash == std::string::npos ? std::string::npos : slash - i));
+  const std::string& t = v.text;
+  const bool logical = t == "T" || t == "F";
+  const bool complex = t.size() >= 5 && t.front() == '(' && t.back() == ')' && t.find(',') != std::string::npos;
+  if (!logical && !complex && !is_fits_number(t))
+    throw IoError(where + ": its value '" + t + "' is not a quoted string, a logical (T/F), a number or a complex (re, im)");
+  return v;
+}
+
+/// An integer keyword of the structure (BITPIX, NAXISn, PCOUNT, GCOUNT); nullopt if not one.
+std::optional<std::int64_t> structure_integer(const CardValue& v) {
+  if (v.is_string || v.text.empty() || v.text.size() > 18) return std::nullopt;
+  const std::size_t start = (v.text[0] == '+' || v.text[0] == '-') ? 1 : 0;
+  if (!all_digits(v.text, start, v.text.size())) return std::nullopt;
+  return std::stoll(v.text);
+}
+
+void check_raw_headers(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return;  // open_for_reading reports it through cfitsio
+  in.seekg(0, std::ios::end);
+  const std::int64_t size = static_cast<std::int64_t>(in.tellg());
+  std::int64_t pos = 0;
+  for (int hdu = 0; hdu < kMaxHdus && pos + kFitsBlock <= size; ++hdu) {
+    std::int64_t bitpix = 0, naxis = -1, pcount = 0, gcount = 1;
+    std::vector<std::int64_t> naxes;
+    bool structure_ok = true, end = false;
+    for (int card_no = 1; !end; ++card_no) {
+      if ((card_no - 1) % 36 == 0) {
+        if (pos + kFitsBlock > size) return;  // truncated header: cfitsio's error
+        pos += kFitsBlock;
+      }
+      std::array<char, 80> raw{};
+      in.seekg(pos - kFitsBlock + 80 * ((card_no - 1) % 36));
+      if (!in.read(raw.data(), 80)) return;
+      const std::string card(raw.data(), 80);
+      const std::string where = path + ": HDU " + std::to_string(hdu) + ", header card " + std::to_string(card_no);
+      if (card_no == 1 && hdu > 0 && card.compare(0, 9, "XTENSION=") != 0) return;  // junk after the last HDU
+      for (std::size_t c = 0; c < card.size(); ++c) {
+        const auto b = static_cast<unsigned char>(card[c]);
+        if (b < 0x20 || b > 0x7E) {
+          char hex[8];
+          std::snprintf(hex, sizeof hex, "0x%02X", b);
+          const std::string named = c >= 8 ? where + " (" + rtrim(card.substr(0, 8)) + ")" : where;
+          throw IoError(named + ": byte " + hex + " at column " + std::to_string(c + 1) +
+                        " (a FITS header card is printable ASCII, 0x20-0x7E)");
+        }
+      }
+      const std::string key = rtrim(card.substr(0, 8));
+      if (key == "END") {
+        end = true;
+        break;
+      }
+      if (key.empty() || key == "COMMENT" || key == "HISTORY" || key == "CONTINUE") continue;
+      std::string field;
+      if (key == "HIERARCH") {
+        const std::size_t eq = card.find('=', 8);
+        if (eq == std::string::npos) continue;
+        field = card.substr(eq + 1);
+      } else if (card[8] == '=') {
+        if (card[9] != ' ')
+          throw IoError(where + " (" + key + "): '=' in column 9 is not followed by a blank in column 10 "
+                        "(the value indicator is \"= \")");
+        field = card.substr(10);
+      } else {
+        continue;  // a commentary card
+      }
+      const std::string named = where + " (" + key + ")";
+      const CardValue v = parse_card_value(field, named);
+      if (is_string_keyword(key) && !v.is_string && !v.text.empty())
+        throw IoError(named + ": the value '" + v.text + "' must be a quoted string");
+      if (key.compare(0, 5, "TFORM") == 0 && is_string_keyword(key) && v.text.size() > 9)
+        throw IoError(named + ": the format '" + v.text + "' is longer than 9 characters (cfitsio's limit)");
+      auto integer = [&](std::int64_t& out) {
+        const auto value = structure_integer(v);
+        if (value) out = *value;
+        else structure_ok = false;
+      };
+      if (key == "BITPIX") integer(bitpix);
+      else if (key == "NAXIS") integer(naxis);
+      else if (key == "PCOUNT") integer(pcount);
+      else if (key == "GCOUNT") integer(gcount);
+      else if (key.size() > 5 && key.compare(0, 5, "NAXIS") == 0 && all_digits(key, 5, key.size())) {
+        std::int64_t n = 0;
+        integer(n);
+        naxes.push_back(n);
+      }
+    }
+    // Follow the data to the next header; anything odd is cfitsio's to report.
+    if (!structure_ok || naxis < 0 || naxis > 999 || static_cast<std::int64_t>(naxes.size()) != naxis) return;
+    if (bitpix == 0 || pcount < 0 || gcount < 0) return;
+    std::int64_t elements = naxis > 0 ? 1 : 0;
+    for (std::int64_t n : naxes) {
+      if (n < 0 || (n > 0 && elements > size / n)) return;  // beyond the file: cfitsio's error
+      elements *= n;
+    }
+    const std::int64_t bytes = std::abs(bitpix) / 8 * gcount * (pcount + elements);
+    if (bytes < 0 || bytes > size) return;
+    pos += (bytes + kFitsBlock - 1) / kFitsBlock * kFitsBlock;
+  }
+}
+
 FitsHandle open_for_reading(const std::string& path) {
   if (!path_exists(path)) throw IoError(path + ": file not found");
   if (!is_fits_file(path)) throw IoError(path + ": not a FITS file (it does not start with SIMPLE  =)");
+  check_raw_headers(path);
   FitsHandle h;
   int status = 0;
   fits_open_diskfile(&h.f, path.c_str(), READONLY, &status);
