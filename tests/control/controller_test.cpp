@@ -121,6 +121,70 @@ TEST(ModalController, LeakageDecaysGeometrically) {
   EXPECT_LT(std::abs(ctl.state()(1)), 0.45 * 0.02);  // 0.95^80 ~ 1.7 %
 }
 
+// Per-mode leakage: each listed mode decays with its own gamma_j, the rest with `leakage`; with
+// an empty list the recursion is bit-identical to the scalar one. Against a mode that the sensor
+// reads with a small NEGATIVE gain (e = -G a + d, G = -0.02: the petal channel about a running
+// residual), a pure integrator runs away geometrically, (1 + gI |G|)^k, while a leakage with
+// 1 - gamma > gI |G| holds it at the static value gI d / (1 - gamma + gI G).
+TEST(ModalController, PerModeLeakageHoldsAModeTheSensorReadsWithTheWrongSign) {
+  ControllerOptions o = three_mode_options();
+  o.leakage = 0.999;
+  o.tt_modes = {};
+  o.leakage_per_mode = {0.98, 0.9};
+  ModalController ctl(o);
+  ctl.prepare(3);
+  EXPECT_FLOAT_EQ(ctl.leakage()(0), 0.98f);
+  EXPECT_FLOAT_EQ(ctl.leakage()(1), 0.9f);
+  EXPECT_FLOAT_EQ(ctl.leakage()(2), 0.999f);
+  ctl.step(Eigen::VectorXf::Constant(3, 1.0f));
+  for (int k = 1; k < 60; ++k) {
+    const Eigen::VectorXf& c = ctl.step(Eigen::VectorXf::Zero(3));
+    EXPECT_NEAR(c(0), 0.45 * std::pow(0.98, k), float_tolerance(k, 1));
+    EXPECT_NEAR(c(1), 0.45 * std::pow(0.9, k), float_tolerance(k, 1));
+    EXPECT_NEAR(c(2), 0.45 * std::pow(0.999, k), float_tolerance(k, 1));
+  }
+
+  // Empty list: bit-identical to the scalar leakage.
+  ControllerOptions scalar = three_mode_options();
+  ControllerOptions listed = scalar;
+  listed.leakage_per_mode = {scalar.leakage, scalar.leakage};
+  ModalController a(scalar), b(listed);
+  a.prepare(3);
+  b.prepare(3);
+  for (int k = 0; k < 50; ++k) {
+    const Eigen::VectorXf e = Eigen::VectorXf::Constant(3, std::sin(0.3f * k));
+    EXPECT_EQ(a.step(e), b.step(e)) << k;
+  }
+
+  // The wrong-sign mode: e_k = -G y_k + d with the delayed mirror command y_k, G = -0.02.
+  auto run = [](double gamma) {
+    ControllerOptions w;
+    w.tt_modes = {};
+    w.leakage = gamma;
+    ModalController m(w);
+    m.prepare(1);
+    const double G = -0.02, d = 1.0;
+    double c = 0;
+    for (int k = 0; k < 3000; ++k) c = m.step(Eigen::VectorXf::Constant(1, static_cast<float>(-G * m.mirror_command()(0) + d)))(0);
+    return c;
+  };
+  EXPECT_GT(run(1.0), 1e6);     // (1 + 0.45 x 0.02)^3000 ~ 5e11: runs away
+  EXPECT_GT(run(0.999), 1e4);   // 1 - gamma = 0.001 < 0.009: still runs away
+  const double held = run(0.98);  // 0.02 > 0.009: held at gI d / (1 - gamma + gI G)
+  EXPECT_NEAR(held, 0.45 / (0.02 - 0.45 * 0.02), 1e-3 * 0.45 / 0.011);
+
+  ControllerOptions bad;
+  bad.leakage_per_mode = {0.9, 1.5, 0.0};
+  Problems p;
+  bad.validate(p, "controller");
+  EXPECT_EQ(p.size(), 2u) << p.to_string();
+  EXPECT_NE(p.to_string().find("controller.leakage_per_mode[1]"), std::string::npos) << p.to_string();
+  ControllerOptions too_long;
+  too_long.leakage_per_mode = {0.9, 0.9, 0.9};
+  ModalController t(too_long);
+  EXPECT_THROW(t.prepare(2), InvalidArgument);
+}
+
 TEST(ModalController, IntegerAndZeroDelays) {
   for (double delay : {0.0, 2.0, 2.5}) {
     ControllerOptions o = three_mode_options();

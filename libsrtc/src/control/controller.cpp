@@ -16,6 +16,10 @@ void ControllerOptions::validate(Problems& p, const std::string& path) const {
   // gamma > 1 would make the integrator unstable on its own; gamma = 0 is no integrator at all.
   if (!(leakage > 0.0 && leakage <= 1.0))
     p.add(join_path(path, "leakage"), value_text(leakage), "must be in (0, 1]");
+  for (std::size_t i = 0; i < leakage_per_mode.size(); ++i)
+    if (!(leakage_per_mode[i] > 0.0 && leakage_per_mode[i] <= 1.0))
+      p.add(join_path(path, "leakage_per_mode") + "[" + std::to_string(i) + "]", value_text(leakage_per_mode[i]),
+            "must be in (0, 1]");
   std::set<int> seen;
   for (std::size_t i = 0; i < tt_modes.size(); ++i) {
     const std::string key = join_path(path, "tt_modes") + "[" + std::to_string(i) + "]";
@@ -44,6 +48,12 @@ void ModalController::prepare(int n_modes) {
   };
   check_vector(options_.gain_p_per_mode, "gain_p_per_mode");
   check_vector(options_.gain_i_per_mode, "gain_i_per_mode");
+  if (static_cast<int>(options_.leakage_per_mode.size()) > n_modes)
+    throw InvalidArgument(expected_got("controller.leakage_per_mode", "at most " + std::to_string(n_modes) + " values (one per mode, from mode 0)",
+                                       std::to_string(options_.leakage_per_mode.size())));
+  leakage_ = Eigen::VectorXf::Constant(n_modes, static_cast<float>(options_.leakage));
+  for (std::size_t j = 0; j < options_.leakage_per_mode.size(); ++j)
+    leakage_(static_cast<Eigen::Index>(j)) = static_cast<float>(options_.leakage_per_mode[j]);
   gain_p_ = Eigen::VectorXf::Constant(n_modes, static_cast<float>(options_.ho_gain_p));
   gain_i_ = Eigen::VectorXf::Constant(n_modes, static_cast<float>(options_.ho_gain_i));
   // With both per-mode vectors given the TT/HO gains are not used, nor are the TT indices.
@@ -101,9 +111,8 @@ void ModalController::update_mirror() noexcept {
 }
 
 const Eigen::VectorXf& ModalController::step(const Eigen::Ref<const Eigen::VectorXf>& error) noexcept {
-  const float gamma = static_cast<float>(options_.leakage);
   // c_k = gamma a_{k-1} + (gI + gP) e_k - gP e_{k-1}
-  request_.array() = gamma * state_.array() + (gain_i_.array() + gain_p_.array()) * error.array() -
+  request_.array() = leakage_.array() * state_.array() + (gain_i_.array() + gain_p_.array()) * error.array() -
                      gain_p_.array() * last_error_.array();
   last_error_ = error;
   state_ = request_;  // until accept() says otherwise, the request is what is applied

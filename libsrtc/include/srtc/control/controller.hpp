@@ -3,7 +3,7 @@
 // error deflation with the CCS echo (DESIGN.md sections 2 and 3 item 8; doc/control.md).
 //
 // Per frame k, for each mode j (the modal error e_k = s2m s_k comes from the CM):
-//   c_k = gamma a_{k-1} + (gI_j + gP_j) e_k - gP_j e_{k-1}          (request, step())
+//   c_k = gamma_j a_{k-1} + (gI_j + gP_j) e_k - gP_j e_{k-1}        (request, step())
 // where a_{k-1} is the command the CCS actually applied at frame k-1 (its echo, accept()). With
 // anti_windup off, a_{k-1} is the previous request c_{k-1} (the textbook PI of the seed).
 // Without a CCS, a_k = c_k. The delay line then gives the command on the mirror:
@@ -34,6 +34,13 @@ struct ControllerOptions {
   /// time constant of 1000 frames (1 s at 1 kHz); the static error it leaves on a constant
   /// disturbance is (1 - gamma) / (1 - gamma + gI), 0.2 % for gI = 0.45.
   double leakage = 0.999;
+  /// Optional per-mode leakages gamma_j of the first modes (mode 0, 1, ...; each in (0, 1]; the
+  /// modes after the list keep `leakage`, so six values set the petal modes of the KL basis). With a modal error that reads the mode's own command with a gain G_j
+  /// (e = -G_j a + ...), the integrator's recursion is a_k = (gamma_j - gI G_j) a_{k-1} + ...: a
+  /// leakage keeps it stable for |G_j| < (1 - gamma_j) / gI even when the sensor's gain on the
+  /// mode has turned slightly negative about the running residual (the petal channel:
+  /// libsrtc/doc/simulation.md), at the price of a static error (1 - gamma_j) / (1 - gamma_j + gI G_j).
+  std::vector<double> leakage_per_mode;
   /// Indices of the tip-tilt modes in the modal basis (they get the TT gains). Default: the
   /// order of basis::compute_kl_basis, 6 petal pistons (0-5), then tip (6) and tilt (7).
   std::vector<int> tt_modes = {6, 7};
@@ -53,6 +60,7 @@ struct ControllerOptions {
     v.field("ho_gain_p", ho_gain_p, "Proportional gain of the high-order modes.");
     v.field("ho_gain_i", ho_gain_i, "Integral gain of the high-order modes.");
     v.field("leakage", leakage, "Integrator leakage gamma (1 = none).");
+    v.field("leakage_per_mode", leakage_per_mode, "Leakages of modes 0, 1, ... (the modes after the list keep leakage).");
     v.field("tt_modes", tt_modes, "Indices of the tip-tilt modes in the modal basis.");
     v.field("gain_p_per_mode", gain_p_per_mode, "Per-mode proportional gains (empty: TT/HO gains).");
     v.field("gain_i_per_mode", gain_i_per_mode, "Per-mode integral gains (empty: TT/HO gains).");
@@ -89,6 +97,7 @@ class ModalController {
   int n_modes() const noexcept { return static_cast<int>(state_.size()); }
   const Eigen::VectorXf& gain_p() const noexcept { return gain_p_; }
   const Eigen::VectorXf& gain_i() const noexcept { return gain_i_; }
+  const Eigen::VectorXf& leakage() const noexcept { return leakage_; }
   /// The integrator state a_k (echo, or request without anti-windup).
   const Eigen::VectorXf& state() const noexcept { return state_; }
   long frame() const noexcept { return frame_; }
@@ -101,7 +110,7 @@ class ModalController {
   const Eigen::VectorXf& history(int age) const noexcept;  ///< a_{k-age}
 
   ControllerOptions options_;
-  Eigen::VectorXf gain_p_, gain_i_;
+  Eigen::VectorXf gain_p_, gain_i_, leakage_;
   Eigen::VectorXf state_;       ///< a_{k-1} before step(), a_k after.
   Eigen::VectorXf request_;     ///< c_k.
   Eigen::VectorXf last_error_;  ///< e_{k-1}.
