@@ -4,12 +4,17 @@
 
 #include <cmath>
 #include <limits>
+#include <set>
+#include <tuple>
 #include <string>
 #include <vector>
 
 #include "io/config_visitors.hpp"
 #include "srtc/atmos/profile.hpp"
 #include "srtc/core/error.hpp"
+#include "srtc/geometry/pupil.hpp"
+#include "srtc/io/calibration_files.hpp"
+#include "srtc/sim/true_system.hpp"
 
 namespace srtc::io {
 namespace {
@@ -234,6 +239,52 @@ TEST(Config, ExamplesLoad) {
   Config lite_pupil = lite;
   lite_pupil.pupil.spider_widths_m = full.pupil.spider_widths_m;
   EXPECT_EQ(section_hash(lite_pupil, {"pupil"}), section_hash(full, {"pupil"}));
+}
+
+// The super hero examples (libsrtc/doc/simulation.md, "Super hero"): the calibration of their base
+// example (only the validation, controller and CCS sections differ), every error of the study's
+// table on, and 3 flowers of 21 segments clear of the spiders missing in the true pupil only.
+TEST(Config, SuperHeroExamplesShareTheirBaseCalibrationAndSetEveryError) {
+  const std::string dir = std::string(SRTC_SOURCE_DIR) + "/examples/";
+  for (const auto& [hero_file, base_file, subaperture_m] :
+       {std::tuple<const char*, const char*, double>{"metis-superhero.yaml", "metis.yaml", 40.0 / 90.0},
+        {"metis-superhero-lite.yaml", "metis-lite.yaml", 1.0}}) {
+    SCOPED_TRACE(hero_file);
+    const Config hero = load_config(dir + hero_file), base = load_config(dir + base_file);
+    EXPECT_EQ(calibration_hash(hero), calibration_hash(base));
+    EXPECT_EQ(section_hash(hero, {"m4_misregistration"}), section_hash(base, {"m4_misregistration"}));
+    const sim::SimOptions& v = hero.validation;
+    EXPECT_LT(hero.controller.leakage, 1.0);
+    EXPECT_TRUE(hero.ccs.enabled);
+    EXPECT_FALSE(v.vibration_frequency_hz.empty());
+    EXPECT_EQ(v.ncpa_water_vapour_rms_nm, 130.0);
+    EXPECT_GT(v.true_m4_coupling, 0.0);
+    EXPECT_GT(v.true_m4_gain_error_rms, 0.0);
+    EXPECT_GT(v.true_m4_shape_error_rms, 0.0);
+    EXPECT_FALSE(v.use_config_misregistration);
+    EXPECT_EQ(v.m4_misregistration.rotation_deg, 0.2);
+    EXPECT_NEAR(v.m4_misregistration.shift_x_m, 0.2 * subaperture_m, 1e-3 * subaperture_m);
+    EXPECT_EQ(v.modulation_error_lambda_over_d, 0.2);
+    EXPECT_EQ(v.pupil_face_shift_px, 0.14);
+    EXPECT_EQ(v.initial_petal_pattern, "single");
+    EXPECT_EQ(v.initial_petal_amplitude_nm, 250.0);
+    // 3 flowers = 21 segments, none under a spider: the true pupil loses their whole polygons.
+    const geometry::ElPupil cal(hero.pupil);
+    const geometry::ElPupil truth(sim::true_pupil_options(hero.pupil, v.true_missing_segments, v.true_missing_flowers));
+    ASSERT_EQ(v.true_missing_flowers.size(), 3u);
+    EXPECT_EQ(cal.n_segments() - truth.n_segments(), 21);
+    std::set<int> removed;
+    for (const auto& sg : cal.segments()) removed.insert(sg.index);
+    for (const auto& sg : truth.segments()) removed.erase(sg.index);
+    double polygons = 0;
+    for (int idx : removed) {
+      const auto& c = cal.all_segments()[static_cast<std::size_t>(idx)].corners_m;
+      double a = 0;
+      for (int k = 0; k < 6; ++k) a += c(0, k) * c(1, (k + 1) % 6) - c(0, (k + 1) % 6) * c(1, k);
+      polygons += 0.5 * std::abs(a);
+    }
+    EXPECT_NEAR(cal.area_m2() - truth.area_m2(), polygons, 1e-9 * cal.area_m2());
+  }
 }
 
 // metis-lite must be METIS scaled, not METIS made harder: the PWFS and the M4 fit work in the

@@ -90,6 +90,43 @@ TEST(Sweep, AnOverrideChangesExactlyItsKey) {
   EXPECT_THROW(with_override(base, "wfs.n_subapertures", "-3"), ConfigError);
 }
 
+TEST(Sweep, TrueSystemKeysCanBeVaried) {
+  // The true-system keys (sim/true_system.hpp), scalars and lists, as a sweep sets them: each
+  // case gets its value, and a value against the key's rule is refused naming it.
+  const SweepSpec spec = parse_sweep(
+      "base: {name: x}\n"
+      "vary:\n"
+      "  - {key: validation.true_missing_flowers, values: [[], [29], [29, 295, 561]]}\n"
+      "  - {key: validation.pupil_face_shift_px, values: [0, 0.14], unit: px}\n"
+      "set: {validation.modulation_error_lambda_over_d: 0.2, validation.true_m4_gain_error_rms: 0.05,\n"
+      "      validation.pupil_face_shifts_px: [0, 0, 0.1, 0, 0, 0, 0, 0], validation.true_missing_segments: [3]}\n",
+      ".", "s.yaml");
+  const std::vector<SweepCase> cases = enumerate_cases(spec);
+  ASSERT_EQ(cases.size(), 6u);
+  EXPECT_TRUE(cases[0].config.validation.true_missing_flowers.empty());
+  EXPECT_EQ(cases[5].config.validation.true_missing_flowers, (std::vector<int>{29, 295, 561}));
+  EXPECT_EQ(cases[0].config.validation.pupil_face_shift_px, 0.0);
+  EXPECT_EQ(cases[5].config.validation.pupil_face_shift_px, 0.14);
+  for (const auto& c : cases) {
+    EXPECT_EQ(c.config.validation.modulation_error_lambda_over_d, 0.2);
+    EXPECT_EQ(c.config.validation.true_m4_gain_error_rms, 0.05);
+    EXPECT_EQ(c.config.validation.pupil_face_shifts_px.size(), 8u);
+    EXPECT_EQ(c.config.validation.true_missing_segments, std::vector<int>{3});
+  }
+  const Config base;
+  for (const auto& [key, value] : std::vector<std::pair<std::string, std::string>>{
+           {"validation.pupil_face_shifts_px", "[1, 2, 3]"},
+           {"validation.true_m4_shape_error_rms", "0.5"},
+           {"validation.true_missing_flowers", "[-1]"}}) {
+    try {
+      (void)with_override(base, key, value);
+      ADD_FAILURE() << key << " = " << value << " accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(Sweep, UnknownKeysAndFieldsAreNamed) {
   try {
     parse_sweep("base: {name: x}\nvary:\n  - {key: validation.rotaton_deg, values: [0]}\n", ".", "s.yaml");

@@ -186,10 +186,15 @@ TEST_F(CliConfig, MissingFileAndUsageErrors) {
 }
 
 TEST_F(CliConfig, ExamplesValidate) {
-  for (const char* f : {"metis.yaml", "metis-lite.yaml"}) {
-    const Result r = run(std::string("config ") + SRTC_SOURCE_DIR + "/examples/" + f);
-    EXPECT_EQ(r.code, 0) << f << ": " << r.err;
+  // Every configuration in examples/ (metis, metis-lite, the super hero pair, ...).
+  int n = 0;
+  for (const auto& e : std::filesystem::directory_iterator(std::string(SRTC_SOURCE_DIR) + "/examples")) {
+    if (e.path().extension() != ".yaml") continue;
+    const Result r = run("config " + e.path().string());
+    EXPECT_EQ(r.code, 0) << e.path() << ": " << r.err;
+    ++n;
   }
+  EXPECT_GE(n, 4);
 }
 
 TEST_F(CliConfig, InspectListsDatasetsAndProvenance) {

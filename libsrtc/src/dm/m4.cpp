@@ -195,6 +195,20 @@ Eigen::MatrixX2d M4::positions_in_wfs_frame(double rotation_deg, const geometry:
 
 Eigen::SparseMatrix<double> M4::c2p(const geometry::SquareGrid& grid, double rotation_deg,
                                     const geometry::Misregistration& misreg) const {
+  return c2p(grid, rotation_deg, misreg, Eigen::VectorXd());
+}
+
+Eigen::SparseMatrix<double> M4::c2p(const geometry::SquareGrid& grid, double rotation_deg,
+                                    const geometry::Misregistration& misreg, const Eigen::VectorXd& width_factors) const {
+  if (width_factors.size() > 0) {
+    if (width_factors.size() != positions_.rows())
+      throw InvalidArgument(expected_got("M4 influence-function width factors", std::to_string(positions_.rows()) + " values",
+                                         std::to_string(width_factors.size())));
+    if (!(width_factors.array() > 0.0).all() || !width_factors.allFinite())
+      throw InvalidArgument("M4 influence-function width factors: every factor must be finite and > 0");
+    if (cube_)
+      throw InvalidArgument("M4 influence-function width factors: only for the analytic influence functions (m4.influence_fits is set)");
+  }
   // Pixel centre q (PWFS frame) -> M4 frame m = R(-theta) misreg^-1(q); IF evaluated there.
   constexpr double kReflection = 2.0;  // OPD = 2 x surface
   const double theta = rotation_deg * kDegToRad;
@@ -222,7 +236,7 @@ Eigen::SparseMatrix<double> M4::c2p(const geometry::SquareGrid& grid, double rot
           y_lo = std::min(y_lo, q.y()), y_hi = std::max(y_hi, q.y());
         }
     } else {
-      const double r = options_.support_radius_pitches * options_.pitch_m * mag;
+      const double r = options_.support_radius_pitches * options_.pitch_m * mag * (width_factors.size() > 0 ? width_factors[a] : 1.0);
       x_lo = wfs(a, 0) - r, x_hi = wfs(a, 0) + r, y_lo = wfs(a, 1) - r, y_hi = wfs(a, 1) + r;
     }
     int ix0, ix1, iy0, iy1;
@@ -236,7 +250,7 @@ Eigen::SparseMatrix<double> M4::c2p(const geometry::SquareGrid& grid, double rot
         if (cube_) {
           s = cube_value(std::size_t(a), m);
         } else if (petal_of(m) == petal_(a)) {
-          s = influence_function((m - pa).norm());
+          s = influence_function(width_factors.size() > 0 ? (m - pa).norm() / width_factors[a] : (m - pa).norm());
         }
         if (s != 0.0) triplets.emplace_back(grid.index(ix, iy), int(a), kReflection * s);
       }

@@ -143,6 +143,8 @@ void apply_scenarios(const SimOptions& o, LoopInputs& in) {
     o.validate_scenarios(p, "validation");
     p.throw_if_any("validation");
   }
+  // The true system first, so that every scenario below sees the true (simulated) pupil.
+  apply_true_system(o, in);
   const geometry::SquareGrid grid = geometry::WfsGrid(in.wfs.grid).pupil_grid();
   in.vibrations = vibration_lines(o, in.wfs.frame_rate_hz);
   in.vibration_seed = o.vibration_seed;

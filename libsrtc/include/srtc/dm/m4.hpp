@@ -116,6 +116,13 @@ class M4 {
   /// mis-registered by misreg (DESIGN.md section 1 order).
   Eigen::SparseMatrix<double> c2p(const geometry::SquareGrid& grid, double rotation_deg,
                                   const geometry::Misregistration& misreg) const;
+  /// The same with a width factor s_a per actuator of the analytic influence functions (the IF
+  /// model error of a validation, sim/true_system.hpp): f_a(r) = f(r / s_a), truncated at s_a x
+  /// support_radius_pitches pitches. An empty vector is all 1 (bit-identical to the call above).
+  /// InvalidArgument when the vector is not empty or n_act long with finite factors > 0, or for
+  /// influence functions from a FITS cube.
+  Eigen::SparseMatrix<double> c2p(const geometry::SquareGrid& grid, double rotation_deg,
+                                  const geometry::Misregistration& misreg, const Eigen::VectorXd& width_factors) const;
   /// Stiffness K [N/m]: forces = K x for surface positions x. Symmetric positive semi-definite,
   /// block diagonal over the petals.
   const Eigen::SparseMatrix<double>& stiffness_n_per_m() const { return stiffness_; }

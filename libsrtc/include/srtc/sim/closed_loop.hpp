@@ -46,6 +46,7 @@
 #include "srtc/geometry/misregistration.hpp"
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/metrics/residual_statistics.hpp"
+#include "srtc/sim/true_system.hpp"
 #include "srtc/sim/vibrations.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
@@ -110,6 +111,23 @@ struct SimOptions {
   geometry::Misregistration m4_misregistration;
   /// True influence-function coupling of M4 (IF model error); 0 = the model's m4.coupling.
   double true_m4_coupling = 0.0;
+  /// The true system's other errors (true_system.hpp; simulation.md, "The true system"), all off
+  /// by default. Mis-modulation: the true PWFS modulates at r + this [lambda/D] (the CM: r).
+  double modulation_error_lambda_over_d = 0.0;
+  /// Pupil offset by the pyramid prism angles [WFS detector pixels = subapertures]: every pupil
+  /// image moves outwards by this along x and y (image q by (sx_q c, sy_q c)), plus the per-face
+  /// shifts x1, y1, ..., x4, y4 of pupil_face_shifts_px (empty = none).
+  double pupil_face_shift_px = 0.0;
+  std::vector<double> pupil_face_shifts_px = {};
+  /// IF model error: rms of a random per-actuator gain error (fraction) and of the log of a
+  /// per-actuator width factor of the influence functions, seeded by true_m4_error_seed.
+  double true_m4_gain_error_rms = 0.0;
+  double true_m4_shape_error_rms = 0.0;
+  int true_m4_error_seed = 97531;
+  /// Segments missing in the TRUE pupil only (pupil_model.md numbering; a flower = the segment
+  /// and its up to 6 neighbours); the calibration, CM and valid subapertures keep the configuration's.
+  std::vector<int> true_missing_segments = {};
+  std::vector<int> true_missing_flowers = {};
   /// Frames with the loop open (mirror flat, no command) before it closes; 0 = the loop is
   /// closed from frame 0 starting from a flat mirror.
   int open_loop_frames = 0;
@@ -167,6 +185,21 @@ struct SimOptions {
             "Simulate M4 with the configuration's m4_misregistration (false: validation.m4_misregistration).");
     v.section("m4_misregistration", m4_misregistration, "True M4 mis-registration of the simulation.");
     v.field("true_m4_coupling", true_m4_coupling, "True M4 influence-function coupling (0 = the model's).");
+    v.field("modulation_error_lambda_over_d", modulation_error_lambda_over_d,
+            "Mis-modulation: the true PWFS modulates at the nominal radius + this [lambda/D] (0 = none).");
+    v.field("pupil_face_shift_px", pupil_face_shift_px,
+            "Pupil offset by the prism angles: every true pupil image moves outwards by this in x and y [detector px].");
+    v.field("pupil_face_shifts_px", pupil_face_shifts_px,
+            "Per-face true pupil-image shifts x1,y1,...,x4,y4 [detector px], added to pupil_face_shift_px (empty = none).");
+    v.field("true_m4_gain_error_rms", true_m4_gain_error_rms,
+            "IF model error: rms of a random per-actuator gain error of the true M4 (fraction; 0 = none).");
+    v.field("true_m4_shape_error_rms", true_m4_shape_error_rms,
+            "IF model error: rms of the log of a random per-actuator IF width factor of the true M4 (0 = none).");
+    v.field("true_m4_error_seed", true_m4_error_seed, "Seed of the true M4's gain and shape errors.");
+    v.field("true_missing_segments", true_missing_segments,
+            "Segments missing in the simulated pupil only (the CM keeps the configuration's pupil).");
+    v.field("true_missing_flowers", true_missing_flowers,
+            "Flowers (segment + 6 neighbours) missing in the simulated pupil only.");
     v.field("open_loop_frames", open_loop_frames, "Frames with the loop open before closing (0 = closed on a flat mirror).");
     v.field("initial_cm_frames", initial_cm_frames, "Frames using the initial (more regularised) CM.");
     v.field("ncpa_zernike_nm", ncpa_zernike_nm, "Static NCPA, Zernike coefficients [nm rms], Noll order from j = 1.");
@@ -198,12 +231,15 @@ struct SimOptions {
   void validate(Problems& problems, const std::string& path) const;
   /// The rules of the scenario keys (water-vapour NCPA, initial petal error, vibrations).
   void validate_scenarios(Problems& problems, const std::string& path) const;
+  /// The rules of the true-system keys (mis-modulation, pupil offset, IF errors, missing
+  /// segments; true_system.cpp). What needs the pupil or the sensor: sim::apply_true_system.
+  void validate_true_system(Problems& problems, const std::string& path) const;
 };
 
 /// Everything the loop needs (assembled by the CLI from the configuration, the CM file and the
 /// calibration directory, or by a test).
 struct LoopInputs {
-  geometry::PupilOptions pupil;                   ///< Telescope pupil (its rotation_deg is the base angle).
+  geometry::PupilOptions pupil;                   ///< TRUE telescope pupil (its rotation_deg is the base angle; missing segments of the true system included).
   wfs::PyramidOptions wfs;                        ///< PWFS of the simulation (noise included).
   dm::M4Options m4;                               ///< TRUE M4 model (coupling override already applied).
   geometry::Misregistration m4_misregistration;   ///< TRUE mis-registration.
@@ -237,6 +273,9 @@ struct LoopInputs {
   /// Tip-tilt vibration lines added to the open-loop phase (vibrations.hpp); empty = none.
   std::vector<VibrationLine> vibrations;
   int vibration_seed = 2468;
+  /// The true PWFS's and M4's errors (true_system.hpp); `wfs` and `m4` stay the calibration's
+  /// (the PWFS keeps the nominal sensor's reference signals). Default: none.
+  TrueSystemErrors true_errors;
 };
 
 /// Per-frame timings accumulated by step() [s] (profile of the frame).

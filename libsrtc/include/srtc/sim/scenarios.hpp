@@ -48,7 +48,13 @@ struct WaterVapourNcpa {
 WaterVapourNcpa water_vapour_ncpa(const geometry::SquareGrid& grid, const geometry::Map& pupil, double diameter_m,
                                   double rms_m, int n_zernike, double L0_m, std::uint64_t seed);
 
-/// Fills the scenario inputs of `in` from the options: initial_petal_piston_m, vibrations and
+/// The true system's errors (true_system.hpp) into `in`: in.true_errors (mis-modulation, face
+/// shifts, M4 gains and widths for in.m2c's actuators, or the M4 layout's when m2c is empty) and
+/// the true missing segments in in.pupil (the simulated pupil; the valid subapertures and the CM
+/// stay the caller's). ConfigError naming the validation key for a bad value.
+void apply_true_system(const SimOptions& options, LoopInputs& in);
+
+/// Fills the scenario inputs of `in` from the options (apply_true_system first): initial_petal_piston_m, vibrations and
 /// vibration_seed, and adds the Zernike and water-vapour NCPA to in.ncpa_opd_m (which may already
 /// hold a FITS map). Uses in.pupil, in.rotation_deg, in.wfs (grid, frame rate) and in.atmosphere
 /// (L0), so call it once those are set. ConfigError naming the key for a bad scenario option.
