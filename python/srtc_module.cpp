@@ -45,6 +45,7 @@
 #include "srtc/io/provenance.hpp"
 #include "srtc/pipeline/calibrate.hpp"
 #include "srtc/pipeline/cm_factory.hpp"
+#include "srtc/pipeline/imat.hpp"
 #include "srtc/pipeline/loop_inputs.hpp"
 #include "srtc/io/summary.hpp"
 #include "srtc/sim/validation.hpp"
@@ -516,28 +517,23 @@ py::dict imat(const SrtcConfig& c, const std::optional<std::string>& method) {
   io::Config config = c.config;
   if (method && !calibration::parse(*method, config.calibration.method))
     throw InvalidArgument("method: expected fast or brute, got '" + *method + "'");
-  std::optional<calibration::ImResult> im;
-  std::optional<wfs::PyramidWfs> pwfs;
-  std::optional<dm::VirtualDm> vdm;
+  std::optional<pipeline::ImBuild> b;
   {
     py::gil_scoped_release release;
-    const geometry::WfsGrid grid(config.wfs.grid);
-    const geometry::Map pupil = calibration::calibration_pupil(config.pupil, grid, config.calibration);
-    pwfs.emplace(pupil, config.wfs);
-    vdm.emplace(grid, pupil, config.vdm);
-    im = calibration::compute_interaction_matrix(*pwfs, *vdm, config.calibration);
+    b.emplace(pipeline::build_im(config));
   }
+  const calibration::ImResult& im = b->im;
   py::dict d;
-  d["v2s"] = im->v2s;
-  d["kept"] = im->kept;
-  d["column_norms"] = im->column_norms;
-  d["reference"] = im->reference;
-  d["valid_subapertures"] = pwfs->valid_subaperture_indices();
-  d["vdm_valid_indices"] = vdm->valid_indices();
-  d["method"] = im->report.method;
-  d["n_valid_subapertures"] = pwfs->n_valid_subapertures();
-  d["n_signals"] = pwfs->n_signals();
-  d["n_valid_actuators"] = vdm->n_valid();
+  d["v2s"] = im.v2s;
+  d["kept"] = im.kept;
+  d["column_norms"] = im.column_norms;
+  d["reference"] = im.reference;
+  d["valid_subapertures"] = b->wfs.valid_subaperture_indices();
+  d["vdm_valid_indices"] = b->vdm.valid_indices();
+  d["method"] = im.report.method;
+  d["n_valid_subapertures"] = b->wfs.n_valid_subapertures();
+  d["n_signals"] = b->wfs.n_signals();
+  d["n_valid_actuators"] = b->vdm.n_valid();
   d["imat_hash"] = io::imat_hash(config);
   return d;
 }
@@ -548,7 +544,7 @@ py::dict imat(const SrtcConfig& c, const std::optional<std::string>& method) {
 py::dict stage_dict(const pipeline::StageReport& st) {
   py::dict d;
   d["name"] = st.name;
-  d["run"] = st.run;
+  d["run"] = st.ran();
   d["status"] = std::string(to_string(st.status));
   d["message"] = st.message;
   d["time_s"] = st.time_s;
@@ -610,28 +606,21 @@ std::string validate_json(const SrtcConfig& c, const std::string& cm_path, const
   if (!force_foreign) cm::check_provenance("cm " + cm_path, expected, cm.calibration_hash);
   pipeline::LoopOptions lo;
   lo.rotation_deg = rotation_deg;
-  io::Json run = io::Json::object();
+  pipeline::ValidationFiles files;
+  files.cm_path = cm_path;
+  files.out_dir = out_dir;
+  if (expected != cm.calibration_hash)  // force_foreign: the sheet says so, as the CLI's
+    files.foreign_inputs.push_back("foreign input (force_foreign): cm " + cm_path + " has calibration_hash '" +
+                                   cm.calibration_hash + "', this configuration '" + expected + "'");
+  io::Json run;
   std::optional<sim::ValidationResult> result;
   {
     py::gil_scoped_release release;
     const pipeline::LoopSetup setup = pipeline::make_loop_inputs(config, cm, lo);
     sim::ClosedLoop loop(setup.inputs);
     result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config));
-    run["config_hash"] = io::config_hash(config);
-    run["cm"] = cm_path;
-    run["magnitude"] = config.wfs.noise.magnitude;
-    run["noise"] = config.wfs.noise.enabled;
-    run["frame_rate_hz"] = config.wfs.frame_rate_hz;
-    run["rotation_deg"] = setup.inputs.rotation_deg;
-    run["cm_kind"] = cm.zonal_residual ? "zonal" : "modal";
-    run["calibration_hash"] = expected;
-    run["n_modes"] = loop.n_modes();
-    run["n_signals"] = loop.n_signals();
-    run["n_actuators"] = loop.n_actuators();
-    if (!out_dir.empty()) {
-      run["out_dir"] = out_dir;
-      io::write_summary(out_dir, *result, run);
-    }
+    run = pipeline::with_loop_sizes(pipeline::validation_record(config, cm, setup, files), loop);
+    if (!out_dir.empty()) io::write_summary(out_dir, *result, run);
   }
   return io::json_text(io::summary_json(*result, run));
 }
@@ -754,7 +743,7 @@ PYBIND11_MODULE(_srtc, m) {
   m.def("_validate_json", &validate_json, py::arg("config"), py::arg("cm_path"), py::arg("calibration_dir") = "",
         py::arg("rotation_deg") = py::none(), py::arg("out_dir") = "", py::arg("force_foreign") = false);
   m.def("imat", &imat, py::arg("config"), py::arg("method") = py::none(),
-        "The synthetic IM of the VDM (`srtc imat`): the datasets of imat-<hash>.h5 (v2s, kept, column_norms, "
+        "The synthetic IM of the VDM (`srtc imat`, pipeline::build_im): the datasets of imat-<hash>.h5 (v2s, kept, column_norms, "
         "reference, valid_subapertures, vdm_valid_indices) and its counts.");
 
   // CMs.
@@ -846,10 +835,8 @@ PYBIND11_MODULE(_srtc, m) {
   // Files.
   m.def("read_calibration",
         [](const std::string& dir, bool read_im) {
-          io::CalibrationExtras extras;
-          io::Provenance prov;
-          cm::Calibration cal = io::read_calibration(dir, &extras, &prov, read_im);
-          return py::make_tuple(std::move(cal), extras_dict(extras), to_dict(prov));
+          io::CalibrationFile f = io::read_calibration(dir, read_im ? io::CalibrationParts::kAll : io::CalibrationParts::kNoIm);
+          return py::make_tuple(std::move(f.calibration), extras_dict(f.extras), to_dict(f.provenance));
         },
         py::arg("dir"), py::arg("read_im") = true, "DIR/calibration.h5 -> (Calibration, extras dict, provenance dict).");
   m.def("write_calibration",

@@ -30,8 +30,9 @@ int run_apply(const ApplyArgs& args, cli::GlobalOptions& global) {
   cli::require_input("--calibration", args.calibration_dir, true);
   cli::require_input("--cm", args.cm_path);
   cli::require_input("--frame", args.frame_path);
-  io::CalibrationExtras extras;
-  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras, nullptr, false);
+  const io::CalibrationFile file = io::read_calibration(args.calibration_dir, io::CalibrationParts::kNoIm);
+  const cm::Calibration& cal = file.calibration;
+  const io::CalibrationExtras& extras = file.extras;
   const std::string expected_hash = io::calibration_hash(config);
   cli::check_input_provenance("--calibration " + args.calibration_dir, expected_hash, cal.config_hash, false);
   if (!extras.valid_subapertures || !extras.reference)

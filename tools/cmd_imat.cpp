@@ -1,20 +1,16 @@
 // `srtc imat CONFIG --out DIR [--method fast|brute]`: the synthetic interaction matrix of the VDM
 // through the PWFS model, cached as DIR/imat-<hash>.h5 where <hash> covers the configuration
 // sections that affect it (pupil, wfs, vdm, calibration). A valid cached file is reused.
-#include <filesystem>
+// The IM and its cache are pipeline::write_imat_cache's; this file maps the flags and prints.
 #include <iostream>
-#include <optional>
 #include <string>
 
 #include "cli_common.hpp"
 #include "srtc/calibration/interaction_matrix.hpp"
-#include "srtc/core/timer.hpp"
-#include "srtc/dm/virtual_dm.hpp"
-#include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/io/imat_cache.hpp"
 #include "srtc/io/json.hpp"
-#include "srtc/wfs/pyramid_wfs.hpp"
+#include "srtc/pipeline/imat.hpp"
 
 namespace {
 using namespace srtc;
@@ -28,36 +24,14 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
   io::Config config = io::load_config(args.config_path);
   if (!args.method.empty() && !calibration::parse(args.method, config.calibration.method))
     throw InvalidArgument("--method: expected fast or brute, got '" + args.method + "'");
-  const std::string hash = io::imat_hash(config);
-  std::filesystem::create_directories(args.out_dir);
-  const std::string file = io::imat_cache_path(args.out_dir, config);
-  std::optional<io::ImatFileSummary> cached;
-  if (!args.force) cached = io::read_imat_summary(file, hash);
-  io::ImatFileSummary s;
-  if (cached) {
-    s = *cached;
-  } else {
-    Timer timer;
-    const geometry::WfsGrid grid(config.wfs.grid);
-    const geometry::Map pupil = calibration::calibration_pupil(config.pupil, grid, config.calibration);
-    wfs::PyramidWfs wfs(pupil, config.wfs);
-    const dm::VirtualDm vdm(grid, pupil, config.vdm);
-    const calibration::ImResult im =
-        calibration::compute_interaction_matrix(wfs, vdm, config.calibration, cli::make_progress(global));
-    s.rows = im.v2s.rows();
-    s.cols = im.v2s.cols();
-    s.n_valid_subapertures = wfs.n_valid_subapertures();
-    s.n_signals = wfs.n_signals();
-    s.n_valid_actuators = vdm.n_valid();
-    s.method = im.report.method;
-    s.time_s = timer.elapsed_s();
-    io::write_imat(file, config, im, wfs, vdm, s.time_s);
-  }
+  const pipeline::ImatFile made = pipeline::write_imat_cache(config, args.out_dir, args.force, cli::make_progress(global));
+  const io::ImatFileSummary& s = made.summary;
+  const std::string& file = made.path;
   if (global.json) {
     io::Json j = io::Json::object();
     j["file"] = file;
-    j["cached"] = cached.has_value();
-    j["imat_hash"] = hash;
+    j["cached"] = made.reused;
+    j["imat_hash"] = io::imat_hash(config);
     j["config_hash"] = io::config_hash(config);
     j["shape"] = io::Json::array({static_cast<long long>(s.rows), static_cast<long long>(s.cols)});
     j["n_valid_subapertures"] = static_cast<long long>(s.n_valid_subapertures);
@@ -68,7 +42,7 @@ int run_imat(const ImatArgs& args, cli::GlobalOptions& global) {
     j["time_s"] = s.time_s;
     std::cout << srtc::io::json_text(j) << "\n";
   } else {
-    std::cout << (cached.has_value() ? "reused " : "wrote ") << file << "\n"
+    std::cout << (made.reused ? "reused " : "wrote ") << file << "\n"
               << "  v2s " << s.rows << " x " << s.cols << " (" << s.n_signals << " signals of "
               << s.n_valid_subapertures << " valid subapertures; " << s.cols << " of " << s.n_valid_actuators
               << " VDM actuators kept), method " << s.method << ", " << s.time_s << " s\n";

@@ -36,8 +36,9 @@ struct TableCheckArgs {
 
 int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
   const io::Config config = io::load_config(args.config_path);
-  io::CalibrationExtras extras;
-  const cm::Calibration cal = io::read_calibration(args.calibration_dir, &extras);
+  const io::CalibrationFile file = io::read_calibration(args.calibration_dir);
+  const cm::Calibration& cal = file.calibration;
+  const io::CalibrationExtras& extras = file.extras;
   cli::check_input_provenance("--calibration " + args.calibration_dir, io::calibration_hash(config), cal.config_hash, false);
   auto table = std::make_shared<const cm::AngleTable>(io::angle_table(args.calibration_dir, cal, extras));
   const std::string dir = args.calibration_dir;
@@ -74,10 +75,9 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const calibration::TableEntry near = rec.entry_at(theta, &use_near, true);
     auto solve = [&](const calibration::TableEntry& e) {
       // The same solve as srtc cm (single-precision triangular solves by default).
-      reconstruction::ReconstructorReport report;
-      const Eigen::MatrixXf s2v = rec.solve(e, &report);
-      if (!report.ok()) throw NumericalError("table-check: MMSE failed: " + report.message);
-      return Eigen::MatrixXd(s2v.cast<double>());
+      const cm::TableSolve solved = rec.solve(e);
+      if (!solved.report.ok()) throw NumericalError("table-check: MMSE failed: " + solved.report.message);
+      return Eigen::MatrixXd(solved.s2v.cast<double>());
     };
     const geometry::Map pupil = geometry::ElPupil(pupil0).rotated(theta).sample(wfs_grid.pupil_grid());
     const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(pupil.data(), pupil.size());

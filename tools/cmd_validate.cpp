@@ -114,30 +114,17 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   }
   const pipeline::LoopSetup setup = pipeline::make_loop_inputs(config, cm, loop_options);
   const sim::LoopInputs& in = setup.inputs;
-  const char* rotation_source = setup.rotation_source == pipeline::RotationSource::kOption ? "--rotation-deg"
-                                : setup.rotation_source == pipeline::RotationSource::kCm   ? "the CM's angle"
-                                                                                           : "validation.rotation_deg";
   const geometry::SquareGrid grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
 
   // What every sheet records of the run (the single-seed one adds the loop's sizes and the dump).
-  io::Json base = io::Json::object();
-  base["config"] = args.config_path;
-  base["config_hash"] = io::config_hash(config);
-  base["cm"] = args.cm_path;
-  base["magnitude"] = config.wfs.noise.magnitude;
-  base["noise"] = config.wfs.noise.enabled;
-  base["frame_rate_hz"] = config.wfs.frame_rate_hz;
-  base["rotation_deg"] = in.rotation_deg;
-  base["rotation_source"] = rotation_source;
-  base["cm_kind"] = cm.zonal_residual ? "zonal" : "modal";
-  if (cm.zonal_residual) base["zonal_span_residual"] = *cm.zonal_residual;
-  base["out_dir"] = args.out_dir;
-  base["calibration_hash"] = expected_hash;
-  if (!foreign.empty()) {
-    io::Json notes = io::Json::array();
-    for (const auto& f : foreign) notes.push_back(f);
-    base["foreign_inputs"] = notes;
-  }
+  pipeline::ValidationFiles where;
+  where.config_path = args.config_path;
+  where.cm_path = args.cm_path;
+  where.out_dir = args.out_dir;
+  where.rotation_option = "--rotation-deg";
+  where.foreign_inputs = foreign;
+  const io::Json base = pipeline::validation_record(config, cm, setup, where);
+  const std::string rotation_source = pipeline::rotation_source_text(setup.rotation_source, where);
   const ProgressFn progress = cli::make_progress(global);
   const std::string label = opts.n_seeds > 1 ? "validate (" + std::to_string(opts.n_seeds) + " seeds)" : "validate";
   const sim::FrameProgress fp = progress ? sim::FrameProgress([&](long done, long total) {
@@ -206,11 +193,8 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   }
   const sim::ValidationResult result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config), dump, fp);
 
-  io::Json run = base;
+  io::Json run = pipeline::with_loop_sizes(base, loop);
   io::CommitGroup outputs;  // the dump and the whole sheet, or none: a failure leaves every previous file
-  run["n_modes"] = loop.n_modes();
-  run["n_signals"] = loop.n_signals();
-  run["n_actuators"] = loop.n_actuators();
   if (!args.dump_path.empty()) {
     // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
     // Provenance and what `srtc analyze` needs to read it back: unit, pixel scale, wavelength, rate.

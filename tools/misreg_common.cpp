@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <utility>
 
 #include "cli_common.hpp"
 #include "srtc/core/error.hpp"
@@ -19,7 +20,9 @@ MisregModel load_misreg_model(const std::string& config_path, const std::string&
   MisregModel m;
   m.config = io::load_config(config_path);
   m.rotation_deg = rotation_deg;
-  m.calibration = io::read_calibration(calibration_dir, &m.extras, nullptr, true);
+  io::CalibrationFile file = io::read_calibration(calibration_dir);
+  m.calibration = std::move(file.calibration);
+  m.extras = std::move(file.extras);
   check_input_provenance("--calibration " + calibration_dir, io::calibration_hash(m.config), m.calibration.config_hash,
                          force_foreign);
   if (!m.extras.v2s)

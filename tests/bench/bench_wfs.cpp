@@ -97,11 +97,11 @@ void run_full_im(benchmark::State& state, const io::Config& c) {
   std::mt19937 rng(42);
   std::vector<int> sample;
   for (int i = 0; i < kCheckedColumns; ++i) sample.push_back(std::uniform_int_distribution<int>(0, vdm.n_valid() - 1)(rng));
-  const Eigen::MatrixXd brute = calibration::interaction_columns(w, vdm, sample, calibration::ImMethod::kBrute);
-  const Eigen::MatrixXd fast = calibration::interaction_columns(w, vdm, sample, c.calibration);
+  const Eigen::MatrixXd brute = calibration::interaction_columns(w, vdm, sample, calibration::ImMethod::kBrute).v2s;
+  const Eigen::MatrixXd fast = calibration::interaction_columns(w, vdm, sample, c.calibration).v2s;
   calibration::ImOptions gap = c.calibration;
   gap.edge_tolerance = kGapTolerance;
-  const Eigen::MatrixXd approx = calibration::interaction_columns(w, vdm, sample, gap);
+  const Eigen::MatrixXd approx = calibration::interaction_columns(w, vdm, sample, gap).v2s;
   double err = 0.0, gap_err = 0.0;
   for (int i = 0; i < kCheckedColumns; ++i) {
     err = std::max(err, (fast.col(i) - brute.col(i)).norm() / brute.col(i).norm());

@@ -63,9 +63,13 @@ TEST(InteractionMatrix, FastAgreesWithBruteForceOnTheElPupil) {
   o.n_threads = 1;
   wfs::PyramidWfs w(sys->pupil_map, o);
   const auto acts = all_actuators(sys->vdm);
-  ImReport report;
-  const Eigen::MatrixXd fast = interaction_columns(w, sys->vdm, acts, ImMethod::kFast, 2, {}, &report);
-  const Eigen::MatrixXd brute = interaction_columns(w, sys->vdm, acts, ImMethod::kBrute);
+  const ImColumns fast_im = interaction_columns(w, sys->vdm, acts, ImMethod::kFast, 2);
+  const ImReport& report = fast_im.report;
+  const Eigen::MatrixXd& fast = fast_im.v2s;
+  const Eigen::MatrixXd brute = interaction_columns(w, sys->vdm, acts, ImMethod::kBrute).v2s;
+  EXPECT_TRUE(report.ok()) << to_string(report.status);
+  EXPECT_EQ(report.method, "fast");
+  EXPECT_EQ(report.n_signals, w.n_signals());
   ASSERT_EQ(fast.rows(), w.n_signals());
   ASSERT_EQ(fast.cols(), sys->vdm.n_valid());
   EXPECT_GT(report.n_edge_actuators, 0);
@@ -84,15 +88,15 @@ TEST(InteractionMatrix, FastAgreesWithBruteForceOnTheElPupil) {
 TEST(InteractionMatrix, FastAgreesWithBruteForceOnAnAnnulus) {
   Annular a;
   const auto acts = all_actuators(*a.vdm);
-  const Eigen::MatrixXd fast = interaction_columns(*a.wfs, *a.vdm, acts, ImMethod::kFast, 2);
-  const Eigen::MatrixXd brute = interaction_columns(*a.wfs, *a.vdm, acts, ImMethod::kBrute);
+  const Eigen::MatrixXd fast = interaction_columns(*a.wfs, *a.vdm, acts, ImMethod::kFast, 2).v2s;
+  const Eigen::MatrixXd brute = interaction_columns(*a.wfs, *a.vdm, acts, ImMethod::kBrute).v2s;
   EXPECT_LT(max_relative_column_error(fast, brute), kRequiredAgreement);
 }
 
 TEST(InteractionMatrix, MirroredActuatorsGiveMirroredColumns) {
   Annular a;
   const auto& vdm = *a.vdm;
-  const Eigen::MatrixXd v2s = interaction_columns(*a.wfs, vdm, all_actuators(vdm), ImMethod::kFast, 2);
+  const Eigen::MatrixXd v2s = interaction_columns(*a.wfs, vdm, all_actuators(vdm), ImMethod::kFast, 2).v2s;
   const int ns = a.wfs->layout().n_sub, nv = a.wfs->n_valid_subapertures(), side = vdm.n_side();
   const auto& vi = a.wfs->valid_subaperture_indices();
   auto as_map = [&](const Eigen::VectorXd& c, int b) {
@@ -152,7 +156,7 @@ TEST(InteractionMatrix, PushPullDiffersFromSingleSidedByTheSecondOrderTerm) {
     EXPECT_LT((diff - predicted).norm(), 0.1 * diff.norm());
     EXPECT_LT(diff.norm(), 0.1 * push_pull.norm());
     // The IM column is the push-pull difference.
-    const Eigen::MatrixXd col = interaction_columns(w, vdm, {j}, ImMethod::kFast, 1);
+    const Eigen::MatrixXd col = interaction_columns(w, vdm, {j}, ImMethod::kFast, 1).v2s;
     EXPECT_LT((col.col(0) - push_pull).norm(), kRequiredAgreement * push_pull.norm());
   }
 }
@@ -163,7 +167,7 @@ TEST(InteractionMatrix, PredictsTheSignalOfASmallVdmShape) {
   Annular a;
   auto& w = *a.wfs;
   const auto& vdm = *a.vdm;
-  const Eigen::MatrixXd v2s = interaction_columns(w, vdm, all_actuators(vdm), ImMethod::kFast, 2);
+  const Eigen::MatrixXd v2s = interaction_columns(w, vdm, all_actuators(vdm), ImMethod::kFast, 2).v2s;
   const double t = 0.02 * a.options.wavelength_m / a.options.lambda_over_d_diameter_m;  // rad
   Eigen::VectorXd c(vdm.n_valid());
   for (int j = 0; j < vdm.n_valid(); ++j) c[j] = t * vdm.position_m(j).x() + 0.5 * t * vdm.position_m(j).y();
@@ -217,11 +221,10 @@ TEST(InteractionMatrix, RoundOffEdgeToleranceIsExact) {
   wfs::PyramidWfs w(env, wo);
   const dm::VirtualDm vdm(sys->wfs, env, dm::VdmOptions{});
   const auto acts = all_actuators(vdm);
-  ImReport exact_report, default_report;
   o.edge_tolerance = 0.0;
-  const Eigen::MatrixXd exact = interaction_columns(w, vdm, acts, o, {}, &exact_report);
+  const auto [exact, exact_report] = interaction_columns(w, vdm, acts, o);
   o.edge_tolerance = ImOptions{}.edge_tolerance;
-  const Eigen::MatrixXd fast = interaction_columns(w, vdm, acts, o, {}, &default_report);
+  const auto [fast, default_report] = interaction_columns(w, vdm, acts, o);
   EXPECT_LE(default_report.n_edge_entries, exact_report.n_edge_entries);
   RecordProperty("edge_entries_exact", std::to_string(exact_report.n_edge_entries));
   RecordProperty("edge_entries_default", std::to_string(default_report.n_edge_entries));
@@ -248,10 +251,9 @@ TEST(InteractionMatrix, GapToleranceErrorIsBoundedByTheDroppedTransmissionDefici
     if (d <= kGapTolerance) max_dropped = std::max(max_dropped, d);
   }
   ImOptions o;
-  ImReport exact_report, approx_report;
-  const Eigen::MatrixXd exact = interaction_columns(w, sys->vdm, acts, o, {}, &exact_report);
+  const auto [exact, exact_report] = interaction_columns(w, sys->vdm, acts, o);
   o.edge_tolerance = kGapTolerance;
-  const Eigen::MatrixXd approx = interaction_columns(w, sys->vdm, acts, o, {}, &approx_report);
+  const auto [approx, approx_report] = interaction_columns(w, sys->vdm, acts, o);
   EXPECT_LT(approx_report.n_edge_entries, exact_report.n_edge_entries);
   const double err = max_relative_column_error(approx, exact);
   RecordProperty("max_relative_column_error", figure(err));

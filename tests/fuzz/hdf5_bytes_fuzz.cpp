@@ -32,11 +32,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::string dir = srtc::fuzz::scratch_dir() + "/calibration";
   std::filesystem::create_directories(dir);
   const std::string path = srtc::fuzz::write_input(std::string("calibration/") + srtc::io::kCalibrationFile, data, size);
-  expect_srtc_error_or_return([&] {
-    srtc::io::CalibrationExtras extras;
-    srtc::io::Provenance provenance;
-    (void)srtc::io::read_calibration(dir, &extras, &provenance, true);
-  });
+  expect_srtc_error_or_return([&] { (void)srtc::io::read_calibration(dir, srtc::io::CalibrationParts::kAll); });
   expect_srtc_error_or_return([&] { (void)srtc::io::calibration_pupil_of(dir); });
   expect_srtc_error_or_return([&] { (void)srtc::io::read_cm(path); });
   expect_srtc_error_or_return([&] { (void)srtc::io::Hdf5Reader(path).list_datasets(); });

@@ -73,9 +73,7 @@ TEST(CalibrationFiles, CalibrationRoundTripIsExact) {
   mask.row(0).setZero();
   extras.valid_subapertures = mask;
   write_calibration(dir.path.string(), c, make_provenance(c.config_hash, {{"alpha", "0.1"}}), extras);
-  CalibrationExtras back_extras;
-  Provenance prov;
-  const cm::Calibration b = read_calibration(dir.path.string(), &back_extras, &prov);
+  const auto [b, back_extras, prov] = read_calibration(dir.path.string());
   EXPECT_EQ(b.s2v, c.s2v);
   EXPECT_EQ(b.m2c, c.m2c);
   EXPECT_EQ(b.lambda, c.lambda);
@@ -98,7 +96,7 @@ TEST(CalibrationFiles, OldFilesWithTheSectionHashAsConfigHashStillRead) {
   TempDir dir;
   const cm::Calibration c = small_calibration();
   write_calibration(dir.path.string(), c, make_provenance("0123456789abcdef"));
-  EXPECT_EQ(read_calibration(dir.path.string()).config_hash, c.config_hash);  // the attribute wins
+  EXPECT_EQ(read_calibration(dir.path.string()).calibration.config_hash, c.config_hash);  // the attribute wins
   const std::string path = (dir.path / kCalibrationFile).string();
   {
     Hdf5Writer w((dir.path / "old.h5").string());
@@ -115,7 +113,7 @@ TEST(CalibrationFiles, MismatchedCalibrationProvenanceIsRefused) {
   TempDir dir;
   const cm::Calibration c = small_calibration();
   write_calibration(dir.path.string(), c, make_provenance(c.config_hash));
-  const cm::Calibration b = read_calibration(dir.path.string());
+  const cm::Calibration b = read_calibration(dir.path.string(), CalibrationParts::kCalibration).calibration;
   EXPECT_NO_THROW(cm::check_provenance("calibration", c.config_hash, b.config_hash));
   EXPECT_THROW(cm::check_provenance("calibration", "ffffffffffffffff", b.config_hash), ConfigError);
 }
@@ -468,10 +466,9 @@ void expect_refused(const cm::Calibration& c, const CalibrationExtras& extras, c
   TempDir dir;
   write_calibration(dir.path.string(), c, make_provenance(c.config_hash), extras);
   try {
-    read_calibration(dir.path.string(), nullptr, nullptr);
+    read_calibration(dir.path.string(), CalibrationParts::kCalibration);
     // Without extras the optional datasets are not read: read them too.
-    CalibrationExtras back;
-    read_calibration(dir.path.string(), &back, nullptr);
+    read_calibration(dir.path.string(), CalibrationParts::kAll);
     ADD_FAILURE() << "accepted a calibration with a bad " << field;
   } catch (const IoError& e) {
     EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();

@@ -95,20 +95,27 @@ TEST(KeptColumns, PicksTheColumnsInTheGivenOrder) {
 
 TEST(BuildReport, ADefaultReportSaysNotRun) {
   const StageReport s;
-  EXPECT_FALSE(s.run);
+  EXPECT_FALSE(s.ran());
   EXPECT_FALSE(s.ok());
+  EXPECT_EQ(s.status, Status::kNotRun);
   EXPECT_EQ(s.message, "not run");
-  const BuildReport r;
+  BuildReport r;
   EXPECT_FALSE(r.ok());
-  EXPECT_FALSE(r.stage("im").run);
+  EXPECT_FALSE(r.stage("im").ran());
   EXPECT_EQ(r.stage("im").name, "im");
+  // A build holding a stage that never ran is not ok, even beside one that succeeded.
+  StageReport done;
+  done.name = "basis";
+  done.status = Status::kSuccess;
+  r.stages = {done, s};
+  EXPECT_FALSE(r.ok());
 }
 
 TEST(BuildReport, OneFailedStageFailsTheBuild) {
   BuildReport r;
   StageReport a;
   a.name = "im";
-  a.run = true;
+  a.status = Status::kSuccess;
   r.stages.push_back(a);
   EXPECT_TRUE(r.ok());
   StageReport b = a;

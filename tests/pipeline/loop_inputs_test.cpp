@@ -11,6 +11,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
+#include "srtc/io/calibration_files.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/provenance.hpp"
 #include "srtc/sim/scenarios.hpp"
@@ -102,6 +103,43 @@ TEST(MakeLoopInputs, AnNcpaMapInNanometresAddsToTheZernikeNcpa) {
   io::write_fits_image(path, wrong, io::provenance_header(io::make_provenance("test")));
   EXPECT_THROW(make_loop_inputs(config, cm), IoError);
   std::filesystem::remove_all(dir);
+}
+
+TEST(ValidationRecord, RecordsTheConfigurationTheCmAndTheAngleSource) {
+  io::Config config = testing::small_loop_config();
+  config.wfs.noise.magnitude = 9.5;
+  LoopCm cm = tiny_cm(config);
+  cm.rotation_deg = 7.5;
+  LoopOptions o;
+  o.rotation_deg = -2.0;
+  const LoopSetup set = make_loop_inputs(config, cm, o);
+  ValidationFiles files;
+  files.cm_path = "cm.h5";
+  files.rotation_option = "--rotation-deg";
+  const io::Json r = validation_record(config, cm, set, files);
+  EXPECT_EQ(r.at("config_hash"), io::config_hash(config));
+  EXPECT_EQ(r.at("calibration_hash"), io::calibration_hash(config));
+  EXPECT_EQ(r.at("magnitude").get<double>(), 9.5);
+  EXPECT_EQ(r.at("noise").get<bool>(), config.wfs.noise.enabled);
+  EXPECT_EQ(r.at("frame_rate_hz").get<double>(), config.wfs.frame_rate_hz);
+  EXPECT_EQ(r.at("rotation_deg").get<double>(), -2.0);
+  EXPECT_EQ(r.at("rotation_source"), "--rotation-deg");
+  EXPECT_EQ(r.at("cm_kind"), "modal");
+  EXPECT_EQ(r.at("cm"), "cm.h5");
+  // Paths not given are not recorded, nor foreign inputs when there are none.
+  EXPECT_FALSE(r.contains("config") || r.contains("out_dir") || r.contains("foreign_inputs") ||
+               r.contains("zonal_span_residual"));
+  // A zonal CM says so with its residual; the CM's own angle names itself; foreign inputs are listed.
+  cm.zonal_residual = 1e-3;
+  files.foreign_inputs = {"a", "b"};
+  const io::Json z = validation_record(config, cm, make_loop_inputs(config, cm), files);
+  EXPECT_EQ(z.at("cm_kind"), "zonal");
+  EXPECT_EQ(z.at("zonal_span_residual").get<double>(), 1e-3);
+  EXPECT_EQ(z.at("rotation_source"), "the CM's angle");
+  EXPECT_EQ(z.at("foreign_inputs").size(), 2u);
+  cm.rotation_deg.reset();
+  EXPECT_EQ(validation_record(config, cm, make_loop_inputs(config, cm), files).at("rotation_source"),
+            "validation.rotation_deg");
 }
 
 }  // namespace

@@ -38,6 +38,16 @@ def test_validate_equals_the_cli_summary(cli, short):
     for key in ("strehl", "tip_mas", "tilt_mas", "petal_piston_nm", "petal_piston_tt_removed_nm"):
         np.testing.assert_array_equal(got["time_series"][key], np.asarray(expected["time_series"][key]), err_msg=key)
     assert got["time_series"]["strehl"].shape == (40,)
+    # One run record (pipeline::validation_record): every key but the paths, value for value.
+    paths = ("config", "cm", "out_dir")
+    cli_run = {k: v for k, v in expected["run"].items() if k not in paths}
+    py_run = {k: v for k, v in got["run"].items() if k not in paths}
+    assert py_run == cli_run
+    for key in ("config_hash", "calibration_hash", "magnitude", "noise", "frame_rate_hz", "rotation_deg",
+                "rotation_source", "cm_kind", "n_modes", "n_signals", "n_actuators"):
+        assert key in py_run, key
+    assert py_run["cm_kind"] == "modal" and py_run["rotation_source"] == "the CM's angle"
+    assert got["run"]["out_dir"] == cli.path("val_py") and got["run"]["cm"] == cli.path("cm_val.h5")
     # The sheet is written too.
     assert os.path.exists(cli.path("val_py", "summary.json")) and os.path.exists(cli.path("val_py", "sheet.png"))
 

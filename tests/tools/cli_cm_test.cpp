@@ -59,8 +59,7 @@ const Tiny& tiny() {
 TEST(CliCm, CalibrateWritesTheAngleFreeCalibration) {
   const Tiny& t = tiny();
   ASSERT_EQ(t.calibrate_rc, 0) << t.output();
-  srtc::io::CalibrationExtras extras;
-  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
+  const auto [cal, extras, provenance] = srtc::io::read_calibration(t.cal.string());
   const srtc::io::Config config = srtc::io::load_config(t.cfg.string());
   EXPECT_EQ(cal.config_hash, srtc::io::calibration_hash(config));
   // One hash name: the file's provenance config_hash is the full configuration hash (the one of
@@ -84,7 +83,7 @@ TEST(CliCm, SingleAngleFitsAndBatchH5) {
             0)
       << t.output();
   const srtc::cm::CommandMatrix cm = srtc::io::read_cm(out.string());
-  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string());
+  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), srtc::io::CalibrationParts::kCalibration).calibration;
   EXPECT_EQ(cm.rotation_deg, 12.5);
   EXPECT_EQ(cm.misregistration.shift_x_m, 0.02);
   EXPECT_EQ(cm.misregistration.magnification_y, 1.001);
@@ -184,8 +183,7 @@ TEST(CliCm, TheCmFileAloneGoesFromADetectorFrameToTheModalCommand) {
               0)
         << t.output();
   const srtc::io::Config config = srtc::io::load_config(t.cfg.string());
-  srtc::io::CalibrationExtras extras;
-  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
+  const auto [cal, extras, provenance] = srtc::io::read_calibration(t.cal.string());
   ASSERT_TRUE(extras.valid_subapertures && extras.reference);
   // srtc's own path: the PWFS with the calibration's mask and reference, as in `srtc validate`.
   const srtc::geometry::WfsGrid grid(config.wfs.grid);
@@ -251,7 +249,7 @@ TEST(CliCm, CmRecoversM4ModesSeenThroughThePwfs) {
       << t.output();
   const srtc::io::Config config = srtc::io::load_config(t.cfg.string());
   const srtc::cm::CommandMatrix cm = srtc::io::read_cm(out.string());
-  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string());
+  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), srtc::io::CalibrationParts::kCalibration).calibration;
   const srtc::geometry::WfsGrid grid(config.wfs.grid);
   srtc::wfs::PyramidWfs wfs(srtc::calibration::calibration_pupil(config.pupil, grid, config.calibration), config.wfs);
   const srtc::dm::M4 m4(config.m4);
@@ -307,8 +305,7 @@ TEST(CliCm, CalibrateReusesTheImOfSrtcImat) {
   const fs::path cal2 = t.dir / "calibration_reused";
   ASSERT_EQ(t.run("calibrate " + t.cfg.string() + " --out " + cal2.string() + " --imat-cache " + cache.string()), 0)
       << t.output();
-  srtc::io::CalibrationExtras reused;
-  srtc::io::read_calibration(cal2.string(), &reused);
+  const srtc::io::CalibrationExtras reused = srtc::io::read_calibration(cal2.string()).extras;
   ASSERT_TRUE(reused.v2s);
   EXPECT_EQ((*reused.v2s - 2.0 * v2s).cwiseAbs().maxCoeff(), 0.0);
 
@@ -318,8 +315,7 @@ TEST(CliCm, CalibrateReusesTheImOfSrtcImat) {
                   cache.string()),
             0)
       << t.output();
-  srtc::io::CalibrationExtras actual;
-  srtc::io::read_calibration(cal3.string(), &actual);
+  const srtc::io::CalibrationExtras actual = srtc::io::read_calibration(cal3.string()).extras;
   ASSERT_TRUE(actual.v2s);
   // Recomputed: another valid set (other shape), or the same shape with values far from 2 v2s.
   const bool same_shape = actual.v2s->rows() == v2s.rows() && actual.v2s->cols() == v2s.cols();

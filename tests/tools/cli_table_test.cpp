@@ -46,8 +46,7 @@ const TinyTable& tiny() {
 TEST(CliTable, BuildsEveryEntryWithItsProvenance) {
   const TinyTable& t = tiny();
   ASSERT_EQ(t.calibrate_rc, 0) << t.calibrate_output;
-  srtc::io::CalibrationExtras extras;
-  const srtc::cm::Calibration cal = srtc::io::read_calibration(t.cal.string(), &extras);
+  const auto [cal, extras, provenance] = srtc::io::read_calibration(t.cal.string());
   EXPECT_EQ(cal.calibration_pupil, srtc::calibration::CalibrationPupil::kTable);
   ASSERT_TRUE(extras.table);
   EXPECT_EQ(extras.table->angles_deg, (std::vector<double>{0, 10, 20, 30}));
@@ -103,8 +102,8 @@ TEST(CliTable, CmAtAnyAngleRecordsItsEntries) {
   // The CM file holds the reference of its angle (here the 20 deg entry's), not the first entry's
   // that calibration.h5 keeps, and the table's valid subapertures.
   {
-    srtc::io::CalibrationExtras extras;
-    srtc::io::read_calibration(t.cal.string(), &extras, nullptr, false);
+    const srtc::io::CalibrationExtras extras =
+        srtc::io::read_calibration(t.cal.string(), srtc::io::CalibrationParts::kNoIm).extras;
     const srtc::calibration::TableEntry e20 = srtc::io::read_table_entry(t.cal.string(), 20.0, cm.table_hash);
     srtc::io::Hdf5Reader r((t.dir / "cm17_nearest.h5").string());
     const Eigen::VectorXd ref = r.read_vector("reference_signals");
@@ -180,9 +179,8 @@ TEST(CliTable, TwoMpiRanksWriteTheSameEntriesAsTheSerialBuild) {
             0)
       << t.output();
   EXPECT_NE(t.output().find("rank 0 of 2"), std::string::npos) << t.output();
-  srtc::io::CalibrationExtras serial_x, mpi_x;
-  const srtc::cm::Calibration serial = srtc::io::read_calibration(t.cal.string(), &serial_x);
-  const srtc::cm::Calibration par = srtc::io::read_calibration(mpi.string(), &mpi_x);
+  const auto [serial, serial_x, serial_provenance] = srtc::io::read_calibration(t.cal.string());
+  const auto [par, mpi_x, mpi_provenance] = srtc::io::read_calibration(mpi.string());
   EXPECT_EQ(serial_x.table->hash, mpi_x.table->hash);
   // The entries are the same to the float32 rounding of the optical model: bit for bit on an
   // idle machine, but FFTW_MEASURE picks its plans by timing, so on a loaded one the ranks and

@@ -96,6 +96,7 @@ ModalBasis compute_kl_basis(const KlInputs& in, const InfluenceCovariance& cov, 
   Timer total, timer;
   ModalBasis out;
   KlReport& rep = out.report;
+  rep.status = Status::kSuccess;  // the failures below say otherwise
   const Eigen::Index n_act = in.c2p.cols();
   rep.n_actuators = int(n_act);
   rep.pupil_variance_m2 = cov.pupil_variance_m2;

@@ -225,7 +225,7 @@ Eigen::MatrixXd entry_columns(const geometry::PupilOptions& pupil0, double angle
   const geometry::Map pupil = geometry::ElPupil(pupil0).rotated(angle_deg).sample(grid.pupil_grid());
   wfs::PyramidWfs w(pupil, wfs_options);
   w.set_valid_subapertures(valid);
-  return interaction_columns(w, vdm, columns, options, {}, nullptr);
+  return interaction_columns(w, vdm, columns, options).v2s;
 }
 }  // namespace
 
@@ -239,13 +239,12 @@ TableEntry compute_table_entry(const geometry::PupilOptions& pupil0, double angl
   w.set_valid_subapertures(valid);
   TableEntry e;
   e.angle_deg = angle_deg;
-  e.v2s = interaction_columns(w, vdm, columns, options, progress, &e.report).cast<float>();
+  ImColumns im = interaction_columns(w, vdm, columns, options, progress);
+  e.v2s = im.v2s.cast<float>();
   e.noise_variance = w.noise_variance();
   e.reference = w.reference_signals();
+  e.report = std::move(im.report);
   e.report.n_valid_actuators = vdm.n_valid();
-  e.report.n_kept = static_cast<int>(columns.size());
-  e.report.n_signals = w.n_signals();
-  e.report.n_valid_subapertures = w.n_valid_subapertures();
   return e;
 }
 

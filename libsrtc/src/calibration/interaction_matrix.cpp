@@ -642,16 +642,16 @@ geometry::Map calibration_pupil(const geometry::PupilOptions& pupil, const geome
                                                        : el.sample(grid.pupil_grid());
 }
 
-Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
-                                    ImMethod method, int n_threads, const ProgressFn& progress, ImReport* report) {
+ImColumns interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                              ImMethod method, int n_threads, const ProgressFn& progress) {
   ImOptions options;
   options.method = method;
   options.n_threads = std::max(n_threads, 0);  // as before: any n <= 0 means all cores
-  return interaction_columns(wfs, vdm, actuators, options, progress, report);
+  return interaction_columns(wfs, vdm, actuators, options, progress);
 }
 
-Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
-                                    const ImOptions& options, const ProgressFn& progress, ImReport* report) {
+ImColumns interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                              const ImOptions& options, const ProgressFn& progress) {
   Problems problems;
   options.validate(problems, "calibration");
   problems.throw_if_any("calibration options");
@@ -665,10 +665,20 @@ Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& v
       throw InvalidArgument(expected_got("actuator index", "in [0, " + std::to_string(vdm.n_valid()) + ")", std::to_string(j)));
   if (!(vdm.options().push_amplitude_m > 0.0))
     throw InvalidArgument(expected_got("vdm.push_amplitude_m", "> 0", std::to_string(vdm.options().push_amplitude_m)));
-  if (report) report->method = std::string(to_string(method));
-  if (actuators.empty()) return Eigen::MatrixXd(wfs.n_signals(), 0);
-  return push_pull_columns(wfs, vdm, actuators, method == ImMethod::kBrute, options.n_threads, options.edge_tolerance,
-                           progress, report);
+  Timer timer;
+  ImColumns out;
+  ImReport& r = out.report;
+  r.method = std::string(to_string(method));
+  out.v2s = actuators.empty() ? Eigen::MatrixXd(wfs.n_signals(), 0)
+                              : push_pull_columns(wfs, vdm, actuators, method == ImMethod::kBrute, options.n_threads,
+                                                  options.edge_tolerance, progress, &r);
+  r.n_valid_actuators = static_cast<int>(actuators.size());
+  r.n_kept = r.n_valid_actuators;
+  r.n_signals = wfs.n_signals();
+  r.n_valid_subapertures = wfs.n_valid_subapertures();
+  r.wall_time_s = timer.elapsed_s();
+  r.status = Status::kSuccess;
+  return out;
 }
 
 ImResult compute_interaction_matrix(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const ImOptions& options,
@@ -680,7 +690,9 @@ ImResult compute_interaction_matrix(wfs::PyramidWfs& wfs, const dm::VirtualDm& v
   ImResult result;
   std::vector<int> all(vdm.n_valid());
   for (int j = 0; j < vdm.n_valid(); ++j) all[j] = j;
-  Eigen::MatrixXd full = interaction_columns(wfs, vdm, all, options, progress, &result.report);
+  ImColumns columns = interaction_columns(wfs, vdm, all, options, progress);
+  result.report = std::move(columns.report);
+  const Eigen::MatrixXd& full = columns.v2s;
   result.column_norms = full.colwise().norm().transpose();
   std::vector<double> sorted(result.column_norms.data(), result.column_norms.data() + result.column_norms.size());
   double median = 0.0;

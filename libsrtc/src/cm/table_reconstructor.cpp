@@ -70,16 +70,17 @@ calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse*
   return e;
 }
 
-Eigen::MatrixXf TableReconstructor::solve(const calibration::TableEntry& e,
-                                          reconstruction::ReconstructorReport* report) const {
+TableSolve TableReconstructor::solve(const calibration::TableEntry& e) const {
   const AngleTable& tb = *table_;
   reconstruction::Reconstructor rec =
       tb.single_precision_solve
           ? reconstruction::compute_mmse_with_prior(e.v2s, e.noise_variance, tb.prior_inverse, tb.alpha, tb.min_rcond)
           : reconstruction::compute_mmse_with_prior(Eigen::MatrixXd(e.v2s.cast<double>()), e.noise_variance,
                                                     tb.prior_inverse, tb.alpha, tb.min_rcond);
-  if (report) *report = rec.report;
-  return tb.single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
+  TableSolve out;
+  out.s2v = tb.single_precision_solve ? std::move(rec.s2v_f) : Eigen::MatrixXf(rec.s2v.cast<float>());
+  out.report = std::move(rec.report);
+  return out;
 }
 
 calibration::TableEntry TableReconstructor::timed_entry(double theta_deg, bool nearest_only, TableUse& use,
@@ -108,7 +109,9 @@ TableFactorization TableReconstructor::factor_at(double theta_deg, bool nearest_
 TableReconstruction TableReconstructor::at(double theta_deg, bool nearest_only) {
   TableReconstruction out;
   calibration::TableEntry e = timed_entry(theta_deg, nearest_only, out.use, out.time_load_s, out.time_interpolation_s);
-  out.s2v = solve(e, &out.report);
+  TableSolve solved = solve(e);
+  out.s2v = std::move(solved.s2v);
+  out.report = std::move(solved.report);
   out.reference = std::move(e.reference);
   out.noise_variance = std::move(e.noise_variance);
   return out;

@@ -17,6 +17,7 @@ std::string expected_got(const std::string& what, const std::string& expected, c
 
 std::string_view to_string(Status status) noexcept {
   switch (status) {
+    case Status::kNotRun: return "not_run";
     case Status::kSuccess: return "success";
     case Status::kIllConditioned: return "ill_conditioned";
     case Status::kNumericalIssue: return "numerical_issue";

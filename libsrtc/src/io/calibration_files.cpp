@@ -438,14 +438,14 @@ calibration::CalibrationPupil calibration_pupil_of(const std::string& dir) {
   return calibration_pupil_text(path, Hdf5Reader(path).string_attribute("/", "calibration_pupil"));
 }
 
-cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras, Provenance* provenance,
-                                 bool read_im) {
+CalibrationFile read_calibration(const std::string& dir, CalibrationParts parts) {
   const std::string path = (fs::path(dir) / kCalibrationFile).string();
   if (!fs::exists(path))
     throw IoError(expected_got("calibration directory " + dir, std::string("a file ") + kCalibrationFile,
                                "no such file", "run `srtc calibrate CONFIG --out " + dir + "` first"));
   Hdf5Reader r(path);
-  cm::Calibration c;
+  CalibrationFile out;
+  cm::Calibration& c = out.calibration;
   c.s2v = r.read_matrix("s2v");
   c.m2c = r.read_matrix("m2c");
   c.lambda = r.read_vector("lambda");
@@ -460,12 +460,12 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
   c.calibration_rotation_deg = r.double_attribute("/", "calibration_rotation_deg");
   c.pupil_grid.n = static_cast<int>(r.int_attribute("/", "pupil_grid_n"));
   c.pupil_grid.pixel_m = r.double_attribute("/", "pupil_grid_pixel_m");
-  const Provenance p = r.provenance();
+  out.provenance = r.provenance();
   c.config_hash = stored_section_hash(r, "calibration_hash");
-  if (provenance) *provenance = p;
-  if (extras) {
-    *extras = {};
-    if (read_im && r.has("v2s")) extras->v2s = r.read_matrix("v2s");
+  const bool read_extras = parts != CalibrationParts::kCalibration;
+  if (read_extras) {
+    CalibrationExtras* extras = &out.extras;
+    if (parts == CalibrationParts::kAll && r.has("v2s")) extras->v2s = r.read_matrix("v2s");
     if (r.has("vdm_kept")) {
       const Eigen::VectorXi k = r.read_vector_int("vdm_kept");
       extras->vdm_kept = std::vector<int>(k.data(), k.data() + k.size());
@@ -503,8 +503,8 @@ cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extr
   } catch (const DimensionMismatch& e) {
     throw IoError(path + ": inconsistent calibration: " + e.what());
   }
-  check_read_calibration(path, c, extras);
-  return c;
+  check_read_calibration(path, c, read_extras ? &out.extras : nullptr);
+  return out;
 }
 
 void write_cm(const std::string& path, const cm::CommandMatrix& cm, const Eigen::MatrixXd& m2c,

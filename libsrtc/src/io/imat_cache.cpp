@@ -61,6 +61,11 @@ std::optional<calibration::ImResult> read_cached_im(const std::string& dir, cons
     if (im.v2s.rows() != wfs.n_signals() || kept.size() != im.v2s.cols() || !same_vdm) return std::nullopt;
     im.kept.assign(kept.data(), kept.data() + kept.size());
     im.report.method = "cached (" + path + ")";
+    im.report.status = Status::kSuccess;  // read and checked against this PWFS and VDM
+    im.report.n_valid_actuators = vdm.n_valid();
+    im.report.n_kept = static_cast<int>(im.kept.size());
+    im.report.n_signals = wfs.n_signals();
+    im.report.n_valid_subapertures = wfs.n_valid_subapertures();
     return im;
   } catch (const Error&) {
     return std::nullopt;  // unreadable or stale: recompute

@@ -134,6 +134,7 @@ SymmetricEigen symmetric_eigen(const Eigen::Ref<const Eigen::MatrixXd>& a) {
   // dsyevd returns ascending eigenvalues: reverse to decreasing order.
   out.values = w.reverse();
   out.vectors = v.rowwise().reverse();
+  out.status = Status::kSuccess;
   return out;
 }
 
@@ -158,6 +159,7 @@ Svd svd(const Eigen::Ref<const Eigen::MatrixXd>& a) {
     }
   }
   out.v = vt.transpose();
+  out.status = Status::kSuccess;
   return out;
 }
 

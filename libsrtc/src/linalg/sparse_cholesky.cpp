@@ -23,7 +23,7 @@ struct SparseCholesky::Impl {
   cholmod_factor* factor = nullptr;
   Eigen::Index n = -1;
   std::vector<int> outer, inner;  ///< Pattern of the analysed lower triangle.
-  Status status = Status::kInvalidInput;
+  Status status = Status::kNotRun;  // nothing factorised yet
   int n_factorizations = 0;
 
   Impl() {
@@ -95,7 +95,7 @@ void SparseCholesky::analyze_pattern(const Eigen::SparseMatrix<double>& a) {
   impl_->outer.assign(lower.outerIndexPtr(), lower.outerIndexPtr() + lower.cols() + 1);
   impl_->inner.assign(lower.innerIndexPtr(), lower.innerIndexPtr() + lower.nonZeros());
   impl_->n_factorizations = 0;
-  impl_->status = Status::kInvalidInput;  // analysed, not factorised
+  impl_->status = Status::kNotRun;  // analysed, not factorised
 }
 
 Status SparseCholesky::factorize(const Eigen::SparseMatrix<double>& a) {

@@ -518,6 +518,8 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
     rep.status = Status::kIllConditioned;
     rep.message = "the Jacobian's reciprocal condition " + value_text(rep.rcond) + " is below " +
                   value_text(kIllConditionedRcond) + ": the parameters are nearly degenerate for these modes";
+  } else {
+    rep.status = Status::kSuccess;
   }
   return res;
 }

@@ -19,6 +19,7 @@
 #include "srtc/io/imat_cache.hpp"
 #include "srtc/io/m4_files.hpp"
 #include "srtc/parallel/ranks.hpp"
+#include "srtc/pipeline/imat.hpp"
 #include "srtc/reconstruction/mmse_reconstructor.hpp"
 
 namespace srtc::pipeline {
@@ -41,13 +42,13 @@ std::string hex16(std::uint64_t h) {
   return b;
 }
 
-/// A stage report from a library Report (status, message) with the time and conditioning given.
+/// A stage report from a library Report (status, message) with the time and conditioning given. A
+/// Report its function never filled (kNotRun) stays "not run", and fails the build.
 StageReport stage_of(std::string name, const Report& r, double time_s, double rcond = -1.0) {
   StageReport s;
   s.name = std::move(name);
-  s.run = true;
   s.status = r.status;
-  s.message = r.message;
+  s.message = r.status == Status::kNotRun ? "not run (its report was never filled)" : r.message;
   s.time_s = time_s;
   s.rcond = rcond;
   return s;
@@ -56,7 +57,6 @@ StageReport stage_of(std::string name, const Report& r, double time_s, double rc
 StageReport success(std::string name, double time_s, std::string message = "") {
   StageReport s;
   s.name = std::move(name);
-  s.run = true;
   s.status = Status::kSuccess;
   s.message = std::move(message);
   s.time_s = time_s;
@@ -78,13 +78,9 @@ Eigen::MatrixX2d column_positions(const dm::VirtualDm& vdm, const std::vector<in
 }  // namespace
 
 bool BuildReport::ok() const noexcept {
-  bool any = false;
-  for (const auto& s : stages) {
-    if (!s.run) continue;
+  for (const auto& s : stages)
     if (!s.ok()) return false;
-    any = true;
-  }
-  return any;
+  return !stages.empty();
 }
 
 StageReport BuildReport::stage(std::string_view name) const {
@@ -198,19 +194,16 @@ CalibrationResult calibrate(const io::Config& config, const CalibrateOptions& op
   CalibrationResult out;
   const geometry::WfsGrid wfs_grid(config.wfs.grid);
   const geometry::SquareGrid grid = wfs_grid.pupil_grid();
-  const geometry::Map im_pupil = calibration::calibration_pupil(config.pupil, wfs_grid, config.calibration);
 
   // (1) IM of the VDM through the PWFS, (2) MMSE reconstructor.
-  Timer t;
-  wfs::PyramidWfs wfs(im_pupil, config.wfs);
-  const dm::VirtualDm vdm(wfs_grid, im_pupil, config.vdm);
-  std::optional<calibration::ImResult> reused = io::read_cached_im(options.imat_cache_dir, config, wfs, vdm);
-  out.im_from_cache = reused.has_value();
-  const calibration::ImResult im = reused ? std::move(*reused)
-                                          : calibration::compute_interaction_matrix(wfs, vdm, config.calibration, options.progress);
-  out.report.stages.push_back(stage_of("im", im.report, t.elapsed_s()));
+  const ImBuild built = build_im(config, options.imat_cache_dir, options.progress);
+  const wfs::PyramidWfs& wfs = built.wfs;
+  const dm::VirtualDm& vdm = built.vdm;
+  const calibration::ImResult& im = built.im;
+  out.im_from_cache = built.from_cache;
+  out.report.stages.push_back(stage_of("im", im.report, built.time_s));
   out.report.stages.back().message = im.report.message.empty() ? im.report.method : im.report.message;
-  t.reset();
+  Timer t;
   const reconstruction::Reconstructor rec =
       reconstruction::compute_mmse(im.v2s, wfs.noise_variance(), column_positions(vdm, im.kept), wfs_grid.subaperture_m(),
                                    config.reconstruction, r0_line_of_sight_m(config.atmosphere), config.atmosphere.L0_m);

@@ -33,7 +33,10 @@ StoredCalibration read_stored_calibration(const std::string& dir, const fitting:
   s.dir = dir;
   // The IM (0.6 GB at full scale) is read only for the petal correction of an envelope calibration.
   const bool need_im = petal_correction_wanted(fitting, io::calibration_pupil_of(dir));
-  s.calibration = std::make_shared<const cm::Calibration>(io::read_calibration(dir, &s.extras, nullptr, need_im));
+  io::CalibrationFile file =
+      io::read_calibration(dir, need_im ? io::CalibrationParts::kAll : io::CalibrationParts::kNoIm);
+  s.calibration = std::make_shared<const cm::Calibration>(std::move(file.calibration));
+  s.extras = std::move(file.extras);
   return s;
 }
 

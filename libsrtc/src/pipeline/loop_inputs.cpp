@@ -162,4 +162,38 @@ metrics::MetricsOptions validation_metrics_options(const io::Config& config) {
   return o;
 }
 
+std::string rotation_source_text(RotationSource source, const ValidationFiles& files) {
+  switch (source) {
+    case RotationSource::kOption: return files.rotation_option;
+    case RotationSource::kCm: return "the CM's angle";
+    case RotationSource::kValidation: break;
+  }
+  return "validation.rotation_deg";
+}
+
+io::Json validation_record(const io::Config& config, const LoopCm& cm, const LoopSetup& setup, const ValidationFiles& files) {
+  io::Json r = io::Json::object();
+  if (!files.config_path.empty()) r["config"] = files.config_path;
+  r["config_hash"] = io::config_hash(config);
+  if (!files.cm_path.empty()) r["cm"] = files.cm_path;
+  r["magnitude"] = config.wfs.noise.magnitude;
+  r["noise"] = config.wfs.noise.enabled;
+  r["frame_rate_hz"] = config.wfs.frame_rate_hz;
+  r["rotation_deg"] = setup.inputs.rotation_deg;
+  r["rotation_source"] = rotation_source_text(setup.rotation_source, files);
+  r["cm_kind"] = cm.zonal_residual ? "zonal" : "modal";
+  if (cm.zonal_residual) r["zonal_span_residual"] = *cm.zonal_residual;
+  if (!files.out_dir.empty()) r["out_dir"] = files.out_dir;
+  r["calibration_hash"] = io::calibration_hash(config);
+  if (!files.foreign_inputs.empty()) r["foreign_inputs"] = files.foreign_inputs;
+  return r;
+}
+
+io::Json with_loop_sizes(io::Json record, const sim::ClosedLoop& loop) {
+  record["n_modes"] = loop.n_modes();
+  record["n_signals"] = loop.n_signals();
+  record["n_actuators"] = loop.n_actuators();
+  return record;
+}
+
 }  // namespace srtc::pipeline

@@ -150,6 +150,7 @@ Reconstructor compute_mmse_with_prior(const Eigen::MatrixXd& v2s, const Eigen::V
   Timer total;
   Reconstructor out;
   auto& rep = out.report;
+  rep.status = Status::kSuccess;  // the failures below say otherwise
   rep.n_signals = m;
   rep.n_vdm = n;
 
@@ -198,6 +199,7 @@ FactoredMmse factor_mmse_with_prior(const Eigen::MatrixXf& v2s, const Eigen::Vec
   Timer total;
   FactoredMmse out;
   auto& rep = out.report;
+  rep.status = Status::kSuccess;  // the failures below say otherwise
   rep.n_signals = m;
   rep.n_vdm = n;
   const Eigen::VectorXd inv_sigma = noise_variance.array().rsqrt().matrix();
@@ -296,6 +298,7 @@ PriorInverse prior_inverse(const Eigen::MatrixX2d& vdm_positions_m, double pitch
                            double L0_m) {
   Timer t;
   PriorInverse out;
+  out.status = Status::kSuccess;  // unless the factorisation below fails
   if (model == PriorModel::kVonKarman) {
     const Eigen::MatrixXd cv = vdm_covariance(vdm_positions_m, r0_m, L0_m);
     linalg::DenseCholesky chol;
@@ -386,6 +389,7 @@ Reconstructor compute_least_squares(const Eigen::MatrixXd& v2s, const Eigen::Vec
   const Eigen::MatrixXd y = inv_sigma.asDiagonal() * v2s;
   const linalg::Svd d = linalg::svd(y);
   Reconstructor out;
+  out.report.status = Status::kSuccess;  // unless the SVD fails or truncates
   out.report.n_signals = v2s.rows();
   out.report.n_vdm = v2s.cols();
   if (d.status != Status::kSuccess || d.s.size() == 0) {

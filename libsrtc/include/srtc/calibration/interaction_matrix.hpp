@@ -131,19 +131,25 @@ struct ImResult {
   ImReport report;
 };
 
-/// Push-pull columns of the given valid actuators (indices into vdm.valid_indices()), unfiltered:
-/// n_signals x actuators.size(). wfs is used for its optics and signals (its frame buffers are
-/// overwritten by the brute-force method).
-Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
-                                    ImMethod method, int n_threads = 0, const ProgressFn& progress = {},
-                                    ImReport* report = nullptr);
+/// Unfiltered push-pull columns and how they were made.
+struct ImColumns {
+  Eigen::MatrixXd v2s;  ///< n_signals x actuators.size() [signal units per m of OPD].
+  /// method, n_signals, n_valid_subapertures, the fast method's patterns, edge actuators and
+  /// blocks, the times; status kSuccess. n_valid_actuators and n_kept are those of the columns asked.
+  ImReport report;
+};
+
+/// Push-pull columns of the given valid actuators (indices into vdm.valid_indices()), unfiltered.
+/// wfs is used for its optics and signals (its frame buffers are overwritten by the brute-force
+/// method).
+ImColumns interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                              ImMethod method, int n_threads = 0, const ProgressFn& progress = {});
 
 /// The same with every option of the fast method (options.method, n_threads, edge_tolerance; the
 /// norm filter and pupil fields are not used here). Throws ConfigError naming the field when an
 /// option is out of range. The overload above uses ImOptions' defaults for the others.
-Eigen::MatrixXd interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
-                                    const ImOptions& options, const ProgressFn& progress = {},
-                                    ImReport* report = nullptr);
+ImColumns interaction_columns(wfs::PyramidWfs& wfs, const dm::VirtualDm& vdm, const std::vector<int>& actuators,
+                              const ImOptions& options, const ProgressFn& progress = {});
 
 /// The full IM of every valid actuator, then the norm filter. Throws DimensionMismatch when the
 /// VDM and the WFS do not share the pupil grid.

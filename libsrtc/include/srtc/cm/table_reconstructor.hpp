@@ -68,6 +68,12 @@ struct TableFactorization {
   double time_interpolation_s = 0.0;
 };
 
+/// The MMSE reconstructor of one entry (TableReconstructor::solve).
+struct TableSolve {
+  Eigen::MatrixXf s2v;                          ///< n_vdm x n_signals (empty when the solve failed).
+  reconstruction::ReconstructorReport report;  ///< Status, rcond, times of the MMSE solve.
+};
+
 /// Loads entry `index` of the table (v2s, noise variance, reference at angles_deg[index]).
 using EntryLoader = std::function<calibration::TableEntry(int index)>;
 
@@ -84,8 +90,8 @@ class TableReconstructor {
   /// The interpolated (and mirrored) entry at theta_deg, without the MMSE solve.
   calibration::TableEntry entry_at(double theta_deg, TableUse* use = nullptr, bool nearest_only = false);
   /// The MMSE reconstructor (float32, n_vdm x n_signals) of an entry with the table's prior,
-  /// alpha and precision: what at() solves (srtc table-check compares entries with it).
-  Eigen::MatrixXf solve(const calibration::TableEntry& entry, reconstruction::ReconstructorReport* report = nullptr) const;
+  /// alpha and precision, and its report: what at() solves (srtc table-check compares entries with it).
+  TableSolve solve(const calibration::TableEntry& entry) const;
   const AngleTable& table() const { return *table_; }
 
  private:

@@ -92,11 +92,24 @@ class Hdf5Reader;
 /// or, in files written before 2026-12-21 (which stored it as the provenance's config_hash), that.
 std::string stored_section_hash(const Hdf5Reader& reader, const std::string& attribute);
 
-/// Reads DIR/calibration.h5 (IoError naming the file and dataset when anything is missing).
-/// read_im = false skips the largest optional dataset, the IM v2s (n_signals x n_vdm float64: 0.6 GB at
-/// full scale), which only the petal correction of envelope calibrations uses.
-cm::Calibration read_calibration(const std::string& dir, CalibrationExtras* extras = nullptr,
-                                 Provenance* provenance = nullptr, bool read_im = true);
+/// What read_calibration reads of DIR/calibration.h5 besides the calibration and its provenance.
+enum class CalibrationParts {
+  kCalibration,  ///< Nothing more: extras stay empty (the optional datasets are not read).
+  kNoIm,         ///< The extras but the largest, the IM v2s (n_signals x n_vdm float64: 0.6 GB at
+                 ///< full scale), which only the petal correction of envelope calibrations uses.
+  kAll,          ///< Every extra.
+};
+
+/// A calibration directory as read_calibration reads it.
+struct CalibrationFile {
+  cm::Calibration calibration;
+  CalibrationExtras extras;  ///< What `parts` asked for, each optional dataset when the file has it.
+  Provenance provenance;
+};
+
+/// Reads DIR/calibration.h5 (IoError naming the file and dataset when anything is missing or
+/// inconsistent; the extras read are checked against the calibration's sizes).
+CalibrationFile read_calibration(const std::string& dir, CalibrationParts parts = CalibrationParts::kAll);
 /// The calibration_pupil attribute of DIR/calibration.h5 (text "envelope", "actual" or "table" in
 /// the file), without reading the matrices. IoError for another text.
 calibration::CalibrationPupil calibration_pupil_of(const std::string& dir);

@@ -36,7 +36,7 @@ class DenseCholesky {
 
  private:
   Eigen::MatrixXd factor_;
-  Status status_ = Status::kInvalidInput;
+  Status status_ = Status::kNotRun;  // until compute()
   double rcond_ = 0.0;
 };
 
@@ -44,7 +44,7 @@ class DenseCholesky {
 struct SymmetricEigen {
   Eigen::VectorXd values;   ///< Decreasing.
   Eigen::MatrixXd vectors;  ///< Columns, orthonormal.
-  Status status = Status::kSuccess;
+  Status status = Status::kNotRun;  ///< kSuccess once computed.
 };
 SymmetricEigen symmetric_eigen(const Eigen::Ref<const Eigen::MatrixXd>& a);
 
@@ -53,7 +53,7 @@ struct Svd {
   Eigen::MatrixXd u;
   Eigen::VectorXd s;
   Eigen::MatrixXd v;
-  Status status = Status::kSuccess;
+  Status status = Status::kNotRun;  ///< kSuccess once computed.
 };
 Svd svd(const Eigen::Ref<const Eigen::MatrixXd>& a);
 

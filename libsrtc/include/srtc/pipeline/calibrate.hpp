@@ -52,23 +52,25 @@ class Ranks;
 
 namespace srtc::pipeline {
 
-/// One stage of a build. A default-constructed report says "not run" (run false, ok() false),
-/// never success: a stage that was skipped cannot pass for one that ran.
+/// One stage of a build. A default-constructed report says "not run" (status kNotRun, ok() false),
+/// never success: a stage that was skipped, or whose library report was never filled, cannot pass
+/// for one that ran.
 struct StageReport {
   std::string name;                    ///< "im", "reconstructor", "basis", "fitting", "prior", "table_entries".
-  bool run = false;                    ///< The stage ran; status and the figures below are its own.
-  Status status = Status::kSuccess;    ///< Outcome when run (core/status.hpp).
+  Status status = Status::kNotRun;     ///< Outcome (core/status.hpp); kNotRun until the stage ran.
   std::string message = "not run";     ///< What happened ("" on plain success, the cause otherwise).
   double time_s = 0.0;                 ///< Wall-clock time of the stage [s].
   double rcond = -1.0;                 ///< Reciprocal condition number of its system (-1: the stage has none).
-  bool ok() const noexcept { return run && (status == Status::kSuccess || status == Status::kIllConditioned); }
+  bool ran() const noexcept { return status != Status::kNotRun; }
+  bool ok() const noexcept { return status == Status::kSuccess || status == Status::kIllConditioned; }
 };
 
 /// Every stage of a build, in the order they ran.
 struct BuildReport {
   std::vector<StageReport> stages;
   double total_time_s = 0.0;
-  /// True when at least one stage ran and every stage that ran is ok (an empty report is "not run").
+  /// True when there is at least one stage and every stage is ok (an empty report, or one holding
+  /// a stage that did not run, is not).
   bool ok() const noexcept;
   /// The stage called name, or a "not run" report of that name when there is none.
   StageReport stage(std::string_view name) const;

@@ -8,9 +8,11 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "srtc/core/problems.hpp"
 #include "srtc/io/config.hpp"
+#include "srtc/io/json.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/sim/closed_loop.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
@@ -73,5 +75,31 @@ LoopSetup make_loop_inputs(const io::Config& config, const LoopCm& cm, const Loo
 /// The metrics options of a validation of config (`srtc validate`, the Python module): the metrics
 /// module's defaults with the AOSAT block on (the sheet's `aosat` block, AOSAT's definitions).
 metrics::MetricsOptions validation_metrics_options(const io::Config& config);
+
+/// What a validation sheet says of where its inputs and output are (each "" when not recorded).
+struct ValidationFiles {
+  std::string config_path;  ///< The configuration file.
+  std::string cm_path;      ///< The CM file.
+  std::string out_dir;      ///< The sheet's folder.
+  /// How the caller names LoopOptions::rotation_deg (rotation_source of a kOption angle):
+  /// "--rotation-deg" for the CLI, "rotation_deg" for the Python module.
+  std::string rotation_option = "rotation_deg";
+  /// Inputs accepted although made for another configuration (--force-foreign), one line each.
+  std::vector<std::string> foreign_inputs;
+};
+
+/// The text of a rotation source as the sheet records it: files.rotation_option, "the CM's angle"
+/// or "validation.rotation_deg".
+std::string rotation_source_text(RotationSource source, const ValidationFiles& files);
+
+/// The run record of a validation sheet (io::write_summary's `run`, summary.json "run"), the same
+/// for `srtc validate` and the Python module, keys in this order: config, config_hash, cm,
+/// magnitude, noise, frame_rate_hz, rotation_deg, rotation_source, cm_kind (modal or zonal),
+/// zonal_span_residual (a zonal CM), out_dir, calibration_hash (io::calibration_hash(config)),
+/// foreign_inputs (when any). Paths that are "" are left out.
+io::Json validation_record(const io::Config& config, const LoopCm& cm, const LoopSetup& setup, const ValidationFiles& files);
+
+/// record with the loop's sizes added (n_modes, n_signals, n_actuators): a single-seed sheet.
+io::Json with_loop_sizes(io::Json record, const sim::ClosedLoop& loop);
 
 }  // namespace srtc::pipeline
