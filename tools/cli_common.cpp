@@ -1,5 +1,9 @@
 #include "cli_common.hpp"
 
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -8,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -22,6 +27,8 @@
 #include "srtc/io/hdf5.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/linalg/blas.hpp"
+
+extern char** environ;  // the environment a stage process inherits (run_self)
 
 namespace srtc::cli {
 namespace fs = std::filesystem;
@@ -457,6 +464,49 @@ bool check_input_provenance(const std::string& what, const std::string& expected
   std::cerr << "srtc: warning: --force-foreign: " << message << "\n";
   if (notes) notes->push_back("foreign input (--force-foreign): " + message);
   return false;
+}
+
+int run_self(const std::vector<std::string>& args, const StageIo& io, const std::string& caller) {
+  std::vector<std::string> copy = args, env;
+  for (char** e = environ; *e; ++e) {
+    const std::string v = *e;
+    if (io.serial && (v.rfind("OMPI_", 0) == 0 || v.rfind("PMIX_", 0) == 0 || v.rfind("PMI_", 0) == 0)) continue;
+    env.push_back(v);
+  }
+  std::string self = "/proc/self/exe";
+  std::vector<char*> argv = {self.data()}, envp;
+  for (auto& a : copy) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  for (auto& e : env) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  int fd = -1;
+  if (!io.log_path.empty()) {
+    fd = ::open(io.log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd < 0) throw IoError(caller + ": cannot open the log " + io.log_path + ": " + std::strerror(errno));
+  }
+  const pid_t parent = getpid();
+  const pid_t pid = fork();
+  if (pid < 0) {
+    if (fd >= 0) ::close(fd);
+    throw Error(caller + ": could not start a stage process: " + std::string(std::strerror(errno)));
+  }
+  if (pid == 0) {
+    // Child: async-signal-safe calls only until execve.
+    if (prctl(PR_SET_PDEATHSIG, SIGKILL) != 0) _exit(kExitExecFailed);
+    if (getppid() != parent) _exit(kExitExecFailed);  // the parent died before prctl took effect
+    if (fd >= 0 && (dup2(fd, STDOUT_FILENO) < 0 || dup2(fd, STDERR_FILENO) < 0)) _exit(kExitExecFailed);
+    if (fd < 0 && io.stdout_to_stderr && dup2(STDERR_FILENO, STDOUT_FILENO) < 0) _exit(kExitExecFailed);
+    execve("/proc/self/exe", argv.data(), envp.data());
+    _exit(kExitExecFailed);
+  }
+  if (fd >= 0) ::close(fd);
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) throw Error(caller + ": lost the stage process: " + std::string(std::strerror(errno)));
+  }
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
+  return kExitInternal;
 }
 
 }  // namespace srtc::cli

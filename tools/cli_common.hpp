@@ -127,4 +127,24 @@ ProgressFn make_progress(const GlobalOptions& global);
 /// `srtc --version` text: version, git revision, BLAS kernel.
 std::string version_text();
 
+/// Exit status of a stage process whose exec failed (as a shell's "command not found").
+inline constexpr int kExitExecFailed = 127;
+
+/// Where a stage process of run_self writes, and with which environment.
+struct StageIo {
+  std::string log_path;           ///< Not "": stdout and stderr appended to this file.
+  bool stdout_to_stderr = false;  ///< With no log: the stage's stdout goes to this process's stderr.
+  /// Without the MPI launcher's variables (OMPI_*, PMIX_*, PMI_*): the stage is a serial srtc that
+  /// never joins the MPI world of the rank that started it.
+  bool serial = false;
+};
+
+/// Runs this srtc (/proc/self/exe) with args as a stage process (`srtc pipeline`, `srtc sweep`)
+/// and returns its exit code (128 + signal when killed, kExitExecFailed when it could not start).
+/// The stage dies with this process: the child asks the kernel for SIGKILL when its parent dies
+/// (prctl PR_SET_PDEATHSIG), so a `kill -9` of the caller leaves no stage running and writing.
+/// caller names the subcommand in errors (Error when fork fails or the child is lost; IoError when
+/// the log cannot be opened).
+int run_self(const std::vector<std::string>& args, const StageIo& io, const std::string& caller);
+
 }  // namespace srtc::cli

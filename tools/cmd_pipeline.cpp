@@ -8,15 +8,8 @@
 //   5. validate   closed-loop summary sheet DIR/<name>-<hash>/validation/
 // The first failing stage stops the pipeline and its exit code is returned. With --json the stages'
 // own text goes to stderr, so that stdout holds one JSON document: the pipeline's report.
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
@@ -29,8 +22,6 @@
 #include "srtc/io/config.hpp"
 #include "srtc/io/json.hpp"
 
-extern char** environ;
-
 namespace {
 
 struct PipelineArgs {
@@ -41,40 +32,6 @@ struct PipelineArgs {
   bool skip_validation = false;
   std::vector<std::string> stages_only;
 };
-
-/// Exit status of a stage process whose exec failed (as a shell's "command not found").
-constexpr int kExecFailed = 127;
-
-/// Runs /proc/self/exe with args; returns its exit code (or 128 + signal). stdout_to_stderr: the
-/// stage's stdout goes to this process's stderr. The stage dies with the pipeline: the child asks
-/// the kernel for SIGKILL when its parent dies (prctl PR_SET_PDEATHSIG), so a `kill -9` of
-/// `srtc pipeline` no longer leaves its running stage alive and writing.
-int run_stage(const std::vector<std::string>& args, bool stdout_to_stderr) {
-  std::vector<char*> argv;
-  std::string self = "/proc/self/exe";
-  argv.push_back(self.data());
-  std::vector<std::string> copy = args;
-  for (auto& a : copy) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t parent = getpid();
-  const pid_t pid = fork();
-  if (pid < 0) throw srtc::Error("pipeline: could not start a stage process: " + std::string(std::strerror(errno)));
-  if (pid == 0) {
-    // Child: async-signal-safe calls only until execve.
-    if (prctl(PR_SET_PDEATHSIG, SIGKILL) != 0) _exit(kExecFailed);
-    if (getppid() != parent) _exit(kExecFailed);  // the parent died before prctl took effect
-    if (stdout_to_stderr && dup2(STDERR_FILENO, STDOUT_FILENO) < 0) _exit(kExecFailed);
-    execve("/proc/self/exe", argv.data(), environ);
-    _exit(kExecFailed);
-  }
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) throw srtc::Error("pipeline: lost the stage process: " + std::string(std::strerror(errno)));
-  }
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
-  return srtc::cli::kExitInternal;
-}
 
 std::string angle_tag(double deg) {
   std::ostringstream os;
@@ -146,7 +103,10 @@ int run_pipeline(const PipelineArgs& args, const srtc::cli::GlobalOptions& globa
     std::fflush(stdout);
     srtc::Timer t;
     std::fflush(stderr);
-    const int rc = run_stage(argv, global.json);
+    // With --json the stage's own text goes to stderr: stdout holds the pipeline's one document.
+    srtc::cli::StageIo io;
+    io.stdout_to_stderr = global.json;
+    const int rc = srtc::cli::run_self(argv, io, "pipeline");
     stage_reports.push_back(srtc::io::Json{{"stage", stage.name}, {"exit_code", rc}, {"wall_time_s", t.elapsed_s()}});
     if (rc != 0) {
       std::fprintf(stderr, "srtc pipeline: stage '%s' failed with exit code %d\n", stage.name.c_str(), rc);

@@ -13,16 +13,8 @@
 // launcher (srtc/parallel/ranks.hpp) calibrations, then CMs, then cases are spread over the ranks
 // (item i on rank i mod N), with a barrier between the phases; the stage processes run without
 // the launcher's environment, as serial srtc.
-#include <fcntl.h>
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <map>
@@ -38,8 +30,6 @@
 #include "srtc/io/sweep.hpp"
 #include "srtc/parallel/ranks.hpp"
 
-extern char** environ;
-
 namespace {
 namespace fs = std::filesystem;
 using namespace srtc;
@@ -49,58 +39,12 @@ struct SweepArgs {
   std::string out_dir = "sweep";
 };
 
-constexpr int kExecFailed = 127;
-
-/// The environment of a stage process: this one's without the MPI launcher's variables, so that a
-/// stage started by a rank is a serial srtc (it never joins the rank's MPI world).
-std::vector<std::string> stage_environment() {
-  std::vector<std::string> env;
-  for (char** e = environ; *e; ++e) {
-    const std::string v = *e;
-    if (v.rfind("OMPI_", 0) == 0 || v.rfind("PMIX_", 0) == 0 || v.rfind("PMI_", 0) == 0) continue;
-    env.push_back(v);
-  }
-  return env;
-}
-
-/// Runs /proc/self/exe with args, stdout and stderr appended to log; returns its exit code (or 128
-/// + signal). The child dies with this process (PR_SET_PDEATHSIG), as in `srtc pipeline`.
+/// Runs `srtc args` as a serial stage process, its stdout and stderr appended to log.
 int run_stage(const std::vector<std::string>& args, const std::string& log) {
-  std::vector<std::string> copy = args, env = stage_environment();
-  std::string self = "/proc/self/exe";
-  std::vector<char*> argv = {self.data()}, envp;
-  for (auto& a : copy) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  for (auto& e : env) envp.push_back(e.data());
-  envp.push_back(nullptr);
-  const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (fd < 0) throw IoError("sweep: cannot open the log " + log + ": " + std::strerror(errno));
-  const pid_t parent = getpid();
-  const pid_t pid = fork();
-  if (pid < 0) {
-    ::close(fd);
-    throw Error("sweep: could not start a stage process: " + std::string(std::strerror(errno)));
-  }
-  if (pid == 0) {
-    // Child: async-signal-safe calls only until execve.
-    if (prctl(PR_SET_PDEATHSIG, SIGKILL) != 0) _exit(kExecFailed);
-    if (getppid() != parent) _exit(kExecFailed);
-    if (dup2(fd, STDOUT_FILENO) < 0 || dup2(fd, STDERR_FILENO) < 0) _exit(kExecFailed);
-    execve("/proc/self/exe", argv.data(), envp.data());
-    _exit(kExecFailed);
-  }
-  ::close(fd);
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) throw Error("sweep: lost the stage process: " + std::string(std::strerror(errno)));
-  }
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
-  return cli::kExitInternal;
-}
-
-std::string cm_key(const io::Config& c) {
-  return io::calibration_hash(c) + "-" + io::section_hash(c, {"m4_misregistration", "fitting"});
+  cli::StageIo io;
+  io.log_path = log;
+  io.serial = true;
+  return cli::run_self(args, io, "sweep");
 }
 
 struct Paths {
@@ -113,20 +57,13 @@ struct Paths {
 /// Runs one case (config written, validate into its folder); never throws for a failed stage.
 io::CaseResult run_case(const io::SweepCase& c, const Paths& p) {
   Timer t;
-  io::CaseResult r;
-  r.id = c.id;
-  r.values = c.values;
-  r.repetition = c.repetition;
-  r.atmosphere_seed = c.atmosphere_seed;
-  r.noise_seed = c.noise_seed;
-  r.config_hash = io::config_hash(c.config);
-  r.calibration_hash = io::calibration_hash(c.config);
+  io::CaseResult r = io::case_row(c);
   const fs::path dir = p.cas(c.id);
   try {
     io::create_directories(dir.string());
     const std::string cfg = (dir / "config.yaml").string();
     io::write_text_file(cfg, io::to_yaml(c.config));
-    const fs::path cal = p.cal(r.calibration_hash), cm = p.cm(cm_key(c.config));
+    const fs::path cal = p.cal(r.calibration_hash), cm = p.cm(io::cm_cache_key(c.config));
     if (!fs::exists(cal / io::kCalibrationFile)) {
       r.status = "error";
       r.detail = "no calibration (its stage failed: " + (cal.string() + ".log") + ")";
@@ -137,27 +74,14 @@ io::CaseResult run_case(const io::SweepCase& c, const Paths& p) {
       const fs::path val = dir / "validation";
       char angle[32];
       std::snprintf(angle, sizeof angle, "%.12g", c.config.validation.rotation_deg);
-      const int rc = run_stage({"validate", cfg, "--cm", cm.string(), "--calibration", cal.string(), "--rotation-deg",
-                                angle, "--out", val.string()},
-                               (dir / "validate.log").string());
-      const fs::path summary = val / "summary.json";
-      if ((rc == 0 || rc == cli::kExitValidationFailed) && fs::exists(summary)) {
-        r.kpps = io::read_case_kpps(summary.string());
-        const auto s = r.kpps.find("strehl_peak"), w = r.kpps.find("wavefront_rms_nm");
-        const auto ratio = r.kpps.find("warmup_max_residual_ratio");
-        const double ratio_max = c.config.validation.thresholds.max_warmup_residual_ratio;
-        if (s == r.kpps.end() || w == r.kpps.end() ||
-            (rc != 0 && ratio != r.kpps.end() && ratio_max > 0 && ratio->second > ratio_max)) {
-          r.status = "diverged";
-          r.detail = "the residual exceeded the turbulence in the warm-up, or non-finite metrics (validate exit " +
-                     std::to_string(rc) + ")";
-        } else {
-          r.status = rc == 0 ? "passed" : "failed_thresholds";
-        }
-      } else {
-        r.status = "error";
-        r.detail = "validate exited " + std::to_string(rc) + " (see " + (dir / "validate.log").string() + ")";
-      }
+      io::ValidateExit run;
+      run.log_path = (dir / "validate.log").string();
+      run.summary_json_path = (val / "summary.json").string();
+      run.failed_thresholds_code = cli::kExitValidationFailed;
+      run.exit_code = run_stage({"validate", cfg, "--cm", cm.string(), "--calibration", cal.string(), "--rotation-deg",
+                                 angle, "--out", val.string()},
+                                run.log_path);
+      io::set_case_outcome(r, run, c.config.validation.thresholds.max_warmup_residual_ratio);
     }
   } catch (const std::exception& e) {
     r.status = "error";
@@ -192,7 +116,7 @@ int run_sweep(const SweepArgs& args, const cli::GlobalOptions& global) {
     std::map<std::string, int> seen_cal, seen_cm;
     for (const auto& c : cases) {
       if (seen_cal.emplace(io::calibration_hash(c.config), 0).second) cal_of.push_back(&c);
-      if (seen_cm.emplace(cm_key(c.config), 0).second) cm_of.push_back(&c);
+      if (seen_cm.emplace(io::cm_cache_key(c.config), 0).second) cm_of.push_back(&c);
     }
   }
   if (ranks.root())
@@ -216,7 +140,7 @@ int run_sweep(const SweepArgs& args, const cli::GlobalOptions& global) {
   ranks.barrier();
   for (int i : ranks.share(static_cast<int>(cm_of.size()))) {
     const io::SweepCase& c = *cm_of[i];
-    const std::string k = cm_key(c.config), h = io::calibration_hash(c.config);
+    const std::string k = io::cm_cache_key(c.config), h = io::calibration_hash(c.config);
     const fs::path cm = p.cm(k);
     if (fs::exists(cm) || !fs::exists(p.cal(h) / io::kCalibrationFile)) continue;
     Timer t;
@@ -262,13 +186,7 @@ int run_sweep(const SweepArgs& args, const cli::GlobalOptions& global) {
   for (const auto& c : cases) {
     auto r = io::read_case_result((p.cas(c.id) / "result.json").string());
     if (!r) {
-      r = io::CaseResult{};
-      r->id = c.id;
-      r->values = c.values;
-      r->repetition = c.repetition;
-      r->atmosphere_seed = c.atmosphere_seed;
-      r->noise_seed = c.noise_seed;
-      r->status = "missing";
+      r = io::case_row(c);  // status "missing"
       r->detail = "no result file (a rank failed?)";
     }
     ++counts[r->status];

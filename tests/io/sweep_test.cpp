@@ -13,6 +13,7 @@
 #include "io/temp_dir.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/io/atomic_file.hpp"
+#include "srtc/io/calibration_files.hpp"
 #include "srtc/io/json.hpp"
 
 namespace srtc::io {
@@ -142,6 +143,54 @@ TEST(Sweep, KppsOfASummaryIncludingTheTvcInterpolation) {
   for (int n : {2, 4, 8}) EXPECT_NEAR(k.at("tvc_icor_" + std::to_string(n) + "ld"), 1e-3 - 5e-5 * n, 1e-12) << n;
   EXPECT_EQ(k.count("strehl_wavefront"), 0u) << "absent: left out";
   EXPECT_THROW(read_case_kpps(dir.file("missing.json")), IoError);
+}
+
+TEST(Sweep, ACaseOutcomeFollowsTheExitCodeAndTheSummary) {
+  testing::TempDir dir;
+  const SweepSpec spec = parse_sweep(kTwoAxes, ".", "two.yaml");
+  const std::vector<SweepCase> cases = enumerate_cases(spec);
+  const CaseResult row = case_row(cases[3]);
+  EXPECT_EQ(row.id, cases[3].id);
+  EXPECT_EQ(row.values, cases[3].values);
+  EXPECT_EQ(row.noise_seed, cases[3].noise_seed);
+  EXPECT_EQ(row.config_hash, config_hash(cases[3].config));
+  EXPECT_EQ(row.status, "missing");
+  // The CM cache key: the calibration's hash, then what the CM adds (the M4 misregistration).
+  Config shifted = cases[0].config;
+  EXPECT_EQ(cm_cache_key(shifted).rfind(calibration_hash(shifted) + "-", 0), 0u);
+  shifted.m4_misregistration.shift_x_m += 0.01;
+  EXPECT_EQ(calibration_hash(shifted), calibration_hash(cases[0].config));
+  EXPECT_NE(cm_cache_key(shifted), cm_cache_key(cases[0].config));
+
+  Json s = Json::object();
+  s["strehl_peak"] = 0.8;
+  s["wavefront_rms_nm"] = 90.0;
+  s["warmup_max_residual_ratio"] = 3.0;
+  write_text_file(dir.file("summary.json"), json_text(s, 2));
+  ValidateExit run;
+  run.summary_json_path = dir.file("summary.json");
+  run.log_path = "validate.log";
+  const auto outcome = [&](int rc, double max_ratio) {
+    CaseResult r = row;
+    run.exit_code = rc;
+    set_case_outcome(r, run, max_ratio);
+    return r;
+  };
+  EXPECT_EQ(outcome(0, 2.0).status, "passed");  // a passing sheet is never "diverged" by the ratio
+  EXPECT_EQ(outcome(0, 2.0).kpps.at("strehl_peak"), 0.8);
+  EXPECT_EQ(outcome(6, 5.0).status, "failed_thresholds");
+  EXPECT_EQ(outcome(6, 2.0).status, "diverged");  // failed, with the warm-up residual beyond the turbulence
+  EXPECT_EQ(outcome(6, 0.0).status, "failed_thresholds");  // no ratio threshold
+  const CaseResult crashed = outcome(3, 2.0);
+  EXPECT_EQ(crashed.status, "error");
+  EXPECT_NE(crashed.detail.find("validate.log"), std::string::npos) << crashed.detail;
+  // Non-finite metrics (absent from summary.json): diverged.
+  s.erase("wavefront_rms_nm");
+  write_text_file(dir.file("summary.json"), json_text(s, 2));
+  EXPECT_EQ(outcome(0, 2.0).status, "diverged");
+  // No summary: an error whatever the exit.
+  run.summary_json_path = dir.file("none.json");
+  EXPECT_EQ(outcome(0, 2.0).status, "error");
 }
 
 TEST(Sweep, ResultFilesRoundTripAndTheTableHasOneRowPerCase) {

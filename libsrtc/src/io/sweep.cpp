@@ -14,6 +14,7 @@
 #include "srtc/core/suggest.hpp"
 #include "srtc/core/units.hpp"
 #include "srtc/io/atomic_file.hpp"
+#include "srtc/io/calibration_files.hpp"
 #include "srtc/io/json.hpp"
 #include "srtc/io/plot.hpp"
 
@@ -349,6 +350,46 @@ std::string kpp_unit(const std::string& name) {
   if (name.size() > 2 && name.compare(name.size() - 2, 2, "_n") == 0) return "N";
   if (name.rfind("ccs_", 0) == 0) return "frames";
   return "";
+}
+
+CaseResult case_row(const SweepCase& c) {
+  CaseResult r;
+  r.id = c.id;
+  r.values = c.values;
+  r.repetition = c.repetition;
+  r.atmosphere_seed = c.atmosphere_seed;
+  r.noise_seed = c.noise_seed;
+  r.config_hash = config_hash(c.config);
+  r.calibration_hash = calibration_hash(c.config);
+  r.status = "missing";
+  r.detail = "no outcome yet";
+  return r;
+}
+
+std::string cm_cache_key(const Config& config) {
+  return calibration_hash(config) + "-" + section_hash(config, {"m4_misregistration", "fitting"});
+}
+
+void set_case_outcome(CaseResult& row, const ValidateExit& run, double max_warmup_residual_ratio) {
+  const int rc = run.exit_code;
+  row.detail.clear();
+  if ((rc != 0 && rc != run.failed_thresholds_code) || !std::filesystem::exists(run.summary_json_path)) {
+    row.status = "error";
+    row.detail = "validate exited " + std::to_string(rc) + " (see " + run.log_path + ")";
+    return;
+  }
+  row.kpps = read_case_kpps(run.summary_json_path);
+  const auto has = [&](const char* k) { return row.kpps.count(k) > 0; };
+  const auto ratio = row.kpps.find("warmup_max_residual_ratio");
+  const bool runaway = rc != 0 && ratio != row.kpps.end() && max_warmup_residual_ratio > 0 &&
+                       ratio->second > max_warmup_residual_ratio;
+  if (!has("strehl_peak") || !has("wavefront_rms_nm") || runaway) {
+    row.status = "diverged";
+    row.detail = "the residual exceeded the turbulence in the warm-up, or non-finite metrics (validate exit " +
+                 std::to_string(rc) + ")";
+  } else {
+    row.status = rc == 0 ? "passed" : "failed_thresholds";
+  }
 }
 
 std::map<std::string, double> read_case_kpps(const std::string& summary_json_path) {

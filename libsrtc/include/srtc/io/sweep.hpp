@@ -116,6 +116,29 @@ std::string kpp_unit(const std::string& name);
 /// left out of the map (an empty cell in the table).
 std::map<std::string, double> read_case_kpps(const std::string& summary_json_path);
 
+/// The row of case c before its outcome: id, values, repetition, seeds and the hashes of its
+/// configuration and calibration; status "missing" (no outcome yet, detail says so).
+CaseResult case_row(const SweepCase& c);
+
+/// Key of the CM cache of a case: io::calibration_hash(config) + "-" + the hash of its
+/// m4_misregistration and fitting sections (what `srtc cm` at angle 0 depends on beyond the calibration).
+std::string cm_cache_key(const Config& config);
+
+/// How a case's `srtc validate` process ended, for set_case_outcome.
+struct ValidateExit {
+  int exit_code = 0;                 ///< The process's exit code (128 + signal when killed).
+  int failed_thresholds_code = 6;    ///< The code of a sheet whose CM failed its gates (cli::kExitValidationFailed).
+  std::string summary_json_path;     ///< Its summary.json.
+  std::string log_path;              ///< Its log (named in an error's detail).
+};
+
+/// Sets row.status, detail and kpps from how its validation ended: with exit 0 or
+/// failed_thresholds_code and a summary.json, the KPPs (read_case_kpps) and "passed" /
+/// "failed_thresholds", or "diverged" when the Strehl or wavefront rms is missing (non-finite
+/// metrics) or, for a failed sheet, warmup_max_residual_ratio exceeds max_warmup_residual_ratio
+/// (> 0: validation.thresholds); any other exit, or no summary: "error" naming the exit and the log.
+void set_case_outcome(CaseResult& row, const ValidateExit& run, double max_warmup_residual_ratio);
+
 /// One case's result file (JSON, written atomically) and its reader (nullopt when missing or
 /// unreadable: the case runs again).
 void write_case_result(const std::string& path, const CaseResult& result);
