@@ -1,5 +1,6 @@
-// `srtc measure-imat CONFIG --calibration DIR --modes N --out IM.fits`: a simulated measurement
-// of the modal IM of N M4 modes (the identification's automatic selection), push-pull through the
+// `srtc measure-imat CONFIG --calibration DIR --modes N|LIST --out IM.fits`: a simulated measurement
+// of the modal IM of N M4 modes (the identification's automatic selection) or of the listed ones
+// (indices and ranges, "2,5,9-14"), push-pull through the
 // simulator's true system: the PWFS of the simulated pupil at validation.rotation_deg (or
 // --rotation-deg) with the configuration's magnitude and noise, the true M4 (validation.
 // true_m4_coupling) mis-registered by the validation's mis-registration (or the --shift-x-m ...
@@ -26,7 +27,8 @@ using namespace srtc;
 
 struct MeasureArgs {
   std::string config_path, calibration_dir, out;
-  int n_modes = 30;
+  /// A count (the automatic selection) or a list of mode indices (misreg::parse_mode_request).
+  std::string modes = std::to_string(misreg::IdentificationOptions{}.n_modes);
   int n_candidates = misreg::IdentificationOptions{}.n_candidate_modes;
   std::optional<double> rotation_deg, shift_x_m, shift_y_m, rotation_misreg_deg, magnification_x, magnification_y;
   double opd_rms_nm = misreg::MeasurementOptions{}.opd_rms_m / units::kNanometre;
@@ -44,12 +46,17 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   const io::Config config0 = io::load_config(args.config_path);
   const sim::SimOptions& v = config0.validation;
   const double rotation = args.rotation_deg ? *args.rotation_deg : v.rotation_deg;
+  const misreg::ModeRequest request = misreg::parse_mode_request(args.modes, "--modes");
   misreg::IdentificationOptions io_opts;
-  io_opts.n_modes = args.n_modes;
-  io_opts.n_candidate_modes = std::max(args.n_candidates, args.n_modes);
+  if (request.count > 0) io_opts.n_modes = request.count;
+  io_opts.n_candidate_modes = std::max(args.n_candidates, io_opts.n_modes);
   Timer timer;
   cli::MisregModel model = cli::load_misreg_model(args.config_path, args.calibration_dir, rotation, io_opts, args.force_foreign);
-  const std::vector<int> modes = misreg::select_modes(model.identifier->model(), io_opts);
+  std::vector<int> modes = request.modes;
+  if (modes.empty())
+    modes = misreg::select_modes(model.identifier->model(), io_opts);
+  else
+    misreg::check_mode_set(modes, model.identifier->model().n_modes(), "--modes");
   const double t_select = timer.elapsed_s();
 
   // The true system (as `srtc validate` simulates it).
@@ -109,6 +116,7 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
     j["modes"] = io::Json(modes);
     j["rotation_deg"] = rotation;
     j["noise"] = wo.noise.enabled;
+    j["mode_selection"] = request.count > 0 ? "automatic" : "list";
     j["time_select_s"] = t_select;
     j["time_measure_s"] = t_measure;
     std::cout << srtc::io::json_text(j) << "\n";
@@ -127,8 +135,9 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("config", args->config_path, "Configuration (YAML)")->required();
   cmd->add_option("--calibration", args->calibration_dir, "Calibration directory of `srtc calibrate`")->required();
   cmd->add_option("--out", args->out, "Output IM.fits")->required();
-  cmd->add_option("--modes", args->n_modes, "Modes measured (the identification's automatic selection)")
-      ->check(CLI::Range(1, misreg::kMaxIdentificationModes));
+  cmd->add_option("--modes", args->modes,
+                  "Modes measured: a count N (the identification's automatic selection of N modes) or mode "
+                  "indices of the calibration's basis and ranges separated by commas (2,5,9-14; one index alone: 7,)");
   cmd->add_option("--candidates", args->n_candidates, "Modes 0 .. N-1 are the candidates of the automatic selection")
       ->check(CLI::Range(1, 100 * misreg::kMaxIdentificationModes));
   cmd->add_option("--rotation-deg", args->rotation_deg, "Pupil angle of the measurement, extra to pupil.rotation_deg [deg] "

@@ -19,7 +19,9 @@ namespace {
 using namespace srtc;
 
 struct MisregArgs {
-  std::string config_path, calibration_dir, measured, out, gain = "scalar", jacobian = "exact";
+  std::string config_path, calibration_dir, measured, out;
+  std::string gain{misreg::to_string(misreg::IdentificationOptions{}.gain)};
+  std::optional<std::string> jacobian;  ///< Default: IdentificationOptions{}.jacobian.
   std::optional<double> rotation_deg;
   bool fixed_sensitivities = false, force_foreign = false;
   int max_iterations = misreg::IdentificationOptions{}.max_iterations;
@@ -44,11 +46,11 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
   misreg::IdentificationOptions o;
   if (!misreg::parse(args.gain, o.gain))
     throw InvalidArgument("--gain: expected none, scalar or per_mode, got '" + args.gain + "'");
-  if (!misreg::parse(args.jacobian, o.jacobian))
-    throw InvalidArgument("--jacobian: expected exact, broyden or fixed, got '" + args.jacobian + "'");
+  if (args.jacobian && !misreg::parse(*args.jacobian, o.jacobian))
+    throw InvalidArgument("--jacobian: expected exact, broyden or fixed, got '" + *args.jacobian + "'");
   if (args.fixed_sensitivities) {
-    if (o.jacobian != misreg::Jacobian::kExact && o.jacobian != misreg::Jacobian::kFixed)
-      throw InvalidArgument("--fixed-sensitivities is --jacobian fixed; it contradicts --jacobian " + args.jacobian);
+    if (args.jacobian && o.jacobian != misreg::Jacobian::kFixed)
+      throw InvalidArgument("--fixed-sensitivities is --jacobian fixed; it contradicts --jacobian " + *args.jacobian);
     o.jacobian = misreg::Jacobian::kFixed;
   }
   o.max_iterations = args.max_iterations;
@@ -134,8 +136,9 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--max-iterations", args->max_iterations, "Gauss-Newton iterations at most")
       ->check(CLI::Range(1, misreg::kMaxIterations));
   cmd->add_option("--jacobian", args->jacobian,
-                  "Sensitivities per iteration: exact (recomputed at every iterate, 11 model evaluations), broyden "
-                  "(start point's, secant-updated, 1 evaluation) or fixed (start point's, 1 evaluation)")
+                  "Sensitivities per iteration: broyden (default: the start point's, secant-updated, 1 model "
+                  "evaluation), exact (recomputed at every iterate, 11 evaluations) or fixed (the start point's, 1 "
+                  "evaluation)")
       ->check(CLI::IsMember({"exact", "broyden", "fixed"}));
   cmd->add_flag("--fixed-sensitivities", args->fixed_sensitivities,
                 "Same as --jacobian fixed (quasi-Newton on the start point's sensitivities; may not converge for "

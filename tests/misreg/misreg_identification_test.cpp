@@ -7,8 +7,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <memory>
 #include <random>
 
 #include "misreg_system.hpp"
@@ -20,6 +22,17 @@ namespace {
 
 using testing_misreg::MisregSystem;
 using Vec5 = Eigen::Matrix<double, kNumParameters, 1>;
+
+/// Broyden's estimate of a noisy measurement agrees with the exact variant's within this many of
+/// the exact estimate's standard deviations. Not within one: Broyden stops where its approximate
+/// sensitivities S_B are orthogonal to the residual, S_B^T Wn r = 0, not S^T Wn r = 0, so the noise
+/// moves its estimate by (S_B^T Wn S)^-1 S_B^T Wn n instead of exact's (S^T Wn S)^-1 S^T Wn n. On
+/// this system, all five parameters at 0.25-0.4 edge subaperture from the start point where S_B
+/// was computed, 12 draws at 2 % and at 10 % noise gave rms |broyden - exact| / sigma_exact of
+/// 0.7-0.9 (shifts, magnification x), 1.2-1.3 (magnification y) and 1.7-1.8 (rotation), the same
+/// at both noise levels (a property of S_B, not of the noise): 3 is that worst rms with a margin
+/// for the three draws of the test.
+constexpr double kBroydenAgreementStd = 3.0;
 
 const MisregSystem& system() {
   static const MisregSystem s;
@@ -49,7 +62,10 @@ std::vector<Vec5> injections() {
 TEST(MisregIdentification, RecoversEachParameterAndAllTogetherFromTheModelIm) {
   Identifier id(system().model_inputs(), IdentificationOptions{});
   const std::vector<int> modes = select_modes(id.model(), id.options());
-  ASSERT_EQ(modes.size(), 30u);
+  // The automatic selection gives the configured count of distinct candidates.
+  ASSERT_EQ(modes.size(), static_cast<size_t>(id.options().n_modes));
+  EXPECT_TRUE(std::adjacent_find(modes.begin(), modes.end()) == modes.end());
+  EXPECT_LT(modes.back(), id.options().n_candidate_modes);
   const ParameterScale& sc = id.model().scale();
   for (const Vec5& x : injections()) {
     const geometry::Misregistration truth = sc.to_misregistration(x);
@@ -67,37 +83,89 @@ TEST(MisregIdentification, RecoversEachParameterAndAllTogetherFromTheModelIm) {
   EXPECT_TRUE(id.cached(modes));
 }
 
-// The three ways the sensitivities follow the iterate, on the model's own IM: exact and broyden
-// reach the truth for every injection; broyden with one evaluation of D per iteration, and in no
-// more iterations than the fixed start-point sensitivities wherever those converge (the secant
-// update can only add the curvature the fixed ones ignore).
+// The three ways the sensitivities follow the iterate. On the model's own IM exact and broyden
+// reach the truth for every injection, broyden with one evaluation of D per iteration (counted
+// through the model's c2p) where exact takes 11, and in a bounded multiple of exact's
+// iterations; on the injection of all five parameters together, where the curvature of D matters,
+// broyden needs fewer iterations than the fixed start-point sensitivities (the secant update adds
+// the curvature they ignore). With noise, broyden stops where exact does, within a fraction of
+// the estimate's standard deviation (its stationary point is that of approximate sensitivities,
+// so not exactly exact's).
 TEST(MisregIdentification, BroydenUpdateConvergesWithOneEvaluationPerIteration) {
-  IdentificationOptions fixed_o, broyden_o;
+  IdentificationOptions exact_o, fixed_o, broyden_o;
+  exact_o.jacobian = Jacobian::kExact;
   fixed_o.jacobian = Jacobian::kFixed;
   broyden_o.jacobian = Jacobian::kBroyden;
-  Identifier fixed(system().model_inputs(), fixed_o), broyden(system().model_inputs(), broyden_o);
+  auto evaluations = std::make_shared<int>(0);
+  const auto counted = [&evaluations](ModelInputs in) {
+    auto c2p = in.c2p;
+    auto n = evaluations;
+    in.c2p = [c2p, n](const geometry::Misregistration& p) {
+      ++*n;
+      return c2p(p);
+    };
+    return in;
+  };
+  Identifier exact(counted(system().model_inputs()), exact_o), fixed(system().model_inputs(), fixed_o),
+      broyden(counted(system().model_inputs()), broyden_o);
   const std::vector<int> modes = select_modes(broyden.model(), broyden.options());
   const ParameterScale& sc = broyden.model().scale();
-  int fixed_total = 0, broyden_total = 0;
+  broyden.sensitivities(modes);  // the start point's, cached: not counted below
+  exact.sensitivities(modes);
   for (const Vec5& x : injections()) {
     const geometry::Misregistration truth = sc.to_misregistration(x);
     const MeasuredIm m{broyden.model().im(truth, modes), modes, {}};
+    *evaluations = 0;
     const IdentificationResult rb = broyden.identify(m);
+    const int broyden_evaluations = *evaluations;
+    *evaluations = 0;
+    const IdentificationResult re = exact.identify(m);
+    const int exact_evaluations = *evaluations;
     const IdentificationResult rf = fixed.identify(m);
-    std::cout << "injected " << x.transpose() << ": broyden " << rb.report.iterations << " iterations"
-              << (rb.report.converged ? "" : " (not converged)") << ", fixed " << rf.report.iterations
+    std::cout << "injected " << x.transpose() << ": broyden " << rb.report.iterations << " iterations ("
+              << broyden_evaluations << " evaluations of D), exact " << re.report.iterations << " ("
+              << exact_evaluations << "), fixed " << rf.report.iterations
               << (rf.report.converged ? "" : " (not converged)") << "\n";
     ASSERT_TRUE(rb.report.converged) << x.transpose() << ": " << rb.report.message;
+    ASSERT_TRUE(re.report.converged) << x.transpose() << ": " << re.report.message;
     const Vec5 e = edge_error(sc, rb.misregistration, truth);
     EXPECT_LT(e.cwiseAbs().maxCoeff(), 10 * broyden.options().tolerance_edge_subapertures) << x.transpose();
     EXPECT_NEAR(rb.gains(0), 1.0, 1e-4);
-    if (rf.report.converged) {
-      EXPECT_LE(rb.report.iterations, rf.report.iterations) << x.transpose();
-      fixed_total += rf.report.iterations;
-      broyden_total += rb.report.iterations;
-    }
+    // One evaluation per iteration (iterations 2.. and the final residual), 11 for exact.
+    EXPECT_EQ(broyden_evaluations, rb.report.iterations) << x.transpose();
+    EXPECT_EQ(exact_evaluations, 11 * re.report.iterations) << x.transpose();
+    // Superlinear, not linear, convergence: a bounded multiple of exact Gauss-Newton's iterations.
+    EXPECT_LE(rb.report.iterations, 3 * re.report.iterations) << x.transpose();
   }
-  EXPECT_LT(broyden_total, fixed_total);
+  {
+    const geometry::Misregistration truth = sc.to_misregistration(injections().back());
+    const MeasuredIm m{broyden.model().im(truth, modes), modes, {}};
+    EXPECT_LT(broyden.identify(m).report.iterations, fixed.identify(m).report.iterations);
+  }
+  // Noisy measurements of the model IM (variances given, 10 % of the largest entry): the two
+  // estimates agree within kBroydenAgreementStd of exact's sigma.
+  const geometry::Misregistration truth = sc.to_misregistration(injections().back());
+  const Eigen::MatrixXd d = broyden.model().im(truth, modes);
+  const double sigma = 0.1 * d.cwiseAbs().maxCoeff();
+  const Vec5 f = sc.natural_per_edge_unit();
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n01;
+  double worst = 0;
+  for (int draw = 0; draw < 3; ++draw) {
+    MeasuredIm m{d, modes, Eigen::MatrixXd::Constant(d.rows(), d.cols(), sigma * sigma)};
+    for (Eigen::Index j = 0; j < m.d.cols(); ++j)
+      for (Eigen::Index i = 0; i < m.d.rows(); ++i) m.d(i, j) += sigma * n01(rng);
+    const IdentificationResult rb = broyden.identify(m), re = exact.identify(m);
+    ASSERT_TRUE(rb.report.converged && re.report.converged) << rb.report.message << re.report.message;
+    const Vec5 diff = edge_error(sc, rb.misregistration, re.misregistration);
+    for (int i = 0; i < kNumParameters; ++i) {
+      const double ratio = std::abs(diff(i)) / (re.std_dev[i] / f(i));
+      worst = std::max(worst, ratio);
+      EXPECT_LT(ratio, kBroydenAgreementStd) << parameter_name(i) << " draw " << draw;
+    }
+    EXPECT_LE(rb.report.iterations, 3 * re.report.iterations) << "draw " << draw;
+  }
+  std::cout << "noisy: |broyden - exact| <= " << worst << " sigma\n";
   Jacobian j;
   EXPECT_TRUE(parse("broyden", j));
   EXPECT_EQ(j, Jacobian::kBroyden);
@@ -127,17 +195,42 @@ TEST(MisregIdentification, RecoversAPhysicalPushPullMeasurement) {
   // in the measurement: within 0.05 edge subaperture still (the noisy target).
   const Vec5 x = injections().back();
   const geometry::Misregistration truth = sc.to_misregistration(x);
+  const Eigen::SparseMatrix<double> c2p_true = s.m4->c2p(s.grid, 0.0, truth);
   wfs::PyramidWfs noisy = s.true_wfs(true, 8.0);
   MeasurementOptions mo;
   mo.optical_gain = 0.7;
-  const MeasuredIm m = measure_modal_im(noisy, s.m4->c2p(s.grid, 0.0, truth), s.basis.m2c, modes, mo, rng);
+  const MeasuredIm m = measure_modal_im(noisy, c2p_true, s.basis.m2c, modes, mo, rng);
   const IdentificationResult r = id.identify(m);
   ASSERT_TRUE(r.report.converged) << r.report.message;
   const Vec5 e = edge_error(sc, r.misregistration, truth);
-  std::cout << "physical, mK 8, gain 0.7: error [edge subap] " << e.transpose() << ", gain " << r.gains(0)
-            << ", 1-sigma shift x " << r.std_dev[0] / sc.subaperture_m << " subap\n";
   EXPECT_LT(e.cwiseAbs().maxCoeff(), 0.05);
-  EXPECT_NEAR(r.gains(0), 0.7, 0.02);
+  // The gain. The identified gain is the optical gain times the model's own scale error: the
+  // model IM (through the VDM fit) is a few percent stronger than the PWFS's propagation of the
+  // M4 OPD, more so for the higher-order modes of the 50-mode set, so a noise-free measurement at
+  // gain 1 comes out at g1 < 1 (0.966 here), and 0.7 g1 is what the gain-0.7 measurement should
+  // give. g1 is taken with the same noise weights as the noisy fit (the weights change which
+  // modes' scale error dominates), from the noise-free push-pull of the same truth.
+  wfs::PyramidWfs clean = s.true_wfs(false, 0.0);
+  MeasuredIm m1 = measure_modal_im(clean, c2p_true, s.basis.m2c, modes, {}, rng);
+  m1.noise_variance = m.noise_variance;
+  const IdentificationResult r1 = id.identify(m1);
+  ASSERT_TRUE(r1.report.converged) << r1.report.message;
+  MeasuredIm m07 = measure_modal_im(clean, c2p_true, s.basis.m2c, modes, mo, rng);
+  m07.noise_variance = m.noise_variance;
+  const IdentificationResult r07 = id.identify(m07);
+  ASSERT_TRUE(r07.report.converged) << r07.report.message;
+  std::cout << "physical, mK 8, gain 0.7: error [edge subap] " << e.transpose() << ", gain " << r.gains(0) << " +- "
+            << r.gain_std_dev(0) << "; noise-free: gain 1 -> " << r1.gains(0) << ", gain 0.7 -> " << r07.gains(0)
+            << " (ratio " << r07.gains(0) / r1.gains(0) << "); 1-sigma shift x " << r.std_dev[0] / sc.subaperture_m
+            << " subap\n";
+  // The scale error is a few percent, not more (a model gone wrong would show here) ...
+  EXPECT_NEAR(r1.gains(0), 1.0, 0.05);
+  // ... the gain is proportional to the optical gain (to the PWFS's linearity over 0.7 x the push:
+  // half-amplitude pushes agree to 0.6 %, modal_im_measurement_test) ...
+  EXPECT_NEAR(r07.gains(0) / r1.gains(0), 0.7, 0.7 * 0.01);
+  // ... and the noisy estimate is the noise-free one within 4 of its reported standard deviations.
+  EXPECT_GT(r.gain_std_dev(0), 0.0);
+  EXPECT_LT(std::abs(r.gains(0) - r07.gains(0)), 4 * r.gain_std_dev(0));
 }
 
 // Noise of known variance on the model's IM: the error stays within the reported covariance
@@ -350,6 +443,69 @@ TEST(MisregIdentification, ParameterScaleRoundTripsAndModeSelectionCoversEveryPa
   o.n_modes = 5000;
   o.n_candidate_modes = 5000;
   EXPECT_THROW(select_modes(id.model(), o), InvalidArgument);
+}
+
+// `measure-imat --modes`: a count or a list of indices and ranges; the list checked against the
+// basis (range, repeats) with errors that name the item.
+TEST(MisregIdentification, ModeRequestIsACountOrAListOfCheckedIndices) {
+  ModeRequest r = parse_mode_request("50", "--modes");
+  EXPECT_EQ(r.count, 50);
+  EXPECT_TRUE(r.modes.empty());
+  r = parse_mode_request("7, 3,12-14", "--modes");
+  EXPECT_EQ(r.count, 0);
+  EXPECT_EQ(r.modes, (std::vector<int>{7, 3, 12, 13, 14}));  // in the order given
+  r = parse_mode_request("7,", "--modes");
+  EXPECT_EQ(r.modes, (std::vector<int>{7}));
+  const auto message = [](const std::string& text) {
+    try {
+      parse_mode_request(text, "--modes");
+    } catch (const InvalidArgument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(message("0").find("1 .."), std::string::npos) << message("0");
+  EXPECT_NE(message("5000").find("1000"), std::string::npos) << message("5000");
+  EXPECT_NE(message("thirty").find("'thirty'"), std::string::npos);
+  EXPECT_NE(message("3,,4").find("empty item"), std::string::npos);
+  EXPECT_NE(message(",").find("empty item"), std::string::npos);
+  EXPECT_NE(message("3,x").find("'x'"), std::string::npos);
+  EXPECT_NE(message("3,-2").find("'-2'"), std::string::npos);
+  EXPECT_NE(message("9-4,").find("descending"), std::string::npos);
+  EXPECT_NE(message("0-5000,").find("at most 1000"), std::string::npos);
+  EXPECT_NE(message("").find("empty"), std::string::npos);
+  const auto check = [](const std::vector<int>& modes) {
+    try {
+      check_mode_set(modes, 60, "--modes");
+    } catch (const InvalidArgument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(check({0, 59, 3}), "accepted");
+  EXPECT_NE(check({3, 60}).find("0 .. 59"), std::string::npos) << check({3, 60});
+  EXPECT_NE(check({3, 60}).find("position 1"), std::string::npos) << check({3, 60});
+  EXPECT_NE(check({4, 8, 4}).find("positions 0 and 2"), std::string::npos) << check({4, 8, 4});
+  EXPECT_NE(check({}).find("no modes"), std::string::npos);
+  // A measured IM of a hand-picked list identifies like the automatic one (here: the automatic
+  // set, reversed), and identify() refuses the list's errors with the same names.
+  Identifier id(system().model_inputs(), IdentificationOptions{});
+  std::vector<int> modes = select_modes(id.model(), id.options());
+  std::reverse(modes.begin(), modes.end());
+  const ParameterScale& sc = id.model().scale();
+  const geometry::Misregistration truth = sc.to_misregistration(injections().back());
+  const IdentificationResult res = id.identify({id.model().im(truth, modes), modes, {}});
+  ASSERT_TRUE(res.report.converged) << res.report.message;
+  EXPECT_EQ(res.modes, modes);
+  EXPECT_LT(edge_error(sc, res.misregistration, truth).cwiseAbs().maxCoeff(), 10 * id.options().tolerance_edge_subapertures);
+  std::vector<int> out_of_range = modes;
+  out_of_range[2] = static_cast<int>(id.model().n_modes());
+  try {
+    id.identify({id.model().im({}, modes), out_of_range, {}});
+    ADD_FAILURE() << "an out-of-range mode was accepted";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("position 2"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

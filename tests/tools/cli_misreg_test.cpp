@@ -58,18 +58,23 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
   EXPECT_NEAR(m->at("rotation_deg").get<double>(), 0.5, 0.1);
   EXPECT_EQ(j.at("modes").size(), 20u);
   EXPECT_TRUE(j.at("converged").get<bool>());
-  EXPECT_EQ(j.at("jacobian").get<std::string>(), "exact");
-  // The Broyden variant (one model evaluation per iteration) finds the same mis-registration;
-  // --fixed-sensitivities contradicts it and is refused as a usage error.
+  EXPECT_EQ(j.at("jacobian").get<std::string>(), "broyden");  // the default
+  // The exact variant (11 model evaluations per iteration) finds the same mis-registration;
+  // --fixed-sensitivities alone is --jacobian fixed, and contradicts --jacobian broyden (refused).
   ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
-                  " --jacobian broyden"),
+                  " --jacobian exact"),
             0)
       << t.output();
-  const auto jb = srtc::testing::parse_json(t.output());
-  EXPECT_EQ(jb.at("jacobian").get<std::string>(), "broyden");
-  EXPECT_TRUE(jb.at("converged").get<bool>());
-  EXPECT_NEAR(jb.at("m4_misregistration").at("shift_x_m").get<double>(), m->at("shift_x_m").get<double>(), 0.01 * 2.5);
-  EXPECT_NEAR(jb.at("m4_misregistration").at("rotation_deg").get<double>(), m->at("rotation_deg").get<double>(), 0.01);
+  const auto je = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(je.at("jacobian").get<std::string>(), "exact");
+  EXPECT_TRUE(je.at("converged").get<bool>());
+  EXPECT_NEAR(je.at("m4_misregistration").at("shift_x_m").get<double>(), m->at("shift_x_m").get<double>(), 0.01 * 2.5);
+  EXPECT_NEAR(je.at("m4_misregistration").at("rotation_deg").get<double>(), m->at("rotation_deg").get<double>(), 0.01);
+  ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
+                  " --fixed-sensitivities"),
+            0)
+      << t.output();
+  EXPECT_EQ(srtc::testing::parse_json(t.output()).at("jacobian").get<std::string>(), "fixed");
   EXPECT_NE(t.run("misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
                   " --jacobian broyden --fixed-sensitivities"),
             0)
@@ -90,6 +95,36 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
                   (t.dir / "bad.fits").string()),
             5)
       << t.output();
+}
+
+// `measure-imat --modes` takes a list of mode indices and ranges as well as a count: the file
+// holds those modes in that order, and a list out of the basis, with a repeat or of bad syntax is
+// refused naming the item, before anything is measured.
+TEST(CliMisreg, MeasureImatTakesAListOfModes) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.output();
+  const fs::path im = t.dir / "im_list.fits";
+  const std::string base = "--json measure-imat " + t.cfg.string() + " --calibration " + t.cal.string() + " --no-noise --out ";
+  ASSERT_EQ(t.run(base + im.string() + " --modes 9,2,4-6"), 0) << t.output();
+  const auto j = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(j.at("modes").get<std::vector<int>>(), (std::vector<int>{9, 2, 4, 5, 6}));
+  EXPECT_EQ(j.at("mode_selection").get<std::string>(), "list");
+  EXPECT_EQ(j.at("n_modes").get<long long>(), 5);
+  ASSERT_EQ(t.run(base + im.string() + " --modes 12"), 0) << t.output();
+  const auto jc = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(jc.at("modes").size(), 12u);
+  EXPECT_EQ(jc.at("mode_selection").get<std::string>(), "automatic");
+  const fs::path bad = t.dir / "im_bad.fits";
+  struct Case {
+    std::string modes, says;
+  };
+  for (const Case& c : {Case{"3,3", "appears twice"}, Case{"1,100000", "100000"}, Case{"5-2,", "descending"},
+                        Case{"a,b", "'a'"}, Case{"0", "1 .."}}) {
+    EXPECT_EQ(t.run(base + bad.string() + " --modes " + c.modes), 3) << c.modes << ": " << t.output();
+    EXPECT_NE(t.output().find(c.says), std::string::npos) << c.modes << ": " << t.output();
+    EXPECT_NE(t.output().find("--modes"), std::string::npos) << t.output();
+    EXPECT_FALSE(fs::exists(bad)) << c.modes;
+  }
 }
 
 }  // namespace

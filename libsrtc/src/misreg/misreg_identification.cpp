@@ -3,10 +3,13 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/SparseCholesky>
 #include <algorithm>
+#include <cctype>
+#include <charconv>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numbers>
-#include <set>
+#include <optional>
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
@@ -72,6 +75,18 @@ struct Normal {
 int n_gains(GainModel g, Eigen::Index n_modes) {
   return g == GainModel::kNone ? 0 : g == GainModel::kScalar ? 1 : static_cast<int>(n_modes);
 }
+
+/// Degrees of freedom of the residual: n_entries - n_unknowns (the five parameters and the
+/// gains), at least 1. The one definition behind both uses of the residual variance
+/// sigma^2 = |r|^2 / dof: the standard deviations of the noise rule at every iteration and the
+/// covariance and noise estimate at the end.
+double residual_dof(Eigen::Index n_signals, Eigen::Index n_modes, int n_gain_unknowns) {
+  return std::max(1.0, static_cast<double>(n_signals * n_modes) - (kNumParameters + n_gain_unknowns));
+}
+
+/// The factor of (J^T Wn J)^-1 in the covariance: 1 with the given noise variances, else the
+/// residual variance |r|^2 / dof (Wn = I).
+double covariance_scale(const Normal& ne, bool noise_given, double dof) { return noise_given ? 1.0 : ne.r2 / dof; }
 
 /// Assembles the Gauss-Newton normal equations of M = D diag(g) over (x, g), mode by mode:
 /// J_k = [w_k . g_k S_i(:, k) (i = 0..4) | w_k . D(:, k)],  r_k = w_k . (M_k - g_k D_k).
@@ -307,6 +322,84 @@ std::vector<int> select_modes(const SyntheticModalIm& model, const Identificatio
   return chosen;
 }
 
+void check_mode_set(const std::vector<int>& modes, Eigen::Index n_basis_modes, const std::string& what) {
+  if (modes.empty()) throw InvalidArgument(what + ": no modes given; expected at least one mode index");
+  if (modes.size() > static_cast<size_t>(kMaxIdentificationModes))
+    throw InvalidArgument(expected_got(what, "at most " + std::to_string(kMaxIdentificationModes) + " modes",
+                                       std::to_string(modes.size())));
+  std::map<int, size_t> seen;
+  for (size_t p = 0; p < modes.size(); ++p) {
+    const int k = modes[p];
+    if (k < 0 || k >= n_basis_modes)
+      throw InvalidArgument(expected_got(what + ": mode index " + std::to_string(k) + " (position " + std::to_string(p) + ")",
+                                         "0 .. " + std::to_string(n_basis_modes - 1) + " (the calibration's modes)",
+                                         std::to_string(k)));
+    const auto [it, inserted] = seen.emplace(k, p);
+    if (!inserted)
+      throw InvalidArgument(what + ": mode " + std::to_string(k) + " appears twice (positions " +
+                            std::to_string(it->second) + " and " + std::to_string(p) + "); each mode is measured once");
+  }
+}
+
+namespace {
+
+/// A non-negative decimal integer filling all of `t`, or nullopt.
+std::optional<long long> parse_index(std::string_view t) {
+  long long v = 0;
+  if (t.empty()) return std::nullopt;
+  const auto res = std::from_chars(t.data(), t.data() + t.size(), v);
+  if (res.ec != std::errc() || res.ptr != t.data() + t.size() || v < 0) return std::nullopt;
+  return v;
+}
+
+std::string_view trimmed(std::string_view t) {
+  while (!t.empty() && std::isspace(static_cast<unsigned char>(t.front()))) t.remove_prefix(1);
+  while (!t.empty() && std::isspace(static_cast<unsigned char>(t.back()))) t.remove_suffix(1);
+  return t;
+}
+
+}  // namespace
+
+ModeRequest parse_mode_request(std::string_view text, const std::string& what) {
+  const std::string_view all = trimmed(text);
+  ModeRequest r;
+  const std::string form = " (expected a count N, or mode indices and ranges separated by commas: 2,5,9-14; one index alone: 7,)";
+  if (all.empty()) throw InvalidArgument(what + ": empty" + form);
+  if (all.find(',') == std::string_view::npos) {
+    const auto n = parse_index(all);
+    if (!n) throw InvalidArgument(what + ": '" + std::string(all) + "' is not a count" + form);
+    if (*n < 1 || *n > kMaxIdentificationModes)
+      throw InvalidArgument(expected_got(what + " (a count)", "1 .. " + std::to_string(kMaxIdentificationModes),
+                                         std::string(all)));
+    r.count = static_cast<int>(*n);
+    return r;
+  }
+  std::string_view rest = all;
+  bool last = false;
+  while (!last) {
+    const size_t comma = rest.find(',');
+    last = comma == std::string_view::npos;
+    const std::string_view item = trimmed(rest.substr(0, comma));
+    rest = last ? std::string_view{} : rest.substr(comma + 1);
+    if (item.empty()) {
+      if (last && !r.modes.empty()) break;  // one trailing comma ("7,")
+      throw InvalidArgument(what + ": an empty item in '" + std::string(all) + "'" + form);
+    }
+    const size_t dash = item.find('-', 1);
+    const auto lo = parse_index(trimmed(item.substr(0, dash)));
+    const auto hi = dash == std::string_view::npos ? lo : parse_index(trimmed(item.substr(dash + 1)));
+    if (!lo || !hi) throw InvalidArgument(what + ": '" + std::string(item) + "' is not a mode index or range i-j" + form);
+    if (*hi < *lo)
+      throw InvalidArgument(what + ": range '" + std::string(item) + "' is descending; expected i-j with i <= j");
+    if (*hi > std::numeric_limits<int>::max() ||
+        static_cast<long long>(r.modes.size()) + (*hi - *lo + 1) > kMaxIdentificationModes)
+      throw InvalidArgument(expected_got(what, "at most " + std::to_string(kMaxIdentificationModes) + " modes",
+                                         "'" + std::string(all) + "'"));
+    for (long long k = *lo; k <= *hi; ++k) r.modes.push_back(static_cast<int>(k));
+  }
+  return r;
+}
+
 // ---- Identifier
 
 namespace {
@@ -344,15 +437,7 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
   const Eigen::Index ns = model_.n_signals();
   const Eigen::Index nm = static_cast<Eigen::Index>(measured.modes.size());
   if (nm == 0) throw InvalidArgument("measured IM: no modes given (MeasuredIm::modes is empty)");
-  {
-    std::set<int> seen;
-    for (int k : measured.modes) {
-      if (k < 0 || k >= model_.n_modes())
-        throw InvalidArgument(expected_got("measured IM: mode index", "0 .. " + std::to_string(model_.n_modes() - 1) +
-                                                                         " (the calibration's modes)", std::to_string(k)));
-      if (!seen.insert(k).second) throw InvalidArgument("measured IM: mode " + std::to_string(k) + " appears twice");
-    }
-  }
+  check_mode_set(measured.modes, model_.n_modes(), "measured IM");
   if (measured.d.rows() != ns || measured.d.cols() != nm)
     throw DimensionMismatch(expected_got("measured IM", size_text(ns, nm) + " (the calibration's signals x the modes given)",
                                          size_text(measured.d.rows(), measured.d.cols()),
@@ -389,6 +474,7 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
   // ---- Start: x0 = initial, gains by least squares on D(x0)
   Vec5 x = sc.to_edge_units(initial);
   const int ng = n_gains(options_.gain, nm);
+  const double dof = residual_dof(ns, nm, ng);
   Eigen::VectorXd g = Eigen::VectorXd::Ones(std::max(ng, 1));
   // One least-squares gain on D(x0) for every mode (per-mode gains start from it too: far from
   // the truth a single high-order column of D(x0) may correlate negatively with the measurement).
@@ -464,8 +550,7 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
     dx *= shrink;
     // The parameters' standard deviations at this linearisation (edge units; the covariance
     // formula at the top, with the residual before the step when no variances are given).
-    const double dof = std::max(1.0, static_cast<double>(ns * nm) - (kNumParameters + ng));
-    const double scale2 = noise_given ? 1.0 : ne.r2 / dof;
+    const double scale2 = covariance_scale(ne, noise_given, dof);
     bool within = true;
     double step_std = 0.0;
     for (int i = 0; i < kNumParameters; ++i) {
@@ -497,13 +582,14 @@ IdentificationResult Identifier::identify(const MeasuredIm& measured, const geom
     }
     const Normal ne = assemble(measured.d, fin.d0, fin.d, g, options_.gain, w);
     rep.residual_rel = std::sqrt(ne.r2_plain) / m_norm;
-    const double n_entries = static_cast<double>(ns * nm);
-    const double dof = std::max(1.0, n_entries - (kNumParameters + ng));
     rep.noise_sigma = std::sqrt(ne.r2_plain / dof);
-    const Eigen::MatrixXd cov_full = scaled_pinv(ne.n, &rep.rcond) * (noise_given ? 1.0 : ne.r2 / dof);
+    const Eigen::MatrixXd cov_full = scaled_pinv(ne.n, &rep.rcond) * covariance_scale(ne, noise_given, dof);
     const Vec5 f = sc.natural_per_edge_unit();
     res.covariance = f.asDiagonal() * cov_full.topLeftCorner<kNumParameters, kNumParameters>() * f.asDiagonal();
     for (int i = 0; i < kNumParameters; ++i) res.std_dev[i] = std::sqrt(std::max(res.covariance(i, i), 0.0));
+    res.gain_std_dev = Eigen::VectorXd::Zero(std::max(ng, 1));
+    for (int k = 0; k < ng; ++k)
+      res.gain_std_dev(k) = std::sqrt(std::max(cov_full(kNumParameters + k, kNumParameters + k), 0.0));
   }
   res.gains = g.head(std::max(ng, 1));
   if (ng == 0) res.gains(0) = 1.0;

@@ -94,13 +94,17 @@ inline constexpr int kMaxIterations = 1000;
 /// CLI flags and these defaults set them).
 struct IdentificationOptions {
   /// Modes selected automatically when the caller gives none: this many (SPRINT uses tens of
-  /// modes; 30 is the working point).
-  int n_modes = 30;
+  /// modes). 50, the top of the 20-50: at full METIS scale with a magnitude-8 star and one
+  /// push-pull per mode 30 modes missed the 0.05 deg rotation target on one noise seed in three,
+  /// 50 met every target (misregistration.md).
+  int n_modes = 50;
   /// Automatic selection: candidates are modes 0 .. n_candidate_modes-1 of the calibration's basis
   /// (the lowest-order KL modes, well inside the PWFS's linear range and well fitted by the VDM);
   /// the modes are picked round robin over the five parameters, each taking its most sensitive
-  /// remaining candidate (relative sensitivity |S_i(:, k)| / |D(:, k)|).
-  int n_candidate_modes = 200;
+  /// remaining candidate (relative sensitivity |S_i(:, k)| / |D(:, k)|). 100: the selection costs
+  /// 11 model evaluations of this many columns (at full scale 14 s for 100 at load 4), and the
+  /// 50 modes of 100 met the full-scale targets.
+  int n_candidate_modes = 100;
   /// Optical-gain model of the measurement.
   GainModel gain = GainModel::kScalar;
   /// Central-difference step h [edge units]. 0.1 edge subaperture: well inside the linear range of
@@ -118,11 +122,12 @@ struct IdentificationOptions {
   double tolerance_std_fraction = 0.1;
   /// Largest step of one iteration, per parameter [edge units] (a simple trust region).
   double max_step_edge_subapertures = 1.0;
-  /// Sensitivities per iteration: exact (default), broyden or fixed (formulas at the top).
-  /// fixed: on the 16 x 16 test system it did not converge with all five parameters at 0.25-0.4
-  /// edge subaperture together; broyden did, with 1 evaluation of D per iteration instead of 11
-  /// (misregistration.md).
-  Jacobian jacobian = Jacobian::kExact;
+  /// Sensitivities per iteration: broyden (default), exact or fixed (formulas at the top).
+  /// broyden: 1 evaluation of D per iteration instead of exact's 11, so at full scale with 50
+  /// modes it identifies in 8-9 s (exact 26-40 s), within one sigma of exact; fixed: on the
+  /// 16 x 16 test system it did not converge with all five parameters at 0.25-0.4 edge
+  /// subaperture together, broyden did (misregistration.md).
+  Jacobian jacobian = Jacobian::kBroyden;
   /// A parameter whose sensitivity orthogonal to the other parameters and the gains is below this
   /// fraction of the strongest parameter's is "not seen" by the mode set: identify() refuses.
   double min_visibility = 1e-3;
@@ -200,6 +205,23 @@ class SyntheticModalIm {
 /// Throws InvalidArgument when the basis has fewer usable modes than asked.
 std::vector<int> select_modes(const SyntheticModalIm& model, const IdentificationOptions& options);
 
+/// Checks a mode set given by hand: not empty, at most kMaxIdentificationModes, every index in
+/// 0 .. n_basis_modes-1, none repeated. Throws InvalidArgument naming `what`, the offending index
+/// (and, for a repeat, both positions) and the rule.
+void check_mode_set(const std::vector<int>& modes, Eigen::Index n_basis_modes, const std::string& what);
+
+/// A mode request in the form `srtc measure-imat --modes` takes: a count "N" (the automatic
+/// selection of N modes) or a comma-separated list of mode indices and inclusive ranges
+/// ("2,5,9-14"; one index alone is written with a comma: "7,"). Indices keep their order.
+struct ModeRequest {
+  int count = 0;          ///< > 0: the automatic selection of this many modes (modes empty).
+  std::vector<int> modes; ///< Non-empty: these modes (count 0).
+};
+/// Parses `text` (syntax, count in 1 .. kMaxIdentificationModes, ranges ascending). The indices
+/// are checked against the basis by check_mode_set. Throws InvalidArgument naming `what` and the
+/// item.
+ModeRequest parse_mode_request(std::string_view text, const std::string& what);
+
 /// A measured modal IM (what `srtc measure-imat` writes and a user brings from the system).
 struct MeasuredIm {
   Eigen::MatrixXd d;            ///< n_signals x modes.size() [signal units per mode unit].
@@ -240,6 +262,8 @@ struct IdentificationReport : Report {
 struct IdentificationResult {
   geometry::Misregistration misregistration;
   Eigen::VectorXd gains;               ///< 1 (scalar / none) or modes.size() entries.
+  /// Standard deviation of each gain, from the same covariance as std_dev (0 for GainModel::kNone).
+  Eigen::VectorXd gain_std_dev;
   /// Covariance of the five parameters in natural units [m^2, m^2, deg^2, 1, 1 and cross terms].
   Eigen::Matrix<double, kNumParameters, kNumParameters> covariance;
   std::array<double, kNumParameters> std_dev{};  ///< sqrt(diag(covariance)).
