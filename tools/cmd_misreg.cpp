@@ -19,7 +19,7 @@ namespace {
 using namespace srtc;
 
 struct MisregArgs {
-  std::string config_path, calibration_dir, measured, out;
+  std::string config_path, calibration_dir, measured, out, sensitivity_cache;
   std::string gain{misreg::to_string(misreg::IdentificationOptions{}.gain)};
   std::optional<std::string> jacobian;  ///< Default: IdentificationOptions{}.jacobian.
   std::optional<double> rotation_deg;
@@ -57,7 +57,10 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
   o.n_modes = std::max<int>(1, static_cast<int>(file.im.modes.size()));
   o.n_candidate_modes = std::max(o.n_candidate_modes, o.n_modes);
   cli::MisregModel model = cli::load_misreg_model(args.config_path, args.calibration_dir, rotation, o, args.force_foreign);
+  const cli::SensitivityCache cache =
+      cli::prepare_sensitivities(*model.identifier, file.im.modes, {}, args.sensitivity_cache);
   const misreg::IdentificationResult r = model.identifier->identify(file.im);
+  const double time_sensitivities = cache.outcome == "off" ? r.report.time_sensitivities_s : cache.build_s;
   const auto& rep = r.report;
   const geometry::Misregistration& m = r.misregistration;
   const double d = geometry::WfsGrid(model.config.wfs.grid).subaperture_m();
@@ -102,7 +105,14 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
     j["noise_sigma"] = rep.noise_sigma;
     j["noise_given"] = rep.noise_given;
     j["time_load_s"] = model.time_load_s;
-    j["time_sensitivities_s"] = rep.time_sensitivities_s;
+    j["time_sensitivities_s"] = time_sensitivities;
+    if (cache.outcome != "off") {
+      io::Json jc = io::Json::object();
+      jc["path"] = cache.path;
+      jc["outcome"] = cache.outcome;
+      jc["time_s"] = cache.time_s;
+      j["sensitivity_cache"] = jc;
+    }
     j["time_identify_s"] = rep.time_s;
     j["rotation_deg"] = rotation;
     if (!args.out.empty()) j["file"] = args.out;
@@ -115,8 +125,10 @@ int run_misreg(const MisregArgs& args, cli::GlobalOptions& global) {
               << "# optical gain " << r.gains.mean() << (r.gains.size() > 1 ? " (mean of per-mode gains)" : "") << "; "
               << r.modes.size() << " modes, " << rep.iterations << " iterations (" << to_string(o.jacobian)
               << " jacobian" << (rep.converged_on_noise ? "; stopped on the noise rule" : "") << "), residual " << rep.initial_residual_rel
-              << " -> " << rep.residual_rel << ", rcond " << rep.rcond << "; sensitivities " << rep.time_sensitivities_s
-              << " s, identification " << rep.time_s << " s\n";
+              << " -> " << rep.residual_rel << ", rcond " << rep.rcond << "; sensitivities " << time_sensitivities << " s"
+              << (cache.outcome == "read" ? " (read from " + cache.path + " in " + std::to_string(cache.time_s) + " s)"
+                  : cache.outcome == "built" ? " (written to " + cache.path + ")" : std::string())
+              << ", identification " << rep.time_s << " s\n";
     if (!rep.message.empty()) std::cout << "# " << rep.message << "\n";
     if (!args.out.empty()) std::cout << "wrote " << args.out << "\n";
   }
@@ -143,6 +155,9 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_flag("--fixed-sensitivities", args->fixed_sensitivities,
                 "Same as --jacobian fixed (quasi-Newton on the start point's sensitivities; may not converge for "
                 "large mis-registrations)");
+  cmd->add_option("--sensitivity-cache", args->sensitivity_cache,
+                  "Folder of the sensitivities' on-disk cache (misreg-sens-<key>.h5, key: a hash of the model IM of "
+                  "the modes, the modes and the step): read when there, else built and written (default: none)");
   cmd->add_flag("--force-foreign", args->force_foreign, "Use a calibration made for another configuration");
   cmd->callback([args, &global] { cli::run_guarded(global, [&] { return run_misreg(*args, global); }); });
 });

@@ -1,13 +1,19 @@
 #include "misreg_common.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <filesystem>
+#include <optional>
+#include <string>
 
 #include "cli_common.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/fits.hpp"
+#include "srtc/io/hdf5.hpp"
 #include "srtc/io/m4_files.hpp"
 #include "srtc/io/provenance.hpp"
 
@@ -52,6 +58,117 @@ MisregModel load_misreg_model(const std::string& config_path, const std::string&
   m.identifier = std::make_unique<misreg::Identifier>(std::move(in), options);
   m.time_load_s = timer.elapsed_s();
   return m;
+}
+
+namespace {
+
+constexpr const char* kSensitivityFormat = "srtc misreg sensitivities 1";
+
+/// FNV-1a 64 of bytes, continuing from h.
+std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 0xcbf29ce484222325ULL) {
+  const auto* p = static_cast<const unsigned char*>(data);
+  for (std::size_t i = 0; i < n; ++i) {
+    h ^= p[i];
+    h *= 0x100000001b3ULL;
+  }
+  return h;
+}
+
+std::string sensitivity_key(const Eigen::MatrixXd& d0, const std::vector<int>& modes, const Eigen::VectorXd& at,
+                            double step) {
+  std::uint64_t h = fnv1a(kSensitivityFormat, std::char_traits<char>::length(kSensitivityFormat));
+  const std::int64_t shape[2] = {d0.rows(), d0.cols()};
+  h = fnv1a(shape, sizeof shape, h);
+  h = fnv1a(d0.data(), static_cast<std::size_t>(d0.size()) * sizeof(double), h);
+  h = fnv1a(modes.data(), modes.size() * sizeof(int), h);
+  h = fnv1a(at.data(), static_cast<std::size_t>(at.size()) * sizeof(double), h);
+  h = fnv1a(&step, sizeof step, h);
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+Eigen::VectorXd point_vector(const geometry::Misregistration& p) {
+  Eigen::VectorXd v(misreg::kNumParameters);
+  v << p.shift_x_m, p.shift_y_m, p.rotation_deg, p.magnification_x, p.magnification_y;
+  return v;
+}
+
+std::string sensitivity_dataset(int i) { return "s_" + std::string(misreg::parameter_name(i)); }
+
+/// The cached sensitivities of path when they are of key, modes, at and step; nothing otherwise.
+std::optional<misreg::Sensitivities> read_sensitivities(const std::string& path, const std::string& key,
+                                                        const std::vector<int>& modes, const Eigen::VectorXd& at,
+                                                        double step) {
+  if (!std::filesystem::exists(path)) return std::nullopt;
+  try {
+    io::Hdf5Reader r(path);
+    if (!r.has_attribute("", "key") || r.string_attribute("", "key") != key ||
+        r.string_attribute("", "format") != kSensitivityFormat || r.double_attribute("", "step_edge_subapertures") != step)
+      return std::nullopt;
+    const Eigen::VectorXi m = r.read_vector_int("modes");
+    const Eigen::VectorXd p = r.read_vector("at");
+    if (m.size() != static_cast<Eigen::Index>(modes.size()) || !std::equal(modes.begin(), modes.end(), m.data()) ||
+        p.size() != at.size() || p != at)
+      return std::nullopt;
+    misreg::Sensitivities s;
+    s.modes = modes;
+    s.at = {at(0), at(1), at(2), at(3), at(4)};
+    s.step_edge_subapertures = step;
+    s.d0 = r.read_matrix("d0");
+    for (int i = 0; i < misreg::kNumParameters; ++i) s.d[i] = r.read_matrix(sensitivity_dataset(i));
+    return s;
+  } catch (const Error&) {
+    return std::nullopt;  // truncated or corrupt: rebuild
+  }
+}
+
+}  // namespace
+
+SensitivityCache prepare_sensitivities(misreg::Identifier& id, const std::vector<int>& modes,
+                                       const geometry::Misregistration& at, const std::string& dir) {
+  SensitivityCache c;
+  if (dir.empty()) return c;
+  Timer timer;
+  misreg::check_mode_set(modes, id.model().n_modes(), "measured IM");
+  const double step = id.options().step_edge_subapertures;
+  const Eigen::VectorXd p = point_vector(at);
+  const std::string key = sensitivity_key(id.model().im(at, modes), modes, p, step);
+  c.path = (std::filesystem::path(dir) / ("misreg-sens-" + key + ".h5")).string();
+  if (auto s = read_sensitivities(c.path, key, modes, p, step)) {
+    try {
+      id.set_sensitivities(std::move(*s));
+      c.outcome = "read";
+      c.time_s = timer.elapsed_s();
+      return c;
+    } catch (const Error&) {
+      // inconsistent with this model (shapes, non-finite): rebuild below
+    }
+  }
+  const misreg::Sensitivities& s = id.sensitivities(modes, at);
+  c.build_s = s.time_s;
+  try {
+    std::filesystem::create_directories(dir);
+  } catch (const std::filesystem::filesystem_error& e) {
+    throw IoError("--sensitivity-cache " + dir + ": cannot create the folder (" + e.what() + ")");
+  }
+  io::Hdf5Writer w(c.path);
+  w.write("d0", s.d0);
+  for (int i = 0; i < misreg::kNumParameters; ++i) w.write(sensitivity_dataset(i), s.d[i]);
+  w.write("modes", modes);
+  w.write("at", p);
+  w.set_attribute("", "key", key);
+  w.set_attribute("", "format", kSensitivityFormat);
+  w.set_attribute("", "step_edge_subapertures", step);
+  w.set_attribute("", "time_s", s.time_s);
+  w.set_attribute("at", "units", "shift_x_m, shift_y_m [m], rotation_deg [deg], magnification_x, magnification_y");
+  w.set_attribute("d0", "units", "signal units per mode unit: D(at), n_signals x modes");
+  w.set_attribute("", "content",
+                  "srtc misreg sensitivities: s_<parameter> = (D(at + h e_i) - D(at - h e_i)) / (2 h) per edge subaperture");
+  w.commit();
+  c.outcome = "built";
+  c.time_s = timer.elapsed_s();
+  return c;
 }
 
 void write_measured_im(const std::string& path, const misreg::MeasuredIm& im, double rotation_deg,

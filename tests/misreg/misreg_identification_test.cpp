@@ -498,6 +498,23 @@ TEST(MisregIdentification, ModeRequestIsACountOrAListOfCheckedIndices) {
   ASSERT_TRUE(res.report.converged) << res.report.message;
   EXPECT_EQ(res.modes, modes);
   EXPECT_LT(edge_error(sc, res.misregistration, truth).cwiseAbs().maxCoeff(), 10 * id.options().tolerance_edge_subapertures);
+  // Sensitivities installed from elsewhere (the CLI's on-disk cache) give the same estimate as
+  // the ones the identifier builds; wrong shapes or another step are refused.
+  {
+    Identifier fresh(system().model_inputs(), IdentificationOptions{});
+    Sensitivities sens = id.sensitivities(modes);
+    fresh.set_sensitivities(sens);
+    EXPECT_TRUE(fresh.cached(modes));
+    const IdentificationResult again = fresh.identify({id.model().im(truth, modes), modes, {}});
+    EXPECT_EQ(again.report.time_sensitivities_s, 0.0);
+    EXPECT_EQ(sc.to_edge_units(again.misregistration), sc.to_edge_units(res.misregistration));
+    Sensitivities bad = sens;
+    bad.d[3] = bad.d[3].leftCols(2);
+    EXPECT_THROW(fresh.set_sensitivities(bad), DimensionMismatch);
+    bad = sens;
+    bad.step_edge_subapertures *= 2;
+    EXPECT_THROW(fresh.set_sensitivities(bad), InvalidArgument);
+  }
   std::vector<int> out_of_range = modes;
   out_of_range[2] = static_cast<int>(id.model().n_modes());
   try {

@@ -97,6 +97,60 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
       << t.output();
 }
 
+// `srtc misreg --sensitivity-cache DIR`: the first run builds the sensitivities and writes them,
+// the second reads them and identifies the same mis-registration to the last digit; another pupil
+// angle (another model IM) or another mode set is another key, and a corrupt file is rebuilt.
+TEST(CliMisreg, SensitivityCacheIsReusedAndInvalidatedByAChangedInput) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.output();
+  const fs::path im = t.dir / "im_cache.fits", im2 = t.dir / "im_cache2.fits", cache = t.dir / "sens-cache";
+  const std::string measure = "measure-imat " + t.cfg.string() + " --calibration " + t.cal.string() +
+                              " --no-noise --shift-x-m 0.5 --rotation-misreg-deg 0.5 --out ";
+  ASSERT_EQ(t.run(measure + im.string() + " --modes 20"), 0) << t.output();
+  ASSERT_EQ(t.run(measure + im2.string() + " --modes 21"), 0) << t.output();
+  const auto misreg = [&](const fs::path& file, const std::string& extra) {
+    const int rc = t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " +
+                         file.string() + " --sensitivity-cache " + cache.string() + extra);
+    // (a model at another pupil angle than the measurement's may not converge: exit 4, with the JSON)
+    if (extra.find("--rotation-deg") == std::string::npos) {
+      EXPECT_EQ(rc, 0) << t.output();
+    }
+    EXPECT_TRUE(rc == 0 || rc == 4) << rc << ": " << t.output();
+    return srtc::testing::parse_json(t.output());
+  };
+  const auto first = misreg(im, "");
+  ASSERT_TRUE(first.contains("sensitivity_cache")) << first.dump();
+  EXPECT_EQ(first.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  const std::string path = first.at("sensitivity_cache").at("path").get<std::string>();
+  EXPECT_TRUE(fs::exists(path)) << path;
+  EXPECT_GT(first.at("time_sensitivities_s").get<double>(), 0.0);
+  const auto second = misreg(im, "");
+  EXPECT_EQ(second.at("sensitivity_cache").at("outcome").get<std::string>(), "read");
+  EXPECT_EQ(second.at("sensitivity_cache").at("path").get<std::string>(), path);
+  EXPECT_EQ(second.at("time_sensitivities_s").get<double>(), 0.0);
+  for (const char* k : {"m4_misregistration", "std_dev", "gains", "iterations", "residual_rel", "rcond"})
+    EXPECT_EQ(second.at(k), first.at(k)) << k;
+  // The same file without the cache: the same estimate (the cache changes nothing but the time).
+  ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string()), 0);
+  EXPECT_EQ(srtc::testing::parse_json(t.output()).at("m4_misregistration"), first.at("m4_misregistration"));
+  // A changed input: the model at another pupil angle, or another mode set.
+  const auto rotated = misreg(im, " --rotation-deg 0.5");
+  EXPECT_EQ(rotated.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  EXPECT_NE(rotated.at("sensitivity_cache").at("path").get<std::string>(), path);
+  const auto other_modes = misreg(im2, "");
+  EXPECT_EQ(other_modes.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  EXPECT_NE(other_modes.at("sensitivity_cache").at("path").get<std::string>(), path);
+  // A corrupt file of the key is rebuilt, with the same result.
+  std::ofstream(path, std::ios::trunc) << "not HDF5";
+  const auto rebuilt = misreg(im, "");
+  EXPECT_EQ(rebuilt.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  EXPECT_EQ(rebuilt.at("m4_misregistration"), first.at("m4_misregistration"));
+  EXPECT_EQ(misreg(im, "").at("sensitivity_cache").at("outcome").get<std::string>(), "read");
+  // No temporary files left beside the cache files.
+  for (const auto& e : fs::directory_iterator(cache))
+    EXPECT_EQ(e.path().extension(), ".h5") << e.path();
+}
+
 // `measure-imat --modes` takes a list of mode indices and ranges as well as a count: the file
 // holds those modes in that order, and a list out of the basis, with a repeat or of bad syntax is
 // refused naming the item, before anything is measured.

@@ -432,6 +432,24 @@ const Sensitivities& Identifier::sensitivities(const std::vector<int>& modes, co
   return *cache_;
 }
 
+void Identifier::set_sensitivities(Sensitivities s) {
+  check_mode_set(s.modes, model_.n_modes(), "sensitivities");
+  const Eigen::Index ns = model_.n_signals(), nm = static_cast<Eigen::Index>(s.modes.size());
+  const auto check = [&](const Eigen::MatrixXd& m, const std::string& what) {
+    if (m.rows() != ns || m.cols() != nm)
+      throw DimensionMismatch(expected_got("sensitivities: " + what, size_text(ns, nm) + " (signals x modes)",
+                                           size_text(m.rows(), m.cols())));
+    check_finite(m, "sensitivities: " + what);
+  };
+  check(s.d0, "D");
+  for (int i = 0; i < kNumParameters; ++i) check(s.d[i], "S of " + std::string(kParameterNames[i]));
+  if (s.step_edge_subapertures != options_.step_edge_subapertures)
+    throw InvalidArgument(expected_got("sensitivities: finite-difference step",
+                                       value_text(options_.step_edge_subapertures) + " (step_edge_subapertures)",
+                                       value_text(s.step_edge_subapertures)));
+  cache_ = std::make_unique<Sensitivities>(std::move(s));
+}
+
 IdentificationResult Identifier::identify(const MeasuredIm& measured, const geometry::Misregistration& initial) {
   // ---- Checks of the measurement
   const Eigen::Index ns = model_.n_signals();

@@ -283,6 +283,11 @@ class Identifier {
 
   /// Builds (or returns the cached) sensitivities at `at` for `modes`.
   const Sensitivities& sensitivities(const std::vector<int>& modes, const geometry::Misregistration& at = {});
+  /// Installs sensitivities computed elsewhere (an on-disk cache of an earlier run) as the cache:
+  /// identify() from s.at for s.modes then uses them. Throws DimensionMismatch unless d0 and every
+  /// S_i are n_signals x s.modes.size(), InvalidArgument unless s.step_edge_subapertures is the
+  /// options' step, the modes are valid (check_mode_set) and every entry is finite.
+  void set_sensitivities(Sensitivities s);
   /// Whether sensitivities(modes, at) would return the cache without computing.
   bool cached(const std::vector<int>& modes, const geometry::Misregistration& at = {}) const;
 
