@@ -58,18 +58,23 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
   EXPECT_NEAR(m->at("rotation_deg").get<double>(), 0.5, 0.1);
   EXPECT_EQ(j.at("modes").size(), 20u);
   EXPECT_TRUE(j.at("converged").get<bool>());
-  EXPECT_EQ(j.at("jacobian").get<std::string>(), "exact");
-  // The Broyden variant (one model evaluation per iteration) finds the same mis-registration;
-  // --fixed-sensitivities contradicts it and is refused as a usage error.
+  EXPECT_EQ(j.at("jacobian").get<std::string>(), "broyden");  // the default
+  // The exact variant (11 model evaluations per iteration) finds the same mis-registration;
+  // --fixed-sensitivities alone is --jacobian fixed, and contradicts --jacobian broyden (refused).
   ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
-                  " --jacobian broyden"),
+                  " --jacobian exact"),
             0)
       << t.output();
-  const auto jb = srtc::testing::parse_json(t.output());
-  EXPECT_EQ(jb.at("jacobian").get<std::string>(), "broyden");
-  EXPECT_TRUE(jb.at("converged").get<bool>());
-  EXPECT_NEAR(jb.at("m4_misregistration").at("shift_x_m").get<double>(), m->at("shift_x_m").get<double>(), 0.01 * 2.5);
-  EXPECT_NEAR(jb.at("m4_misregistration").at("rotation_deg").get<double>(), m->at("rotation_deg").get<double>(), 0.01);
+  const auto je = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(je.at("jacobian").get<std::string>(), "exact");
+  EXPECT_TRUE(je.at("converged").get<bool>());
+  EXPECT_NEAR(je.at("m4_misregistration").at("shift_x_m").get<double>(), m->at("shift_x_m").get<double>(), 0.01 * 2.5);
+  EXPECT_NEAR(je.at("m4_misregistration").at("rotation_deg").get<double>(), m->at("rotation_deg").get<double>(), 0.01);
+  ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
+                  " --fixed-sensitivities"),
+            0)
+      << t.output();
+  EXPECT_EQ(srtc::testing::parse_json(t.output()).at("jacobian").get<std::string>(), "fixed");
   EXPECT_NE(t.run("misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string() +
                   " --jacobian broyden --fixed-sensitivities"),
             0)
@@ -90,6 +95,90 @@ TEST(CliMisreg, MeasuredMisregistrationIsIdentifiedAndMakesTheCm) {
                   (t.dir / "bad.fits").string()),
             5)
       << t.output();
+}
+
+// `srtc misreg --sensitivity-cache DIR`: the first run builds the sensitivities and writes them,
+// the second reads them and identifies the same mis-registration to the last digit; another pupil
+// angle (another model IM) or another mode set is another key, and a corrupt file is rebuilt.
+TEST(CliMisreg, SensitivityCacheIsReusedAndInvalidatedByAChangedInput) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.output();
+  const fs::path im = t.dir / "im_cache.fits", im2 = t.dir / "im_cache2.fits", cache = t.dir / "sens-cache";
+  const std::string measure = "measure-imat " + t.cfg.string() + " --calibration " + t.cal.string() +
+                              " --no-noise --shift-x-m 0.5 --rotation-misreg-deg 0.5 --out ";
+  ASSERT_EQ(t.run(measure + im.string() + " --modes 20"), 0) << t.output();
+  ASSERT_EQ(t.run(measure + im2.string() + " --modes 21"), 0) << t.output();
+  const auto misreg = [&](const fs::path& file, const std::string& extra) {
+    const int rc = t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " +
+                         file.string() + " --sensitivity-cache " + cache.string() + extra);
+    // (a model at another pupil angle than the measurement's may not converge: exit 4, with the JSON)
+    if (extra.find("--rotation-deg") == std::string::npos) {
+      EXPECT_EQ(rc, 0) << t.output();
+    }
+    EXPECT_TRUE(rc == 0 || rc == 4) << rc << ": " << t.output();
+    return srtc::testing::parse_json(t.output());
+  };
+  const auto first = misreg(im, "");
+  ASSERT_TRUE(first.contains("sensitivity_cache")) << first.dump();
+  EXPECT_EQ(first.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  const std::string path = first.at("sensitivity_cache").at("path").get<std::string>();
+  EXPECT_TRUE(fs::exists(path)) << path;
+  EXPECT_GT(first.at("time_sensitivities_s").get<double>(), 0.0);
+  const auto second = misreg(im, "");
+  EXPECT_EQ(second.at("sensitivity_cache").at("outcome").get<std::string>(), "read");
+  EXPECT_EQ(second.at("sensitivity_cache").at("path").get<std::string>(), path);
+  EXPECT_EQ(second.at("time_sensitivities_s").get<double>(), 0.0);
+  for (const char* k : {"m4_misregistration", "std_dev", "gains", "iterations", "residual_rel", "rcond"})
+    EXPECT_EQ(second.at(k), first.at(k)) << k;
+  // The same file without the cache: the same estimate (the cache changes nothing but the time).
+  ASSERT_EQ(t.run("--json misreg " + t.cfg.string() + " --calibration " + t.cal.string() + " --measured " + im.string()), 0);
+  EXPECT_EQ(srtc::testing::parse_json(t.output()).at("m4_misregistration"), first.at("m4_misregistration"));
+  // A changed input: the model at another pupil angle, or another mode set.
+  const auto rotated = misreg(im, " --rotation-deg 0.5");
+  EXPECT_EQ(rotated.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  EXPECT_NE(rotated.at("sensitivity_cache").at("path").get<std::string>(), path);
+  const auto other_modes = misreg(im2, "");
+  EXPECT_EQ(other_modes.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  EXPECT_NE(other_modes.at("sensitivity_cache").at("path").get<std::string>(), path);
+  // A corrupt file of the key is rebuilt, with the same result.
+  std::ofstream(path, std::ios::trunc) << "not HDF5";
+  const auto rebuilt = misreg(im, "");
+  EXPECT_EQ(rebuilt.at("sensitivity_cache").at("outcome").get<std::string>(), "built");
+  EXPECT_EQ(rebuilt.at("m4_misregistration"), first.at("m4_misregistration"));
+  EXPECT_EQ(misreg(im, "").at("sensitivity_cache").at("outcome").get<std::string>(), "read");
+  // No temporary files left beside the cache files.
+  for (const auto& e : fs::directory_iterator(cache))
+    EXPECT_EQ(e.path().extension(), ".h5") << e.path();
+}
+
+// `measure-imat --modes` takes a list of mode indices and ranges as well as a count: the file
+// holds those modes in that order, and a list out of the basis, with a repeat or of bad syntax is
+// refused naming the item, before anything is measured.
+TEST(CliMisreg, MeasureImatTakesAListOfModes) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.output();
+  const fs::path im = t.dir / "im_list.fits";
+  const std::string base = "--json measure-imat " + t.cfg.string() + " --calibration " + t.cal.string() + " --no-noise --out ";
+  ASSERT_EQ(t.run(base + im.string() + " --modes 9,2,4-6"), 0) << t.output();
+  const auto j = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(j.at("modes").get<std::vector<int>>(), (std::vector<int>{9, 2, 4, 5, 6}));
+  EXPECT_EQ(j.at("mode_selection").get<std::string>(), "list");
+  EXPECT_EQ(j.at("n_modes").get<long long>(), 5);
+  ASSERT_EQ(t.run(base + im.string() + " --modes 12"), 0) << t.output();
+  const auto jc = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(jc.at("modes").size(), 12u);
+  EXPECT_EQ(jc.at("mode_selection").get<std::string>(), "automatic");
+  const fs::path bad = t.dir / "im_bad.fits";
+  struct Case {
+    std::string modes, says;
+  };
+  for (const Case& c : {Case{"3,3", "appears twice"}, Case{"1,100000", "100000"}, Case{"5-2,", "descending"},
+                        Case{"a,b", "'a'"}, Case{"0", "1 .."}}) {
+    EXPECT_EQ(t.run(base + bad.string() + " --modes " + c.modes), 3) << c.modes << ": " << t.output();
+    EXPECT_NE(t.output().find(c.says), std::string::npos) << c.modes << ": " << t.output();
+    EXPECT_NE(t.output().find("--modes"), std::string::npos) << t.output();
+    EXPECT_FALSE(fs::exists(bad)) << c.modes;
+  }
 }
 
 }  // namespace
