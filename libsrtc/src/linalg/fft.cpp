@@ -161,6 +161,25 @@ void Fft2d::execute(Eigen::ArrayXXcd& data) const {
   fftw_execute_dft(impl_->plan, p, p);
 }
 
+void fft1d(std::vector<std::complex<double>>& data, FftDirection direction) {
+  if (data.empty()) throw InvalidArgument("fft1d: an empty vector");
+  auto* p = reinterpret_cast<fftw_complex*>(data.data());
+  fftw_plan plan = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(planner_mutex());
+    init_threads_locked();
+    fftw_plan_with_nthreads(1);
+    // FFTW_ESTIMATE does not touch the data while planning.
+    plan = fftw_plan_dft_1d(static_cast<int>(data.size()), p, p,
+                            direction == FftDirection::kForward ? FFTW_FORWARD : FFTW_BACKWARD, FFTW_ESTIMATE);
+  }
+  if (!plan)
+    throw NumericalError(expected_got("fftw_plan_dft_1d", "a plan", "null", "n = " + std::to_string(data.size())));
+  fftw_execute(plan);
+  std::lock_guard<std::mutex> lock(planner_mutex());
+  fftw_destroy_plan(plan);
+}
+
 }  // namespace srtc::linalg
 
 namespace srtc::linalg {

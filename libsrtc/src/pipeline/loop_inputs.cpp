@@ -2,14 +2,18 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 
 #include "srtc/calibration/interaction_matrix.hpp"
 #include "srtc/cm/command_matrix.hpp"
 #include "srtc/core/error.hpp"
+#include "srtc/core/units.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
+#include "srtc/sim/lwe.hpp"
 #include "srtc/sim/scenarios.hpp"
 
 namespace srtc::pipeline {
@@ -150,9 +154,85 @@ LoopSetup make_loop_inputs(const io::Config& config, const LoopCm& cm, const Loo
                                  "the NCPA map must be on the PWFS pupil grid (nm)"));
     in.ncpa_opd_m = img.data.array() / kNmPerM;
   }
-  // The scenarios (Zernike and water-vapour NCPA, initial petal error, vibrations): sim module.
+  // The scenarios (Zernike and water-vapour NCPA, initial petal error, vibrations, the LWE's and
+  // the wind shake's parameters): sim module; then their data files.
   sim::apply_scenarios(opts, in);
+  const auto config_relative = [&](const std::string& given) {
+    return fs::path(given).is_relative() && !options.config_dir.empty() ? (fs::path(options.config_dir) / given).string()
+                                                                         : given;
+  };
+  if (!opts.lwe_fits.empty()) in.lwe.cube_m = read_lwe_cube(config_relative(opts.lwe_fits), wfs_grid.pupil_grid().n);
+  if (!opts.windshake_psd.empty()) in.windshake.psd = read_windshake_psd_csv(config_relative(opts.windshake_psd));
   return setup;
+}
+
+std::vector<geometry::Map> read_lwe_cube(const std::string& path, int n) {
+  io::FitsCube cube;
+  try {
+    cube = io::read_fits_cube(path);
+  } catch (const IoError& e) {
+    throw IoError(std::string("validation.lwe_fits: ") + e.what());
+  }
+  if (cube.frames.empty() || cube.frames.front().size() == 0)
+    throw IoError(expected_got("validation.lwe_fits (" + path + ")", "a cube of at least one frame of OPD [m]",
+                               std::to_string(cube.frames.size()) + " frames"));
+  std::vector<geometry::Map> out;
+  out.reserve(cube.frames.size());
+  for (const auto& f : cube.frames) out.push_back(sim::resample_bilinear(f, n));
+  return out;
+}
+
+sim::WindShakePsd read_windshake_psd_csv(const std::string& path) {
+  std::ifstream file(path);
+  if (!file) throw IoError(expected_got("validation.windshake_psd", "a readable CSV file", path + " (cannot open)"));
+  sim::WindShakePsd psd;
+  std::string line;
+  int line_no = 0;
+  std::size_t columns = 0;
+  bool first_data_line = true;
+  while (std::getline(file, line)) {
+    ++line_no;
+    const std::size_t start = line.find_first_not_of(" \t\r");
+    if (start == std::string::npos || line[start] == '#') continue;
+    std::vector<double> values;
+    std::stringstream cells(line);
+    std::string cell;
+    bool numbers = true;
+    while (std::getline(cells, cell, ',')) {
+      std::size_t used = 0;
+      double v = 0.0;
+      try {
+        v = std::stod(cell, &used);
+      } catch (const std::exception&) {
+        numbers = false;
+        break;
+      }
+      if (cell.find_first_not_of(" \t\r", used) != std::string::npos) {
+        numbers = false;
+        break;
+      }
+      values.push_back(v);
+    }
+    if (!numbers && first_data_line) {  // a header line
+      first_data_line = false;
+      continue;
+    }
+    first_data_line = false;
+    if (!numbers || values.size() < 2 || values.size() > 3 || (columns != 0 && values.size() != columns))
+      throw IoError(expected_got("validation.windshake_psd (" + path + ", line " + std::to_string(line_no) + ")",
+                                 columns ? std::to_string(columns) + " numbers, as the lines before"
+                                         : "frequency_hz, psd_x[, psd_y] (2 or 3 numbers)",
+                                 "\"" + line + "\""));
+    columns = values.size();
+    constexpr double kMas2PerRad2 = units::kRadToMas * units::kRadToMas;
+    psd.frequency_hz.push_back(values[0]);
+    psd.psd_x_rad2_per_hz.push_back(values[1] / kMas2PerRad2);
+    psd.psd_y_rad2_per_hz.push_back(values[columns == 3 ? 2 : 1] / kMas2PerRad2);
+  }
+  Problems p;
+  sim::validate_windshake_psd(p, "validation.windshake_psd", psd);
+  p.throw_if_any(path);
+  return psd;
 }
 
 metrics::MetricsOptions validation_metrics_options(const io::Config& config) {

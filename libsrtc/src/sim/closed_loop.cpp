@@ -102,6 +102,21 @@ void SimOptions::validate_scenarios(Problems& problems, const std::string& path)
     if (!(vibration_damping[i] >= 0 && vibration_damping[i] < 1))
       problems.add(item("vibration_damping", i), value_text(vibration_damping[i]),
                    "must be in [0, 1) (0 = pure sine, else the damping ratio of the resonance)");
+  // Low-wind effect (lwe.hpp) and wind shake (vibrations.hpp).
+  const auto finite_min = [&](const char* key, double v, double min, const char* unit) {
+    if (!std::isfinite(v) || !(v >= min))
+      problems.add(join_path(path, key), value_text(v), "must be a finite number >= " + value_text(min) + unit);
+  };
+  finite_min("lwe_mu", lwe_mu, 0.0, "");
+  finite_min("lwe_rms_nm", lwe_rms_nm, 0.0, " [nm]");
+  finite_min("lwe_tiptilt_fraction", lwe_tiptilt_fraction, 0.0, "");
+  finite_min("lwe_ramp_s", lwe_ramp_s, 0.0, " [s]");
+  if (!std::isfinite(lwe_time_constant_s) || !(lwe_time_constant_s > 0))
+    problems.add(join_path(path, "lwe_time_constant_s"), value_text(lwe_time_constant_s), "must be a finite time > 0 [s]");
+  if (!lwe_fits.empty() && (!std::isfinite(lwe_fits_rate_hz) || !(lwe_fits_rate_hz > 0)))
+    problems.add(join_path(path, "lwe_fits_rate_hz"), value_text(lwe_fits_rate_hz),
+                 "must be a finite rate > 0 [frames/s] when validation.lwe_fits is set");
+  finite_min("windshake_rms_mas", windshake_rms_mas, 0.0, " [mas]");
 }
 
 geometry::Map simulated_pupil(const geometry::PupilOptions& pupil, double rotation_deg,
@@ -200,9 +215,14 @@ ClosedLoop::ClosedLoop(LoopInputs inputs)
       if (petals_(i) > 0 && petals_(i) <= static_cast<int>(in_.initial_petal_piston_m.size()))
         petal_opd_(i) = in_.initial_petal_piston_m[static_cast<std::size_t>(petals_(i) - 1)];
   }
+  // Low-wind effect on the simulated pupil's petals (lwe.hpp).
+  lwe_ = LowWindEffect(in_.lwe, grid_, pupil_map_, petals_, frame_period_s(), in_.open_loop_frames);
+  // Wind shake from its PSD (vibrations.hpp).
+  if (!in_.windshake.psd.empty()) windshake_ = synthesize_windshake(in_.windshake, frame_period_s());
   // Vibration tilt planes and their generator.
-  if (!in_.vibrations.empty()) {
-    vibrations_ = Vibrations(in_.vibrations, frame_period_s(), static_cast<std::uint64_t>(in_.vibration_seed));
+  if (!in_.vibrations.empty() || !windshake_.x_rad.empty()) {
+    if (!in_.vibrations.empty())
+      vibrations_ = Vibrations(in_.vibrations, frame_period_s(), static_cast<std::uint64_t>(in_.vibration_seed));
     x_map_.resize(grid_.n, grid_.n);
     y_map_.resize(grid_.n, grid_.n);
     for (int ix = 0; ix < grid_.n; ++ix)
@@ -244,10 +264,17 @@ void ClosedLoop::step() {
   }
   if (in_.static_opd_m.size() > 0) turb_ += in_.static_opd_m;
   if (petal_opd_.size() > 0) turb_ += petal_opd_;
-  if (!vibrations_.empty()) {
-    vibrations_.next(vib_x_, vib_y_);
+  if (!vibrations_.empty() || !windshake_.x_rad.empty()) {
+    vib_x_ = vib_y_ = 0.0;
+    if (!vibrations_.empty()) vibrations_.next(vib_x_, vib_y_);
+    if (!windshake_.x_rad.empty()) {
+      const auto i = static_cast<std::size_t>(frame_ % static_cast<long>(windshake_.x_rad.size()));
+      vib_x_ += windshake_.x_rad[i];
+      vib_y_ += windshake_.y_rad[i];
+    }
     turb_ += vib_x_ * x_map_ + vib_y_ * y_map_;
   }
+  if (!lwe_.empty()) lwe_.add_next(turb_);
   profile_.atmosphere_s += t.elapsed_s();
   t.reset();
 

@@ -156,6 +156,7 @@ void apply_scenarios(const SimOptions& o, LoopInputs& in) {
                                o.ncpa_water_vapour_rms_nm * kMPerNm, o.ncpa_water_vapour_n_zernike, in.atmosphere.L0_m,
                                static_cast<std::uint64_t>(o.ncpa_water_vapour_seed))
                  .opd_m);
+  apply_lwe_and_windshake(o, in);
 }
 
 }  // namespace srtc::sim

@@ -338,6 +338,8 @@ MultiSeedValidation run_validation_seeds(const LoopInputs& inputs, const SimOpti
     in.atmosphere.seed = inputs.atmosphere.seed + k;
     in.noise_seed = options.noise_seed + k;
     in.vibration_seed = inputs.vibration_seed + k;
+    in.lwe.seed = inputs.lwe.seed + static_cast<std::uint64_t>(k);
+    in.windshake.seed = inputs.windshake.seed + static_cast<std::uint64_t>(k);
     SimOptions o = options;
     o.noise_seed = in.noise_seed;
     ClosedLoop loop(in);

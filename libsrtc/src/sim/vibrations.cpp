@@ -2,8 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
 
+#include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/linalg/fft.hpp"
 
 namespace srtc::sim {
 
@@ -86,6 +89,86 @@ void Vibrations::next(double& theta_x_rad, double& theta_y_rad) {
     if (s.y.on) theta_y_rad += y;
   }
   ++k_;
+}
+
+void validate_windshake_psd(Problems& problems, const std::string& path, const WindShakePsd& psd) {
+  const std::size_t n = psd.frequency_hz.size();
+  if (n < 2) problems.add(join_path(path, "frequency_hz"), std::to_string(n) + " points", "must hold at least 2 frequencies");
+  for (std::size_t i = 0; i < n; ++i) {
+    const double f = psd.frequency_hz[i];
+    if (!std::isfinite(f) || !(f >= 0) || (i > 0 && !(f > psd.frequency_hz[i - 1]))) {
+      problems.add(join_path(path, "frequency_hz") + "[" + std::to_string(i) + "]", value_text(f),
+                   "must be finite, >= 0 and strictly increasing [Hz]");
+      break;
+    }
+  }
+  const auto check = [&](const char* key, const std::vector<double>& v) {
+    if (v.size() != n)
+      problems.add(join_path(path, key), std::to_string(v.size()) + " values",
+                   "must have one value per frequency (" + std::to_string(n) + ")");
+    for (std::size_t i = 0; i < v.size(); ++i)
+      if (!std::isfinite(v[i]) || !(v[i] >= 0)) {
+        problems.add(join_path(path, key) + "[" + std::to_string(i) + "]", value_text(v[i]), "must be finite and >= 0");
+        break;
+      }
+  };
+  check("psd_x", psd.psd_x_rad2_per_hz);
+  check("psd_y", psd.psd_y_rad2_per_hz);
+}
+
+double psd_at(const std::vector<double>& f, const std::vector<double>& psd, double f_hz) {
+  if (f.empty() || f_hz < f.front() || f_hz > f.back()) return 0.0;
+  const auto hi = std::lower_bound(f.begin(), f.end(), f_hz);
+  const std::size_t j = static_cast<std::size_t>(hi - f.begin());
+  if (f[j] == f_hz) return psd[j];
+  const double t = (f_hz - f[j - 1]) / (f[j] - f[j - 1]);
+  return (1.0 - t) * psd[j - 1] + t * psd[j];
+}
+
+std::vector<double> synthesize_from_psd(const std::vector<double>& frequency_hz, const std::vector<double>& psd,
+                                        int n_samples, double frame_period_s, std::mt19937_64& rng) {
+  if (n_samples < 2 || !(frame_period_s > 0))
+    throw InvalidArgument("PSD synthesis: " + std::to_string(n_samples) + " samples at " + value_text(frame_period_s) +
+                          " s (expected >= 2 samples and a period > 0)");
+  const std::size_t n = static_cast<std::size_t>(n_samples);
+  const double df = 1.0 / (static_cast<double>(n) * frame_period_s);
+  std::uniform_real_distribution<double> uniform(0.0, 2.0 * units::kPi);
+  std::vector<std::complex<double>> spectrum(n, {0.0, 0.0});
+  for (std::size_t j = 1; 2 * j < n; ++j) {  // j < n / 2: no mean, no Nyquist bin
+    const double a = std::sqrt(2.0 * psd_at(frequency_hz, psd, static_cast<double>(j) * df) * df);
+    const std::complex<double> c = std::polar(0.5 * a, uniform(rng));
+    spectrum[j] = c;
+    spectrum[n - j] = std::conj(c);
+  }
+  linalg::fft1d(spectrum, linalg::FftDirection::kBackward);  // sum_j c_j exp(+2 pi i j k / n)
+  std::vector<double> out(n);
+  for (std::size_t k = 0; k < n; ++k) out[k] = spectrum[k].real();
+  return out;
+}
+
+WindShakeSeries synthesize_windshake(const WindShakeInputs& in, double frame_period_s) {
+  Problems p;
+  validate_windshake_psd(p, "validation.windshake_psd", in.psd);
+  if (!std::isfinite(in.rms_rad) || !(in.rms_rad >= 0))
+    p.add("validation.windshake_rms_mas", value_text(in.rms_rad * units::kRadToMas), "must be finite and >= 0");
+  p.throw_if_any("wind shake");
+  std::mt19937_64 rng(in.seed);
+  WindShakeSeries s;
+  s.x_rad = synthesize_from_psd(in.psd.frequency_hz, in.psd.psd_x_rad2_per_hz, in.n_samples, frame_period_s, rng);
+  s.y_rad = synthesize_from_psd(in.psd.frequency_hz, in.psd.psd_y_rad2_per_hz, in.n_samples, frame_period_s, rng);
+  if (in.rms_rad > 0) {
+    double v = 0.0;
+    for (std::size_t k = 0; k < s.x_rad.size(); ++k) v += s.x_rad[k] * s.x_rad[k] + s.y_rad[k] * s.y_rad[k];
+    v /= static_cast<double>(s.x_rad.size());
+    if (!(v > 0))
+      throw ConfigError(expected_got("validation.windshake_psd", "power in the bins the run resolves",
+                                     "none (a PSD of 0, or only below 1 / (n dt) or above the Nyquist frequency)",
+                                     "validation.windshake_rms_mas cannot rescale a series of 0"));
+    const double g = in.rms_rad / std::sqrt(v);
+    for (double& x : s.x_rad) x *= g;
+    for (double& y : s.y_rad) y *= g;
+  }
+  return s;
 }
 
 }  // namespace srtc::sim

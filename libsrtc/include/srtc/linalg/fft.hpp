@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <complex>
 #include <memory>
+#include <vector>
 
 namespace srtc::linalg {
 
@@ -63,6 +64,11 @@ class Fft2d {
   std::unique_ptr<Impl> impl_;
   int n_ = 0;
 };
+
+/// One-off 1-D complex transform of data in place (double, FFTW_ESTIMATE, one thread; for set-up
+/// code, not the real-time path): forward X_j = sum_k x_k exp(-2 pi i j k / n), backward with
+/// exp(+2 pi i j k / n); no normalisation. InvalidArgument for an empty vector.
+void fft1d(std::vector<std::complex<double>>& data, FftDirection direction);
 
 /// Forward 2-D transform of a zero-padded n x n array (column-major) whose non-zero entries all
 /// lie in the columns [first_col, first_col + n_cols) (a pupil embedded in a larger PSF array):

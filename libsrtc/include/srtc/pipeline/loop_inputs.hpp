@@ -8,11 +8,14 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "srtc/core/problems.hpp"
 #include "srtc/io/config.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
+#include "srtc/geometry/grid.hpp"
 #include "srtc/sim/closed_loop.hpp"
+#include "srtc/sim/vibrations.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
 namespace srtc::pipeline {
@@ -65,10 +68,26 @@ struct LoopSetup {
 ///  - s2m, m2c and the valid subapertures of cm (recomputed when cm has none: the PWFS on the
 ///    calibration pupil, a deterministic function of the configuration);
 ///  - validation.ncpa_fits (nm on the PWFS pupil grid, read as OPD ncpa = map / 1e9 m), then the
-///    scenarios of sim::apply_scenarios (Zernike / water-vapour NCPA, initial petal error, vibrations).
+///    scenarios of sim::apply_scenarios (Zernike / water-vapour NCPA, initial petal error, vibrations);
+///  - validation.lwe_fits (read_lwe_cube) and validation.windshake_psd (read_windshake_psd_csv).
 /// Throws IoError for an NCPA map of the wrong size and DimensionMismatch for an initial CM of
 /// another shape.
 LoopSetup make_loop_inputs(const io::Config& config, const LoopCm& cm, const LoopOptions& options = {});
+
+/// validation.lwe_fits: the FITS cube (primary HDU, NAXIS3 = n_z frames of n_y x n_x OPD [m],
+/// finite), each frame resampled to the n x n pupil grid (sim::resample_bilinear) when its size
+/// differs. IoError naming validation.lwe_fits for an unreadable file, a non-finite pixel or a
+/// cube of another shape (not 3-D, no frame).
+std::vector<geometry::Map> read_lwe_cube(const std::string& path, int n);
+
+/// validation.windshake_psd: a CSV file of the one-sided tilt PSD per axis. Lines starting with
+/// '#' and blank lines are skipped, and so is a first line that is not numbers (a header); every
+/// other line is `frequency_hz, psd_x` or `frequency_hz, psd_x, psd_y` ([Hz], [mas^2/Hz] of
+/// image motion on sky; two columns: the same PSD on y), all lines with the same number of
+/// columns. Returned in rad^2/Hz. IoError naming validation.windshake_psd and the line for a
+/// file it cannot read or a line that is not 2 or 3 numbers; the values' rules are
+/// sim::validate_windshake_psd's (ConfigError).
+sim::WindShakePsd read_windshake_psd_csv(const std::string& path);
 
 /// The metrics options of a validation of config (`srtc validate`, the Python module): the metrics
 /// module's defaults with the AOSAT block on (the sheet's `aosat` block, AOSAT's definitions).

@@ -5,7 +5,8 @@
 // Per frame k (all OPDs in metres on the PWFS pupil grid, which is also the science grid):
 //   phi_k   = atmosphere OPD (frozen flow, advanced by one frame period) + static aberration
 //             + initial petal pistons (static, from frame 0: inputs.initial_petal_piston_m)
-//             + vibration tilt theta_x(k) x + theta_y(k) y (vibrations.hpp)
+//             + vibration and wind-shake tilt theta_x(k) x + theta_y(k) y (vibrations.hpp)
+//             + low-wind-effect OPD (lwe.hpp: a FITS cube and / or the per-petal AR(1) planes)
 //   x_k     = m2c y_{k-1}                         M4 surface [m], y the controller's mirror command
 //             (formed from the CCS's applied shapes, which are m2c a: the delay line is linear,
 //             so no n_act x n_modes product is needed here)
@@ -46,6 +47,7 @@
 #include "srtc/geometry/misregistration.hpp"
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/metrics/residual_statistics.hpp"
+#include "srtc/sim/lwe.hpp"
 #include "srtc/sim/vibrations.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
@@ -147,6 +149,31 @@ struct SimOptions {
   std::vector<double> vibration_damping = {};
   /// Seed of the vibration phases and noise (run k of n_seeds: vibration_seed + k).
   int vibration_seed = 2468;
+  /// Low-wind effect (lwe.hpp), common path, two sources summed and scaled by lwe_mu:
+  /// (a) lwe_fits, a FITS cube of OPD frames [m] (n_z x n_y x n_x; resampled bilinearly to the
+  /// pupil grid when its size differs), frame floor(t lwe_fits_rate_hz) mod n_z at time t of the
+  /// loop (relative to the configuration file's folder; empty = none);
+  /// (b) the parametric model: per petal, piston, tip and tilt planes each an AR(1) process of
+  /// time constant lwe_time_constant_s, piston rms lwe_rms_nm [nm OPD] (0 = off), tip and tilt
+  /// rms lwe_tiptilt_fraction x lwe_rms_nm (each term's rms over the petal), seed lwe_seed (run
+  /// k of n_seeds: + k). lwe_ramp_s: a linear ramp from 0 at the loop closure
+  /// (open_loop_frames) to full over that time (the study's 0.2 s; 0 = full from frame 0).
+  std::string lwe_fits = "";
+  double lwe_fits_rate_hz = 0.0;
+  double lwe_mu = 1.0;
+  double lwe_rms_nm = 0.0;
+  double lwe_tiptilt_fraction = 1.0;
+  double lwe_time_constant_s = 1.0;
+  double lwe_ramp_s = 0.0;
+  int lwe_seed = 3579;
+  /// Wind shake from a PSD (vibrations.hpp): a CSV file of the one-sided PSD of the tilt angle
+  /// (image motion on sky) per axis, columns frequency_hz, psd_x [mas^2/Hz] and optionally psd_y
+  /// (else the same PSD on y), synthesised by random phases (seed windshake_seed, run k: + k),
+  /// common path; windshake_rms_mas > 0 rescales both axes to this 2-D rms sqrt(rms_x^2 + rms_y^2)
+  /// [mas] (0 = as the PSD gives). Empty = none. Relative to the configuration file's folder.
+  std::string windshake_psd = "";
+  double windshake_rms_mas = 0.0;
+  int windshake_seed = 9753;
   /// Project the residual on the modes every frame (residual modal variance vs mode index).
   bool modal_residuals = true;
   /// Random seed of the WFS noise of the loop (the atmosphere has its own seed).
@@ -189,6 +216,19 @@ struct SimOptions {
     v.field("vibration_damping", vibration_damping,
             "Vibration lines: damping ratio in [0, 1) (0 = pure sine; empty = 0).");
     v.field("vibration_seed", vibration_seed, "Seed of the vibration phases and noise.");
+    v.field("lwe_fits", lwe_fits, "Low-wind effect: FITS cube of OPD frames [m] played at lwe_fits_rate_hz (empty = none).");
+    v.field("lwe_fits_rate_hz", lwe_fits_rate_hz, "Cadence of the lwe_fits cube [frames/s].");
+    v.field("lwe_mu", lwe_mu, "Scale of the whole LWE OPD (cube and parametric model; 0 = none).");
+    v.field("lwe_rms_nm", lwe_rms_nm, "LWE parametric model: rms of each petal piston [nm OPD] (0 = off).");
+    v.field("lwe_tiptilt_fraction", lwe_tiptilt_fraction,
+            "LWE parametric model: rms of each petal tip / tilt term over lwe_rms_nm.");
+    v.field("lwe_time_constant_s", lwe_time_constant_s, "LWE parametric model: AR(1) time constant [s].");
+    v.field("lwe_ramp_s", lwe_ramp_s, "LWE ramp-in from the loop closure [s] (0 = full from frame 0).");
+    v.field("lwe_seed", lwe_seed, "Seed of the LWE parametric model.");
+    v.field("windshake_psd", windshake_psd,
+            "Wind shake: CSV of frequency_hz, psd_x[, psd_y] of the tilt angle [mas^2/Hz] (empty = none).");
+    v.field("windshake_rms_mas", windshake_rms_mas, "Wind shake rescaled to this 2-D rms [mas] (0 = as the PSD).");
+    v.field("windshake_seed", windshake_seed, "Seed of the wind-shake phases.");
     v.field("modal_residuals", modal_residuals, "Project the residual on the modes every frame.");
     v.field("noise_seed", noise_seed, "Seed of the loop's WFS noise.");
     v.field("n_seeds", n_seeds,
@@ -237,6 +277,10 @@ struct LoopInputs {
   /// Tip-tilt vibration lines added to the open-loop phase (vibrations.hpp); empty = none.
   std::vector<VibrationLine> vibrations;
   int vibration_seed = 2468;
+  /// Low-wind effect in the common path (lwe.hpp); off unless lwe.enabled().
+  LweInputs lwe;
+  /// Wind-shake tilt from a PSD in the common path (vibrations.hpp); empty PSD = none.
+  WindShakeInputs windshake;
 };
 
 /// Per-frame timings accumulated by step() [s] (profile of the frame).
@@ -310,7 +354,9 @@ class ClosedLoop {
   const FrameProfile& profile() const { return profile_; }
   /// The static initial-petal OPD on the grid [m] (empty when none).
   const geometry::Map& initial_petal_opd_m() const { return petal_opd_; }
-  /// Vibration tilt angles of the last frame [rad] (0 without vibrations).
+  /// Low-wind effect generator (empty when off).
+  const LowWindEffect& lwe() const { return lwe_; }
+  /// Vibration tilt angles of the last frame [rad] (the lines and the wind shake; 0 without).
   double vibration_x_rad() const { return vib_x_; }
   double vibration_y_rad() const { return vib_y_; }
 
@@ -339,6 +385,8 @@ class ClosedLoop {
   geometry::Map petal_opd_;                 // initial petal pistons [m] (empty = none)
   geometry::Map x_map_, y_map_;             // pupil-grid coordinates [m] (vibration tilt planes)
   Vibrations vibrations_;
+  LowWindEffect lwe_;
+  WindShakeSeries windshake_;
   double vib_x_ = 0, vib_y_ = 0;
   std::vector<Eigen::VectorXf> shape_line_;  // applied shapes m2c a_k ... a_{k-n-1} (ring)
   int shape_head_ = 0;

@@ -48,10 +48,16 @@ struct WaterVapourNcpa {
 WaterVapourNcpa water_vapour_ncpa(const geometry::SquareGrid& grid, const geometry::Map& pupil, double diameter_m,
                                   double rms_m, int n_zernike, double L0_m, std::uint64_t seed);
 
+/// The low-wind effect's and the wind shake's keys into in.lwe and in.windshake (lwe.hpp,
+/// vibrations.hpp): every parameter but the data (in.lwe.cube_m and in.windshake.psd, which the
+/// pipeline reads from validation.lwe_fits and validation.windshake_psd); the wind-shake series
+/// length is max(validation.n_frames, kWindShakeMinSamples). Called by apply_scenarios.
+void apply_lwe_and_windshake(const SimOptions& options, LoopInputs& in);
+
 /// Fills the scenario inputs of `in` from the options: initial_petal_piston_m, vibrations and
 /// vibration_seed, and adds the Zernike and water-vapour NCPA to in.ncpa_opd_m (which may already
 /// hold a FITS map). Uses in.pupil, in.rotation_deg, in.wfs (grid, frame rate) and in.atmosphere
-/// (L0), so call it once those are set. ConfigError naming the key for a bad scenario option.
+/// (L0), so call it once those are set; then apply_lwe_and_windshake. ConfigError naming the key for a bad scenario option.
 void apply_scenarios(const SimOptions& options, LoopInputs& in);
 
 }  // namespace srtc::sim

@@ -77,4 +77,58 @@ class Vibrations {
   std::normal_distribution<double> normal_;
 };
 
+// ---- Wind shake from a PSD (validation.windshake_psd).
+//
+// Given the one-sided PSD S_a(f) [rad^2/Hz] of the tilt angle on axis a (x, y), the series of
+// n samples at dt is synthesised by the random-phase FFT method: with df = 1 / (n dt) and the
+// bins f_j = j df, j = 1 .. ceil(n / 2) - 1 (the mean and, for even n, the Nyquist bin left out),
+//   theta_a(k) = sum_j A_j cos(2 pi j k / n + phi_j),  A_j = sqrt(2 S_a(f_j) df),  phi_j ~ U[0, 2 pi)
+// (one inverse FFT of the spectrum (A_j / 2) exp(i phi_j) and its Hermitian mirror), so its
+// variance over the n samples (its period) is exactly sum_j S_a(f_j) df, the PSD's integral by
+// the rectangle rule, whatever the phases, and its periodogram 2 |FFT(theta)_j / n|^2 / df is
+// S_a(f_j). S_a between the given frequencies is linear, 0 outside them. Optionally both axes
+// are then scaled by one factor g so that the 2-D rms sqrt(var_x + var_y) is rms_rad (the
+// metrics' tt_jitter_wf reads it). The loop plays the series from frame 0 and wraps around
+// (periodic, so without a jump); the axes' phases are independent.
+
+/// Shortest wind-shake series (2^16 frames, 65.5 s at 1 kHz: bins of 0.015 Hz), so that the slow
+/// part of a wind-shake PSD is resolved even in a short run (which then sees a drift).
+inline constexpr int kWindShakeMinSamples = 65536;
+
+/// A tilt PSD per axis [rad^2/Hz] on increasing frequencies [Hz].
+struct WindShakePsd {
+  std::vector<double> frequency_hz;
+  std::vector<double> psd_x_rad2_per_hz;
+  std::vector<double> psd_y_rad2_per_hz;
+  bool empty() const noexcept { return frequency_hz.empty(); }
+};
+
+/// What the loop needs to synthesise a wind shake (LoopInputs::windshake).
+struct WindShakeInputs {
+  WindShakePsd psd;                 ///< Empty = no wind shake.
+  double rms_rad = 0.0;             ///< 2-D rms to rescale to [rad]; 0 = as the PSD gives.
+  int n_samples = 0;                ///< Series length (at least the frames run; longer resolves lower frequencies).
+  std::uint64_t seed = 9753;        ///< Seed of the phases (run k of n_seeds: + k).
+};
+
+/// Adds one Problem per broken rule under `path` (frequencies finite, >= 0 and strictly
+/// increasing, at least 2; PSDs of the same length, finite and >= 0).
+void validate_windshake_psd(Problems& problems, const std::string& path, const WindShakePsd& psd);
+
+/// S(f) by linear interpolation between the given points, 0 outside [f_0, f_last].
+double psd_at(const std::vector<double>& frequency_hz, const std::vector<double>& psd, double f_hz);
+
+/// One axis of the random-phase synthesis above (n >= 2, dt > 0).
+std::vector<double> synthesize_from_psd(const std::vector<double>& frequency_hz, const std::vector<double>& psd,
+                                        int n_samples, double frame_period_s, std::mt19937_64& rng);
+
+struct WindShakeSeries {
+  std::vector<double> x_rad, y_rad;
+};
+
+/// Both axes (x first from the one generator seeded `seed`), then the rescaling to rms_rad when
+/// it is > 0. ConfigError naming validation.windshake_psd for a bad PSD or one with no power
+/// in the resolved bins when a rescaling is asked.
+WindShakeSeries synthesize_windshake(const WindShakeInputs& inputs, double frame_period_s);
+
 }  // namespace srtc::sim
