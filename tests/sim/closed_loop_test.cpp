@@ -11,6 +11,7 @@
 #include "srtc/atmos/atmosphere.hpp"
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
 #include "testing/allocation_counter.hpp"
 #include "testing/small_loop.hpp"
 
@@ -129,6 +130,16 @@ LoopInputs every_branch_inputs() {
   constexpr double kMasToRad = 1.0 / units::kRadToMas;
   in.vibrations = {VibrationLine{20.0, 2.0 * kMasToRad, VibrationAxis::kBoth, 0.0},
                    VibrationLine{47.0, 1.0 * kMasToRad, VibrationAxis::kX, 0.1}};
+  // Low-wind effect (a cube and the parametric planes, ramped in) and wind shake from a PSD.
+  const int n = geometry::WfsGrid(in.wfs.grid).pupil_grid().n;
+  in.lwe.cube_m = {geometry::Map::Constant(n, n, 10e-9), geometry::Map::Constant(n, n, -10e-9)};
+  in.lwe.cube_rate_hz = 250.0;
+  in.lwe.rms_m = 40e-9;
+  in.lwe.ramp_s = 0.01;
+  in.windshake.psd.frequency_hz = {1.0, 100.0};
+  in.windshake.psd.psd_x_rad2_per_hz = {1e-16, 1e-18};
+  in.windshake.psd.psd_y_rad2_per_hz = {1e-16, 1e-18};
+  in.windshake.n_samples = 256;
   in.s2m_initial = 0.5f * in.s2m;
   in.initial_cm_frames = 3;
   in.open_loop_frames = 2;
@@ -155,6 +166,7 @@ TEST(ClosedLoop, StepDoesNotAllocateAfterSetUp) {
   // Every branch was taken: the CCS cut, the modal projection ran.
   EXPECT_GT(loop.ccs().counters().cut_frames + loop.ccs().counters().force_scaled_frames, 0);
   EXPECT_GT(loop.profile().modal_s, 0.0);
+  EXPECT_FALSE(loop.lwe().empty());
 }
 
 TEST(ClosedLoop, AtmosphereAdvancesInRealTimeAtAnyFrameRate) {
