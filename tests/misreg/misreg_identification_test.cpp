@@ -509,7 +509,7 @@ TEST(MisregIdentification, ModeRequestIsACountOrAListOfCheckedIndices) {
     EXPECT_EQ(again.report.time_sensitivities_s, 0.0);
     EXPECT_EQ(sc.to_edge_units(again.misregistration), sc.to_edge_units(res.misregistration));
     Sensitivities bad = sens;
-    bad.d[3] = bad.d[3].leftCols(2);
+    bad.d[3] = bad.d[3].leftCols(2).eval();  // eval: a block of itself (aliasing)
     EXPECT_THROW(fresh.set_sensitivities(bad), DimensionMismatch);
     bad = sens;
     bad.step_edge_subapertures *= 2;

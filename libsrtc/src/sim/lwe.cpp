@@ -50,13 +50,13 @@ geometry::Map resample_bilinear(const Eigen::ArrayXXd& src, int n) {
     double tx = 0.0;
     if (cols == n) x0 = ix;
     else if (cols >= 2) bilinear_axis(ix, n, cols, x0, tx);
-    const int x1 = cols >= 2 ? x0 + 1 : x0;
+    const int x1 = std::min(x0 + 1, cols - 1);  // tx = 0 where x0 is the last column (a source of the grid's width)
     for (int iy = 0; iy < n; ++iy) {
       int y0 = 0;
       double ty = 0.0;
       if (rows == n) y0 = iy;
       else if (rows >= 2) bilinear_axis(iy, n, rows, y0, ty);
-      const int y1 = rows >= 2 ? y0 + 1 : y0;
+      const int y1 = std::min(y0 + 1, rows - 1);
       if (tx == 0.0 && ty == 0.0) {
         out(iy, ix) = src(y0, x0);  // copies exactly (a source of the grid's size)
         continue;
