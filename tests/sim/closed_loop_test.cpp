@@ -18,10 +18,7 @@
 namespace srtc::sim {
 namespace {
 
-const testing::SmallLoop& small() {
-  static const std::unique_ptr<testing::SmallLoop> s = testing::make_small_loop();
-  return *s;
-}
+const testing::SmallLoop& small() { return testing::shared_small_loop(); }
 
 /// A static aberration of a few low-order KL modes (after the petal pistons, tip and tilt), 100 nm
 /// rms each.

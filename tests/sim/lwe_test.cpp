@@ -22,10 +22,7 @@
 namespace srtc::sim {
 namespace {
 
-const testing::SmallLoop& small() {
-  static const std::unique_ptr<testing::SmallLoop> s = testing::make_small_loop();
-  return *s;
-}
+const testing::SmallLoop& small() { return testing::shared_small_loop(); }
 
 TEST(Lwe, GaussMarkovHasItsRmsAndLagOneCorrelation) {
   // 16 processes x 100,000 frames at tau = 20 frames: 5,000 correlation times each, 80,000 in

@@ -24,10 +24,7 @@
 namespace srtc::sim {
 namespace {
 
-const testing::SmallLoop& small() {
-  static const std::unique_ptr<testing::SmallLoop> s = testing::make_small_loop();
-  return *s;
-}
+const testing::SmallLoop& small() { return testing::shared_small_loop(); }
 
 std::string problems_of(const SimOptions& o) {
   Problems p;

@@ -83,4 +83,9 @@ geometry::Map SmallLoop::mode_opd(const Eigen::VectorXd& a) const {
   return Eigen::Map<const geometry::Map>(p.data(), n, n);
 }
 
+const SmallLoop& shared_small_loop() {
+  static const std::unique_ptr<SmallLoop> loop = make_small_loop();
+  return *loop;
+}
+
 }  // namespace srtc::testing

@@ -57,5 +57,7 @@ struct SmallLoop {
 };
 
 std::unique_ptr<SmallLoop> make_small_loop(const SmallLoopOptions& options = {});
+/// The default small loop, built once per process (the sim tests share it).
+const SmallLoop& shared_small_loop();
 
 }  // namespace srtc::testing
