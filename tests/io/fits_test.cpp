@@ -229,6 +229,7 @@ TEST(Fits, MalformedTableKeywordsAreRefusedNotACrash) {
   };
   struct Case {
     std::string key, card, rule;
+    bool names_key = true;  ///< the message names the keyword as "(KEY)"
   };
   const std::vector<Case> cases = {
       {"TTYPE2  ", pad("TTYPE2  =" + std::string(71, 'n')), "'=' in column 9 is not followed by a blank"},
@@ -238,6 +239,11 @@ TEST(Fits, MalformedTableKeywordsAreRefusedNotACrash) {
       {"TFORM2  ", pad("TFORM2  = '1PE(1234567)'"), "longer than 9 characters"},
       {"TUNIT2  ", pad("TUNIT2  = 'm'  x"), "text after its closing quote"},
       {"TUNIT2  ", pad(std::string("TUNIT2  = 'm\x01'")), "byte 0x01 at column 13"},
+      // Under ASan this aborted in cfitsio's calloc of 9.4e13 column structures (CI fuzz, stop 20).
+      {"TFIELDS ", pad("TFIELDS =       94332277810341"), "is not an integer in 0-999"},
+      {"TFIELDS ", pad("TFIELDS = 1000"), "is not an integer in 0-999"},
+      {"TFIELDS ", pad("TFIELDS = 2.0"), "is not an integer in 0-999"},
+      {"TFIELDS ", pad("tfields =       94332277810341"), "keyword name 'tfields' holds 't' at column 1", false},
   };
   for (const Case& c : cases) {
     std::string bad = bytes;
@@ -248,7 +254,9 @@ TEST(Fits, MalformedTableKeywordsAreRefusedNotACrash) {
     for (const std::string& msg : {io_error([&] { read_fits_image(path); }), io_error([&] { list_fits_hdus(path); }),
                                    io_error([&] { read_fits_extension(path, "VALIDSUB"); })}) {
       EXPECT_NE(msg.find("HDU 1, header card"), std::string::npos) << msg;
-      EXPECT_NE(msg.find("(" + key + ")"), std::string::npos) << msg;
+      if (c.names_key) {
+        EXPECT_NE(msg.find("(" + key + ")"), std::string::npos) << msg;
+      }
       EXPECT_NE(msg.find(c.rule), std::string::npos) << c.card << "\n" << msg;
     }
   }

@@ -237,7 +237,8 @@ FitsHeader read_header(fitsfile* f, const std::string& path) {
 // a quoted string (closed on the card, '' an escaped quote), a logical T/F, an integer, a real or
 // a complex "(re, im)", or empty; the keywords whose value the standard defines as a string
 // (XTENSION, EXTNAME, BUNIT, TTYPEn, TFORMn, TUNITn, TDIMn, TDISPn, CTYPEn, CUNITn) hold a quoted
-// string; a TFORMn holds at most 9 characters (cfitsio's tform buffer). A header that breaks a
+// string; a TFORMn holds at most 9 characters (cfitsio's tform buffer); TFIELDS is an integer
+// in 0-999 (cfitsio allocates that many column structures as it reads the card). A header that breaks a
 // rule is refused naming the HDU, the card, the keyword and the rule. The walk follows the data
 // sizes of BITPIX / NAXISn / PCOUNT / GCOUNT; what it cannot follow (a truncated file, a size it
 // cannot parse) ends the walk and is left to cfitsio, which reports such structure errors itself.
@@ -370,6 +371,14 @@ void check_raw_headers(const std::string& path) {
         }
       }
       const std::string key = rtrim(card.substr(0, 8));
+      // FITS 4.0, 4.1.2.1: a keyword name is A-Z, 0-9, '-' and '_', left-justified, blank-padded
+      // (cfitsio matches names without regard to case, so "tfields" would reach its TFIELDS code).
+      for (std::size_t c = 0; c < key.size(); ++c) {
+        const char k = key[c];
+        if (!((k >= 'A' && k <= 'Z') || (k >= '0' && k <= '9') || k == '-' || k == '_'))
+          throw IoError(where + ": keyword name '" + key + "' holds '" + std::string(1, k) + "' at column " +
+                        std::to_string(c + 1) + " (a keyword name is A-Z, 0-9, '-' or '_', left-justified)");
+      }
       if (key == "END") {
         end = true;
         break;
@@ -394,6 +403,13 @@ void check_raw_headers(const std::string& path) {
         throw IoError(named + ": the value '" + v.text + "' must be a quoted string");
       if (key.compare(0, 5, "TFORM") == 0 && is_string_keyword(key) && v.text.size() > 9)
         throw IoError(named + ": the format '" + v.text + "' is longer than 9 characters (cfitsio's limit)");
+      if (key == "TFIELDS") {
+        // cfitsio allocates TFIELDS column structures when it reads the card (a value of 9.4e13
+        // asked calloc for 15 PB, found by tests/fuzz/fits_fuzz.cpp); the standard's range is 0-999.
+        const auto n = structure_integer(v);
+        if (!n || *n < 0 || *n > 999)
+          throw IoError(named + ": the number of table columns '" + v.text + "' is not an integer in 0-999 (FITS 4.0, 7.2.1)");
+      }
       auto integer = [&](std::int64_t& out) {
         const auto value = structure_integer(v);
         if (value) out = *value;
