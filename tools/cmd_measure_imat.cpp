@@ -4,7 +4,11 @@
 // simulator's true system: the PWFS of the simulated pupil at validation.rotation_deg (or
 // --rotation-deg) with the configuration's magnitude and noise, the true M4 (validation.
 // true_m4_coupling) mis-registered by the validation's mis-registration (or the --shift-x-m ...
-// flags). libsrtc/doc/misregistration.md; file format in libsrtc/doc/file_formats.md.
+// flags). With --residuals CUBE (the residual cube of `srtc validate --dump-residuals`) the pushes
+// are about closed-loop residual frames, so the measured IM carries the PWFS's optical gain on
+// residual turbulence, and the gain of each mode against a noise-free flat-wavefront measurement
+// is written beside it (extension OPTGAIN). libsrtc/doc/misregistration.md; file format in
+// libsrtc/doc/file_formats.md.
 #include <filesystem>
 #include <iostream>
 #include <optional>
@@ -32,13 +36,64 @@ struct MeasureArgs {
   int n_candidates = misreg::IdentificationOptions{}.n_candidate_modes;
   std::optional<double> rotation_deg, shift_x_m, shift_y_m, rotation_misreg_deg, magnification_x, magnification_y;
   double opd_rms_nm = misreg::MeasurementOptions{}.opd_rms_m / units::kNanometre;
-  int n_average = 1;
+  std::optional<int> n_average;
+  std::string residuals;  ///< Residual cube [nm] (srtc validate --dump-residuals); empty: flat wavefront.
+  int residual_first = 0, residual_count = 16;
   bool no_noise = false;
   std::optional<double> magnitude;
   double optical_gain = 1.0;
   int seed = 1234;
   bool force_foreign = false;
 };
+
+struct ResidualFrames {
+  Eigen::MatrixXd opd_m;  ///< N_pix x planes [m]
+  double mean_rms_nm = 0.0;
+};
+
+/// Planes residual_first .. + residual_count of the residual cube, checked against the PWFS pupil
+/// grid (its size and the cube's PIXSCALE) and its unit (BUNIT nm), as OPD columns [m]; the mean
+/// rms is pupil-weighted (transmission `pupil`).
+ResidualFrames read_residuals(const MeasureArgs& args, const geometry::SquareGrid& grid, const geometry::Map& pupil) {
+  const std::string& path = args.residuals;
+  const std::vector<io::FitsHduInfo> hdus = io::list_fits_hdus(path);
+  const io::FitsHeader& header = hdus.front().header;
+  const auto bunit = header.find_string("BUNIT");
+  if (!bunit || *bunit != "nm")
+    throw IoError(expected_got("--residuals " + path + " BUNIT", "'nm' (a residual cube of srtc validate --dump-residuals)",
+                               bunit ? "'" + *bunit + "'" : "no BUNIT"));
+  if (const auto pix = header.find_double("PIXSCALE"); !pix || std::abs(*pix - grid.pixel_m) > 1e-9 * grid.pixel_m)
+    throw IoError(expected_got("--residuals " + path + " PIXSCALE", value_text(grid.pixel_m) + " m (the PWFS pupil pixel)",
+                               pix ? value_text(*pix) + " m" : "no PIXSCALE"));
+  io::FitsCubeReader reader(path);
+  if (reader.rows() != grid.n || reader.cols() != grid.n)
+    throw IoError(expected_got("--residuals " + path + " planes", std::to_string(grid.n) + " x " + std::to_string(grid.n) +
+                                                                      " (the PWFS pupil grid)",
+                               std::to_string(reader.rows()) + " x " + std::to_string(reader.cols())));
+  if (static_cast<long>(args.residual_first) + args.residual_count > reader.n_frames())
+    throw InvalidArgument(expected_got("--residual-first " + std::to_string(args.residual_first) + " --residual-count " +
+                                           std::to_string(args.residual_count),
+                                       "planes within the cube's " + std::to_string(reader.n_frames()),
+                                       "planes up to " + std::to_string(args.residual_first + args.residual_count)));
+  ResidualFrames out;
+  const Eigen::Index n_pix = Eigen::Index(grid.n) * grid.n;
+  out.opd_m.resize(n_pix, args.residual_count);
+  Eigen::ArrayXXd plane;
+  const Eigen::Map<const Eigen::ArrayXd> w(pupil.data(), n_pix);
+  const double sw = w.sum();
+  for (int f = 0; f < args.residual_count; ++f) {
+    reader.read(args.residual_first + f, plane);
+    const Eigen::Map<const Eigen::VectorXd> v(plane.data(), n_pix);
+    if (!v.allFinite())
+      throw IoError("--residuals " + path + ": plane " + std::to_string(args.residual_first + f) +
+                    " holds a non-finite value (NaN or Inf)");
+    out.opd_m.col(f) = v * units::kNanometre;
+    const double mean = (w * v.array()).sum() / sw;
+    out.mean_rms_nm += std::sqrt((w * (v.array() - mean).square()).sum() / sw);
+  }
+  out.mean_rms_nm /= args.residual_count;
+  return out;
+}
 
 int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   if (std::filesystem::path(args.out).extension() != ".fits")
@@ -86,12 +141,25 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   const Eigen::SparseMatrix<double> c2p = m4_true.c2p(grid, config0.pupil.rotation_deg + rotation, truth);
   misreg::MeasurementOptions mo;
   mo.opd_rms_m = args.opd_rms_nm * 1e-9;
-  mo.n_average = args.n_average;
+  const ResidualFrames background = args.residuals.empty() ? ResidualFrames{} : read_residuals(args, grid, pupil);
+  mo.n_average = args.n_average ? *args.n_average : std::max<int>(1, static_cast<int>(background.opd_m.cols()));
   std::mt19937_64 rng(static_cast<std::uint64_t>(args.seed));
   Timer tm;
   mo.optical_gain = args.optical_gain;
   const misreg::MeasuredIm im = misreg::measure_modal_im(pwfs, c2p, model.calibration.m2c, modes, mo, rng,
-                                                         cli::make_progress(global));
+                                                         cli::make_progress(global), background.opd_m);
+  // On a residual: each mode's optical gain against a noise-free measurement about a flat wavefront.
+  Eigen::VectorXd gains;
+  if (background.opd_m.cols() > 0) {
+    wfs::PyramidOptions clean_o = wo;
+    clean_o.noise.enabled = false;
+    wfs::PyramidWfs clean(pupil, clean_o);
+    clean.set_valid_subapertures(pwfs.valid_subapertures());
+    misreg::MeasurementOptions flat_o = mo;
+    flat_o.n_average = 1;
+    flat_o.optical_gain = 1.0;
+    gains = misreg::modal_optical_gains(im, misreg::measure_modal_im(clean, c2p, model.calibration.m2c, modes, flat_o, rng));
+  }
   const double t_measure = tm.elapsed_s();
 
   io::FitsHeader h;
@@ -105,9 +173,15 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   h.set("TROTDEG", truth.rotation_deg, "true M4 rotation [deg] (simulation)");
   h.set("TMAGX", truth.magnification_x, "true M4 magnification x (simulation)");
   h.set("TMAGY", truth.magnification_y, "true M4 magnification y (simulation)");
+  if (background.opd_m.cols() > 0) {
+    h.set("RESIDUAL", std::filesystem::path(args.residuals).filename().string(), "residual cube the pushes are about");
+    h.set("RESFIRST", static_cast<std::int64_t>(args.residual_first), "first residual plane used (0-based)");
+    h.set("RESCOUNT", static_cast<std::int64_t>(background.opd_m.cols()), "residual planes used (pair r: plane r mod RESCOUNT)");
+    h.set("RESRMSNM", background.mean_rms_nm, "mean pupil-weighted rms of the residual planes [nm]");
+  }
   if (const auto parent = std::filesystem::path(args.out).parent_path(); !parent.empty())
     std::filesystem::create_directories(parent);
-  cli::write_measured_im(args.out, im, rotation, h, io::config_hash(config0));
+  cli::write_measured_im(args.out, im, rotation, h, io::config_hash(config0), gains);
   if (global.json) {
     io::Json j = io::Json::object();
     j["file"] = args.out;
@@ -119,11 +193,22 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
     j["mode_selection"] = request.count > 0 ? "automatic" : "list";
     j["time_select_s"] = t_select;
     j["time_measure_s"] = t_measure;
+    if (gains.size() > 0) {
+      j["residual_planes"] = static_cast<long long>(background.opd_m.cols());
+      j["residual_rms_nm"] = background.mean_rms_nm;
+      j["optical_gains"] = io::Json(std::vector<double>(gains.data(), gains.data() + gains.size()));
+    }
     std::cout << srtc::io::json_text(j) << "\n";
   } else {
     std::cout << "wrote " << args.out << ": modal IM " << im.d.rows() << " x " << im.d.cols() << " at pupil angle "
               << rotation << " deg (" << (wo.noise.enabled ? "noisy" : "noise-free") << ", magnitude "
               << wo.noise.magnitude << "), modes selected in " << t_select << " s, measured in " << t_measure << " s\n";
+    if (gains.size() > 0) {
+      std::cout << "about " << background.opd_m.cols() << " residual planes of " << background.mean_rms_nm
+                << " nm rms: optical gain per mode (mode:gain)";
+      for (Eigen::Index k = 0; k < gains.size(); ++k) std::cout << " " << modes[k] << ":" << gains(k);
+      std::cout << "\n";
+    }
   }
   return cli::kExitOk;
 }
@@ -148,7 +233,15 @@ cli::Registrar reg([](CLI::App& app, cli::GlobalOptions& global) {
   cmd->add_option("--magnification-x", args->magnification_x, "True M4 magnification x");
   cmd->add_option("--magnification-y", args->magnification_y, "True M4 magnification y");
   cmd->add_option("--opd-rms-nm", args->opd_rms_nm, "rms OPD of each push [nm]")->check(CLI::Range(1e-3, 1000.0));
-  cmd->add_option("--average", args->n_average, "Push-pull pairs averaged per mode")->check(CLI::Range(1, 100000));
+  cmd->add_option("--average", args->n_average,
+                  "Push-pull pairs averaged per mode (default 1; with --residuals: one per residual plane)")
+      ->check(CLI::Range(1, 100000));
+  cmd->add_option("--residuals", args->residuals,
+                  "Residual cube [nm] of `srtc validate --dump-residuals`: push-pull about its planes (pair r about "
+                  "plane r mod count), and write each mode's optical gain against a flat wavefront");
+  cmd->add_option("--residual-first", args->residual_first, "First plane of --residuals used (0-based)")
+      ->check(CLI::Range(0, 100000000));
+  cmd->add_option("--residual-count", args->residual_count, "Planes of --residuals used")->check(CLI::Range(1, 100000));
   cmd->add_option("--magnitude", args->magnitude, "Guide-star magnitude (default: wfs.noise.magnitude)");
   cmd->add_option("--optical-gain", args->optical_gain,
                   "Optical gain of the simulated PWFS relative to the model (signals x G, noise unchanged), as on residual turbulence")

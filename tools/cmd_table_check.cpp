@@ -70,9 +70,11 @@ int run_table_check(const TableCheckArgs& args, cli::GlobalOptions& global) {
     const calibration::TableEntry exact = calibration::compute_table_entry(pupil0, theta, wfs_grid, config.wfs, valid, vdm,
                                                                            columns, config.calibration);
     const double t_exact = t.elapsed_s();
-    cm::TableUse use, use_near;
-    const calibration::TableEntry interp = rec.entry_at(theta, &use);
-    const calibration::TableEntry near = rec.entry_at(theta, &use_near, true);
+    const cm::TableEntryAt interp_at = rec.entry_at(theta), near_at = rec.entry_at(theta, true);
+    const calibration::TableEntry& interp = interp_at.entry;
+    const calibration::TableEntry& near = near_at.entry;
+    const cm::TableUse& use = interp_at.use;
+    const cm::TableUse& use_near = near_at.use;
     auto solve = [&](const calibration::TableEntry& e) {
       // The same solve as srtc cm (single-precision triangular solves by default).
       const cm::TableSolve solved = rec.solve(e);

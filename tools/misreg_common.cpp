@@ -175,7 +175,8 @@ SensitivityCache prepare_sensitivities(misreg::Identifier& id, const std::vector
 }
 
 void write_measured_im(const std::string& path, const misreg::MeasuredIm& im, double rotation_deg,
-                       const io::FitsHeader& extra, const std::string& config_hash) {
+                       const io::FitsHeader& extra, const std::string& config_hash,
+                       const Eigen::VectorXd& optical_gains) {
   io::FitsHeader h = io::provenance_header(io::make_provenance(config_hash, {}));
   h.set("ROTDEG", rotation_deg, "pupil angle of the measurement, extra to pupil.rotation_deg [deg]");
   h.set("BUNIT", "signal/mode", "signal units per unit of modal coefficient");
@@ -186,6 +187,12 @@ void write_measured_im(const std::string& path, const misreg::MeasuredIm& im, do
   for (size_t k = 0; k < im.modes.size(); ++k) modes(0, k) = im.modes[k];
   ext.push_back({"MODES", modes, io::FitsPixel::kFloat64, {}});
   if (im.noise_variance.size()) ext.push_back({"NOISEVAR", im.noise_variance, io::FitsPixel::kFloat64, {}});
+  if (optical_gains.size() > 0) {
+    if (optical_gains.size() != static_cast<Eigen::Index>(im.modes.size()))
+      throw DimensionMismatch(expected_got(path + " OPTGAIN", std::to_string(im.modes.size()) + " gains (one per mode)",
+                                           std::to_string(optical_gains.size())));
+    ext.push_back({"OPTGAIN", Eigen::MatrixXd(optical_gains.transpose()), io::FitsPixel::kFloat64, {}});
+  }
   io::write_fits_image(path, Eigen::MatrixXf(im.d.cast<float>()), h, ext);
 }
 

@@ -55,7 +55,9 @@ SensitivityCache prepare_sensitivities(misreg::Identifier& id, const std::vector
 
 /// The measured-IM file: primary float32 image n_signals x n_modes, extension MODES (1 x n_modes,
 /// the calibration's mode indices), optional NOISEVAR (n_signals x n_modes, float64), header
-/// ROTDEG (pupil angle of the measurement, extra to pupil.rotation_deg) and provenance.
+/// ROTDEG (pupil angle of the measurement, extra to pupil.rotation_deg) and provenance; optional
+/// OPTGAIN (1 x n_modes, float64: each mode's optical gain of a measurement on a residual against a
+/// flat wavefront; written when `optical_gains` is not empty, not read back by srtc misreg).
 struct MeasuredImFile {
   misreg::MeasuredIm im;
   double rotation_deg = 0.0;
@@ -63,7 +65,8 @@ struct MeasuredImFile {
   std::string config_hash;
 };
 void write_measured_im(const std::string& path, const misreg::MeasuredIm& im, double rotation_deg,
-                       const io::FitsHeader& extra, const std::string& config_hash);
+                       const io::FitsHeader& extra, const std::string& config_hash,
+                       const Eigen::VectorXd& optical_gains = Eigen::VectorXd());
 MeasuredImFile read_measured_im(const std::string& path);
 
 }  // namespace srtc::cli

@@ -456,6 +456,9 @@ TEST(MisregIdentification, ModeRequestIsACountOrAListOfCheckedIndices) {
   EXPECT_EQ(r.modes, (std::vector<int>{7, 3, 12, 13, 14}));  // in the order given
   r = parse_mode_request("7,", "--modes");
   EXPECT_EQ(r.modes, (std::vector<int>{7}));
+  r = parse_mode_request("2-5", "--modes");  // one range alone is a list, not a count
+  EXPECT_EQ(r.count, 0);
+  EXPECT_EQ(r.modes, (std::vector<int>{2, 3, 4, 5}));
   const auto message = [](const std::string& text) {
     try {
       parse_mode_request(text, "--modes");
@@ -472,6 +475,8 @@ TEST(MisregIdentification, ModeRequestIsACountOrAListOfCheckedIndices) {
   EXPECT_NE(message("3,x").find("'x'"), std::string::npos);
   EXPECT_NE(message("3,-2").find("'-2'"), std::string::npos);
   EXPECT_NE(message("9-4,").find("descending"), std::string::npos);
+  EXPECT_NE(message("9-4").find("descending"), std::string::npos);
+  EXPECT_NE(message("-3").find("'-3'"), std::string::npos) << message("-3");
   EXPECT_NE(message("0-5000,").find("at most 1000"), std::string::npos);
   EXPECT_NE(message("").find("empty"), std::string::npos);
   const auto check = [](const std::vector<int>& modes) {

@@ -18,6 +18,7 @@
 #include "srtc/sim/scenarios.hpp"
 #include "srtc/sim/validation.hpp"
 #include "testing/small_loop.hpp"
+#include "testing/small_loop.hpp"
 
 namespace srtc::sim {
 namespace {
@@ -228,9 +229,7 @@ TEST(Lwe, BadKeysAreNamed) {
   o.lwe_ramp_s = -0.2;
   o.lwe_fits = "cube.fits";
   o.windshake_rms_mas = -2;
-  Problems p;
-  o.validate(p, "validation");
-  const std::string all = p.to_string();
+  const std::string all = testing::validation_problems(o);
   for (const char* key : {"validation.lwe_mu", "validation.lwe_rms_nm", "validation.lwe_tiptilt_fraction",
                           "validation.lwe_time_constant_s", "validation.lwe_ramp_s", "validation.lwe_fits_rate_hz",
                           "validation.windshake_rms_mas"})

@@ -26,15 +26,11 @@ namespace {
 
 const testing::SmallLoop& small() { return testing::shared_small_loop(); }
 
-std::string problems_of(const SimOptions& o) {
-  Problems p;
-  o.validate(p, "validation");
-  return p.to_string();
-}
+using testing::validation_problems;
 
 TEST(Scenarios, DefaultsAreOffAndValid) {
   const SimOptions o;
-  EXPECT_EQ(problems_of(o), "");
+  EXPECT_EQ(validation_problems(o), "");
   LoopInputs in = small().loop_inputs();
   apply_scenarios(o, in);
   EXPECT_TRUE(in.vibrations.empty());
@@ -53,7 +49,7 @@ TEST(Scenarios, BadOptionsAreRefusedWithTheFieldNamed) {
   o.vibration_damping = {0.0, 1.0};
   o.ncpa_water_vapour_rms_nm = -5;
   o.ncpa_water_vapour_n_zernike = 0;
-  const std::string all = problems_of(o);
+  const std::string all = validation_problems(o);
   for (const char* key :
        {"validation.initial_petal_piston_nm[1]", "validation.initial_petal_pattern", "validation.initial_petal:",
         "validation.vibration_frequency_hz[1]", "validation.vibration_amplitude_mas", "validation.vibration_axis[1]",
@@ -65,7 +61,7 @@ TEST(Scenarios, BadOptionsAreRefusedWithTheFieldNamed) {
   petal.initial_petal_pattern = "single";
   petal.initial_petal_amplitude_nm = 100;
   petal.initial_petal = 7;
-  EXPECT_EQ(problems_of(petal), "");
+  EXPECT_EQ(validation_problems(petal), "");
   try {
     initial_petal_pistons_m(petal, 6);
     ADD_FAILURE() << "petal 7 of 6 accepted";
@@ -78,7 +74,7 @@ TEST(Scenarios, BadOptionsAreRefusedWithTheFieldNamed) {
   SimOptions nyquist;
   nyquist.vibration_frequency_hz = {600.0};
   nyquist.vibration_amplitude_mas = {1.0};
-  EXPECT_EQ(problems_of(nyquist), "");
+  EXPECT_EQ(validation_problems(nyquist), "");
   try {
     vibration_lines(nyquist, 1000.0);
     ADD_FAILURE() << "a 600 Hz line at 1 kHz accepted";

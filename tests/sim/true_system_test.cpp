@@ -29,11 +29,7 @@ namespace {
 
 const testing::SmallLoop& small() { return testing::shared_small_loop(); }
 
-std::string problems_of(const SimOptions& o) {
-  Problems p;
-  o.validate(p, "validation");
-  return p.to_string();
-}
+using testing::validation_problems;
 
 geometry::Map calibration_pupil_map() {
   const LoopInputs in = small().loop_inputs();
@@ -54,7 +50,7 @@ double tilt_gain(wfs::PyramidWfs& w, double tilt_rad_per_px) {
 
 TEST(TrueSystem, DefaultsAreOffAndZeroIsBitIdenticalToNone) {
   const SimOptions o;
-  EXPECT_EQ(problems_of(o), "");
+  EXPECT_EQ(validation_problems(o), "");
   LoopInputs none = small().loop_inputs();
   const geometry::PupilOptions pupil0 = none.pupil;
   apply_scenarios(o, none);
@@ -94,7 +90,7 @@ TEST(TrueSystem, BadValuesAreRefusedWithTheFieldNamed) {
   o.true_m4_shape_error_rms = 0.5;
   o.true_missing_segments = {3, -1};
   o.true_missing_flowers = {-2};
-  const std::string all = problems_of(o);
+  const std::string all = validation_problems(o);
   for (const char* key : {"validation.modulation_error_lambda_over_d", "validation.pupil_face_shift_px",
                           "validation.pupil_face_shifts_px", "validation.true_m4_gain_error_rms",
                           "validation.true_m4_shape_error_rms", "validation.true_missing_segments[1]",
@@ -103,7 +99,7 @@ TEST(TrueSystem, BadValuesAreRefusedWithTheFieldNamed) {
   // What needs the pupil or the sensor: a segment past the ring, a radius error that leaves no
   // modulation.
   const auto refused = [](const SimOptions& bad, const char* key) {
-    EXPECT_EQ(problems_of(bad), "");
+    EXPECT_EQ(validation_problems(bad), "");
     LoopInputs in = small().loop_inputs();
     try {
       apply_true_system(bad, in);

@@ -4,6 +4,7 @@
 
 #include "srtc/cm/cm_updater.hpp"
 #include "srtc/core/error.hpp"
+#include "srtc/core/problems.hpp"
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/pipeline/calibrate.hpp"
 #include "srtc/pipeline/loop_inputs.hpp"
@@ -86,6 +87,12 @@ geometry::Map SmallLoop::mode_opd(const Eigen::VectorXd& a) const {
 const SmallLoop& shared_small_loop() {
   static const std::unique_ptr<SmallLoop> loop = make_small_loop();
   return *loop;
+}
+
+std::string validation_problems(const sim::SimOptions& o) {
+  Problems p;
+  o.validate(p, "validation");
+  return p.to_string();
 }
 
 }  // namespace srtc::testing

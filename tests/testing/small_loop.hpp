@@ -7,6 +7,7 @@
 // subapertures.
 #include <Eigen/Core>
 #include <memory>
+#include <string>
 
 #include "srtc/basis/kl_basis.hpp"
 #include "srtc/io/config.hpp"
@@ -59,5 +60,9 @@ struct SmallLoop {
 std::unique_ptr<SmallLoop> make_small_loop(const SmallLoopOptions& options = {});
 /// The default small loop, built once per process (the sim tests share it).
 const SmallLoop& shared_small_loop();
+
+/// The problems SimOptions::validate reports for `o` under the path "validation", as one string
+/// ("" when valid): the sim tests' check that a bad key is named.
+std::string validation_problems(const sim::SimOptions& o);
 
 }  // namespace srtc::testing

@@ -9,6 +9,7 @@
 #include <fstream>
 
 #include "srtc/io/calibration_files.hpp"
+#include "srtc/io/fits.hpp"
 #include "testing/cli_runner.hpp"
 #include "testing/json_parse.hpp"
 
@@ -179,6 +180,67 @@ TEST(CliMisreg, MeasureImatTakesAListOfModes) {
     EXPECT_NE(t.output().find("--modes"), std::string::npos) << t.output();
     EXPECT_FALSE(fs::exists(bad)) << c.modes;
   }
+}
+
+// `measure-imat --residuals`: the push-pulls about planes of a closed-loop residual cube of
+// `srtc validate --dump-residuals`; each mode's optical gain against a flat wavefront is in the
+// JSON and in the file's OPTGAIN extension; a cube of another grid or unit, or planes beyond it,
+// are refused naming them.
+TEST(CliMisreg, MeasureImatAboutAClosedLoopResidual) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.output();
+  const fs::path cm = t.dir / "cm_res.h5", res = t.dir / "res.fits", val = t.dir / "val_res";
+  ASSERT_EQ(t.run("cm " + t.cfg.string() + " --calibration " + t.cal.string() + " --rotation-deg 0 --out " + cm.string()), 0)
+      << t.output();
+  const int vrc = t.run("validate " + t.cfg.string() + " --cm " + cm.string() + " --calibration " + t.cal.string() +
+                        " --frames 40 --dump-residuals " + res.string() + " --out " + val.string());
+  ASSERT_TRUE(vrc == 0 || vrc == 6) << t.output();  // the gate does not matter here, the cube does
+  const fs::path im = t.dir / "im_res.fits";
+  const std::string base = "--json measure-imat " + t.cfg.string() + " --calibration " + t.cal.string() +
+                           " --no-noise --modes 0-3 --residuals " + res.string();
+  ASSERT_EQ(t.run(base + " --residual-first 5 --residual-count 4 --out " + im.string()), 0) << t.output();
+  const auto j = srtc::testing::parse_json(t.output());
+  EXPECT_EQ(j.at("modes").get<std::vector<int>>(), (std::vector<int>{0, 1, 2, 3}));
+  EXPECT_EQ(j.at("residual_planes").get<long long>(), 4);
+  // The tiny loop (2.5 m subapertures at METIS's r0) leaves ~1 um rms: far outside the PWFS's
+  // linear range, where it keeps a fraction of its small-signal gain (K band: 2.9 rad rms).
+  ASSERT_GT(j.at("residual_rms_nm").get<double>(), 300.0) << t.output();
+  const auto gains = j.at("optical_gains").get<std::vector<double>>();
+  ASSERT_EQ(gains.size(), 4u);
+  double mean = 0;
+  for (double g : gains) {
+    EXPECT_TRUE(std::isfinite(g)) << t.output();
+    EXPECT_LT(g, 1.0) << t.output();
+    mean += g / 4;
+  }
+  EXPECT_LT(mean, 0.9) << t.output();
+  const srtc::io::FitsImage og = srtc::io::read_fits_extension(im.string(), "OPTGAIN");
+  ASSERT_EQ(og.data.cols(), 4);
+  EXPECT_NEAR(og.data(0, 2), gains[2], 1e-12);
+  const srtc::io::FitsImage primary = srtc::io::read_fits_image(im.string());
+  EXPECT_EQ(primary.header.get_int("RESCOUNT"), 4);
+  EXPECT_EQ(primary.header.get_int("NAVERAGE"), 4);  // one pair per plane by default
+  // Refused: planes beyond the cube, a 2-D image of another unit (the cube's pupil), a cube of
+  // another grid.
+  const fs::path bad = t.dir / "im_res_bad.fits";
+  EXPECT_NE(t.run(base + " --residual-first 29 --residual-count 4 --out " + bad.string()), 0);
+  EXPECT_NE(t.output().find("planes within the cube's 30"), std::string::npos) << t.output();
+  const std::string pupil = (t.dir / "res_pupil.fits").string();
+  EXPECT_NE(t.run("measure-imat " + t.cfg.string() + " --calibration " + t.cal.string() + " --no-noise --modes 0-3 " +
+                  "--residuals " + pupil + " --out " + bad.string()),
+            0);
+  EXPECT_NE(t.output().find("BUNIT"), std::string::npos) << t.output();
+  srtc::io::FitsHeader h;
+  h.set("BUNIT", "nm", "");
+  h.set("PIXSCALE", srtc::io::read_fits_cube(res.string()).header.get_double("PIXSCALE"), "");
+  const fs::path small = t.dir / "small_cube.fits";
+  srtc::io::write_fits_cube(small.string(), std::vector<Eigen::ArrayXXd>(3, Eigen::ArrayXXd::Zero(8, 8)), h,
+                            srtc::io::FitsPixel::kFloat32);
+  EXPECT_NE(t.run("measure-imat " + t.cfg.string() + " --calibration " + t.cal.string() + " --no-noise --modes 0-3 " +
+                  "--residuals " + small.string() + " --out " + bad.string()),
+            0);
+  EXPECT_NE(t.output().find("(the PWFS pupil grid)"), std::string::npos) << t.output();
+  EXPECT_FALSE(fs::exists(bad));
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/timer.hpp"
@@ -44,7 +45,7 @@ const calibration::TableEntry& TableReconstructor::load(int index) {
   return cache_.emplace(index, std::move(e)).first->second;
 }
 
-calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse* use_out, bool nearest_only) {
+TableEntryAt TableReconstructor::entry_at(double theta_deg, bool nearest_only) {
   const AngleTable& tb = *table_;
   const calibration::DomainAngle d = calibration::to_domain(theta_deg, tb.symmetry);
   calibration::Bracket b = calibration::bracket(tb.angles_deg, d.angle_deg);
@@ -52,9 +53,10 @@ calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse*
     const int k = calibration::nearest(tb.angles_deg, d.angle_deg);
     b = {k, k, 0.0};
   }
-  TableUse use{theta_deg, d.angle_deg, d.mirrored, b.lo, b.hi, tb.angles_deg[b.lo], tb.angles_deg[b.hi], b.weight,
-               nearest_only};
-  calibration::TableEntry e;
+  TableEntryAt out;
+  out.use = {theta_deg, d.angle_deg, d.mirrored, b.lo, b.hi, tb.angles_deg[b.lo], tb.angles_deg[b.hi], b.weight,
+             nearest_only};
+  calibration::TableEntry& e = out.entry;
   if (b.lo == b.hi || b.weight == 0.0) {
     e = load(b.lo);
   } else if (b.weight == 1.0) {
@@ -66,8 +68,7 @@ calibration::TableEntry TableReconstructor::entry_at(double theta_deg, TableUse*
   }
   if (d.mirrored) e = calibration::mirrored(e, tb.mirror);
   e.angle_deg = theta_deg;
-  if (use_out) *use_out = use;
-  return e;
+  return out;
 }
 
 TableSolve TableReconstructor::solve(const calibration::TableEntry& e) const {
@@ -87,10 +88,11 @@ calibration::TableEntry TableReconstructor::timed_entry(double theta_deg, bool n
                                                        double& time_load_s, double& time_interpolation_s) {
   Timer t;
   const double load0 = load_time_s_;
-  calibration::TableEntry e = entry_at(theta_deg, &use, nearest_only);
+  TableEntryAt at = entry_at(theta_deg, nearest_only);
+  use = at.use;
   time_load_s = load_time_s_ - load0;
   time_interpolation_s = t.elapsed_s() - time_load_s;
-  return e;
+  return std::move(at.entry);
 }
 
 TableFactorization TableReconstructor::factor_at(double theta_deg, bool nearest_only) {

@@ -363,9 +363,12 @@ std::string_view trimmed(std::string_view t) {
 ModeRequest parse_mode_request(std::string_view text, const std::string& what) {
   const std::string_view all = trimmed(text);
   ModeRequest r;
-  const std::string form = " (expected a count N, or mode indices and ranges separated by commas: 2,5,9-14; one index alone: 7,)";
+  const std::string form =
+      " (expected a count N, or mode indices and ranges separated by commas: 2,5,9-14; one range alone: 0-29; "
+      "one index alone: 7,)";
   if (all.empty()) throw InvalidArgument(what + ": empty" + form);
-  if (all.find(',') == std::string_view::npos) {
+  // A count has neither a comma nor a range dash (a leading '-' is a negative count, refused below).
+  if (all.find(',') == std::string_view::npos && all.find('-', 1) == std::string_view::npos) {
     const auto n = parse_index(all);
     if (!n) throw InvalidArgument(what + ": '" + std::string(all) + "' is not a count" + form);
     if (*n < 1 || *n > kMaxIdentificationModes)

@@ -171,8 +171,8 @@ LowWindEffect::LowWindEffect(const LweInputs& inputs, const geometry::SquareGrid
 void LowWindEffect::parametric_map(const Eigen::VectorXd& piston, const Eigen::VectorXd& tip, const Eigen::VectorXd& tilt,
                                    geometry::Map& out) const {
   for (std::size_t k = 0; k < pix_.size(); ++k) {
-    const Eigen::Index q = pix_petal_[k], i = static_cast<Eigen::Index>(k);
-    out(pix_[k]) = piston[q] + tip[q] * bu_[i] + tilt[q] * bv_[i];
+    const Eigen::Index q = pix_petal_[k];
+    out(pix_[k]) = plane_at(k, piston[q], tip[q], tilt[q]);
   }
 }
 
@@ -198,8 +198,7 @@ void LowWindEffect::add_next(geometry::Map& opd) noexcept {
     }
     for (std::size_t k = 0; k < pix_.size(); ++k) {
       const int q = pix_petal_[k];
-      const auto i = static_cast<Eigen::Index>(k);
-      opd(pix_[k]) += g * (last_[q] + last_[n_petals_ + q] * bu_[i] + last_[2 * n_petals_ + q] * bv_[i]);
+      opd(pix_[k]) += g * plane_at(k, last_[q], last_[n_petals_ + q], last_[2 * n_petals_ + q]);
     }
   }
   ++k_;

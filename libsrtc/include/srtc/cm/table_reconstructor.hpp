@@ -74,6 +74,12 @@ struct TableSolve {
   reconstruction::ReconstructorReport report;  ///< Status, rcond, times of the MMSE solve.
 };
 
+/// The interpolated (and mirrored) entry at an angle and how the table gave it.
+struct TableEntryAt {
+  calibration::TableEntry entry;
+  TableUse use;
+};
+
 /// Loads entry `index` of the table (v2s, noise variance, reference at angles_deg[index]).
 using EntryLoader = std::function<calibration::TableEntry(int index)>;
 
@@ -88,7 +94,7 @@ class TableReconstructor {
   /// The same MMSE, factored and not solved (mmse->report.status says whether it succeeded).
   TableFactorization factor_at(double theta_deg, bool nearest_only = false);
   /// The interpolated (and mirrored) entry at theta_deg, without the MMSE solve.
-  calibration::TableEntry entry_at(double theta_deg, TableUse* use = nullptr, bool nearest_only = false);
+  TableEntryAt entry_at(double theta_deg, bool nearest_only = false);
   /// The MMSE reconstructor (float32, n_vdm x n_signals) of an entry with the table's prior,
   /// alpha and precision, and its report: what at() solves (srtc table-check compares entries with it).
   TableSolve solve(const calibration::TableEntry& entry) const;

@@ -124,6 +124,12 @@ class LowWindEffect {
   std::vector<Eigen::Index> pix_;       // labelled pixels
   std::vector<int> pix_petal_;          // their petal index (0-based)
   Eigen::VectorXd bu_, bv_;             // their tip / tilt basis values
+  /// The petal plane at in-pupil pixel k: piston + tip b_u(k) + tilt b_v(k) (the one formula of
+  /// parametric_map and add_next).
+  double plane_at(std::size_t k, double piston, double tip, double tilt) const noexcept {
+    const auto i = static_cast<Eigen::Index>(k);
+    return piston + tip * bu_[i] + tilt * bv_[i];
+  }
   std::vector<double> axis_rad_;
   GaussMarkov processes_;               // 3 n_petals: P_1..P_n, T_1..T_n, S_1..S_n
   Eigen::VectorXd last_;                // the coefficients of the last frame added
