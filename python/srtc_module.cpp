@@ -589,18 +589,20 @@ py::dict calibrate(const SrtcConfig& c, const std::string& out_dir, const std::s
 }
 
 // ---------------------------------------------------------------------------------------------
-// validate: `srtc validate` for one seed (pipeline::load_loop_cm, make_loop_inputs, run_validation).
+// validate: `srtc validate` (pipeline::load_loop_cm, make_loop_inputs, run_validation or
+// run_multi_seed_sheet).
 
 /// The summary.json document of `srtc validate CONFIG --cm cm_path [--calibration DIR]
-/// [--rotation-deg R] [--out out_dir]` as JSON text (the Python side parses it); the sheet is
-/// written into out_dir when given. One seed: validation.n_seeds > 1 is refused.
+/// [--rotation-deg R] [--seeds N] [--out out_dir]` as JSON text (the Python side parses it); the
+/// sheet (with N seeds: every run's and the worst run's) is written into out_dir when given.
+/// seeds: 0 = validation.n_seeds.
 std::string validate_json(const SrtcConfig& c, const std::string& cm_path, const std::string& calibration_dir,
-                          const std::optional<double>& rotation_deg, const std::string& out_dir, bool force_foreign) {
-  const io::Config& config = c.config;
-  const sim::SimOptions& opts = config.validation;
-  if (opts.n_seeds > 1)
-    throw InvalidArgument(expected_got("validation.n_seeds", "1 (one seed per call: set atmosphere.seed and "
-                                       "validation.noise_seed, or use srtc validate --seeds)", std::to_string(opts.n_seeds)));
+                          const std::optional<double>& rotation_deg, const std::string& out_dir, bool force_foreign,
+                          int seeds) {
+  io::Config config = c.config;
+  sim::SimOptions& opts = config.validation;
+  if (seeds < 0 || seeds > 1000) throw InvalidArgument(expected_got("seeds", "0 (validation.n_seeds) .. 1000", std::to_string(seeds)));
+  if (seeds > 0) opts.n_seeds = seeds;
   const pipeline::LoopCm cm = pipeline::load_loop_cm(cm_path, calibration_dir);
   const std::string expected = io::calibration_hash(config);
   if (!force_foreign) cm::check_provenance("cm " + cm_path, expected, cm.calibration_hash);
@@ -617,6 +619,11 @@ std::string validate_json(const SrtcConfig& c, const std::string& cm_path, const
   {
     py::gil_scoped_release release;
     const pipeline::LoopSetup setup = pipeline::make_loop_inputs(config, cm, lo);
+    if (opts.n_seeds > 1) {
+      const pipeline::MultiSeedSheet ms = pipeline::run_multi_seed_sheet(
+          config, setup.inputs, opts, pipeline::validation_record(config, cm, setup, files), out_dir);
+      return io::json_text(io::summary_json(ms.sheet, ms.record));
+    }
     sim::ClosedLoop loop(setup.inputs);
     result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config));
     run = pipeline::with_loop_sizes(pipeline::validation_record(config, cm, setup, files), loop);
@@ -741,7 +748,8 @@ PYBIND11_MODULE(_srtc, m) {
         "calibration.pupil: table): writes the calibration and returns its report (one dict per stage: name, "
         "status, message, time_s, rcond).");
   m.def("_validate_json", &validate_json, py::arg("config"), py::arg("cm_path"), py::arg("calibration_dir") = "",
-        py::arg("rotation_deg") = py::none(), py::arg("out_dir") = "", py::arg("force_foreign") = false);
+        py::arg("rotation_deg") = py::none(), py::arg("out_dir") = "", py::arg("force_foreign") = false,
+        py::arg("seeds") = 0);
   m.def("imat", &imat, py::arg("config"), py::arg("method") = py::none(),
         "The synthetic IM of the VDM (`srtc imat`, pipeline::build_im): the datasets of imat-<hash>.h5 (v2s, kept, column_norms, "
         "reference, valid_subapertures, vdm_valid_indices) and its counts.");

@@ -43,26 +43,6 @@ struct ValidateArgs {
   bool force_foreign = false;  ///< Validate inputs of another configuration (the sheet says so).
 };
 
-/// The KPIs of one run, for the seeds table of a multi-seed sheet.
-srtc::io::Json seed_row(const srtc::sim::SeedRun& run, const std::string& dir) {
-  const srtc::sim::ValidationResult& r = run.result;
-  srtc::io::Json o = srtc::io::Json::object();
-  o["atmosphere_seed"] = run.atmosphere_seed;
-  o["noise_seed"] = run.noise_seed;
-  o["strehl_peak"] = r.metrics.strehl_peak;
-  o["max_petal_piston_rms_nm"] = r.max_petal_piston_rms_nm();
-  o["tt_jitter_wf_mas"] = r.metrics.tt_jitter_wf_mas;
-  o["wavefront_rms_nm"] = r.metrics.wavefront_rms_nm;
-  o["warmup_max_residual_ratio"] = r.warmup_max_residual_ratio;
-  o["passed"] = r.passed;
-  o["summary_dir"] = dir;
-  return o;
-}
-
-srtc::io::Json spread_json(const srtc::sim::Spread& s) {
-  return srtc::io::Json{{"min", s.min}, {"max", s.max}, {"mean", s.mean}, {"std", s.std}};
-}
-
 int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& global) {
   using namespace srtc;
   // Inputs first, each named by its option: a missing file is an IoError (exit 5) as everywhere.
@@ -135,38 +115,11 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   if (opts.n_seeds > 1) {
     // Several atmosphere/noise seeds: each run's sheet in DIR/seed_<atmosphere>_<noise>/, the
     // worst run's (lowest Strehl) in DIR with the verdict over all runs and every run's figures.
-    auto dir_of = [&](const sim::SeedRun& run) {
-      return (fs::path(args.out_dir) / ("seed_" + std::to_string(run.atmosphere_seed) + "_" +
-                                        std::to_string(run.noise_seed)))
-          .string();
-    };
-    const sim::MultiSeedValidation mv = sim::run_validation_seeds(
-        in, opts, pipeline::validation_metrics_options(config),
-        [&](const sim::SeedRun& run) {
-          io::Json r = base;
-          r["atmosphere_seed"] = run.atmosphere_seed;
-          r["noise_seed"] = run.noise_seed;
-          io::write_summary(dir_of(run), run.result, r);
-        },
-        fp);
-    io::Json rows = io::Json::array();
-    for (const auto& run : mv.runs) rows.push_back(seed_row(run, dir_of(run)));
-    io::Json sp = io::Json::object();
-    sp["strehl_peak"] = spread_json(mv.strehl_peak);
-    sp["max_petal_piston_rms_nm"] = spread_json(mv.max_petal_piston_rms_nm);
-    sp["tt_jitter_wf_mas"] = spread_json(mv.tt_jitter_wf_mas);
-    sp["wavefront_rms_nm"] = spread_json(mv.wavefront_rms_nm);
-    io::Json run = base;
+    const pipeline::MultiSeedSheet ms = pipeline::run_multi_seed_sheet(config, in, opts, base, args.out_dir, fp);
+    const sim::MultiSeedValidation& mv = ms.validation;
     const sim::SeedRun& worst = mv.runs[static_cast<std::size_t>(mv.worst)];
-    run["n_seeds"] = opts.n_seeds;
-    run["seeds"] = rows;
-    run["spread"] = sp;
-    run["worst_atmosphere_seed"] = worst.atmosphere_seed;
-    run["worst_noise_seed"] = worst.noise_seed;
-    sim::ValidationResult sheet = worst.result;  // the worst run's figures, the verdict of all runs
-    sheet.passed = mv.passed;
-    sheet.failures = mv.failures;
-    io::write_summary(args.out_dir, sheet, run);
+    const sim::ValidationResult& sheet = ms.sheet;
+    const io::Json& run = ms.record;
     if (global.json) {
       std::cout << srtc::io::json_text(io::summary_json(sheet, run)) << "\n";
     } else {

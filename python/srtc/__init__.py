@@ -86,12 +86,17 @@ def analyze(cube, pupil, pixel_scale_m, unit="nm", wavelength_m=3.7e-6, psf_size
                                            n_zernike))
 
 
-def validate(config, cm_path, calibration_dir="", rotation_deg=None, out_dir="", force_foreign=False):
-    """One closed-loop validation, as `srtc validate CONFIG --cm cm_path [--calibration DIR]
-    [--rotation-deg R] [--out out_dir]` (one seed: atmosphere.seed and validation.noise_seed of the
-    configuration). Returns its summary.json document as a dict (verdict, KPPs, thresholds, the
-    time series under "time_series" as lists); out_dir, when given, receives the whole sheet."""
-    summary = _json.loads(_srtc._validate_json(config, cm_path, calibration_dir, rotation_deg, out_dir, force_foreign))
+def validate(config, cm_path, calibration_dir="", rotation_deg=None, out_dir="", force_foreign=False, seeds=0):
+    """A closed-loop validation, as `srtc validate CONFIG --cm cm_path [--calibration DIR]
+    [--rotation-deg R] [--seeds N] [--out out_dir]`. seeds: 0 = validation.n_seeds of the
+    configuration; run k uses atmosphere.seed + k and validation.noise_seed + k. Returns the
+    summary.json document as a dict (verdict, KPPs, thresholds, the time series under
+    "time_series" as arrays); with several seeds it is the worst run's (lowest Strehl) with the
+    verdict over all runs, and run["seeds"] (one row per run) and run["spread"] (min / max / mean
+    / std) hold every run's figures. out_dir, when given, receives the whole sheet (with several
+    seeds also each run's, in out_dir/seed_<atmosphere>_<noise>/)."""
+    summary = _json.loads(_srtc._validate_json(config, cm_path, calibration_dir, rotation_deg, out_dir, force_foreign,
+                                               int(seeds)))
     import numpy as _np
     ts = summary.get("time_series", {})
     for k, v in list(ts.items()):

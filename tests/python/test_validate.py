@@ -52,11 +52,32 @@ def test_validate_equals_the_cli_summary(cli, short):
     assert os.path.exists(cli.path("val_py", "summary.json")) and os.path.exists(cli.path("val_py", "sheet.png"))
 
 
-def test_validate_refuses_several_seeds_and_a_foreign_cm(cli, short, tiny):
+def test_several_seeds_equal_the_cli_and_a_foreign_cm_is_refused(cli, short, tiny):
+    r = cli.run("validate", "tiny_short.yaml", "--cm", "cm_val.h5", "--calibration", "cal", "--seeds", "2",
+                "--out", "val_cli2", check=False)
+    assert r.returncode in (0, 6), r.stderr
+    with open(cli.path("val_cli2", "summary.json")) as f:
+        expected = json.load(f)
+    got = srtc.validate(short, cli.path("cm_val.h5"), cli.path("cal"), seeds=2, out_dir=cli.path("val_py2"))
+    assert got["run"]["n_seeds"] == 2 and len(got["run"]["seeds"]) == 2
+    for key in ("passed", "strehl_peak", "max_petal_piston_rms_nm", "tt_jitter_wf_mas"):
+        assert got[key] == expected[key], key
+    for k in ("atmosphere_seed", "noise_seed", "strehl_peak", "max_petal_piston_rms_nm", "tt_jitter_wf_mas",
+              "wavefront_rms_nm", "passed"):
+        assert [row[k] for row in got["run"]["seeds"]] == [row[k] for row in expected["run"]["seeds"]], k
+    assert got["run"]["spread"] == expected["run"]["spread"]
+    assert got["run"]["worst_atmosphere_seed"] == expected["run"]["worst_atmosphere_seed"]
+    seeds = [row["atmosphere_seed"] for row in got["run"]["seeds"]]
+    assert seeds[1] == seeds[0] + 1
+    for row in got["run"]["seeds"]:  # each run's sheet, as the CLI writes it
+        assert os.path.exists(os.path.join(row["summary_dir"], "summary.json")), row["summary_dir"]
+    # validation.n_seeds of the configuration is the default; a bad count is named.
     d = short.to_dict()
-    d["validation"]["n_seeds"] = 3
-    with pytest.raises(srtc.InvalidArgument, match="validation.n_seeds"):
-        srtc.validate(srtc.config_from_dict(d), cli.path("cm_val.h5"), cli.path("cal"))
+    d["validation"]["n_seeds"] = 2
+    again = srtc.validate(srtc.config_from_dict(d), cli.path("cm_val.h5"), cli.path("cal"))
+    assert again["run"]["spread"] == got["run"]["spread"] and "summary_dir" not in again["run"]["seeds"][0]
+    with pytest.raises(srtc.InvalidArgument, match="seeds"):
+        srtc.validate(short, cli.path("cm_val.h5"), cli.path("cal"), seeds=-1)
     other = tiny.to_dict()
     other["reconstruction"]["alpha"] = 0.3  # another calibration hash
     with pytest.raises(srtc.Error, match="configuration hash"):

@@ -13,6 +13,7 @@
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
+#include "srtc/io/summary.hpp"
 #include "srtc/sim/lwe.hpp"
 #include "srtc/sim/scenarios.hpp"
 
@@ -274,6 +275,66 @@ io::Json with_loop_sizes(io::Json record, const sim::ClosedLoop& loop) {
   record["n_signals"] = loop.n_signals();
   record["n_actuators"] = loop.n_actuators();
   return record;
+}
+
+namespace {
+io::Json spread_json(const sim::Spread& s) {
+  return io::Json{{"min", s.min}, {"max", s.max}, {"mean", s.mean}, {"std", s.std}};
+}
+}  // namespace
+
+MultiSeedSheet run_multi_seed_sheet(const io::Config& config, const sim::LoopInputs& inputs,
+                                    const sim::SimOptions& options, const io::Json& record, const std::string& out_dir,
+                                    const sim::FrameProgress& progress) {
+  auto dir_of = [&](const sim::SeedRun& run) {
+    return (std::filesystem::path(out_dir) /
+            ("seed_" + std::to_string(run.atmosphere_seed) + "_" + std::to_string(run.noise_seed)))
+        .string();
+  };
+  MultiSeedSheet out;
+  out.validation = sim::run_validation_seeds(
+      inputs, options, validation_metrics_options(config),
+      [&](const sim::SeedRun& run) {
+        if (out_dir.empty()) return;
+        io::Json r = record;
+        r["atmosphere_seed"] = run.atmosphere_seed;
+        r["noise_seed"] = run.noise_seed;
+        io::write_summary(dir_of(run), run.result, r);
+      },
+      progress);
+  const sim::MultiSeedValidation& mv = out.validation;
+  io::Json rows = io::Json::array();
+  for (const sim::SeedRun& run : mv.runs) {
+    const sim::ValidationResult& r = run.result;
+    io::Json o = io::Json::object();
+    o["atmosphere_seed"] = run.atmosphere_seed;
+    o["noise_seed"] = run.noise_seed;
+    o["strehl_peak"] = r.metrics.strehl_peak;
+    o["max_petal_piston_rms_nm"] = r.max_petal_piston_rms_nm();
+    o["tt_jitter_wf_mas"] = r.metrics.tt_jitter_wf_mas;
+    o["wavefront_rms_nm"] = r.metrics.wavefront_rms_nm;
+    o["warmup_max_residual_ratio"] = r.warmup_max_residual_ratio;
+    o["passed"] = r.passed;
+    if (!out_dir.empty()) o["summary_dir"] = dir_of(run);
+    rows.push_back(o);
+  }
+  io::Json sp = io::Json::object();
+  sp["strehl_peak"] = spread_json(mv.strehl_peak);
+  sp["max_petal_piston_rms_nm"] = spread_json(mv.max_petal_piston_rms_nm);
+  sp["tt_jitter_wf_mas"] = spread_json(mv.tt_jitter_wf_mas);
+  sp["wavefront_rms_nm"] = spread_json(mv.wavefront_rms_nm);
+  const sim::SeedRun& worst = mv.runs[static_cast<std::size_t>(mv.worst)];
+  out.record = record;
+  out.record["n_seeds"] = options.n_seeds;
+  out.record["seeds"] = rows;
+  out.record["spread"] = sp;
+  out.record["worst_atmosphere_seed"] = worst.atmosphere_seed;
+  out.record["worst_noise_seed"] = worst.noise_seed;
+  out.sheet = worst.result;
+  out.sheet.passed = mv.passed;
+  out.sheet.failures = mv.failures;
+  if (!out_dir.empty()) io::write_summary(out_dir, out.sheet, out.record);
+  return out;
 }
 
 }  // namespace srtc::pipeline

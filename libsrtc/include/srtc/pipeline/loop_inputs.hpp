@@ -16,6 +16,7 @@
 #include "srtc/metrics/metrics_accumulator.hpp"
 #include "srtc/geometry/grid.hpp"
 #include "srtc/sim/closed_loop.hpp"
+#include "srtc/sim/validation.hpp"
 #include "srtc/sim/vibrations.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
@@ -119,5 +120,26 @@ io::Json validation_record(const io::Config& config, const LoopCm& cm, const Loo
 
 /// record with the loop's sizes added (n_modes, n_signals, n_actuators): a single-seed sheet.
 io::Json with_loop_sizes(io::Json record, const sim::ClosedLoop& loop);
+
+/// A multi-seed validation as a sheet (`srtc validate --seeds N`, the Python module's
+/// validate(seeds=N)).
+struct MultiSeedSheet {
+  sim::MultiSeedValidation validation;  ///< Every run.
+  sim::ValidationResult sheet;          ///< The worst run's (lowest Strehl) figures, the verdict of all runs.
+  io::Json record;                      ///< The sheet's run record (below).
+};
+
+/// Runs sim::run_validation_seeds (options.n_seeds seed pairs: inputs.atmosphere.seed + k,
+/// options.noise_seed + k; the metrics of validation_metrics_options(config)) and makes its sheet:
+/// record = `record` plus n_seeds, seeds (one row per run: atmosphere_seed, noise_seed,
+/// strehl_peak, max_petal_piston_rms_nm, tt_jitter_wf_mas, wavefront_rms_nm,
+/// warmup_max_residual_ratio, passed and, with an out_dir, summary_dir), spread (min / max / mean /
+/// std of strehl_peak, max_petal_piston_rms_nm, tt_jitter_wf_mas, wavefront_rms_nm),
+/// worst_atmosphere_seed, worst_noise_seed. With a non-empty out_dir each run's sheet is written
+/// to out_dir/seed_<atmosphere>_<noise>/ as it ends and the worst-run sheet to out_dir
+/// (io::write_summary); "" writes nothing.
+MultiSeedSheet run_multi_seed_sheet(const io::Config& config, const sim::LoopInputs& inputs,
+                                    const sim::SimOptions& options, const io::Json& record, const std::string& out_dir,
+                                    const sim::FrameProgress& progress = {});
 
 }  // namespace srtc::pipeline
