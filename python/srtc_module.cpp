@@ -598,11 +598,14 @@ py::dict calibrate(const SrtcConfig& c, const std::string& out_dir, const std::s
 /// seeds: 0 = validation.n_seeds.
 std::string validate_json(const SrtcConfig& c, const std::string& cm_path, const std::string& calibration_dir,
                           const std::optional<double>& rotation_deg, const std::string& out_dir, bool force_foreign,
-                          int seeds) {
+                          int seeds, const std::string& dump_residuals) {
   io::Config config = c.config;
   sim::SimOptions& opts = config.validation;
   if (seeds < 0 || seeds > 1000) throw InvalidArgument(expected_got("seeds", "0 (validation.n_seeds) .. 1000", std::to_string(seeds)));
   if (seeds > 0) opts.n_seeds = seeds;
+  if (opts.n_seeds > 1 && !dump_residuals.empty())
+    throw ConfigError(expected_got("dump_residuals", "a single-seed validation", std::to_string(opts.n_seeds) + " seeds",
+                                   "dump the residuals of one seed (seeds=1)"));
   const pipeline::LoopCm cm = pipeline::load_loop_cm(cm_path, calibration_dir);
   const std::string expected = io::calibration_hash(config);
   if (!force_foreign) cm::check_provenance("cm " + cm_path, expected, cm.calibration_hash);
@@ -625,9 +628,20 @@ std::string validate_json(const SrtcConfig& c, const std::string& cm_path, const
       return io::json_text(io::summary_json(ms.sheet, ms.record));
     }
     sim::ClosedLoop loop(setup.inputs);
-    result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config));
+    std::vector<Eigen::ArrayXXd> cube;  // the residual dump [nm], as `srtc validate --dump-residuals`
+    std::function<void(const geometry::Map&)> dump;
+    if (!dump_residuals.empty()) {
+      cube.reserve(static_cast<std::size_t>(std::max(opts.n_frames - opts.warmup_frames, 0)));
+      dump = [&cube](const geometry::Map& q) { cube.push_back(q * 1e9); };
+    }
+    result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config), dump);
     run = pipeline::with_loop_sizes(pipeline::validation_record(config, cm, setup, files), loop);
+    io::CommitGroup outputs;  // the dump and the sheet, or none (as the CLI)
+    if (!dump_residuals.empty())
+      run.update(pipeline::write_residual_dump(dump_residuals, cube, loop.pupil(), config, setup.inputs.rotation_deg,
+                                               "", cm_path));
     if (!out_dir.empty()) io::write_summary(out_dir, *result, run);
+    outputs.commit();
   }
   return io::json_text(io::summary_json(*result, run));
 }
@@ -749,7 +763,7 @@ PYBIND11_MODULE(_srtc, m) {
         "status, message, time_s, rcond).");
   m.def("_validate_json", &validate_json, py::arg("config"), py::arg("cm_path"), py::arg("calibration_dir") = "",
         py::arg("rotation_deg") = py::none(), py::arg("out_dir") = "", py::arg("force_foreign") = false,
-        py::arg("seeds") = 0);
+        py::arg("seeds") = 0, py::arg("dump_residuals") = "");
   m.def("imat", &imat, py::arg("config"), py::arg("method") = py::none(),
         "The synthetic IM of the VDM (`srtc imat`, pipeline::build_im): the datasets of imat-<hash>.h5 (v2s, kept, column_norms, "
         "reference, valid_subapertures, vdm_valid_indices) and its counts.");

@@ -16,11 +16,9 @@
 
 #include "cli_common.hpp"
 #include "srtc/core/error.hpp"
-#include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/io/atomic_file.hpp"
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/config.hpp"
-#include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
 #include "srtc/io/summary.hpp"
 #include "srtc/metrics/metrics_accumulator.hpp"
@@ -94,7 +92,6 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
   }
   const pipeline::LoopSetup setup = pipeline::make_loop_inputs(config, cm, loop_options);
   const sim::LoopInputs& in = setup.inputs;
-  const geometry::SquareGrid grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
 
   // What every sheet records of the run (the single-seed one adds the loop's sizes and the dump).
   pipeline::ValidationFiles where;
@@ -148,27 +145,9 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
 
   io::Json run = pipeline::with_loop_sizes(base, loop);
   io::CommitGroup outputs;  // the dump and the whole sheet, or none: a failure leaves every previous file
-  if (!args.dump_path.empty()) {
-    // The cube (nm, frames along NAXIS3) and its pupil, ready for `srtc analyze`.
-    // Provenance and what `srtc analyze` needs to read it back: unit, pixel scale, wavelength, rate.
-    io::FitsHeader header = io::provenance_header(io::make_provenance(
-        io::config_hash(config), {{"config", args.config_path}, {"cm", args.cm_path},
-                                  {"rotation_deg", io::option_text(in.rotation_deg)}}));
-    io::FitsHeader pupil_header = header;
-    header.set("BUNIT", "nm", "science residual wavefront, OPD");
-    header.set("PIXSCALE", grid.pixel_m, "[m] pupil pixel (srtc analyze --pixel-scale-m)");
-    header.set("WAVELEN", opts.science_wavelength_m, "[m] science wavelength of the metrics");
-    header.set("FRATE", config.wfs.frame_rate_hz, "[Hz] frame rate (one frame per NAXIS3 plane)");
-    header.set("WARMUP", static_cast<std::int64_t>(opts.warmup_frames), "warm-up frames simulated before plane 1");
-    pupil_header.set("BUNIT", "1", "pupil transmission");
-    pupil_header.set("PIXSCALE", grid.pixel_m, "[m] pupil pixel");
-    io::write_fits_cube(args.dump_path, cube, header, io::FitsPixel::kFloat32);
-    const std::string pupil_path = fs::path(args.dump_path).replace_extension("").string() + "_pupil.fits";
-    io::write_fits_image(pupil_path, Eigen::MatrixXd(loop.pupil().matrix()), pupil_header);
-    run["dump_residuals"] = args.dump_path;
-    run["dump_pupil"] = pupil_path;
-    run["pixel_scale_m"] = grid.pixel_m;
-  }
+  if (!args.dump_path.empty())  // the cube (nm) and its pupil, ready for `srtc analyze`
+    run.update(pipeline::write_residual_dump(args.dump_path, cube, loop.pupil(), config, in.rotation_deg,
+                                             args.config_path, args.cm_path));
   const std::vector<std::string> files = io::write_summary(args.out_dir, result, run);
   outputs.commit();
 

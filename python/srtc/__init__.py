@@ -86,7 +86,8 @@ def analyze(cube, pupil, pixel_scale_m, unit="nm", wavelength_m=3.7e-6, psf_size
                                            n_zernike))
 
 
-def validate(config, cm_path, calibration_dir="", rotation_deg=None, out_dir="", force_foreign=False, seeds=0):
+def validate(config, cm_path, calibration_dir="", rotation_deg=None, out_dir="", force_foreign=False, seeds=0,
+             dump_residuals=""):
     """A closed-loop validation, as `srtc validate CONFIG --cm cm_path [--calibration DIR]
     [--rotation-deg R] [--seeds N] [--out out_dir]`. seeds: 0 = validation.n_seeds of the
     configuration; run k uses atmosphere.seed + k and validation.noise_seed + k. Returns the
@@ -94,9 +95,10 @@ def validate(config, cm_path, calibration_dir="", rotation_deg=None, out_dir="",
     "time_series" as arrays); with several seeds it is the worst run's (lowest Strehl) with the
     verdict over all runs, and run["seeds"] (one row per run) and run["spread"] (min / max / mean
     / std) hold every run's figures. out_dir, when given, receives the whole sheet (with several
-    seeds also each run's, in out_dir/seed_<atmosphere>_<noise>/)."""
+    seeds also each run's, in out_dir/seed_<atmosphere>_<noise>/). dump_residuals (one seed): the
+    science residual cube [nm] and its pupil, as `srtc validate --dump-residuals`."""
     summary = _json.loads(_srtc._validate_json(config, cm_path, calibration_dir, rotation_deg, out_dir, force_foreign,
-                                               int(seeds)))
+                                               int(seeds), str(dump_residuals)))
     import numpy as _np
     ts = summary.get("time_series", {})
     for k, v in list(ts.items()):

@@ -13,6 +13,7 @@
 #include "srtc/io/calibration_files.hpp"
 #include "srtc/io/fits.hpp"
 #include "srtc/io/hdf5.hpp"
+#include "srtc/io/provenance.hpp"
 #include "srtc/io/summary.hpp"
 #include "srtc/sim/lwe.hpp"
 #include "srtc/sim/scenarios.hpp"
@@ -275,6 +276,31 @@ io::Json with_loop_sizes(io::Json record, const sim::ClosedLoop& loop) {
   record["n_signals"] = loop.n_signals();
   record["n_actuators"] = loop.n_actuators();
   return record;
+}
+
+io::Json write_residual_dump(const std::string& path, const std::vector<Eigen::ArrayXXd>& cube_nm,
+                             const geometry::Map& pupil, const io::Config& config, double rotation_deg,
+                             const std::string& config_path, const std::string& cm_path) {
+  const geometry::SquareGrid grid = geometry::WfsGrid(config.wfs.grid).pupil_grid();
+  // Provenance and what `srtc analyze` needs to read it back: unit, pixel scale, wavelength, rate.
+  io::FitsHeader header = io::provenance_header(io::make_provenance(
+      io::config_hash(config), {{"config", config_path}, {"cm", cm_path}, {"rotation_deg", io::option_text(rotation_deg)}}));
+  io::FitsHeader pupil_header = header;
+  header.set("BUNIT", "nm", "science residual wavefront, OPD");
+  header.set("PIXSCALE", grid.pixel_m, "[m] pupil pixel (srtc analyze --pixel-scale-m)");
+  header.set("WAVELEN", config.validation.science_wavelength_m, "[m] science wavelength of the metrics");
+  header.set("FRATE", config.wfs.frame_rate_hz, "[Hz] frame rate (one frame per NAXIS3 plane)");
+  header.set("WARMUP", static_cast<std::int64_t>(config.validation.warmup_frames), "warm-up frames simulated before plane 1");
+  pupil_header.set("BUNIT", "1", "pupil transmission");
+  pupil_header.set("PIXSCALE", grid.pixel_m, "[m] pupil pixel");
+  io::write_fits_cube(path, cube_nm, header, io::FitsPixel::kFloat32);
+  const std::string pupil_path = std::filesystem::path(path).replace_extension("").string() + "_pupil.fits";
+  io::write_fits_image(pupil_path, Eigen::MatrixXd(pupil.matrix()), pupil_header);
+  io::Json keys = io::Json::object();
+  keys["dump_residuals"] = path;
+  keys["dump_pupil"] = pupil_path;
+  keys["pixel_scale_m"] = grid.pixel_m;
+  return keys;
 }
 
 namespace {

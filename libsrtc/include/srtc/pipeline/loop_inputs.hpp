@@ -121,6 +121,18 @@ io::Json validation_record(const io::Config& config, const LoopCm& cm, const Loo
 /// record with the loop's sizes added (n_modes, n_signals, n_actuators): a single-seed sheet.
 io::Json with_loop_sizes(io::Json record, const sim::ClosedLoop& loop);
 
+/// Writes the science residual cube of a single-seed validation (`srtc validate --dump-residuals
+/// FILE`, the Python module's validate(dump_residuals=FILE)): `path` (cube_nm in nm, one plane per
+/// frame after the warm-up along NAXIS3, float32; BUNIT 'nm', PIXSCALE [m] of the PWFS pupil grid,
+/// WAVELEN (validation.science_wavelength_m), FRATE (wfs.frame_rate_hz), WARMUP, and the
+/// provenance of config with config_path, cm_path and rotation_deg) and `<path without
+/// extension>_pupil.fits` (the loop's pupil transmission, BUNIT '1', PIXSCALE), atomically (inside
+/// the caller's io::CommitGroup when there is one). Returns the record keys of the sheet:
+/// dump_residuals, dump_pupil, pixel_scale_m.
+io::Json write_residual_dump(const std::string& path, const std::vector<Eigen::ArrayXXd>& cube_nm,
+                             const geometry::Map& pupil, const io::Config& config, double rotation_deg,
+                             const std::string& config_path, const std::string& cm_path);
+
 /// A multi-seed validation as a sheet (`srtc validate --seeds N`, the Python module's
 /// validate(seeds=N)).
 struct MultiSeedSheet {
