@@ -627,19 +627,11 @@ std::string validate_json(const SrtcConfig& c, const std::string& cm_path, const
           config, setup.inputs, opts, pipeline::validation_record(config, cm, setup, files), out_dir);
       return io::json_text(io::summary_json(ms.sheet, ms.record));
     }
-    sim::ClosedLoop loop(setup.inputs);
-    std::vector<Eigen::ArrayXXd> cube;  // the residual dump [nm], as `srtc validate --dump-residuals`
-    std::function<void(const geometry::Map&)> dump;
-    if (!dump_residuals.empty()) {
-      cube.reserve(static_cast<std::size_t>(std::max(opts.n_frames - opts.warmup_frames, 0)));
-      dump = [&cube](const geometry::Map& q) { cube.push_back(q * 1e9); };
-    }
-    result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config), dump);
-    run = pipeline::with_loop_sizes(pipeline::validation_record(config, cm, setup, files), loop);
     io::CommitGroup outputs;  // the dump and the sheet, or none (as the CLI)
-    if (!dump_residuals.empty())
-      run.update(pipeline::write_residual_dump(dump_residuals, cube, loop.pupil(), config, setup.inputs.rotation_deg,
-                                               "", cm_path));
+    pipeline::SingleSeedSheet sheet = pipeline::run_single_seed_sheet(
+        config, setup.inputs, opts, pipeline::validation_record(config, cm, setup, files), dump_residuals, "", cm_path);
+    result = std::move(sheet.result);
+    run = std::move(sheet.record);
     if (!out_dir.empty()) io::write_summary(out_dir, *result, run);
     outputs.commit();
   }

@@ -78,18 +78,15 @@ ResidualFrames read_residuals(const MeasureArgs& args, const geometry::SquareGri
   ResidualFrames out;
   const Eigen::Index n_pix = Eigen::Index(grid.n) * grid.n;
   out.opd_m.resize(n_pix, args.residual_count);
-  Eigen::ArrayXXd plane;
-  const Eigen::Map<const Eigen::ArrayXd> w(pupil.data(), n_pix);
-  const double sw = w.sum();
+  geometry::Map plane;
   for (int f = 0; f < args.residual_count; ++f) {
     reader.read(args.residual_first + f, plane);
     const Eigen::Map<const Eigen::VectorXd> v(plane.data(), n_pix);
-    if (!v.allFinite())
+    if (!v.allFinite())  // named by the file's plane (the library names its column)
       throw IoError("--residuals " + path + ": plane " + std::to_string(args.residual_first + f) +
                     " holds a non-finite value (NaN or Inf)");
     out.opd_m.col(f) = v * units::kNanometre;
-    const double mean = (w * v.array()).sum() / sw;
-    out.mean_rms_nm += std::sqrt((w * (v.array() - mean).square()).sum() / sw);
+    out.mean_rms_nm += sim::ClosedLoop::weighted_rms(plane, pupil);  // piston removed, the loop's own rms
   }
   out.mean_rms_nm /= args.residual_count;
   return out;

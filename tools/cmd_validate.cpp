@@ -29,8 +29,6 @@
 namespace {
 
 namespace fs = std::filesystem;
-/// Metres to nanometres (dumped residual cubes are in nm).
-constexpr double kNmPerM = 1e9;
 
 
 struct ValidateArgs {
@@ -134,20 +132,11 @@ int run_validate(const ValidateArgs& args, const srtc::cli::GlobalOptions& globa
     return mv.passed ? cli::kExitOk : cli::kExitValidationFailed;
   }
 
-  sim::ClosedLoop loop(in);
-  std::vector<Eigen::ArrayXXd> cube;
-  std::function<void(const geometry::Map&)> dump;
-  if (!args.dump_path.empty()) {
-    cube.reserve(opts.n_frames - opts.warmup_frames);
-    dump = [&cube](const geometry::Map& q) { cube.push_back(q * kNmPerM); };
-  }
-  const sim::ValidationResult result = sim::run_validation(loop, opts, pipeline::validation_metrics_options(config), dump, fp);
-
-  io::Json run = pipeline::with_loop_sizes(base, loop);
   io::CommitGroup outputs;  // the dump and the whole sheet, or none: a failure leaves every previous file
-  if (!args.dump_path.empty())  // the cube (nm) and its pupil, ready for `srtc analyze`
-    run.update(pipeline::write_residual_dump(args.dump_path, cube, loop.pupil(), config, in.rotation_deg,
-                                             args.config_path, args.cm_path));
+  const pipeline::SingleSeedSheet sheet =
+      pipeline::run_single_seed_sheet(config, in, opts, base, args.dump_path, args.config_path, args.cm_path, fp);
+  const sim::ValidationResult& result = sheet.result;
+  const io::Json& run = sheet.record;
   const std::vector<std::string> files = io::write_summary(args.out_dir, result, run);
   outputs.commit();
 

@@ -46,8 +46,11 @@ double peak_rss_gb() {
   return 0.0;
 }
 
+/// Arg: wfs.n_threads (1: one worker, FFTs on one thread; 2: two frame workers of one FFT
+/// thread each on a 2-core machine).
 void BM_PwfsFrameMetis(benchmark::State& state) {
-  const io::Config c = metis();
+  io::Config c = metis();
+  c.wfs.n_threads = static_cast<int>(state.range(0));
   const geometry::WfsGrid grid(c.wfs.grid);
   const geometry::Map pupil = geometry::ElPupil(c.pupil).sample(grid.pupil_grid());
   wfs::PyramidWfs w(pupil, c.wfs);
@@ -60,8 +63,9 @@ void BM_PwfsFrameMetis(benchmark::State& state) {
   state.counters["n_mod"] = w.n_modulation_points();
   state.counters["n_signals"] = w.n_signals();
   state.counters["fft_pairs"] = w.n_modulation_points();
+  state.counters["workers"] = w.n_workers();
 }
-BENCHMARK(BM_PwfsFrameMetis)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_PwfsFrameMetis)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_FftMetisSize(benchmark::State& state) {
   const io::Config c = metis();

@@ -8,6 +8,7 @@
 namespace srtc::testing {
 std::atomic<long> g_allocations{0};
 thread_local bool g_counting = false;
+std::atomic<bool> g_counting_all_threads{false};
 }  // namespace srtc::testing
 
 #if SRTC_ALLOCATION_COUNTER_AVAILABLE
@@ -32,7 +33,7 @@ bool trap_allocations() {
   return trap;
 }
 inline void count_allocation() {
-  if (srtc::testing::g_counting) {
+  if (srtc::testing::g_counting || srtc::testing::g_counting_all_threads.load(std::memory_order_relaxed)) {
     ++srtc::testing::g_allocations;
     if (trap_allocations()) std::raise(SIGTRAP);
   }

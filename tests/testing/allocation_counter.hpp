@@ -30,18 +30,30 @@ namespace srtc::testing {
 
 extern std::atomic<long> g_allocations;
 extern thread_local bool g_counting;
+/// Counts the allocations of every thread (srtc's own workers: a WorkerPool), not only the
+/// window's; for tests whose other threads are all srtc's (no BLAS or FFTW worker threads).
+extern std::atomic<bool> g_counting_all_threads;
+
+enum class CountedThreads { kThisThread, kAll };
 
 /// Opens a counting window on construction; close() stops counting and returns the count.
 class AllocationWindow {
  public:
-  AllocationWindow() {
+  explicit AllocationWindow(CountedThreads threads = CountedThreads::kThisThread) {
     g_allocations = 0;
     g_counting = true;
+    if (threads == CountedThreads::kAll) g_counting_all_threads = true;
   }
-  ~AllocationWindow() { g_counting = false; }
+  ~AllocationWindow() { stop(); }
   long close() {
-    g_counting = false;
+    stop();
     return g_allocations.load();
+  }
+
+ private:
+  static void stop() {
+    g_counting = false;
+    g_counting_all_threads = false;
   }
 };
 

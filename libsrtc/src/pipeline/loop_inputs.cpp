@@ -1,8 +1,10 @@
 #include "srtc/pipeline/loop_inputs.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 
 #include "srtc/calibration/interaction_matrix.hpp"
@@ -308,6 +310,26 @@ io::Json spread_json(const sim::Spread& s) {
   return io::Json{{"min", s.min}, {"max", s.max}, {"mean", s.mean}, {"std", s.std}};
 }
 }  // namespace
+
+SingleSeedSheet run_single_seed_sheet(const io::Config& config, const sim::LoopInputs& inputs,
+                                      const sim::SimOptions& options, const io::Json& record,
+                                      const std::string& dump_path, const std::string& dump_config_path,
+                                      const std::string& dump_cm_path, const sim::FrameProgress& progress) {
+  static constexpr double kNmPerM = 1.0 / units::kNanometre;  // dumped residual cubes are in nm
+  sim::ClosedLoop loop(inputs);
+  std::vector<Eigen::ArrayXXd> cube;
+  std::function<void(const geometry::Map&)> dump;
+  if (!dump_path.empty()) {
+    cube.reserve(static_cast<std::size_t>(std::max(options.n_frames - options.warmup_frames, 0)));
+    dump = [&cube](const geometry::Map& q) { cube.push_back(q * kNmPerM); };
+  }
+  SingleSeedSheet out{sim::run_validation(loop, options, validation_metrics_options(config), dump, progress), {}};
+  out.record = with_loop_sizes(record, loop);
+  if (!dump_path.empty())  // the cube (nm) and its pupil, ready for `srtc analyze`
+    out.record.update(write_residual_dump(dump_path, cube, loop.pupil(), config, inputs.rotation_deg,
+                                          dump_config_path, dump_cm_path));
+  return out;
+}
 
 MultiSeedSheet run_multi_seed_sheet(const io::Config& config, const sim::LoopInputs& inputs,
                                     const sim::SimOptions& options, const io::Json& record, const std::string& out_dir,

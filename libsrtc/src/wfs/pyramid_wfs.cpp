@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <thread>
+#include <utility>
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
@@ -141,35 +143,29 @@ PyramidLayout make_layout(const PyramidOptions& o) {
   return l;
 }
 
-struct PyramidWfs::Impl {
+struct PyramidModel::Impl {
   linalg::Fft2f forward, backward;
-  std::complex<float>* buffer = nullptr;
   std::vector<std::complex<float>> mask;                  // M / N^2, N x N
   std::vector<std::vector<std::complex<float>>> phasors;  // per k: A exp(i (tilt_k + ramp)) on the pupil
-  std::vector<std::complex<float>> phase;                 // exp(i 2 pi opd / lambda) of the current frame
-  std::array<Eigen::ArrayXXf, 4> acc;                     // high-resolution image accumulators
-  Eigen::ArrayXXf full;                                   // full-plane accumulator (diagnostics)
   // Plans without FFTW's buffered algorithms: their executions allocate nothing (the closed
   // loop's frame is allocation-free, tests/sim/closed_loop_test.cpp).
   Impl(int n, int n_threads)
       : forward(n, 1, linalg::FftDirection::kForward, linalg::FftPlanning::kMeasure, n_threads,
                 linalg::FftAllocation::kNone),
         backward(n, 1, linalg::FftDirection::kBackward, linalg::FftPlanning::kMeasure, n_threads,
-                 linalg::FftAllocation::kNone),
-        buffer(linalg::Fft2f::allocate(static_cast<std::size_t>(n) * n)) {}
-  ~Impl() { linalg::Fft2f::release(buffer); }
-  Impl(const Impl&) = delete;
-  Impl& operator=(const Impl&) = delete;
+                 linalg::FftAllocation::kNone) {}
 };
 
-PyramidWfs::~PyramidWfs() = default;
-PyramidWfs::PyramidWfs(PyramidWfs&&) noexcept = default;
-PyramidWfs& PyramidWfs::operator=(PyramidWfs&&) noexcept = default;
+PyramidModel::~PyramidModel() = default;
 
-PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options) : options_(options), pupil_(pupil) {
+PyramidModel::PyramidModel(const geometry::Map& pupil, const PyramidOptions& options, int fft_threads)
+    : options_(options), pupil_(pupil) {
   Problems problems;
   options_.validate(problems, "wfs");
   problems.throw_if_any("pyramid WFS options");
+  if (fft_threads < 1 || fft_threads > geometry::kMaxThreads)
+    throw InvalidArgument(expected_got("PyramidModel fft_threads", "1 to " + std::to_string(geometry::kMaxThreads),
+                                       std::to_string(fft_threads)));
   layout_ = make_layout(options_);
   const auto& l = layout_;
   if (pupil.rows() != l.n_pupil || pupil.cols() != l.n_pupil)
@@ -177,7 +173,7 @@ PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options
                                          std::to_string(pupil.rows()) + "x" + std::to_string(pupil.cols()),
                                          "sample the pupil on WfsGrid(options.grid).pupil_grid()"));
   const int n = l.n_fft;
-  impl_ = std::make_unique<Impl>(n, options_.n_threads);
+  impl_ = std::make_unique<Impl>(n, fft_threads);
 
   // Modulation: alpha_k = 2 pi r pixel_m / D (cos theta_k, sin theta_k), theta_k = 2 pi k / n_mod.
   const int n_mod = resolved_modulation_points(options_);
@@ -188,6 +184,9 @@ PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options
     tilts_.emplace_back(alpha * std::cos(theta), alpha * std::sin(theta));
     weights_.push_back(1.0 / n_mod);
   }
+  // Fixed chunks of the modulation points (independent of the threads): c n_mod / n_chunks.
+  const int n_chunks = std::min(kModulationChunks, n_mod);
+  for (int c = 0; c <= n_chunks; ++c) chunk_begin_.push_back(c * n_mod / n_chunks);
 
   // Focal-plane mask M = field stop x exp(i Phi), Phi = -2 pi (nu_x dx_q + nu_y dy_q) / N on face q.
   impl_->mask.resize(static_cast<std::size_t>(n) * n);
@@ -221,9 +220,6 @@ PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options
         impl_->phasors[k][iy + static_cast<std::size_t>(l.n_pupil) * ix] =
             std::complex<float>(std::polar(pupil_(iy, ix), ph));
       }
-  impl_->phase.resize(static_cast<std::size_t>(l.n_pupil) * l.n_pupil);
-  for (auto& a : impl_->acc) a = Eigen::ArrayXXf::Zero(l.n_pupil, l.n_pupil);
-  impl_->full = Eigen::ArrayXXf::Zero(n, n);
 
   // Photometry: photons through the collecting area sum(t) pixel^2; the model carries sum(t^2) units
   // of intensity (Parseval), hence q = N_ph / sum(t^2).
@@ -242,15 +238,17 @@ PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options
         "a finite number > 0", value_text(photons_per_frame_), "check the star's magnitude and the frame rate"));
   photon_scale_ = photons_per_frame_ / energy;
   incident_per_sub_ = photon_scale_ * l.p * l.p;
-
-  compute_reference_and_valid();
 }
 
-geometry::SquareGrid PyramidWfs::pupil_grid() const { return {layout_.n_pupil, layout_.pixel_m}; }
+double PyramidModel::ramp_phase_rad(int iy, int ix) const { return -units::kPi * (ix + iy) / layout_.n_fft; }
 
-double PyramidWfs::ramp_phase_rad(int iy, int ix) const { return -units::kPi * (ix + iy) / layout_.n_fft; }
+std::complex<float>* PyramidModel::allocate_buffer() const {
+  return linalg::Fft2f::allocate(static_cast<std::size_t>(layout_.n_fft) * layout_.n_fft);
+}
 
-void PyramidWfs::apply_optics(std::complex<float>* data) const {
+void PyramidModel::release_buffer(std::complex<float>* buffer) noexcept { linalg::Fft2f::release(buffer); }
+
+void PyramidModel::apply_optics(std::complex<float>* data) const {
   const int n = layout_.n_fft;
   for (int ix = 0; ix < n; ++ix)
     for (int iy = 0; iy < n; ++iy)
@@ -261,54 +259,62 @@ void PyramidWfs::apply_optics(std::complex<float>* data) const {
   impl_->backward.execute(data);
 }
 
-void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
+namespace {
+
+/// E_k = phasor_k x phase on the pupil block of buf, zero elsewhere; then L (FFT, mask, inverse FFT).
+void propagate_point(const PyramidLayout& l, const std::complex<float>* phasor, const std::complex<float>* phase,
+                     const std::vector<std::complex<float>>& mask, const linalg::Fft2f& forward,
+                     const linalg::Fft2f& backward, std::complex<float>* buf) noexcept {
+  const int n = l.n_fft, np = l.n_pupil, o = l.pupil_offset;
+  const std::size_t nn = static_cast<std::size_t>(n) * n;
+  const std::complex<float> zero(0.0f, 0.0f);
+  std::fill(buf, buf + static_cast<std::size_t>(n) * o, zero);                       // columns left of the pupil
+  std::fill(buf + static_cast<std::size_t>(n) * (o + np), buf + nn, zero);           // and right of it
+  for (int ix = 0; ix < np; ++ix) {
+    std::complex<float>* col = buf + static_cast<std::size_t>(n) * (o + ix);
+    std::fill(col, col + o, zero);
+    std::fill(col + o + np, col + n, zero);
+    const std::complex<float>* a = phasor + static_cast<std::size_t>(np) * ix;
+    if (phase) {
+      const std::complex<float>* e = phase + static_cast<std::size_t>(np) * ix;
+      for (int iy = 0; iy < np; ++iy) col[o + iy] = a[iy] * e[iy];
+    } else {
+      for (int iy = 0; iy < np; ++iy) col[o + iy] = a[iy];
+    }
+  }
+  forward.execute(buf);
+  for (std::size_t i = 0; i < nn; ++i) buf[i] *= mask[i];
+  backward.execute(buf);
+}
+
+}  // namespace
+
+void PyramidModel::accumulate_chunk(const std::complex<float>* phase, int chunk, std::complex<float>* buf,
+                                    ImageAccumulators& acc) const noexcept {
   const auto& l = layout_;
   const int n = l.n_fft, np = l.n_pupil;
-  const std::size_t nn = static_cast<std::size_t>(n) * n;
-  if (opd_m) {
-    if (opd_m->rows() != np || opd_m->cols() != np)
-      throw DimensionMismatch(expected_got("OPD map", std::to_string(np) + "x" + std::to_string(np),
-                                           std::to_string(opd_m->rows()) + "x" + std::to_string(opd_m->cols()),
-                                           "the OPD [m] must be sampled on the pupil grid"));
-    const double k0 = 2.0 * units::kPi / options_.wavelength_m;
-    for (int ix = 0; ix < np; ++ix)
-      for (int iy = 0; iy < np; ++iy)
-        impl_->phase[iy + static_cast<std::size_t>(np) * ix] =
-            std::complex<float>(std::polar(1.0, k0 * (*opd_m)(iy, ix)));
-  }
-  for (auto& a : impl_->acc) a.setZero();
-  impl_->full.setZero();  // sized in the constructor: no allocation per frame
-  std::complex<float>* buf = impl_->buffer;
-  for (int k = 0; k < n_modulation_points(); ++k) {
-    std::fill(buf, buf + nn, std::complex<float>(0.0f, 0.0f));
-    const auto& ph = impl_->phasors[k];
-    for (int ix = 0; ix < np; ++ix) {
-      std::complex<float>* col = buf + l.pupil_offset + static_cast<std::size_t>(n) * (l.pupil_offset + ix);
-      const std::complex<float>* a = ph.data() + static_cast<std::size_t>(np) * ix;
-      if (opd_m) {
-        const std::complex<float>* e = impl_->phase.data() + static_cast<std::size_t>(np) * ix;
-        for (int iy = 0; iy < np; ++iy) col[iy] = a[iy] * e[iy];
-      } else {
-        for (int iy = 0; iy < np; ++iy) col[iy] = a[iy];
-      }
-    }
-    impl_->forward.execute(buf);
-    for (std::size_t i = 0; i < nn; ++i) buf[i] *= impl_->mask[i];
-    impl_->backward.execute(buf);
+  for (auto& a : acc) a.setZero();
+  for (int k = chunk_begin(chunk); k < chunk_begin(chunk + 1); ++k) {
+    propagate_point(l, impl_->phasors[k].data(), phase, impl_->mask, impl_->forward, impl_->backward, buf);
     const float w = static_cast<float>(weights_[k]);
-    Eigen::Map<Eigen::ArrayXXcf> out(buf, n, n);
-    impl_->full += w * out.abs2();
+    const Eigen::Map<const Eigen::ArrayXXcf> out(buf, n, n);
+    for (int q = 0; q < kFaces; ++q) acc[q] += w * out.block(l.image_y0[q], l.image_x0[q], np, np).abs2();
   }
-  for (int q = 0; q < kFaces; ++q) impl_->acc[q] = impl_->full.block(l.image_y0[q], l.image_x0[q], np, np);
 }
 
-Eigen::ArrayXXd PyramidWfs::bin_images(const std::array<Eigen::ArrayXXf, 4>& acc) const {
-  Eigen::ArrayXXd image;
-  bin_images(acc, image);
-  return image;
+Eigen::ArrayXXd PyramidModel::full_plane_intensity(const std::complex<float>* phase) const {
+  const int n = layout_.n_fft;
+  std::complex<float>* buf = allocate_buffer();
+  Eigen::ArrayXXf full = Eigen::ArrayXXf::Zero(n, n);
+  for (int k = 0; k < n_modulation_points(); ++k) {
+    propagate_point(layout_, impl_->phasors[k].data(), phase, impl_->mask, impl_->forward, impl_->backward, buf);
+    full += static_cast<float>(weights_[k]) * Eigen::Map<const Eigen::ArrayXXcf>(buf, n, n).abs2();
+  }
+  release_buffer(buf);
+  return full.cast<double>() * photon_scale_;
 }
 
-void PyramidWfs::bin_images(const std::array<Eigen::ArrayXXf, 4>& acc, Eigen::ArrayXXd& image) const {
+void PyramidModel::bin_images(const ImageAccumulators& acc, Eigen::ArrayXXd& image) const {
   const auto& l = layout_;
   if (image.rows() != 2 * l.n_sub || image.cols() != 2 * l.n_sub) image.resize(2 * l.n_sub, 2 * l.n_sub);
   image.setZero();
@@ -320,6 +326,104 @@ void PyramidWfs::bin_images(const std::array<Eigen::ArrayXXf, 4>& acc, Eigen::Ar
   image *= photon_scale_;
 }
 
+// ---- PyramidWfs: one sensor's frame data on a (possibly shared) model.
+
+struct PyramidWfs::Buffers {
+  std::vector<std::complex<float>*> buffer;  // one per worker, from the model's allocate_buffer()
+  ~Buffers() {
+    for (auto* b : buffer) PyramidModel::release_buffer(b);
+  }
+};
+
+PyramidWfs::~PyramidWfs() = default;
+PyramidWfs::PyramidWfs(PyramidWfs&&) noexcept = default;
+PyramidWfs& PyramidWfs::operator=(PyramidWfs&&) noexcept = default;
+
+namespace {
+
+/// Frame workers and FFT threads of n_threads (0 = all cores) for n_chunks chunks.
+std::pair<int, int> split_threads(int n_threads, int n_chunks) {
+  int threads = n_threads;
+  if (threads <= 0) {
+    const unsigned h = std::thread::hardware_concurrency();
+    threads = h > 0 ? static_cast<int>(h) : 1;
+  }
+  const int workers = std::max(1, std::min(threads, n_chunks));
+  return {workers, std::max(1, threads / workers)};
+}
+
+std::shared_ptr<const PyramidModel> make_model(const geometry::Map& pupil, const PyramidOptions& options) {
+  // Validated again by the model; resolve_modulation_points needs valid options to bound its loop.
+  Problems problems;
+  options.validate(problems, "wfs");
+  problems.throw_if_any("pyramid WFS options");
+  const int n_chunks = std::min(kModulationChunks, resolved_modulation_points(options));
+  return std::make_shared<const PyramidModel>(pupil, options, split_threads(options.n_threads, n_chunks).second);
+}
+
+}  // namespace
+
+PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options) : model_(make_model(pupil, options)) {
+  set_up(split_threads(options.n_threads, model_->n_chunks()).first);
+}
+
+PyramidWfs::PyramidWfs(std::shared_ptr<const PyramidModel> model, int n_workers) : model_(std::move(model)) {
+  if (!model_) throw InvalidArgument("PyramidWfs: the shared model is null");
+  if (n_workers < 1 || n_workers > WorkerPool::kMaxWorkers)
+    throw InvalidArgument(expected_got("PyramidWfs n_workers", "1 to " + std::to_string(WorkerPool::kMaxWorkers),
+                                       std::to_string(n_workers)));
+  set_up(std::min(n_workers, model_->n_chunks()));
+}
+
+void PyramidWfs::set_up(int n_workers) {
+  const int np = model_->layout().n_pupil;
+  phase_.resize(static_cast<std::size_t>(np) * np);
+  chunk_acc_.resize(static_cast<std::size_t>(model_->n_chunks()));
+  for (auto& c : chunk_acc_)
+    for (auto& a : c) a = Eigen::ArrayXXf::Zero(np, np);
+  for (auto& a : acc_) a = Eigen::ArrayXXf::Zero(np, np);
+  buffers_ = std::make_unique<Buffers>();
+  for (int w = 0; w < n_workers; ++w) buffers_->buffer.push_back(model_->allocate_buffer());
+  if (n_workers > 1) pool_ = std::make_unique<WorkerPool>(n_workers);
+  compute_reference_and_valid();
+}
+
+geometry::SquareGrid PyramidWfs::pupil_grid() const { return {layout().n_pupil, layout().pixel_m}; }
+
+void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
+  const auto& l = layout();
+  const int np = l.n_pupil;
+  if (opd_m) {
+    if (opd_m->rows() != np || opd_m->cols() != np)
+      throw DimensionMismatch(expected_got("OPD map", std::to_string(np) + "x" + std::to_string(np),
+                                           std::to_string(opd_m->rows()) + "x" + std::to_string(opd_m->cols()),
+                                           "the OPD [m] must be sampled on the pupil grid"));
+    const double k0 = 2.0 * units::kPi / options().wavelength_m;
+    for (int ix = 0; ix < np; ++ix)
+      for (int iy = 0; iy < np; ++iy)
+        phase_[iy + static_cast<std::size_t>(np) * ix] = std::complex<float>(std::polar(1.0, k0 * (*opd_m)(iy, ix)));
+  }
+  const std::complex<float>* phase = opd_m ? phase_.data() : nullptr;
+  auto task = [&](int chunk, int worker) {
+    model_->accumulate_chunk(phase, chunk, buffers_->buffer[static_cast<std::size_t>(worker)],
+                             chunk_acc_[static_cast<std::size_t>(chunk)]);
+  };
+  if (pool_)
+    pool_->run(model_->n_chunks(), task);
+  else
+    for (int c = 0; c < model_->n_chunks(); ++c) task(c, 0);
+  for (int q = 0; q < kFaces; ++q) {
+    acc_[q] = chunk_acc_[0][q];
+    for (std::size_t c = 1; c < chunk_acc_.size(); ++c) acc_[q] += chunk_acc_[c][q];
+  }
+}
+
+Eigen::ArrayXXd PyramidWfs::bin_images(const ImageAccumulators& acc) const {
+  Eigen::ArrayXXd image;
+  bin_images(acc, image);
+  return image;
+}
+
 Eigen::ArrayXXd PyramidWfs::detector_image(const geometry::Map& opd_m) {
   Eigen::ArrayXXd image;
   detector_image(opd_m, image);
@@ -328,12 +432,12 @@ Eigen::ArrayXXd PyramidWfs::detector_image(const geometry::Map& opd_m) {
 
 void PyramidWfs::detector_image(const geometry::Map& opd_m, Eigen::ArrayXXd& image) {
   propagate_accumulate(&opd_m);
-  bin_images(impl_->acc, image);
+  bin_images(acc_, image);
 }
 
 Eigen::ArrayXXd PyramidWfs::full_plane_intensity(const geometry::Map& opd_m) {
-  propagate_accumulate(&opd_m);
-  return impl_->full.cast<double>() * photon_scale_;
+  propagate_accumulate(&opd_m);  // checks the size and fills the phase
+  return model_->full_plane_intensity(phase_.data());
 }
 
 double PyramidWfs::quadrant_flux(const Eigen::ArrayXXd& image, int n_sub, int q, int iy, int ix) {
@@ -342,14 +446,14 @@ double PyramidWfs::quadrant_flux(const Eigen::ArrayXXd& image, int n_sub, int q,
 
 void PyramidWfs::compute_reference_and_valid() {
   propagate_accumulate(nullptr);
-  reference_image_ = bin_images(impl_->acc);
-  const int ns = layout_.n_sub;
+  reference_image_ = bin_images(acc_);
+  const int ns = layout().n_sub;
   // The valid set depends on the pupil and the threshold only: it is taken on the noise-free
   // image in the model's own intensity units (a fully illuminated subaperture carries p^2), not in
   // photons, which the star, the throughput and the frame rate scale (their 0 or inf made every
   // grid subaperture valid: 0 >= 0).
-  const Eigen::ArrayXXd unit_image = bin_images(impl_->acc) / photon_scale_;
-  const double thr = options_.grid.valid_subaperture_threshold * layout_.p * layout_.p / kFaces;
+  const Eigen::ArrayXXd unit_image = bin_images(acc_) / photons_per_unit_intensity();
+  const double thr = options().grid.valid_subaperture_threshold * layout().p * layout().p / kFaces;
   BoolMap valid = BoolMap::Constant(ns, ns, false);
   for (int ix = 0; ix < ns; ++ix)
     for (int iy = 0; iy < ns; ++iy)
@@ -359,7 +463,7 @@ void PyramidWfs::compute_reference_and_valid() {
 }
 
 void PyramidWfs::set_valid_subapertures(const BoolMap& valid) {
-  const int ns = layout_.n_sub;
+  const int ns = layout().n_sub;
   if (valid.rows() != ns || valid.cols() != ns)
     throw DimensionMismatch(expected_got("valid subaperture mask", std::to_string(ns) + "x" + std::to_string(ns),
                                          std::to_string(valid.rows()) + "x" + std::to_string(valid.cols())));
@@ -381,7 +485,7 @@ void PyramidWfs::set_reference_signals(const Eigen::VectorXd& reference) {
 }
 
 int PyramidWfs::n_signals() const {
-  return (options_.signal == SignalType::kSlopes ? 2 : kFaces) * n_valid_subapertures();
+  return (options().signal == SignalType::kSlopes ? 2 : kFaces) * n_valid_subapertures();
 }
 
 Eigen::VectorXd PyramidWfs::raw_signals(const Eigen::ArrayXXd& image) const {
@@ -391,12 +495,12 @@ Eigen::VectorXd PyramidWfs::raw_signals(const Eigen::ArrayXXd& image) const {
 }
 
 void PyramidWfs::raw_signals(const Eigen::ArrayXXd& image, Eigen::VectorXd& s) const {
-  const int ns = layout_.n_sub, nv = n_valid_subapertures();
+  const int ns = layout().n_sub, nv = n_valid_subapertures();
   if (image.rows() != 2 * ns || image.cols() != 2 * ns)
     throw DimensionMismatch(expected_got("detector image", std::to_string(2 * ns) + "x" + std::to_string(2 * ns),
                                          std::to_string(image.rows()) + "x" + std::to_string(image.cols())));
-  double norm = incident_per_sub_;
-  if (options_.normalisation == Normalisation::kMeanFlux) {
+  double norm = incident_flux_per_subaperture();
+  if (options().normalisation == Normalisation::kMeanFlux) {
     double sum = 0.0;
     for (int idx : valid_index_)
       for (int q = 0; q < kFaces; ++q) sum += quadrant_flux(image, ns, q, idx % ns, idx / ns);
@@ -408,7 +512,7 @@ void PyramidWfs::raw_signals(const Eigen::ArrayXXd& image, Eigen::VectorXd& s) c
     const int iy = valid_index_[v] % ns, ix = valid_index_[v] / ns;
     const double i1 = quadrant_flux(image, ns, 0, iy, ix), i2 = quadrant_flux(image, ns, 1, iy, ix);
     const double i3 = quadrant_flux(image, ns, 2, iy, ix), i4 = quadrant_flux(image, ns, 3, iy, ix);
-    if (options_.signal == SignalType::kSlopes) {
+    if (options().signal == SignalType::kSlopes) {
       s[v] = (i1 - i2 + i4 - i3) * inv;
       s[nv + v] = (i1 + i2 - i3 - i4) * inv;
     } else {
@@ -428,8 +532,8 @@ void PyramidWfs::signals(const Eigen::ArrayXXd& image, Eigen::VectorXd& out) con
 }
 
 void PyramidWfs::add_noise(Eigen::ArrayXXd& image, std::mt19937_64& rng) const {
-  if (!options_.noise.enabled) return;
-  const double f = std::sqrt(options_.noise.excess_noise_factor);
+  if (!options().noise.enabled) return;
+  const double f = std::sqrt(options().noise.excess_noise_factor);
   std::normal_distribution<double> gauss(0.0, 1.0);
   for (Eigen::Index i = 0; i < image.size(); ++i) {
     const double mean = std::max(image(i), 0.0);
@@ -439,16 +543,16 @@ void PyramidWfs::add_noise(Eigen::ArrayXXd& image, std::mt19937_64& rng) const {
       // Excess noise: keep the mean, scale the photon-noise deviation by sqrt(F^2).
       v = mean + f * (static_cast<double>(poisson(rng)) - mean);
     }
-    if (options_.noise.read_noise_e > 0.0) v += options_.noise.read_noise_e * gauss(rng);
+    if (options().noise.read_noise_e > 0.0) v += options().noise.read_noise_e * gauss(rng);
     image(i) = v;
   }
 }
 
 Eigen::VectorXd PyramidWfs::noise_variance() const {
-  const int ns = layout_.n_sub, nv = n_valid_subapertures();
-  const double fe = options_.noise.excess_noise_factor, ron2 = options_.noise.read_noise_e * options_.noise.read_noise_e;
-  double norm = incident_per_sub_;
-  if (options_.normalisation == Normalisation::kMeanFlux) {
+  const int ns = layout().n_sub, nv = n_valid_subapertures();
+  const double fe = options().noise.excess_noise_factor, ron2 = options().noise.read_noise_e * options().noise.read_noise_e;
+  double norm = incident_flux_per_subaperture();
+  if (options().normalisation == Normalisation::kMeanFlux) {
     double sum = 0.0;
     for (int idx : valid_index_)
       for (int q = 0; q < kFaces; ++q) sum += quadrant_flux(reference_image_, ns, q, idx % ns, idx / ns);
@@ -462,9 +566,9 @@ Eigen::VectorXd PyramidWfs::noise_variance() const {
     for (int q = 0; q < kFaces; ++q) {
       const double iq = quadrant_flux(reference_image_, ns, q, iy, ix);
       total += iq;
-      if (options_.signal == SignalType::kFullFrame) var[q * nv + v] = (fe * iq + ron2) * inv2;
+      if (options().signal == SignalType::kFullFrame) var[q * nv + v] = (fe * iq + ron2) * inv2;
     }
-    if (options_.signal == SignalType::kSlopes) var[v] = var[nv + v] = (fe * total + kFaces * ron2) * inv2;
+    if (options().signal == SignalType::kSlopes) var[v] = var[nv + v] = (fe * total + kFaces * ron2) * inv2;
   }
   return var;
 }

@@ -154,4 +154,20 @@ MultiSeedSheet run_multi_seed_sheet(const io::Config& config, const sim::LoopInp
                                     const sim::SimOptions& options, const io::Json& record, const std::string& out_dir,
                                     const sim::FrameProgress& progress = {});
 
+/// A single-seed validation (`srtc validate`, the Python module's validate()): one ClosedLoop
+/// of `inputs`, sim::run_validation with the validation metrics, the residual cube collected
+/// (nm, the measured frames) and written by write_residual_dump when dump_path is not empty.
+struct SingleSeedSheet {
+  sim::ValidationResult result;
+  io::Json record;  ///< record + with_loop_sizes + the dump's keys.
+};
+
+/// Writes nothing but the dump (inside the caller's io::CommitGroup when there is one); the
+/// caller writes the sheet (io::write_summary) and commits. dump_config_path and dump_cm_path
+/// are the provenance keys of the dump's header (empty: not recorded).
+SingleSeedSheet run_single_seed_sheet(const io::Config& config, const sim::LoopInputs& inputs,
+                                      const sim::SimOptions& options, const io::Json& record,
+                                      const std::string& dump_path, const std::string& dump_config_path,
+                                      const std::string& dump_cm_path, const sim::FrameProgress& progress = {});
+
 }  // namespace srtc::pipeline

@@ -116,7 +116,8 @@ struct PyramidOptions {
   std::vector<double> face_shifts_px = {};
   SignalType signal = SignalType::kSlopes;
   Normalisation normalisation = Normalisation::kMeanFlux;
-  /// Threads of the FFTs (0 = all cores).
+  /// Threads of a PWFS frame (0 = all cores): min(threads, 4) frame workers take the chunks of
+  /// modulation points, each FFT runs on threads / workers threads (pyramid_model.md).
   int n_threads = 0;
   NoiseOptions noise;
 
@@ -136,7 +137,7 @@ struct PyramidOptions {
     v.field("face_shifts_px", face_shifts_px, "Per-face pupil-image shifts x1,y1,...,x4,y4 [pupil pixels].");
     v.field("signal", signal, "Signals: slopes or full_frame.");
     v.field("normalisation", normalisation, "Normaliser: mean_flux (of the frame) or incident_flux (constant).");
-    v.field("n_threads", n_threads, "FFT threads (0 = all cores).");
+    v.field("n_threads", n_threads, "Threads of a PWFS frame (0 = all cores): up to 4 workers, FFTs on the rest.");
     v.section("noise", noise, "Photon and detector noise.");
   }
   void validate(Problems& problems, const std::string& path) const;

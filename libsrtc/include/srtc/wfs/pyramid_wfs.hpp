@@ -14,9 +14,16 @@
 // over the valid subapertures in increasing subaperture index iy + n_sub ix; full-frame signals are
 // I1, I2, I3, I4 blocks in the same order.
 //
-// Not thread safe: one instance owns FFT work buffers (use one instance per thread). Set-up
-// (constructor) allocates and plans; detector_image(opd, image), add_noise() and
-// signals(image, out) allocate nothing once their outputs are sized (the closed loop's frame).
+// Model and data (Pinocchio's Model/Data): PyramidModel is the immutable optical model (layout,
+// pupil, modulation points, focal-plane mask, per-point pupil phasors, FFT plans, photometry),
+// const after construction and shareable between threads; PyramidWfs owns one frame's data (the
+// phase, the image accumulators, one FFT buffer per worker) and the valid set and reference of
+// one sensor. A frame's modulation points are split into n_chunks() fixed chunks, accumulated
+// separately (on WorkerPool workers when options.n_threads allows) and summed in chunk order,
+// so an image does not depend on the number of threads. PyramidWfs is not thread safe (one
+// instance per thread, or share the model). Set-up (constructor) allocates, plans and starts the
+// workers; detector_image(opd, image), add_noise() and signals(image, out) allocate nothing once
+// their outputs are sized (the closed loop's frame).
 #include <Eigen/Core>
 #include <array>
 #include <complex>
@@ -25,6 +32,7 @@
 #include <random>
 #include <vector>
 
+#include "srtc/core/worker_pool.hpp"
 #include "srtc/geometry/grid.hpp"
 #include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/wfs/pyramid_options.hpp"
@@ -58,32 +66,103 @@ constexpr std::array<int, 4> kQuadrantSignY = {+1, +1, -1, -1};
 /// offending field when the configuration cannot work (FFT too small, images overlapping).
 PyramidLayout make_layout(const PyramidOptions& options);
 
+/// Modulation points per frame chunk: the points are split into min(kModulationChunks, n_mod)
+/// contiguous chunks of near-equal size, whatever the number of threads.
+inline constexpr int kModulationChunks = 4;
+
+/// The four pupil-image accumulators of the high-resolution intensity (n_pupil x n_pupil each,
+/// quadrant order I1..I4), in model intensity units.
+using ImageAccumulators = std::array<Eigen::ArrayXXf, 4>;
+
+/// The immutable optical model of the modulated pyramid (see the file comment). Every method is
+/// const and thread safe; the FFT plans run on the caller's buffer.
+class PyramidModel {
+ public:
+  /// pupil: transmission in [0, 1] on WfsGrid(options.grid).pupil_grid(). fft_threads: threads
+  /// of each FFT (>= 1). Throws ConfigError for invalid options, DimensionMismatch for a pupil of
+  /// the wrong size, InvalidArgument for a dark pupil or a photon count out of range.
+  PyramidModel(const geometry::Map& pupil, const PyramidOptions& options, int fft_threads = 1);
+  ~PyramidModel();
+  PyramidModel(const PyramidModel&) = delete;
+  PyramidModel& operator=(const PyramidModel&) = delete;
+
+  const PyramidOptions& options() const { return options_; }
+  const PyramidLayout& layout() const { return layout_; }
+  const geometry::Map& pupil() const { return pupil_; }
+  int n_modulation_points() const { return static_cast<int>(tilts_.size()); }
+  const std::vector<Eigen::Vector2d>& modulation_tilts() const { return tilts_; }
+  const std::vector<double>& modulation_weights() const { return weights_; }
+  double photons_per_frame() const { return photons_per_frame_; }
+  double photons_per_unit_intensity() const { return photon_scale_; }
+  double incident_flux_per_subaperture() const { return incident_per_sub_; }
+
+  /// Number of chunks of modulation points; chunk c holds the points [chunk_begin(c), chunk_begin(c + 1)).
+  int n_chunks() const { return static_cast<int>(chunk_begin_.size()) - 1; }
+  int chunk_begin(int chunk) const { return chunk_begin_[static_cast<std::size_t>(chunk)]; }
+
+  /// An N_fft x N_fft FFT buffer (64-byte aligned, zero-filled; release with release_buffer()).
+  std::complex<float>* allocate_buffer() const;
+  static void release_buffer(std::complex<float>* buffer) noexcept;
+  /// acc(q) = sum over the chunk's points k of w_k |L[phasor_k x phase]|^2 on image region q
+  /// (overwritten; each n_pupil x n_pupil, already sized). phase: exp(i 2 pi opd / lambda) on
+  /// the pupil grid (column-major n_pupil^2), or nullptr for a flat wavefront. buffer: from
+  /// allocate_buffer(), one per concurrent caller. Allocation-free.
+  void accumulate_chunk(const std::complex<float>* phase, int chunk, std::complex<float>* buffer,
+                        ImageAccumulators& acc) const noexcept;
+  /// The full N_fft x N_fft output intensity [photons] (diagnostics; allocates; phase as above).
+  Eigen::ArrayXXd full_plane_intensity(const std::complex<float>* phase) const;
+  /// L applied in place (see PyramidWfs::apply_optics).
+  void apply_optics(std::complex<float>* data) const;
+  double ramp_phase_rad(int iy, int ix) const;
+  /// Bins acc into a detector image [photons] (resized if it is not (2 n_sub) x (2 n_sub)).
+  void bin_images(const ImageAccumulators& acc, Eigen::ArrayXXd& image) const;
+
+ private:
+  PyramidOptions options_;
+  PyramidLayout layout_;
+  geometry::Map pupil_;
+  std::vector<Eigen::Vector2d> tilts_;
+  std::vector<double> weights_;
+  std::vector<int> chunk_begin_;
+  double photons_per_frame_ = 0.0, photon_scale_ = 0.0, incident_per_sub_ = 0.0;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 class PyramidWfs {
  public:
   /// pupil: transmission in [0, 1] on WfsGrid(options.grid).pupil_grid(). Throws ConfigError for
   /// invalid options, DimensionMismatch for a pupil of the wrong size. Plans the FFTs, computes the
   /// flat-wavefront reference, the valid subapertures and the reference signals.
+  /// Builds its own model; options.n_threads threads (0 = all cores) serve the frame: up to
+  /// n_chunks() workers, each FFT on the threads left over.
   PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options);
+  /// A sensor on a shared model with n_workers frame workers (>= 1; at most n_chunks() are used).
+  PyramidWfs(std::shared_ptr<const PyramidModel> model, int n_workers);
   ~PyramidWfs();
   PyramidWfs(PyramidWfs&&) noexcept;
   PyramidWfs& operator=(PyramidWfs&&) noexcept;
 
-  const PyramidOptions& options() const { return options_; }
-  const PyramidLayout& layout() const { return layout_; }
-  const geometry::Map& pupil() const { return pupil_; }
+  const PyramidModel& model() const { return *model_; }
+  const std::shared_ptr<const PyramidModel>& shared_model() const { return model_; }
+  /// Workers of the frame (the calling thread included).
+  int n_workers() const { return pool_ ? pool_->size() : 1; }
+  const PyramidOptions& options() const { return model_->options(); }
+  const PyramidLayout& layout() const { return model_->layout(); }
+  const geometry::Map& pupil() const { return model_->pupil(); }
   geometry::SquareGrid pupil_grid() const;
-  int n_modulation_points() const { return static_cast<int>(tilts_.size()); }
+  int n_modulation_points() const { return model_->n_modulation_points(); }
   /// Modulation tilt alpha_k of point k [rad per pupil pixel] (x, y) and its weight.
-  const std::vector<Eigen::Vector2d>& modulation_tilts() const { return tilts_; }
-  const std::vector<double>& modulation_weights() const { return weights_; }
+  const std::vector<Eigen::Vector2d>& modulation_tilts() const { return model_->modulation_tilts(); }
+  const std::vector<double>& modulation_weights() const { return model_->modulation_weights(); }
 
   // ---- Photometry
   /// Incident photons per frame on the whole pupil: zp 10^(-0.4 mag) throughput area / frame rate.
-  double photons_per_frame() const { return photons_per_frame_; }
+  double photons_per_frame() const { return model_->photons_per_frame(); }
   /// Photons per unit model intensity |E'|^2 (so that the full output plane holds photons_per_frame()).
-  double photons_per_unit_intensity() const { return photon_scale_; }
+  double photons_per_unit_intensity() const { return model_->photons_per_unit_intensity(); }
   /// Incident photons per fully illuminated subaperture and frame (the incident-flux normaliser).
-  double incident_flux_per_subaperture() const { return incident_per_sub_; }
+  double incident_flux_per_subaperture() const { return model_->incident_flux_per_subaperture(); }
 
   // ---- Valid subapertures and signals
   /// Valid subapertures (n_sub x n_sub, (iy, ix)).
@@ -131,31 +210,32 @@ class PyramidWfs {
   /// Applies the optical operator L in place on an N x N array (column-major, 64-byte aligned as
   /// from linalg::Fft2f::allocate): multiply by the ramp r, FFT, multiply by M, inverse FFT, 1/N^2.
   /// L[delta_q](x) = exp(i ramp_phase(q)) g(x - q) with g = L[delta_0] periodic.
-  void apply_optics(std::complex<float>* data) const;
+  void apply_optics(std::complex<float>* data) const { model_->apply_optics(data); }
   /// Phase of the half-pixel ramp r at array pixel (iy, ix): -pi (ix + iy) / N [rad].
-  double ramp_phase_rad(int iy, int ix) const;
+  double ramp_phase_rad(int iy, int ix) const { return model_->ramp_phase_rad(iy, ix); }
   /// Bins a high-resolution intensity of the four image regions into a detector image [photons]:
   /// acc(q)(cy, cx) for q = 0..3 are n_pupil x n_pupil arrays of model intensity.
-  Eigen::ArrayXXd bin_images(const std::array<Eigen::ArrayXXf, 4>& acc) const;
+  Eigen::ArrayXXd bin_images(const ImageAccumulators& acc) const;
   /// The same into `image` (resized if it is not (2 n_sub) x (2 n_sub)).
-  void bin_images(const std::array<Eigen::ArrayXXf, 4>& acc, Eigen::ArrayXXd& image) const;
+  void bin_images(const ImageAccumulators& acc, Eigen::ArrayXXd& image) const { model_->bin_images(acc, image); }
 
  private:
+  void set_up(int n_workers);
   void propagate_accumulate(const geometry::Map* opd_m);
   void compute_reference_and_valid();
 
-  PyramidOptions options_;
-  PyramidLayout layout_;
-  geometry::Map pupil_;
-  std::vector<Eigen::Vector2d> tilts_;
-  std::vector<double> weights_;
-  double photons_per_frame_ = 0.0, photon_scale_ = 0.0, incident_per_sub_ = 0.0;
+  std::shared_ptr<const PyramidModel> model_;
   BoolMap valid_;
   std::vector<int> valid_index_;
   Eigen::VectorXd reference_;
   Eigen::ArrayXXd reference_image_;
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  // One frame's data.
+  std::vector<std::complex<float>> phase_;  // exp(i 2 pi opd / lambda) of the current frame
+  std::vector<ImageAccumulators> chunk_acc_;  // per chunk
+  ImageAccumulators acc_;                     // their sum, in chunk order
+  struct Buffers;                             // one FFT buffer per worker
+  std::unique_ptr<Buffers> buffers_;
+  std::unique_ptr<WorkerPool> pool_;          // last: its workers stop before the data goes
 };
 
 }  // namespace srtc::wfs
