@@ -33,24 +33,6 @@ struct GeometryArgs {
 
 /// Pixels per M4 pitch in the actuator map written with --out.
 constexpr int kM4MapPixelsPerPitch = 4;
-// Actuator map: each actuator a disc of radius pitch/4 with value 1 + petal, on a grid that holds M4.
-Eigen::MatrixXd m4_actuator_map(const dm::M4& m4) {
-  const double extent = 2.0 * m4.positions_m().rowwise().norm().maxCoeff() + 2 * m4.pitch_m();
-  const double pix = m4.pitch_m() / kM4MapPixelsPerPitch;
-  const geometry::SquareGrid g{static_cast<int>(std::ceil(extent / pix)), pix};
-  Eigen::MatrixXd map = Eigen::MatrixXd::Zero(g.n, g.n);
-  const double r = 0.25 * m4.pitch_m();
-  for (int a = 0; a < m4.n_actuators(); ++a) {
-    const double x = m4.positions_m()(a, 0), y = m4.positions_m()(a, 1);
-    const int ix0 = std::max(0, int(std::floor((x - r) / pix + 0.5 * (g.n - 1)))), ix1 = std::min(g.n - 1, int(std::ceil((x + r) / pix + 0.5 * (g.n - 1))));
-    const int iy0 = std::max(0, int(std::floor((y - r) / pix + 0.5 * (g.n - 1)))), iy1 = std::min(g.n - 1, int(std::ceil((y + r) / pix + 0.5 * (g.n - 1))));
-    for (int ix = ix0; ix <= ix1; ++ix)
-      for (int iy = iy0; iy <= iy1; ++iy)
-        if (std::hypot(g.x_m(ix) - x, g.y_m(iy) - y) <= r) map(iy, ix) = 1 + m4.petal()(a);
-  }
-  return map;
-}
-
 /// What a geometry map shows: its title, the quantity of its values (the colour bar's label) and
 /// their FITS BUNIT ('1' a dimensionless fraction; empty: labels, no BUNIT).
 struct MapMeaning {
@@ -132,7 +114,7 @@ int run_geometry(const GeometryArgs& args, const GlobalOptions& global) {
     for (int j = 0; j < vdm.n_valid(); ++j) vmap(vdm.grid_position(j).y(), vdm.grid_position(j).x()) = 2.0;
     write_map(dir, "vdm_actuators", vmap, prov, wfs.subaperture_m(),
               {"VDM actuators", "2 valid, 1 rejected", ""});
-    write_map(dir, "m4_actuators", m4_actuator_map(m4), prov, m4.pitch_m() / kM4MapPixelsPerPitch,
+    write_map(dir, "m4_actuators", dm::actuator_disc_map(m4, kM4MapPixelsPerPitch).map, prov, m4.pitch_m() / kM4MapPixelsPerPitch,
               {"M4 actuators", "1 + petal (0: none)", ""});
     Eigen::MatrixXd pos(m4.n_actuators(), 2);
     pos = m4.positions_m();

@@ -325,3 +325,38 @@ TEST(M4, ValidateNamesEveryProblem) {
 
 }  // namespace
 }  // namespace srtc::dm
+
+namespace srtc::dm {
+namespace {
+
+TEST(M4ActuatorMap, EachActuatorIsADiscOfItsPetalOnAGridHoldingTheLayout) {
+  const M4& m4 = default_m4();
+  for (int ppp : {2, 4}) {
+    const ActuatorMap am = actuator_disc_map(m4, ppp);
+    const double pix = m4.pitch_m() / ppp;
+    EXPECT_DOUBLE_EQ(am.grid.pixel_m, pix);
+    EXPECT_EQ(am.grid.n, static_cast<int>(std::ceil((2.0 * m4.positions_m().rowwise().norm().maxCoeff() + 2 * m4.pitch_m()) / pix)));
+    // Brute force: every grid pixel within pitch / 4 of an actuator carries 1 + that actuator's
+    // petal (the discs do not overlap: actuators are >= one pitch apart), every other pixel 0.
+    long lit = 0, wrong = 0;
+    for (int ix = 0; ix < am.grid.n; ++ix)
+      for (int iy = 0; iy < am.grid.n; ++iy) {
+        const Eigen::RowVector2d q(am.grid.x_m(ix), am.grid.y_m(iy));
+        Eigen::Index a = 0;
+        const double d = (m4.positions_m().rowwise() - q).rowwise().norm().minCoeff(&a);
+        const double expected = d <= 0.25 * m4.pitch_m() ? 1.0 + m4.petal()(a) : 0.0;
+        wrong += am.map(iy, ix) != expected;
+        lit += expected > 0;
+      }
+    EXPECT_EQ(wrong, 0) << ppp << " pixels per pitch";
+    // About pi (pitch / 4)^2 per actuator.
+    const double disc_px = std::numbers::pi * std::pow(0.25 * ppp, 2);
+    EXPECT_NEAR(static_cast<double>(lit) / m4.n_actuators(), disc_px, 0.5 * disc_px + 1.0);
+    EXPECT_EQ(am.map.maxCoeff(), m4.n_petals());
+  }
+  EXPECT_THROW(actuator_disc_map(m4, 0), InvalidArgument);
+  EXPECT_THROW(actuator_disc_map(m4, 65), InvalidArgument);
+}
+
+}  // namespace
+}  // namespace srtc::dm

@@ -401,3 +401,31 @@ std::vector<int> M4::rotation_permutation(int k) const {
 }
 
 }  // namespace srtc::dm
+
+namespace srtc::dm {
+
+ActuatorMap actuator_disc_map(const M4& m4, int pixels_per_pitch) {
+  constexpr int kMaxPixelsPerPitch = 64;
+  if (pixels_per_pitch < 1 || pixels_per_pitch > kMaxPixelsPerPitch)
+    throw InvalidArgument(expected_got("actuator map pixels_per_pitch", "1 to " + std::to_string(kMaxPixelsPerPitch),
+                                       std::to_string(pixels_per_pitch)));
+  const double extent = 2.0 * m4.positions_m().rowwise().norm().maxCoeff() + 2 * m4.pitch_m();
+  const double pix = m4.pitch_m() / pixels_per_pitch;
+  ActuatorMap out{{}, geometry::SquareGrid{static_cast<int>(std::ceil(extent / pix)), pix}};
+  const geometry::SquareGrid& g = out.grid;
+  out.map = Eigen::MatrixXd::Zero(g.n, g.n);
+  const double r = 0.25 * m4.pitch_m(), c = 0.5 * (g.n - 1);
+  for (int a = 0; a < m4.n_actuators(); ++a) {
+    const double x = m4.positions_m()(a, 0), y = m4.positions_m()(a, 1);
+    const int ix0 = std::max(0, static_cast<int>(std::floor((x - r) / pix + c)));
+    const int ix1 = std::min(g.n - 1, static_cast<int>(std::ceil((x + r) / pix + c)));
+    const int iy0 = std::max(0, static_cast<int>(std::floor((y - r) / pix + c)));
+    const int iy1 = std::min(g.n - 1, static_cast<int>(std::ceil((y + r) / pix + c)));
+    for (int ix = ix0; ix <= ix1; ++ix)
+      for (int iy = iy0; iy <= iy1; ++iy)
+        if (std::hypot(g.x_m(ix) - x, g.y_m(iy) - y) <= r) out.map(iy, ix) = 1 + m4.petal()(a);
+  }
+  return out;
+}
+
+}  // namespace srtc::dm

@@ -156,4 +156,14 @@ class M4 {
   Eigen::SparseMatrix<double> thin_plate_spline_stiffness() const;
 };
 
+/// A picture of the actuator layout (geometry reports, `srtc geometry --out`): each actuator a
+/// disc of radius pitch / 4 with value 1 + its petal, 0 elsewhere, on a centred square grid of
+/// pixel pitch / pixels_per_pitch whose side holds the layout plus one pitch on each side:
+/// n = ceil((2 max|p| + 2 pitch) / pixel). InvalidArgument for pixels_per_pitch outside 1..64.
+struct ActuatorMap {
+  Eigen::MatrixXd map;  ///< map(iy, ix), the grid's pixel centres x_m(ix), y_m(iy).
+  geometry::SquareGrid grid;
+};
+ActuatorMap actuator_disc_map(const M4& m4, int pixels_per_pitch);
+
 }  // namespace srtc::dm
