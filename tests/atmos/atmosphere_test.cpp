@@ -145,5 +145,39 @@ TEST(Atmosphere, AdvanceAndOpdDoNotAllocate) {
   EXPECT_GT(m.abs().maxCoeff(), 0.0);
 }
 
+
+TEST(Atmosphere, OpdOnWorkersIsBitIdenticalToTheSerialSumAndAllocatesNothing) {
+  AtmosphereOptions o;
+  o.n_layers = 5;
+  o.stencil_depth_m = 4.0;
+  o.wind_speeds_m_s = {3.7 * kPixel_m / kDt_s, 1.3 * kPixel_m / kDt_s, 0.4 * kPixel_m / kDt_s, 2.2 * kPixel_m / kDt_s, 5.1 * kPixel_m / kDt_s};
+  o.wind_directions_deg = {10.0, 100.0, 200.0, 300.0, 45.0};
+  Atmosphere atm(o, {kN, kPixel_m}, kDt_s);
+  geometry::Map serial(kN, kN), parallel(kN, kN);
+  for (int workers : {1, 2, 3}) {
+    WorkerPool pool(workers);
+    for (int f = 0; f < 5; ++f) {
+      atm.advance();
+      atm.opd(serial);
+      parallel.setConstant(1.0);  // overwritten, not added to
+      atm.opd(parallel, &pool);
+      EXPECT_TRUE((serial == parallel).all()) << workers << " workers, frame " << f;
+    }
+  }
+  atm.opd(parallel, nullptr);
+  atm.opd(serial);
+  EXPECT_TRUE((serial == parallel).all());
+#if SRTC_ALLOCATION_COUNTER_AVAILABLE
+  WorkerPool pool(2);
+  atm.opd(parallel, &pool);
+  srtc::testing::AllocationWindow window(srtc::testing::CountedThreads::kAll);
+  for (int f = 0; f < 20; ++f) {
+    atm.advance();
+    atm.opd(parallel, &pool);
+  }
+  EXPECT_EQ(window.close(), 0);
+#endif
+}
+
 }  // namespace
 }  // namespace srtc::atmos

@@ -115,16 +115,19 @@ void Atmosphere::advance() noexcept {
   for (auto& l : states_) ensure_rows(l);
 }
 
-void Atmosphere::accumulate(const LayerState& l, geometry::Map& out) const noexcept {
+void Atmosphere::resolve_rows(const LayerState& l) const noexcept {
+  // Row pointers of the window, resolved once per frame (not per pixel): rows[i] = row(k0 + i).
+  const double s = l.shift_px_per_s * time_s();
+  const long k0 = static_cast<long>(std::floor(l.u_min - s));
+  for (std::size_t i = 0; i < l.rows.size(); ++i) l.rows[i] = l.screen->row(k0 + static_cast<long>(i));
+}
+
+void Atmosphere::accumulate_range(const LayerState& l, double* o, Eigen::Index p0, Eigen::Index p1) const noexcept {
   const double s = l.shift_px_per_s * time_s();
   const double scale = l.opd_per_rad;
-  double* o = out.data();
-  const auto& scr = *l.screen;
-  // Row pointers of the window, resolved once per frame (not per pixel): rows[i] = row(k0 + i).
   const long k0 = static_cast<long>(std::floor(l.u_min - s));
   const std::size_t nr = l.rows.size();
-  for (std::size_t i = 0; i < nr; ++i) l.rows[i] = scr.row(k0 + static_cast<long>(i));
-  for (Eigen::Index p = 0; p < l.u0.size(); ++p) {
+  for (Eigen::Index p = p0; p < p1; ++p) {
     const double ku = l.u0[p] - s;
     const double fk = std::floor(ku);
     const double a = ku - fk;
@@ -138,10 +141,32 @@ void Atmosphere::accumulate(const LayerState& l, geometry::Map& out) const noexc
   }
 }
 
+void Atmosphere::accumulate(const LayerState& l, geometry::Map& out) const noexcept {
+  resolve_rows(l);
+  accumulate_range(l, out.data(), 0, l.u0.size());
+}
+
 void Atmosphere::opd(geometry::Map& out) const noexcept {
   if (out.rows() != grid_.n || out.cols() != grid_.n) out.resize(grid_.n, grid_.n);
   out.setZero();
   for (const auto& l : states_) accumulate(l, out);
+}
+
+void Atmosphere::opd(geometry::Map& out, WorkerPool* pool) const noexcept {
+  if (!pool || pool->size() == 1) {
+    opd(out);
+    return;
+  }
+  if (out.rows() != grid_.n || out.cols() != grid_.n) out.resize(grid_.n, grid_.n);
+  out.setZero();
+  for (const auto& l : states_) resolve_rows(l);
+  const Eigen::Index n = out.size();
+  double* o = out.data();
+  auto task = [&](int c, int) {
+    const Eigen::Index p0 = c * n / kPixelChunks, p1 = (c + 1) * n / kPixelChunks;
+    for (const auto& l : states_) accumulate_range(l, o, p0, p1);  // each pixel: the layers in order
+  };
+  pool->run(kPixelChunks, task);
 }
 
 geometry::Map Atmosphere::opd() const {

@@ -276,7 +276,7 @@ void ClosedLoop::step() {
   // Open-loop phase phi_k.
   if (atmosphere_) {
     if (frame_ > 0) atmosphere_->advance();
-    atmosphere_->opd(turb_);
+    atmosphere_->opd(turb_, wfs_->worker_pool());  // the PWFS's frame workers: bit-identical to the serial sum
   } else {
     turb_.setZero();
   }

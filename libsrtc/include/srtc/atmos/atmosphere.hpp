@@ -12,6 +12,7 @@
 #include "srtc/atmos/phase_screen.hpp"
 #include "srtc/atmos/profile.hpp"
 #include "srtc/core/problems.hpp"
+#include "srtc/core/worker_pool.hpp"
 #include "srtc/geometry/grid.hpp"
 
 namespace srtc::atmos {
@@ -86,7 +87,13 @@ class Atmosphere {
   /// Turbulent OPD [m] on the grid, summed over layers: out(iy, ix). out must be n x n
   /// (resized otherwise, which allocates). Real-time safe when sized.
   void opd(geometry::Map& out) const noexcept;
+  /// The same on the workers of `pool` (nullptr: this thread): the pixels are split into
+  /// kPixelChunks fixed ranges, each pixel sums its layers in the same order as opd(out), so the
+  /// result is bit-identical to it for any pool. Allocation-free when out is sized.
+  void opd(geometry::Map& out, WorkerPool* pool) const noexcept;
   geometry::Map opd() const;
+  /// Pixel ranges of opd(out, pool).
+  static constexpr int kPixelChunks = 8;
   /// OPD of layer i alone [m].
   void layer_opd(int i, geometry::Map& out) const noexcept;
 
@@ -103,6 +110,10 @@ class Atmosphere {
   };
   void ensure_rows(LayerState& l) noexcept;
   void accumulate(const LayerState& l, geometry::Map& out) const noexcept;
+  /// Resolves the row pointers of the layer's current window (once per frame).
+  void resolve_rows(const LayerState& l) const noexcept;
+  /// Adds the layer to out over pixels [p0, p1) (rows resolved).
+  void accumulate_range(const LayerState& l, double* out, Eigen::Index p0, Eigen::Index p1) const noexcept;
 
   AtmosphereOptions options_;
   geometry::SquareGrid grid_;

@@ -147,6 +147,9 @@ class PyramidWfs {
   const std::shared_ptr<const PyramidModel>& shared_model() const { return model_; }
   /// Workers of the frame (the calling thread included).
   int n_workers() const { return pool_ ? pool_->size() : 1; }
+  /// The frame workers (nullptr with one worker), lent to the caller's other per-frame work
+  /// between frames (the closed loop's atmosphere); one run at a time, from the sensor's thread.
+  WorkerPool* worker_pool() { return pool_.get(); }
   const PyramidOptions& options() const { return model_->options(); }
   const PyramidLayout& layout() const { return model_->layout(); }
   const geometry::Map& pupil() const { return model_->pupil(); }
