@@ -11,27 +11,14 @@
 #include "srtc/core/error.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 #include "testing/allocation_counter.hpp"
-#include "testing/sample_systems.hpp"
+#include "small_pwfs.hpp"
 
 namespace srtc::wfs {
 namespace {
 
-/// 12 subapertures of 2 px over 8 m, D = 7.6 m, 3 lambda/D (12 modulation points, 4 chunks).
-PyramidOptions options(int n_threads) {
-  PyramidOptions o;
-  o.grid.n_subapertures = 12;
-  o.grid.grid_span_m = 8.0;
-  o.grid.pixels_per_subaperture = 2;
-  o.lambda_over_d_diameter_m = 7.6;
-  o.modulation_radius_lambda_over_d = 3.0;
-  o.n_threads = n_threads;
-  return o;
-}
-
-geometry::Map pupil(const PyramidOptions& o) {
-  const int n = o.grid.n_subapertures * o.grid.pixels_per_subaperture;
-  return srtc::testing::annulus(n, o.grid.grid_span_m / n, 0.5 * o.lambda_over_d_diameter_m, 1.2);
-}
+/// The small sensor (small_pwfs.hpp: 12 modulation points, 4 chunks) with n_threads threads.
+PyramidOptions options(int n_threads) { return small_options(n_threads); }
+geometry::Map pupil(const PyramidOptions& o) { return small_pupil(o); }
 
 /// A smooth aberration of a few hundred nm (tilt, astigmatism, a ripple).
 geometry::Map aberration(int n, double scale) {

@@ -10,6 +10,7 @@
 
 #include "srtc/core/error.hpp"
 #include "srtc/core/units.hpp"
+#include "small_pwfs.hpp"
 #include "testing/sample_systems.hpp"
 
 namespace srtc::wfs {
@@ -17,23 +18,6 @@ namespace {
 
 /// Relative precision of the single-precision optical model (FFTs of a few thousand points).
 constexpr double kFloatTol = 1e-4;
-
-/// A small sensor: 12 subapertures of 2 px over 8 m, D = 7.6 m.
-PyramidOptions small_options() {
-  PyramidOptions o;
-  o.grid.n_subapertures = 12;
-  o.grid.grid_span_m = 8.0;
-  o.grid.pixels_per_subaperture = 2;
-  o.lambda_over_d_diameter_m = 7.6;
-  o.modulation_radius_lambda_over_d = 3.0;
-  o.n_threads = 1;
-  return o;
-}
-
-geometry::Map small_pupil(const PyramidOptions& o) {
-  const int n = o.grid.n_subapertures * o.grid.pixels_per_subaperture;
-  return srtc::testing::annulus(n, o.grid.grid_span_m / n, 0.5 * o.lambda_over_d_diameter_m, 1.2);
-}
 
 /// OPD of a tilt of t radians along x (t_y along y) on the pupil grid.
 geometry::Map tilt(const PyramidWfs& w, double tx_rad, double ty_rad) {
