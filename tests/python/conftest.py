@@ -5,9 +5,15 @@ import os
 import shutil
 import subprocess
 
-import pytest
+# Every test compares the module's output with the CLI's bit for bit: both processes plan their
+# FFTs with FFTW_ESTIMATE (README, "Bit-reproducible runs"), set before the first plan, so that
+# neither picks its plan by timing (a loaded machine, ctest -j2, can make them pick different
+# plans, which round differently).
+os.environ["SRTC_FFT_PLANNING"] = "estimate"
 
-import srtc
+import pytest  # noqa: E402
+
+import srtc  # noqa: E402
 
 # The tiny system of the CLI tests (tests/python/cm_reader_test.py): 16 x 16 subapertures, 168 M4
 # actuators, an envelope calibration in seconds.
