@@ -400,10 +400,6 @@ std::vector<int> M4::rotation_permutation(int k) const {
   return perm;
 }
 
-}  // namespace srtc::dm
-
-namespace srtc::dm {
-
 ActuatorMap actuator_disc_map(const M4& m4, int pixels_per_pitch) {
   constexpr int kMaxPixelsPerPitch = 64;
   if (pixels_per_pitch < 1 || pixels_per_pitch > kMaxPixelsPerPitch)

@@ -390,19 +390,20 @@ void PyramidWfs::set_up(int n_workers) {
 
 geometry::SquareGrid PyramidWfs::pupil_grid() const { return {layout().n_pupil, layout().pixel_m}; }
 
+void PyramidWfs::fill_phase(const geometry::Map& opd_m) {
+  const int np = layout().n_pupil;
+  if (opd_m.rows() != np || opd_m.cols() != np)
+    throw DimensionMismatch(expected_got("OPD map", std::to_string(np) + "x" + std::to_string(np),
+                                         std::to_string(opd_m.rows()) + "x" + std::to_string(opd_m.cols()),
+                                         "the OPD [m] must be sampled on the pupil grid"));
+  const double k0 = 2.0 * units::kPi / options().wavelength_m;
+  for (int ix = 0; ix < np; ++ix)
+    for (int iy = 0; iy < np; ++iy)
+      phase_[iy + static_cast<std::size_t>(np) * ix] = std::complex<float>(std::polar(1.0, k0 * opd_m(iy, ix)));
+}
+
 void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
-  const auto& l = layout();
-  const int np = l.n_pupil;
-  if (opd_m) {
-    if (opd_m->rows() != np || opd_m->cols() != np)
-      throw DimensionMismatch(expected_got("OPD map", std::to_string(np) + "x" + std::to_string(np),
-                                           std::to_string(opd_m->rows()) + "x" + std::to_string(opd_m->cols()),
-                                           "the OPD [m] must be sampled on the pupil grid"));
-    const double k0 = 2.0 * units::kPi / options().wavelength_m;
-    for (int ix = 0; ix < np; ++ix)
-      for (int iy = 0; iy < np; ++iy)
-        phase_[iy + static_cast<std::size_t>(np) * ix] = std::complex<float>(std::polar(1.0, k0 * (*opd_m)(iy, ix)));
-  }
+  if (opd_m) fill_phase(*opd_m);
   const std::complex<float>* phase = opd_m ? phase_.data() : nullptr;
   auto task = [&](int chunk, int worker) {
     model_->accumulate_chunk(phase, chunk, buffers_->buffer[static_cast<std::size_t>(worker)],
@@ -436,7 +437,7 @@ void PyramidWfs::detector_image(const geometry::Map& opd_m, Eigen::ArrayXXd& ima
 }
 
 Eigen::ArrayXXd PyramidWfs::full_plane_intensity(const geometry::Map& opd_m) {
-  propagate_accumulate(&opd_m);  // checks the size and fills the phase
+  fill_phase(opd_m);
   return model_->full_plane_intensity(phase_.data());
 }
 

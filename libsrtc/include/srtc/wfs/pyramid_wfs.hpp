@@ -224,6 +224,8 @@ class PyramidWfs {
 
  private:
   void set_up(int n_workers);
+  /// phase_ = exp(i 2 pi opd / lambda); DimensionMismatch for an OPD off the pupil grid.
+  void fill_phase(const geometry::Map& opd_m);
   void propagate_accumulate(const geometry::Map* opd_m);
   void compute_reference_and_valid();
 
