@@ -1,5 +1,7 @@
 // WorkerPool: every task runs once on one worker, for any pool and task count, many runs
-// in a row (the hand-off between runs); a run allocates nothing on any thread; bad sizes refused.
+// in a row (the spinning hand-off between runs) and runs after the workers went to sleep (the
+// blocking hand-off); a run allocates nothing on any thread; bad sizes refused; the one reading
+// of a thread-count option (resolve_threads).
 #include "srtc/core/worker_pool.hpp"
 
 #include <gtest/gtest.h>
@@ -10,6 +12,7 @@
 #include <vector>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/threads.hpp"
 #include "testing/allocation_counter.hpp"
 
 namespace srtc {
@@ -66,6 +69,30 @@ TEST(WorkerPool, TasksOfOneRunOverlapOnDifferentThreads) {
   pool.run(2, body);
   EXPECT_TRUE(both.load());
   EXPECT_EQ(arrived.load(), 2);
+}
+
+TEST(WorkerPool, RunsAfterTheWorkersSleptCompleteEveryTask) {
+  // Pauses of several kSpin between runs: the workers stop spinning and block, and each run must
+  // wake them (a lost wake-up would hang here or leave a task undone). Back-to-back runs between
+  // the pauses take the spinning path.
+  WorkerPool pool(3);
+  std::vector<std::atomic<int>> runs(8);
+  auto body = [&](int t, int) { runs[static_cast<std::size_t>(t)].fetch_add(1); };
+  int expected = 0;
+  for (int round = 0; round < 20; ++round) {
+    std::this_thread::sleep_for(3 * WorkerPool::kSpin);
+    for (int r = 0; r < 1 + round % 3; ++r, ++expected) pool.run(8, body);
+  }
+  for (std::size_t t = 0; t < runs.size(); ++t) EXPECT_EQ(runs[t].load(), expected) << "task " << t;
+}
+
+TEST(Threads, ZeroOrNegativeMeansEveryCoreAndAPositiveCountIsKept) {
+  const unsigned cores = std::thread::hardware_concurrency();
+  const int all = cores > 0 ? static_cast<int>(cores) : 1;
+  EXPECT_EQ(resolve_threads(0), all);
+  EXPECT_EQ(resolve_threads(-3), all);
+  EXPECT_EQ(resolve_threads(1), 1);
+  EXPECT_EQ(resolve_threads(7), 7);
 }
 
 TEST(WorkerPool, ARunAllocatesNothingOnAnyThread) {

@@ -1,6 +1,6 @@
 // The model/data split of the pyramid WFS: an image does not depend on the number of frame
-// workers (bit for bit), the chunked image-region accumulation equals a brute-force binning of
-// the full output plane, sensors sharing one model agree when run at the same time from two
+// workers (bit for bit), the image-region accumulation equals a brute-force binning of the
+// full output plane (the same float sums in the same point order), sensors sharing one model agree when run at the same time from two
 // threads, and a frame on several workers allocates nothing on any thread.
 #include <gtest/gtest.h>
 
@@ -16,7 +16,7 @@
 namespace srtc::wfs {
 namespace {
 
-/// The small sensor (small_pwfs.hpp: 12 modulation points, 4 chunks) with n_threads threads.
+/// The small sensor (small_pwfs.hpp: 12 modulation points) with n_threads threads.
 PyramidOptions options(int n_threads) { return small_options(n_threads); }
 geometry::Map pupil(const PyramidOptions& o) { return small_pupil(o); }
 
@@ -34,7 +34,7 @@ geometry::Map aberration(int n, double scale) {
 TEST(PyramidModel, ImagesAreBitIdenticalForAnyNumberOfWorkers) {
   const PyramidWfs one(pupil(options(1)), options(1));
   ASSERT_EQ(one.n_workers(), 1);
-  ASSERT_EQ(one.model().n_chunks(), 4);
+  ASSERT_EQ(one.model().max_workers(), 4);
   const geometry::Map opd = aberration(one.pupil_grid().n, 1.0);
   const Eigen::ArrayXXd image1 = PyramidWfs(pupil(options(1)), options(1)).detector_image(opd);
   for (int threads : {2, 3, 4, 8}) {
@@ -47,7 +47,7 @@ TEST(PyramidModel, ImagesAreBitIdenticalForAnyNumberOfWorkers) {
   }
 }
 
-TEST(PyramidModel, ChunkedImageRegionsEqualTheBinnedFullPlane) {
+TEST(PyramidModel, ImageRegionsEqualTheBinnedFullPlane) {
   // Brute force: the full N x N output plane of all modulation points in one accumulator, the
   // four pupil images cut out of it and binned p x p by hand.
   PyramidWfs w(pupil(options(2)), options(2));
@@ -62,8 +62,9 @@ TEST(PyramidModel, ChunkedImageRegionsEqualTheBinnedFullPlane) {
         for (int iy = 0; iy < l.n_pupil; ++iy)
           brute((kQuadrantSignY[q] > 0 ? l.n_sub : 0) + iy / l.p, (kQuadrantSignX[q] > 0 ? l.n_sub : 0) + ix / l.p) +=
               full(l.image_y0[q] + iy, l.image_x0[q] + ix);
-    // float accumulation in another order: round-off of a few 1e-7 of the brightest pixel.
-    EXPECT_LT((image - brute).abs().maxCoeff(), 2e-6 * brute.abs().maxCoeff()) << "scale " << scale;
+    // The same float sums in the same point order: only the double binning and photon scaling
+    // are done in another order (a few 1e-16; a point order changed by the workers gives ~1e-7).
+    EXPECT_LT((image - brute).abs().maxCoeff(), 1e-13 * brute.abs().maxCoeff()) << "scale " << scale;
     EXPECT_GT(brute.sum(), 0.5 * w.photons_per_frame());
   }
 }

@@ -14,6 +14,7 @@
 
 #include "srtc/calibration/angle_table.hpp"
 #include "srtc/core/error.hpp"
+#include "srtc/core/threads.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/core/units.hpp"
 #include "srtc/linalg/fft.hpp"
@@ -45,12 +46,6 @@ using cfloat = std::complex<float>;
 #else
 #define SRTC_IM_CLONES
 #endif
-
-int resolve_threads(int n) {
-  if (n > 0) return n;
-  const unsigned h = std::thread::hardware_concurrency();
-  return h > 0 ? static_cast<int>(h) : 1;
-}
 
 /// exp(i theta) - 1 = 2 i sin(theta / 2) exp(i theta / 2), accurate for small theta.
 std::complex<double> expm1i(double theta) {

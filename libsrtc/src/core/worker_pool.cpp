@@ -1,6 +1,7 @@
 // Fixed worker threads for real-time loops (see worker_pool.hpp).
 #include "srtc/core/worker_pool.hpp"
 
+#include <chrono>
 #include <string>
 
 #include "srtc/core/error.hpp"
@@ -18,11 +19,28 @@ WorkerPool::WorkerPool(int n_workers) : n_workers_(n_workers) {
 WorkerPool::~WorkerPool() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    stop_ = true;
+    stop_.store(true, std::memory_order_release);
   }
   start_.notify_all();
   for (auto& t : threads_) t.join();
 }
+
+namespace {
+
+/// Spins until ready() for at most WorkerPool::kSpin; true when it became ready.
+template <class Ready>
+bool spin_until(const Ready& ready) noexcept {
+  const auto end = std::chrono::steady_clock::now() + WorkerPool::kSpin;
+  for (int i = 0;; ++i) {
+    if (ready()) return true;
+    if ((i & 63) == 63 && std::chrono::steady_clock::now() >= end) return false;
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+  }
+}
+
+}  // namespace
 
 void WorkerPool::run_share(int worker) noexcept {
   for (int t = next_task_.fetch_add(1, std::memory_order_relaxed); t < n_tasks_;
@@ -36,37 +54,42 @@ void WorkerPool::run(int n_tasks, TaskRef body) noexcept {
     for (int t = 0; t < n_tasks; ++t) body(t, 0);
     return;
   }
+  n_tasks_ = n_tasks;
+  next_task_.store(0, std::memory_order_relaxed);
+  body_ = &body;
+  pending_.store(n_workers_ - 1, std::memory_order_relaxed);
   {
+    // Under the lock so that a worker between its predicate check and its sleep cannot miss it.
     std::lock_guard<std::mutex> lock(mutex_);
-    n_tasks_ = n_tasks;
-    next_task_.store(0, std::memory_order_relaxed);
-    body_ = &body;
-    pending_ = n_workers_ - 1;
-    ++generation_;
+    generation_.fetch_add(1, std::memory_order_release);
   }
   start_.notify_all();
   run_share(0);
-  std::unique_lock<std::mutex> lock(mutex_);
-  done_.wait(lock, [this] { return pending_ == 0; });
+  const auto done = [this] { return pending_.load(std::memory_order_acquire) == 0; };
+  if (!spin_until(done)) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    done_.wait(lock, done);
+  }
   body_ = nullptr;
 }
 
 void WorkerPool::work(int worker) noexcept {
   std::uint64_t seen = 0;
+  const auto ready = [&] {
+    return stop_.load(std::memory_order_acquire) || generation_.load(std::memory_order_acquire) != seen;
+  };
   for (;;) {
-    {
+    if (!spin_until(ready)) {
       std::unique_lock<std::mutex> lock(mutex_);
-      start_.wait(lock, [&] { return stop_ || generation_ != seen; });
-      if (stop_) return;
-      seen = generation_;
+      start_.wait(lock, ready);
     }
+    if (stop_.load(std::memory_order_acquire)) return;
+    seen = generation_.load(std::memory_order_acquire);
     run_share(worker);  // n_tasks_ and body_ are stable until every worker has reported
-    bool last = false;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      last = --pending_ == 0;
+    if (pending_.fetch_sub(1, std::memory_order_acq_rel) == 1) {
+      std::lock_guard<std::mutex> lock(mutex_);  // the caller is spinning, or waiting under the lock
+      done_.notify_one();
     }
-    if (last) done_.notify_one();
   }
 }
 

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/threads.hpp"
 #include "srtc/core/shape.hpp"
 #include "srtc/core/timer.hpp"
 #include "srtc/linalg/blas.hpp"
@@ -183,8 +184,7 @@ namespace {
 /// 0 = all cores); serial when there are fewer than two items per thread.
 template <class Work>
 void for_ranges(Eigen::Index n, const Work& work) {
-  const int n_threads_cfg = linalg::threads();
-  const int n_threads = std::max(1, n_threads_cfg > 0 ? n_threads_cfg : static_cast<int>(std::thread::hardware_concurrency()));
+  const int n_threads = resolve_threads(linalg::threads());
   if (n_threads == 1 || n < 2 * n_threads) {
     work(Eigen::Index(0), n);
     return;

@@ -6,7 +6,6 @@
 #include "srtc/linalg/fft.hpp"
 
 #include <fftw3.h>
-#include <unistd.h>
 
 #include <cstdlib>
 #include <cstring>
@@ -15,6 +14,7 @@
 #include <string>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/threads.hpp"
 
 namespace srtc::linalg {
 namespace {
@@ -34,12 +34,6 @@ void init_threads_locked() {
   if (fftwf_init_threads() == 0 || fftw_init_threads() == 0)
     throw NumericalError("FFTW: fftw_init_threads failed (expected a threaded FFTW build)");
   done = true;
-}
-
-int resolve_threads(int n_threads) {
-  if (n_threads > 0) return n_threads;
-  const long n = sysconf(_SC_NPROCESSORS_ONLN);
-  return n > 0 ? static_cast<int>(n) : 1;
 }
 
 /// SRTC_FFT_PLANNING=estimate makes every plan FFTW_ESTIMATE: the plan, hence the rounding of

@@ -4,10 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
-#include <thread>
 #include <utility>
 
 #include "srtc/core/error.hpp"
+#include "srtc/core/threads.hpp"
 #include "srtc/core/units.hpp"
 #include "srtc/linalg/fft.hpp"
 
@@ -184,9 +184,6 @@ PyramidModel::PyramidModel(const geometry::Map& pupil, const PyramidOptions& opt
     tilts_.emplace_back(alpha * std::cos(theta), alpha * std::sin(theta));
     weights_.push_back(1.0 / n_mod);
   }
-  // Fixed chunks of the modulation points (independent of the threads): c n_mod / n_chunks.
-  const int n_chunks = std::min(kModulationChunks, n_mod);
-  for (int c = 0; c <= n_chunks; ++c) chunk_begin_.push_back(c * n_mod / n_chunks);
 
   // Focal-plane mask M = field stop x exp(i Phi), Phi = -2 pi (nu_x dx_q + nu_y dy_q) / N on face q.
   impl_->mask.resize(static_cast<std::size_t>(n) * n);
@@ -262,7 +259,7 @@ void PyramidModel::apply_optics(std::complex<float>* data) const {
 namespace {
 
 /// E_k = phasor_k x phase on the pupil block of buf, zero elsewhere; then L (FFT, mask, inverse FFT).
-void propagate_point(const PyramidLayout& l, const std::complex<float>* phasor, const std::complex<float>* phase,
+void propagate_point_into(const PyramidLayout& l, const std::complex<float>* phasor, const std::complex<float>* phase,
                      const std::vector<std::complex<float>>& mask, const linalg::Fft2f& forward,
                      const linalg::Fft2f& backward, std::complex<float>* buf) noexcept {
   const int n = l.n_fft, np = l.n_pupil, o = l.pupil_offset;
@@ -289,16 +286,21 @@ void propagate_point(const PyramidLayout& l, const std::complex<float>* phasor, 
 
 }  // namespace
 
-void PyramidModel::accumulate_chunk(const std::complex<float>* phase, int chunk, std::complex<float>* buf,
-                                    ImageAccumulators& acc) const noexcept {
+int PyramidModel::max_workers() const { return std::min(kMaxFrameWorkers, n_modulation_points()); }
+
+void PyramidModel::propagate_point(const std::complex<float>* phase, int k, std::complex<float>* buffer) const noexcept {
+  propagate_point_into(layout_, impl_->phasors[static_cast<std::size_t>(k)].data(), phase, impl_->mask, impl_->forward,
+                       impl_->backward, buffer);
+}
+
+void PyramidModel::accumulate_face(const std::complex<float>* const* fields, int k0, int n_fields, int q,
+                                   Eigen::ArrayXXf& acc_q) const noexcept {
   const auto& l = layout_;
   const int n = l.n_fft, np = l.n_pupil;
-  for (auto& a : acc) a.setZero();
-  for (int k = chunk_begin(chunk); k < chunk_begin(chunk + 1); ++k) {
-    propagate_point(l, impl_->phasors[k].data(), phase, impl_->mask, impl_->forward, impl_->backward, buf);
-    const float w = static_cast<float>(weights_[k]);
-    const Eigen::Map<const Eigen::ArrayXXcf> out(buf, n, n);
-    for (int q = 0; q < kFaces; ++q) acc[q] += w * out.block(l.image_y0[q], l.image_x0[q], np, np).abs2();
+  for (int j = 0; j < n_fields; ++j) {
+    const float w = static_cast<float>(weights_[static_cast<std::size_t>(k0 + j)]);
+    const Eigen::Map<const Eigen::ArrayXXcf> out(fields[j], n, n);
+    acc_q += w * out.block(l.image_y0[q], l.image_x0[q], np, np).abs2();
   }
 }
 
@@ -307,7 +309,7 @@ Eigen::ArrayXXd PyramidModel::full_plane_intensity(const std::complex<float>* ph
   std::complex<float>* buf = allocate_buffer();
   Eigen::ArrayXXf full = Eigen::ArrayXXf::Zero(n, n);
   for (int k = 0; k < n_modulation_points(); ++k) {
-    propagate_point(layout_, impl_->phasors[k].data(), phase, impl_->mask, impl_->forward, impl_->backward, buf);
+    propagate_point(phase, k, buf);
     full += static_cast<float>(weights_[k]) * Eigen::Map<const Eigen::ArrayXXcf>(buf, n, n).abs2();
   }
   release_buffer(buf);
@@ -341,14 +343,10 @@ PyramidWfs& PyramidWfs::operator=(PyramidWfs&&) noexcept = default;
 
 namespace {
 
-/// Frame workers and FFT threads of n_threads (0 = all cores) for n_chunks chunks.
-std::pair<int, int> split_threads(int n_threads, int n_chunks) {
-  int threads = n_threads;
-  if (threads <= 0) {
-    const unsigned h = std::thread::hardware_concurrency();
-    threads = h > 0 ? static_cast<int>(h) : 1;
-  }
-  const int workers = std::max(1, std::min(threads, n_chunks));
+/// Frame workers and FFT threads of n_threads (0 = all cores) for a model of max_workers workers.
+std::pair<int, int> split_threads(int n_threads, int max_workers) {
+  const int threads = resolve_threads(n_threads);
+  const int workers = std::max(1, std::min(threads, max_workers));
   return {workers, std::max(1, threads / workers)};
 }
 
@@ -357,14 +355,14 @@ std::shared_ptr<const PyramidModel> make_model(const geometry::Map& pupil, const
   Problems problems;
   options.validate(problems, "wfs");
   problems.throw_if_any("pyramid WFS options");
-  const int n_chunks = std::min(kModulationChunks, resolved_modulation_points(options));
-  return std::make_shared<const PyramidModel>(pupil, options, split_threads(options.n_threads, n_chunks).second);
+  const int max_workers = std::min(kMaxFrameWorkers, resolved_modulation_points(options));
+  return std::make_shared<const PyramidModel>(pupil, options, split_threads(options.n_threads, max_workers).second);
 }
 
 }  // namespace
 
 PyramidWfs::PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options) : model_(make_model(pupil, options)) {
-  set_up(split_threads(options.n_threads, model_->n_chunks()).first);
+  set_up(split_threads(options.n_threads, model_->max_workers()).first);
 }
 
 PyramidWfs::PyramidWfs(std::shared_ptr<const PyramidModel> model, int n_workers) : model_(std::move(model)) {
@@ -372,18 +370,16 @@ PyramidWfs::PyramidWfs(std::shared_ptr<const PyramidModel> model, int n_workers)
   if (n_workers < 1 || n_workers > WorkerPool::kMaxWorkers)
     throw InvalidArgument(expected_got("PyramidWfs n_workers", "1 to " + std::to_string(WorkerPool::kMaxWorkers),
                                        std::to_string(n_workers)));
-  set_up(std::min(n_workers, model_->n_chunks()));
+  set_up(std::min(n_workers, model_->max_workers()));
 }
 
 void PyramidWfs::set_up(int n_workers) {
   const int np = model_->layout().n_pupil;
   phase_.resize(static_cast<std::size_t>(np) * np);
-  chunk_acc_.resize(static_cast<std::size_t>(model_->n_chunks()));
-  for (auto& c : chunk_acc_)
-    for (auto& a : c) a = Eigen::ArrayXXf::Zero(np, np);
   for (auto& a : acc_) a = Eigen::ArrayXXf::Zero(np, np);
   buffers_ = std::make_unique<Buffers>();
-  for (int w = 0; w < n_workers; ++w) buffers_->buffer.push_back(model_->allocate_buffer());
+  const int n_buffers = n_workers > 1 ? 4 * n_workers : 1;  // two groups of 2 n_workers fields
+  for (int b = 0; b < n_buffers; ++b) buffers_->buffer.push_back(model_->allocate_buffer());
   if (n_workers > 1) pool_ = std::make_unique<WorkerPool>(n_workers);
   compute_reference_and_valid();
 }
@@ -405,17 +401,35 @@ void PyramidWfs::fill_phase(const geometry::Map& opd_m) {
 void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
   if (opd_m) fill_phase(*opd_m);
   const std::complex<float>* phase = opd_m ? phase_.data() : nullptr;
-  auto task = [&](int chunk, int worker) {
-    model_->accumulate_chunk(phase, chunk, buffers_->buffer[static_cast<std::size_t>(worker)],
-                             chunk_acc_[static_cast<std::size_t>(chunk)]);
-  };
-  if (pool_)
-    pool_->run(model_->n_chunks(), task);
-  else
-    for (int c = 0; c < model_->n_chunks(); ++c) task(c, 0);
-  for (int q = 0; q < kFaces; ++q) {
-    acc_[q] = chunk_acc_[0][q];
-    for (std::size_t c = 1; c < chunk_acc_.size(); ++c) acc_[q] += chunk_acc_[c][q];
+  for (auto& a : acc_) a.setZero();
+  const int n_mod = model_->n_modulation_points();
+  std::complex<float>* const* buffer = buffers_->buffer.data();
+  if (!pool_) {
+    for (int k = 0; k < n_mod; ++k) {
+      model_->propagate_point(phase, k, buffer[0]);
+      for (int q = 0; q < kFaces; ++q) model_->accumulate_face(buffer, k, 1, q, acc_[q]);
+    }
+    return;
+  }
+  // Groups of g points (one per worker), pipelined over two buffer sets: run r propagates group r
+  // into set r % 2 (tasks 0 .. n_fields - 1) while it adds group r - 1 (set (r - 1) % 2) to the
+  // four faces (the next four tasks). Each face is one task, so each pixel adds its points in
+  // the serial order whichever worker runs it.
+  const int g = 2 * pool_->size();
+  const int n_groups = (n_mod + g - 1) / g;
+  for (int r = 0; r <= n_groups; ++r) {
+    const int k0 = r * g, prev_k0 = k0 - g;
+    const int n_fields = r < n_groups ? std::min(g, n_mod - k0) : 0;
+    const int n_prev = r > 0 ? std::min(g, n_mod - prev_k0) : 0;
+    std::complex<float>* const* fields = buffer + (r % 2) * g;
+    const std::complex<float>* const* prev = buffer + ((r + 1) % 2) * g;
+    auto task = [&](int t, int /*worker*/) {
+      if (t < n_fields)
+        model_->propagate_point(phase, k0 + t, fields[t]);
+      else
+        model_->accumulate_face(prev, prev_k0, n_prev, t - n_fields, acc_[static_cast<std::size_t>(t - n_fields)]);
+    };
+    pool_->run(n_fields + (r > 0 ? kFaces : 0), task);
   }
 }
 

@@ -116,7 +116,7 @@ struct PyramidOptions {
   std::vector<double> face_shifts_px = {};
   SignalType signal = SignalType::kSlopes;
   Normalisation normalisation = Normalisation::kMeanFlux;
-  /// Threads of a PWFS frame (0 = all cores): min(threads, 4) frame workers take the chunks of
+  /// Threads of a PWFS frame (0 = all cores): min(threads, 4) frame workers propagate the
   /// modulation points, each FFT runs on threads / workers threads (pyramid_model.md).
   int n_threads = 0;
   NoiseOptions noise;

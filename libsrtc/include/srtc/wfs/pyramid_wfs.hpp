@@ -18,9 +18,10 @@
 // pupil, modulation points, focal-plane mask, per-point pupil phasors, FFT plans, photometry),
 // const after construction and shareable between threads; PyramidWfs owns one frame's data (the
 // phase, the image accumulators, one FFT buffer per worker) and the valid set and reference of
-// one sensor. A frame's modulation points are split into n_chunks() fixed chunks, accumulated
-// separately (on WorkerPool workers when options.n_threads allows) and summed in chunk order,
-// so an image does not depend on the number of threads. PyramidWfs is not thread safe (one
+// one sensor. A frame's modulation points are propagated in groups of one point per worker (on
+// WorkerPool workers when options.n_threads allows), and every image pixel sums its points in
+// the serial order k = 0 .. n_mod - 1, so an image is the same bit for bit for any number of
+// threads, and equal to the one-worker loop. PyramidWfs is not thread safe (one
 // instance per thread, or share the model). Set-up (constructor) allocates, plans and starts the
 // workers; detector_image(opd, image), add_noise() and signals(image, out) allocate nothing once
 // their outputs are sized (the closed loop's frame).
@@ -66,9 +67,8 @@ constexpr std::array<int, 4> kQuadrantSignY = {+1, +1, -1, -1};
 /// offending field when the configuration cannot work (FFT too small, images overlapping).
 PyramidLayout make_layout(const PyramidOptions& options);
 
-/// Modulation points per frame chunk: the points are split into min(kModulationChunks, n_mod)
-/// contiguous chunks of near-equal size, whatever the number of threads.
-inline constexpr int kModulationChunks = 4;
+/// Frame workers of one sensor at most (the FFTs of the points beyond are threaded instead).
+inline constexpr int kMaxFrameWorkers = 4;
 
 /// The four pupil-image accumulators of the high-resolution intensity (n_pupil x n_pupil each,
 /// quadrant order I1..I4), in model intensity units.
@@ -96,19 +96,21 @@ class PyramidModel {
   double photons_per_unit_intensity() const { return photon_scale_; }
   double incident_flux_per_subaperture() const { return incident_per_sub_; }
 
-  /// Number of chunks of modulation points; chunk c holds the points [chunk_begin(c), chunk_begin(c + 1)).
-  int n_chunks() const { return static_cast<int>(chunk_begin_.size()) - 1; }
-  int chunk_begin(int chunk) const { return chunk_begin_[static_cast<std::size_t>(chunk)]; }
+  /// Frame workers that a sensor on this model can use: min(kMaxFrameWorkers, n_mod).
+  int max_workers() const;
 
   /// An N_fft x N_fft FFT buffer (64-byte aligned, zero-filled; release with release_buffer()).
   std::complex<float>* allocate_buffer() const;
   static void release_buffer(std::complex<float>* buffer) noexcept;
-  /// acc(q) = sum over the chunk's points k of w_k |L[phasor_k x phase]|^2 on image region q
-  /// (overwritten; each n_pupil x n_pupil, already sized). phase: exp(i 2 pi opd / lambda) on
-  /// the pupil grid (column-major n_pupil^2), or nullptr for a flat wavefront. buffer: from
-  /// allocate_buffer(), one per concurrent caller. Allocation-free.
-  void accumulate_chunk(const std::complex<float>* phase, int chunk, std::complex<float>* buffer,
-                        ImageAccumulators& acc) const noexcept;
+  /// buffer = E'_k = L[phasor_k x phase] of modulation point k (overwritten; N_fft x N_fft).
+  /// phase: exp(i 2 pi opd / lambda) on the pupil grid (column-major n_pupil^2), or nullptr for
+  /// a flat wavefront. buffer: from allocate_buffer(), one per concurrent caller. Allocation-free.
+  void propagate_point(const std::complex<float>* phase, int k, std::complex<float>* buffer) const noexcept;
+  /// acc_q += w_k |fields[j]|^2 on image region q (n_pupil x n_pupil, already sized) for
+  /// j = 0 .. n_fields - 1 in that order, fields[j] the output E'_k of point k = k0 + j: each
+  /// pixel adds its points in the serial order. Allocation-free.
+  void accumulate_face(const std::complex<float>* const* fields, int k0, int n_fields, int q,
+                       Eigen::ArrayXXf& acc_q) const noexcept;
   /// The full N_fft x N_fft output intensity [photons] (diagnostics; allocates; phase as above).
   Eigen::ArrayXXd full_plane_intensity(const std::complex<float>* phase) const;
   /// L applied in place (see PyramidWfs::apply_optics).
@@ -123,7 +125,6 @@ class PyramidModel {
   geometry::Map pupil_;
   std::vector<Eigen::Vector2d> tilts_;
   std::vector<double> weights_;
-  std::vector<int> chunk_begin_;
   double photons_per_frame_ = 0.0, photon_scale_ = 0.0, incident_per_sub_ = 0.0;
   struct Impl;
   std::unique_ptr<Impl> impl_;
@@ -135,9 +136,9 @@ class PyramidWfs {
   /// invalid options, DimensionMismatch for a pupil of the wrong size. Plans the FFTs, computes the
   /// flat-wavefront reference, the valid subapertures and the reference signals.
   /// Builds its own model; options.n_threads threads (0 = all cores) serve the frame: up to
-  /// n_chunks() workers, each FFT on the threads left over.
+  /// max_workers() workers, each FFT on the threads left over.
   PyramidWfs(const geometry::Map& pupil, const PyramidOptions& options);
-  /// A sensor on a shared model with n_workers frame workers (>= 1; at most n_chunks() are used).
+  /// A sensor on a shared model with n_workers frame workers (>= 1; at most max_workers() are used).
   PyramidWfs(std::shared_ptr<const PyramidModel> model, int n_workers);
   ~PyramidWfs();
   PyramidWfs(PyramidWfs&&) noexcept;
@@ -236,9 +237,8 @@ class PyramidWfs {
   Eigen::ArrayXXd reference_image_;
   // One frame's data.
   std::vector<std::complex<float>> phase_;  // exp(i 2 pi opd / lambda) of the current frame
-  std::vector<ImageAccumulators> chunk_acc_;  // per chunk
-  ImageAccumulators acc_;                     // their sum, in chunk order
-  struct Buffers;                             // one FFT buffer per worker
+  ImageAccumulators acc_;                     // the frame's image regions, points in serial order
+  struct Buffers;                             // FFT buffers: two groups of one per worker
   std::unique_ptr<Buffers> buffers_;
   std::unique_ptr<WorkerPool> pool_;          // last: its workers stop before the data goes
 };
