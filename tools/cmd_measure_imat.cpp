@@ -4,13 +4,16 @@
 // simulator's true system: the PWFS of the simulated pupil at validation.rotation_deg (or
 // --rotation-deg) with the configuration's magnitude and noise, the true M4 (validation.
 // true_m4_coupling) mis-registered by the validation's mis-registration (or the --shift-x-m ...
-// flags). With --residuals CUBE (the residual cube of `srtc validate --dump-residuals`) the pushes
+// flags), and every other true-system error of the validation (mis-modulation, pupil offset, IF
+// model error, missing segments: sim/true_system.hpp), built by the same library calls as the
+// closed loop's. With --residuals CUBE (the residual cube of `srtc validate --dump-residuals`) the pushes
 // are about closed-loop residual frames, so the measured IM carries the PWFS's optical gain on
 // residual turbulence, and the gain of each mode against a noise-free flat-wavefront measurement
 // is written beside it (extension OPTGAIN). libsrtc/doc/misregistration.md; file format in
 // libsrtc/doc/file_formats.md.
 #include <filesystem>
 #include <iostream>
+#include <memory>
 #include <optional>
 
 #include "cli_common.hpp"
@@ -24,6 +27,8 @@
 #include "srtc/io/m4_files.hpp"
 #include "srtc/misreg/modal_im_measurement.hpp"
 #include "srtc/sim/closed_loop.hpp"
+#include "srtc/sim/scenarios.hpp"
+#include "srtc/sim/true_system.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
 
 namespace {
@@ -125,17 +130,27 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   if (v.true_m4_coupling > 0) m4o.coupling = v.true_m4_coupling;
   const dm::M4 m4_true = io::load_m4(m4o, std::filesystem::path(args.config_path).parent_path().string());
   const geometry::SquareGrid grid = geometry::WfsGrid(config0.wfs.grid).pupil_grid();
-  const geometry::Map pupil = sim::simulated_pupil(config0.pupil, rotation, grid);
   wfs::PyramidOptions wo = config0.wfs;
   if (args.no_noise) wo.noise.enabled = false;
   if (args.magnitude) wo.noise.magnitude = *args.magnitude;
-  wfs::PyramidWfs pwfs(pupil, wo);
-  if (model.extras.valid_subapertures) pwfs.set_valid_subapertures(model.extras.valid_subapertures->array() > 0.5);
+  // The validation's true-system errors (mis-modulation, pupil offset, IF model error, missing
+  // segments: sim/true_system.hpp), drawn and applied as the closed loop does.
+  sim::LoopInputs true_in;
+  true_in.pupil = config0.pupil;
+  true_in.wfs = wo;
+  true_in.m4 = m4o;
+  sim::apply_true_system(v, true_in);
+  const geometry::Map pupil = sim::simulated_pupil(true_in.pupil, rotation, grid);
+  const wfs::BoolMap valid =
+      model.extras.valid_subapertures ? wfs::BoolMap(model.extras.valid_subapertures->array() > 0.5) : wfs::BoolMap();
+  const std::unique_ptr<wfs::PyramidWfs> true_pwfs = sim::make_true_pwfs(pupil, wo, true_in.true_errors, valid);
+  wfs::PyramidWfs& pwfs = *true_pwfs;
   if (pwfs.n_signals() != model.identifier->model().n_signals())
     throw IoError(expected_got("--calibration " + args.calibration_dir + " signals", std::to_string(pwfs.n_signals()) +
                                                                                       " (the PWFS of this configuration)",
                                std::to_string(model.identifier->model().n_signals())));
-  const Eigen::SparseMatrix<double> c2p = m4_true.c2p(grid, config0.pupil.rotation_deg + rotation, truth);
+  const Eigen::SparseMatrix<double> c2p =
+      sim::true_c2p(m4_true, grid, config0.pupil.rotation_deg + rotation, truth, true_in.true_errors);
   misreg::MeasurementOptions mo;
   mo.opd_rms_m = args.opd_rms_nm * 1e-9;
   const ResidualFrames background = args.residuals.empty() ? ResidualFrames{} : read_residuals(args, grid, pupil);
@@ -150,8 +165,9 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   if (background.opd_m.cols() > 0) {
     wfs::PyramidOptions clean_o = wo;
     clean_o.noise.enabled = false;
-    wfs::PyramidWfs clean(pupil, clean_o);
-    clean.set_valid_subapertures(pwfs.valid_subapertures());
+    const std::unique_ptr<wfs::PyramidWfs> clean_pwfs =
+        sim::make_true_pwfs(pupil, clean_o, true_in.true_errors, pwfs.valid_subapertures());
+    wfs::PyramidWfs& clean = *clean_pwfs;
     misreg::MeasurementOptions flat_o = mo;
     flat_o.n_average = 1;
     flat_o.optical_gain = 1.0;
@@ -170,6 +186,12 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   h.set("TROTDEG", truth.rotation_deg, "true M4 rotation [deg] (simulation)");
   h.set("TMAGX", truth.magnification_x, "true M4 magnification x (simulation)");
   h.set("TMAGY", truth.magnification_y, "true M4 magnification y (simulation)");
+  h.set("TMODERR", v.modulation_error_lambda_over_d, "true modulation radius error [lambda/D] (simulation)");
+  h.set("TFACESH", v.pupil_face_shift_px, "true common pupil-image shift [px] (simulation)");
+  h.set("TIFGRMS", v.true_m4_gain_error_rms, "true M4 IF gain error rms (simulation)");
+  h.set("TIFSRMS", v.true_m4_shape_error_rms, "true M4 IF width error rms (simulation)");
+  h.set("TMISSEG", static_cast<std::int64_t>(v.true_missing_segments.size()), "true missing segments listed (simulation)");
+  h.set("TMISFLW", static_cast<std::int64_t>(v.true_missing_flowers.size()), "true missing flowers listed (simulation)");
   if (background.opd_m.cols() > 0) {
     h.set("RESIDUAL", std::filesystem::path(args.residuals).filename().string(), "residual cube the pushes are about");
     h.set("RESFIRST", static_cast<std::int64_t>(args.residual_first), "first residual plane used (0-based)");

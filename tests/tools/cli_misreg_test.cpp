@@ -182,6 +182,43 @@ TEST(CliMisreg, MeasureImatTakesAListOfModes) {
   }
 }
 
+// `measure-imat` measures through the validation's whole true system, as `srtc validate`
+// simulates it: a mis-modulated true PWFS (4 -> 5 lambda/D) reads every mode with less gain
+// (the PWFS's slope gain falls with the modulation radius), an IF gain error of 20 % rms changes
+// each mode's columns by about that much, and the header records both.
+TEST(CliMisreg, MeasureImatUsesTheValidationsTrueSystemErrors) {
+  const Tiny& t = tiny();
+  ASSERT_EQ(t.calibrate_rc, 0) << t.output();
+  const std::string base_cfg = srtc::testing::read_text(t.cfg);
+  const auto measure = [&](const std::string& name, const std::string& validation) {
+    const fs::path cfg = t.dir / (name + ".yaml"), im = t.dir / (name + ".fits");
+    std::ofstream(cfg) << base_cfg << validation;
+    EXPECT_EQ(t.run("measure-imat " + cfg.string() + " --calibration " + t.cal.string() +
+                    " --force-foreign --no-noise --modes 0-11 --out " + im.string()),
+              0)
+        << name << ": " << t.output();
+    return srtc::io::read_fits_image(im.string());
+  };
+  const srtc::io::FitsImage nominal = measure("true_none", "");
+  const srtc::io::FitsImage modulated = measure("true_mod", "validation:\n  modulation_error_lambda_over_d: 1.0\n");
+  const srtc::io::FitsImage if_error = measure("true_if", "validation:\n  true_m4_gain_error_rms: 0.2\n");
+  ASSERT_EQ(nominal.data.rows(), modulated.data.rows());
+  ASSERT_EQ(nominal.data.cols(), modulated.data.cols());
+  // Least-squares gain of the mis-modulated IM on the nominal one: below 1 by about r / (r + e)
+  // (4 / 5 for a tilt well inside the linear range; the higher modes lose less).
+  const double gain = (modulated.data.cwiseProduct(nominal.data)).sum() / nominal.data.squaredNorm();
+  std::printf("[ measured ] mis-modulated (5 for 4 lambda/D) IM gain %.4f\n", gain);
+  EXPECT_GT(gain, 0.6);
+  EXPECT_LT(gain, 0.95);
+  EXPECT_DOUBLE_EQ(modulated.header.get_double("TMODERR"), 1.0);
+  EXPECT_DOUBLE_EQ(nominal.header.get_double("TMODERR"), 0.0);
+  const double change = (if_error.data - nominal.data).norm() / nominal.data.norm();
+  std::printf("[ measured ] IF gain error 0.2 rms: IM changed by %.4f (relative)\n", change);
+  EXPECT_GT(change, 0.05);
+  EXPECT_LT(change, 0.5);
+  EXPECT_DOUBLE_EQ(if_error.header.get_double("TIFGRMS"), 0.2);
+}
+
 // `measure-imat --residuals`: the push-pulls about planes of a closed-loop residual cube of
 // `srtc validate --dump-residuals`; each mode's optical gain against a flat wavefront is in the
 // JSON and in the file's OPTGAIN extension; a cube of another grid or unit, or planes beyond it,

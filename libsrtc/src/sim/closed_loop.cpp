@@ -144,23 +144,7 @@ ClosedLoop::ClosedLoop(LoopInputs inputs)
 
   // PWFS of the simulated pupil (the true sensor: true_system.hpp), with the calibration's valid
   // subapertures.
-  wfs_ = std::make_unique<wfs::PyramidWfs>(pupil_map_, true_wfs_options(in_.wfs, in_.true_errors));
-  if (in_.valid_subapertures.size() > 0) {
-    if (in_.valid_subapertures.rows() != wfs_grid.n_subapertures() ||
-        in_.valid_subapertures.cols() != wfs_grid.n_subapertures())
-      throw DimensionMismatch(expected_got("valid subaperture mask", dims(wfs_grid.n_subapertures(), wfs_grid.n_subapertures()),
-                                           dims(in_.valid_subapertures.rows(), in_.valid_subapertures.cols()),
-                                           "use the mask of the calibration the CM was made from"));
-    wfs_->set_valid_subapertures(in_.valid_subapertures);
-  }
-  if (in_.true_errors.wfs_differs()) {
-    // Mis-modulated or shifted true sensor: the RTC subtracts the reference signals it measured
-    // before the error appeared, those of the nominal sensor (on the same pupil, same valid set).
-    wfs::PyramidWfs nominal(pupil_map_, in_.wfs);
-    if (in_.valid_subapertures.size() > 0) nominal.set_valid_subapertures(in_.valid_subapertures);
-    else wfs_->set_valid_subapertures(nominal.valid_subapertures());
-    wfs_->set_reference_signals(nominal.reference_signals());
-  }
+  wfs_ = make_true_pwfs(pupil_map_, in_.wfs, in_.true_errors, in_.valid_subapertures);
   if (in_.s2m.cols() != wfs_->n_signals())
     throw DimensionMismatch(expected_got("CM s2m columns (= PWFS signals)", std::to_string(wfs_->n_signals()),
                                          std::to_string(in_.s2m.cols()),
@@ -181,14 +165,8 @@ ClosedLoop::ClosedLoop(LoopInputs inputs)
                                          std::to_string(in_.m2c.rows()),
                                          "the true M4 model (m4:, validation.true_m4_coupling) must have the CM's actuators"));
   // IF model error (true_system.hpp): width factors s_a inside c2p, gains g_a on its columns.
-  const Eigen::Index n_act = m4.n_actuators();
-  for (const Eigen::VectorXd* v : {&in_.true_errors.m4_gain, &in_.true_errors.m4_width_factor})
-    if (v->size() > 0 && v->size() != n_act)
-      throw DimensionMismatch(expected_got("true M4 gain / width errors", std::to_string(n_act) + " actuators",
-                                           std::to_string(v->size()), "draw them for the true M4 (sim::apply_true_system)"));
-  Eigen::SparseMatrix<double> c2p = m4.c2p(grid_, in_.pupil.rotation_deg + in_.rotation_deg, in_.m4_misregistration,
-                                           in_.true_errors.m4_width_factor);
-  if (in_.true_errors.m4_gain.size() > 0) c2p = c2p * in_.true_errors.m4_gain.asDiagonal();
+  const Eigen::SparseMatrix<double> c2p =
+      true_c2p(m4, grid_, in_.pupil.rotation_deg + in_.rotation_deg, in_.m4_misregistration, in_.true_errors);
   c2p_ = c2p.cast<float>();
   c2p_.makeCompressed();
 

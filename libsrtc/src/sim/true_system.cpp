@@ -7,6 +7,7 @@
 #include "srtc/core/error.hpp"
 #include "srtc/core/problems.hpp"
 #include "srtc/dm/m4.hpp"
+#include "srtc/geometry/wfs_grid.hpp"
 #include "srtc/sim/closed_loop.hpp"
 #include "srtc/sim/scenarios.hpp"
 #include "srtc/wfs/pyramid_wfs.hpp"
@@ -125,6 +126,40 @@ void SimOptions::validate_true_system(Problems& problems, const std::string& pat
     check_min(problems, item("true_missing_segments", i), true_missing_segments[i], 0);
   for (std::size_t i = 0; i < true_missing_flowers.size(); ++i)
     check_min(problems, item("true_missing_flowers", i), true_missing_flowers[i], 0);
+}
+
+std::unique_ptr<wfs::PyramidWfs> make_true_pwfs(const geometry::Map& pupil_map, const wfs::PyramidOptions& nominal,
+                                                const TrueSystemErrors& errors, const wfs::BoolMap& valid) {
+  auto pwfs = std::make_unique<wfs::PyramidWfs>(pupil_map, true_wfs_options(nominal, errors));
+  const int n_sub = geometry::WfsGrid(nominal.grid).n_subapertures();
+  if (valid.size() > 0) {
+    if (valid.rows() != n_sub || valid.cols() != n_sub)
+      throw DimensionMismatch(expected_got("valid subaperture mask", std::to_string(n_sub) + " x " + std::to_string(n_sub),
+                                           std::to_string(valid.rows()) + " x " + std::to_string(valid.cols()),
+                                           "use the mask of the calibration the CM was made from"));
+    pwfs->set_valid_subapertures(valid);
+  }
+  if (errors.wfs_differs()) {
+    wfs::PyramidWfs reference(pupil_map, nominal);
+    if (valid.size() > 0)
+      reference.set_valid_subapertures(valid);
+    else
+      pwfs->set_valid_subapertures(reference.valid_subapertures());
+    pwfs->set_reference_signals(reference.reference_signals());
+  }
+  return pwfs;
+}
+
+Eigen::SparseMatrix<double> true_c2p(const dm::M4& m4, const geometry::SquareGrid& grid, double angle_deg,
+                                     const geometry::Misregistration& misregistration, const TrueSystemErrors& errors) {
+  const Eigen::Index n_act = m4.n_actuators();
+  for (const Eigen::VectorXd* v : {&errors.m4_gain, &errors.m4_width_factor})
+    if (v->size() > 0 && v->size() != n_act)
+      throw DimensionMismatch(expected_got("true M4 gain / width errors", std::to_string(n_act) + " actuators",
+                                           std::to_string(v->size()), "draw them for the true M4 (sim::apply_true_system)"));
+  Eigen::SparseMatrix<double> c2p = m4.c2p(grid, angle_deg, misregistration, errors.m4_width_factor);
+  if (errors.m4_gain.size() > 0) c2p = c2p * errors.m4_gain.asDiagonal();
+  return c2p;
 }
 
 void apply_true_system(const SimOptions& o, LoopInputs& in) {

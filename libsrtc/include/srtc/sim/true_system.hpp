@@ -20,11 +20,20 @@
 //   Missing segments: the simulated pupil's pupil.missing_segments / missing_flowers plus
 //                    validation.true_missing_segments / true_missing_flowers (pupil_model.md numbering).
 #include <Eigen/Core>
+#include <Eigen/SparseCore>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
+#include "srtc/geometry/grid.hpp"
+#include "srtc/geometry/misregistration.hpp"
 #include "srtc/geometry/pupil.hpp"
 #include "srtc/wfs/pyramid_options.hpp"
+#include "srtc/wfs/pyramid_wfs.hpp"
+
+namespace srtc::dm {
+class M4;
+}
 
 namespace srtc::sim {
 
@@ -67,6 +76,21 @@ struct M4IfErrors {
   Eigen::VectorXd gain, width_factor;
 };
 M4IfErrors draw_m4_if_errors(int n_actuators, double gain_rms, double shape_rms, std::uint64_t seed);
+
+/// The true sensor, as the closed loop and `srtc measure-imat` simulate it: the PWFS of
+/// true_wfs_options(nominal, errors) on the simulated pupil map, with the valid subapertures
+/// `valid` (empty: the sensor's own, or the nominal sensor's when the true one differs); when the
+/// true sensor differs (wfs_differs()), the nominal sensor's reference signals on the same pupil
+/// and valid set (the RTC subtracts the reference it measured before the error appeared).
+/// DimensionMismatch for a valid mask that is not n_sub x n_sub; ConfigError as true_wfs_options.
+std::unique_ptr<wfs::PyramidWfs> make_true_pwfs(const geometry::Map& pupil_map, const wfs::PyramidOptions& nominal,
+                                                const TrueSystemErrors& errors, const wfs::BoolMap& valid);
+
+/// The true M4's influence functions on the pupil grid: c2p(grid, angle_deg, misregistration,
+/// width factors s_a) x diag(g_a) with the IF model error of `errors` (none when its vectors are
+/// empty). DimensionMismatch when a non-empty error vector does not have one value per actuator.
+Eigen::SparseMatrix<double> true_c2p(const dm::M4& m4, const geometry::SquareGrid& grid, double angle_deg,
+                                     const geometry::Misregistration& misregistration, const TrueSystemErrors& errors);
 
 /// The simulated pupil's options: pupil with the true missing segments and flowers added.
 /// ConfigError naming validation.true_missing_segments[k] / true_missing_flowers[k] for an index
