@@ -139,6 +139,7 @@ int run_measure(const MeasureArgs& args, cli::GlobalOptions& global) {
   true_in.pupil = config0.pupil;
   true_in.wfs = wo;
   true_in.m4 = m4o;
+  true_in.m2c.resize(m4_true.n_actuators(), 0);  // the IF errors are drawn for this M4's actuators
   sim::apply_true_system(v, true_in);
   const geometry::Map pupil = sim::simulated_pupil(true_in.pupil, rotation, grid);
   const wfs::BoolMap valid =

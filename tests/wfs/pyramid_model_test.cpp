@@ -1,7 +1,8 @@
 // The model/data split of the pyramid WFS: an image does not depend on the number of frame
 // workers (bit for bit), the image-region accumulation equals a brute-force binning of the
-// full output plane (the same float sums in the same point order), sensors sharing one model agree when run at the same time from two
-// threads, and a frame on several workers allocates nothing on any thread.
+// full output plane (the same float sums in the same point order), sensors sharing one model
+// agree when run at the same time from two threads, and a frame on several workers allocates
+// nothing on any thread.
 #include <gtest/gtest.h>
 
 #include <memory>

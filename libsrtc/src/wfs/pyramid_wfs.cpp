@@ -260,8 +260,8 @@ namespace {
 
 /// E_k = phasor_k x phase on the pupil block of buf, zero elsewhere; then L (FFT, mask, inverse FFT).
 void propagate_point_into(const PyramidLayout& l, const std::complex<float>* phasor, const std::complex<float>* phase,
-                     const std::vector<std::complex<float>>& mask, const linalg::Fft2f& forward,
-                     const linalg::Fft2f& backward, std::complex<float>* buf) noexcept {
+                          const std::vector<std::complex<float>>& mask, const linalg::Fft2f& forward,
+                          const linalg::Fft2f& backward, std::complex<float>* buf) noexcept {
   const int n = l.n_fft, np = l.n_pupil, o = l.pupil_offset;
   const std::size_t nn = static_cast<std::size_t>(n) * n;
   const std::complex<float> zero(0.0f, 0.0f);
@@ -285,8 +285,6 @@ void propagate_point_into(const PyramidLayout& l, const std::complex<float>* pha
 }
 
 }  // namespace
-
-int PyramidModel::max_workers() const { return std::min(kMaxFrameWorkers, n_modulation_points()); }
 
 void PyramidModel::propagate_point(const std::complex<float>* phase, int k, std::complex<float>* buffer) const noexcept {
   propagate_point_into(layout_, impl_->phasors[static_cast<std::size_t>(k)].data(), phase, impl_->mask, impl_->forward,
@@ -355,7 +353,7 @@ std::shared_ptr<const PyramidModel> make_model(const geometry::Map& pupil, const
   Problems problems;
   options.validate(problems, "wfs");
   problems.throw_if_any("pyramid WFS options");
-  const int max_workers = std::min(kMaxFrameWorkers, resolved_modulation_points(options));
+  const int max_workers = max_frame_workers(resolved_modulation_points(options));
   return std::make_shared<const PyramidModel>(pupil, options, split_threads(options.n_threads, max_workers).second);
 }
 
@@ -378,7 +376,7 @@ void PyramidWfs::set_up(int n_workers) {
   phase_.resize(static_cast<std::size_t>(np) * np);
   for (auto& a : acc_) a = Eigen::ArrayXXf::Zero(np, np);
   buffers_ = std::make_unique<Buffers>();
-  const int n_buffers = n_workers > 1 ? 4 * n_workers : 1;  // two groups of 2 n_workers fields
+  const int n_buffers = n_workers > 1 ? 2 * kPointsPerWorker * n_workers : 1;  // two groups in flight
   for (int b = 0; b < n_buffers; ++b) buffers_->buffer.push_back(model_->allocate_buffer());
   if (n_workers > 1) pool_ = std::make_unique<WorkerPool>(n_workers);
   compute_reference_and_valid();
@@ -411,11 +409,11 @@ void PyramidWfs::propagate_accumulate(const geometry::Map* opd_m) {
     }
     return;
   }
-  // Groups of g points (one per worker), pipelined over two buffer sets: run r propagates group r
+  // Groups of g points (kPointsPerWorker per worker), pipelined over two buffer sets: run r propagates group r
   // into set r % 2 (tasks 0 .. n_fields - 1) while it adds group r - 1 (set (r - 1) % 2) to the
   // four faces (the next four tasks). Each face is one task, so each pixel adds its points in
   // the serial order whichever worker runs it.
-  const int g = 2 * pool_->size();
+  const int g = kPointsPerWorker * pool_->size();
   const int n_groups = (n_mod + g - 1) / g;
   for (int r = 0; r <= n_groups; ++r) {
     const int k0 = r * g, prev_k0 = k0 - g;

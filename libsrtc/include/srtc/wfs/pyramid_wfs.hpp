@@ -18,8 +18,8 @@
 // pupil, modulation points, focal-plane mask, per-point pupil phasors, FFT plans, photometry),
 // const after construction and shareable between threads; PyramidWfs owns one frame's data (the
 // phase, the image accumulators, one FFT buffer per worker) and the valid set and reference of
-// one sensor. A frame's modulation points are propagated in groups of one point per worker (on
-// WorkerPool workers when options.n_threads allows), and every image pixel sums its points in
+// one sensor. A frame's modulation points are propagated in groups of kPointsPerWorker points
+// per worker (on WorkerPool workers when options.n_threads allows), and every image pixel sums its points in
 // the serial order k = 0 .. n_mod - 1, so an image is the same bit for bit for any number of
 // threads, and equal to the one-worker loop. PyramidWfs is not thread safe (one
 // instance per thread, or share the model). Set-up (constructor) allocates, plans and starts the
@@ -69,6 +69,11 @@ PyramidLayout make_layout(const PyramidOptions& options);
 
 /// Frame workers of one sensor at most (the FFTs of the points beyond are threaded instead).
 inline constexpr int kMaxFrameWorkers = 4;
+/// Modulation points per worker in one group of a frame (one pool run each; 2 measured fastest
+/// at METIS scale on 2 cores, performance.md). The image does not depend on it.
+inline constexpr int kPointsPerWorker = 2;
+/// Frame workers that a sensor with n_mod modulation points can use: min(kMaxFrameWorkers, n_mod).
+constexpr int max_frame_workers(int n_mod) { return n_mod < kMaxFrameWorkers ? n_mod : kMaxFrameWorkers; }
 
 /// The four pupil-image accumulators of the high-resolution intensity (n_pupil x n_pupil each,
 /// quadrant order I1..I4), in model intensity units.
@@ -96,8 +101,8 @@ class PyramidModel {
   double photons_per_unit_intensity() const { return photon_scale_; }
   double incident_flux_per_subaperture() const { return incident_per_sub_; }
 
-  /// Frame workers that a sensor on this model can use: min(kMaxFrameWorkers, n_mod).
-  int max_workers() const;
+  /// Frame workers that a sensor on this model can use: max_frame_workers(n_modulation_points()).
+  int max_workers() const { return max_frame_workers(n_modulation_points()); }
 
   /// An N_fft x N_fft FFT buffer (64-byte aligned, zero-filled; release with release_buffer()).
   std::complex<float>* allocate_buffer() const;
@@ -238,7 +243,7 @@ class PyramidWfs {
   // One frame's data.
   std::vector<std::complex<float>> phase_;  // exp(i 2 pi opd / lambda) of the current frame
   ImageAccumulators acc_;                     // the frame's image regions, points in serial order
-  struct Buffers;                             // FFT buffers: two groups of one per worker
+  struct Buffers;                             // FFT buffers: two groups of kPointsPerWorker per worker
   std::unique_ptr<Buffers> buffers_;
   std::unique_ptr<WorkerPool> pool_;          // last: its workers stop before the data goes
 };
